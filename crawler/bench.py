@@ -1,0 +1,66 @@
+"""Throughput benchmark: decisions per second of `CrawlerEnv.step` against a bare `mj_step(nstep=...)` loop.
+
+The bare loop replays exactly the physics work the environment did (same targets, same number of steps per
+decision), so the ratio is the cost of everything the environment adds: buckets, settling checks, info.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from crawler.env import CrawlerEnv
+
+
+@dataclass(frozen=True)
+class Throughput:
+    decisions: int
+    physics_steps: int
+    env_decisions_per_second: float
+    raw_decisions_per_second: float
+
+    @property
+    def ratio(self) -> float:
+        return self.env_decisions_per_second / self.raw_decisions_per_second
+
+
+def measure_throughput(decisions: int = 2000, seed: int = 0, rounds: int = 3, **env_kwargs: object) -> Throughput:
+    """Time `decisions` random legal env.steps, then the bare loop doing the same physics work, `rounds` times."""
+    env = CrawlerEnv(**env_kwargs)  # type: ignore[arg-type]
+    rng = np.random.default_rng(seed)
+    _, info = env.reset(seed=seed)
+    start_state = env.physics.get_state()
+    # Draw the actions, and the joint targets they set, up front so the timed loop holds only env.step.
+    actions = np.empty(decisions, dtype=np.int64)
+    targets = np.empty((decisions, 2))
+    arm, hand = env.arm_bucket, env.hand_bucket
+    for i in range(decisions):
+        actions[i] = rng.choice(np.flatnonzero(env.action_masks[env.state_index(arm, hand)]))
+        arm, hand = env.next_buckets(arm, hand, int(actions[i]))
+        targets[i] = env.arm_angles[arm], env.hand_angles[hand]
+    steps = np.empty(decisions, dtype=np.int64)
+    dt = env.physics.timestep
+
+    model, data = env.physics.model, env.physics.data
+    controls = [model.actuator("arm").id, model.actuator("hand").id]
+    env_seconds, raw_seconds = np.inf, np.inf
+    # Alternate the two loops and keep each one's best round, so load from other processes hits both alike.
+    for _ in range(rounds):
+        env.reset(seed=seed)
+        began = time.perf_counter()
+        for i in range(decisions):
+            _, _, _, _, info = env.step(int(actions[i]))
+            steps[i] = round(info["decision_seconds"] / dt)
+        env_seconds = min(env_seconds, time.perf_counter() - began)
+
+        env.physics.set_state(start_state)
+        began = time.perf_counter()
+        for i in range(decisions):
+            data.ctrl[controls] = targets[i]
+            mujoco.mj_step(model, data, nstep=int(steps[i]))
+        raw_seconds = min(raw_seconds, time.perf_counter() - began)
+    env.close()
+    return Throughput(decisions, int(steps.sum()), decisions / env_seconds, decisions / raw_seconds)

@@ -1,0 +1,377 @@
+"""`CrawlerEnv`: the discretised crawler MDP (buckets, four actions, forward-displacement reward) on MuJoCo.
+
+Registered as `Crawler-v0` when `crawler` is imported.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from crawler.errors import CrawlerError
+from crawler.physics import CrawlerPhysics, default_xml_file
+
+ARM_UP, ARM_DOWN, HAND_UP, HAND_DOWN = 0, 1, 2, 3
+ACTION_NAMES = ("arm up", "arm down", "hand up", "hand down")
+# Bucket change (arm, hand) made by each action.
+ACTION_MOVES = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.int64)
+
+
+class CrawlerEnv(gym.Env):
+    r"""## Description
+
+    A planar two-link crawler, after the Berkeley CS188 crawler, simulated in MuJoCo. A box torso lies on the
+    floor; an arm is hinged at its front and a hand at the arm's tip. The arm and hand angles are cut into
+    buckets; each action moves one joint one bucket. The hand tip grips the floor (friction 1.5) and the
+    torso slides (friction 0.2), so a good sequence of moves drags the body forward — and the same sequence
+    reversed pushes it back.
+
+    Each decision sets the joint targets to the next bucket's angles and advances the physics until the
+    robot is at rest: at least `control_period` seconds, then in 0.05 s chunks until every joint speed is
+    below `rest_speed`, at most `settle_limit` seconds in all. Decisions therefore end quasi-static, which
+    keeps the bucket state close to Markov (the reward of a (state, action) barely depends on the history).
+
+    ## Action Space
+
+    `Discrete(4)`:
+
+    | Num | Action    | Joint in the XML | Change                       |
+    |-----|-----------|------------------|------------------------------|
+    | 0   | arm up    | `arm`            | arm bucket + 1 (raise)       |
+    | 1   | arm down  | `arm`            | arm bucket − 1 (lower)       |
+    | 2   | hand up   | `hand`           | hand bucket + 1 (unfold)     |
+    | 3   | hand down | `hand`           | hand bucket − 1 (fold down)  |
+
+    An action that would leave the bucket range is illegal. `info["action_mask"]` (`np.int8`, shape (4,))
+    marks the legal ones (1 = legal). An illegal action taken anyway is a no-op: the robot holds still for
+    one decision and the reward is the (tiny) residual motion.
+
+    ## Observation Space
+
+    `Discrete(arm_buckets * hand_buckets)`: the index `arm_bucket * hand_buckets + hand_bucket`.
+    `state_index(arm_bucket, hand_bucket)` and `buckets(state)` convert between the two.
+
+    | Part       | Meaning                                            | Joint  | Unit   |
+    |------------|----------------------------------------------------|--------|--------|
+    | arm bucket | 0 … arm_buckets − 1, from arm_range[0] to [1]      | `arm`  | degree |
+    | hand bucket| 0 … hand_buckets − 1, from hand_range[0] to [1]    | `hand` | degree |
+
+    Arm angle 0° is horizontal forward, positive raised; hand angle is relative to the arm, 0° straight on,
+    negative folded down toward the floor.
+
+    ## Rewards
+
+    `reward = x_torso(after) − x_torso(before)` in **metres**: the forward displacement of the torso during
+    the decision (negative when it moves back). `max_step_reward` is a geometric bound on one decision's
+    |reward| (limb length × largest bucket step), for learners that need a reward scale.
+
+    ## Starting State
+
+    Settled (at rest on the floor) in the middle bucket state `(arm_buckets // 2, hand_buckets // 2)`, or in
+    the state given by `reset(options={"arm_bucket": i, "hand_bucket": j})`. The reset is deterministic;
+    `seed` only seeds `np_random`.
+
+    ## Episode End
+
+    ### Termination
+    Never: the crawler is a continuing task.
+
+    ### Truncation
+    `Crawler-v0` is registered with `max_episode_steps=1000` so tools that expect episodes work. The
+    project's training loop uses `CrawlerEnv` directly and treats the task as continuing (no truncation,
+    bootstrapping always).
+
+    ## Info
+
+    | Key             | Meaning                                                          | Unit   |
+    |-----------------|------------------------------------------------------------------|--------|
+    | `x_position`    | torso x after the decision                                       | m      |
+    | `x_velocity`    | mean forward velocity over the decision (reward / duration)      | m/s    |
+    | `arm_angle`     | measured arm angle                                               | degree |
+    | `hand_angle`    | measured hand angle                                              | degree |
+    | `arm_bucket`    | arm bucket index                                                 |        |
+    | `hand_bucket`   | hand bucket index                                                |        |
+    | `action_mask`   | legal actions in the new state, `np.int8` shape (4,)             |        |
+    | `diverged`      | the physics diverged in this decision and a settled state was restored |  |
+    | `settled`       | the robot came to rest before `settle_limit`                     |        |
+    | `decision_seconds` | simulated time this decision took                             | s      |
+    | `divergences`   | divergences so far in this environment's life                    |        |
+
+    ## Arguments
+
+    ```python
+    import gymnasium, crawler
+    env = gymnasium.make("Crawler-v0", arm_buckets=5, hand_buckets=7, friction_scale=0.8)
+    ```
+
+    | Parameter        | Type            | Default        | Description                                         |
+    |------------------|-----------------|----------------|-----------------------------------------------------|
+    | `xml_file`       | str or Path     | packaged model | MJCF model (joints root_x, root_z, root_pitch, arm, hand; actuators arm, hand) |
+    | `arm_buckets`    | int             | 9              | number of arm angle buckets (≥ 2)                   |
+    | `hand_buckets`   | int             | 13             | number of hand angle buckets (≥ 2)                  |
+    | `arm_range`      | (float, float)  | (−30, 30)      | arm angles of the first and last bucket, degrees; inside the joint's range |
+    | `hand_range`     | (float, float)  | (−150, 0)      | hand angles of the first and last bucket, degrees; inside the joint's range |
+    | `control_period` | float           | 0.3            | minimum simulated seconds per decision              |
+    | `settle_limit`   | float           | 1.0            | maximum simulated seconds per decision (≥ control_period) |
+    | `rest_speed`     | float           | 0.02           | joint speed (m/s or rad/s, every dof) below which the robot is at rest |
+    | `friction_scale` | float           | 1.0            | multiplies all friction coefficients (> 0)          |
+    | `mass_scale`     | float           | 1.0            | multiplies all masses and inertias (> 0)            |
+    | `render_mode`    | str or None     | None           | `"rgb_array"` for frames from a camera that follows the torso |
+    | `width`, `height`| int             | 320, 240       | frame size in pixels                                |
+
+    ## Version History
+
+    * v0: first version.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        xml_file: str | Path | None = None,
+        arm_buckets: int = 9,
+        hand_buckets: int = 13,
+        arm_range: tuple[float, float] = (-30.0, 30.0),
+        hand_range: tuple[float, float] = (-150.0, 0.0),
+        control_period: float = 0.3,
+        settle_limit: float = 1.0,
+        rest_speed: float = 0.02,
+        friction_scale: float = 1.0,
+        mass_scale: float = 1.0,
+        render_mode: str | None = None,
+        width: int = 320,
+        height: int = 240,
+    ) -> None:
+        for name, count in (("arm_buckets", arm_buckets), ("hand_buckets", hand_buckets)):
+            if not isinstance(count, (int, np.integer)) or isinstance(count, bool) or count < 2:
+                raise CrawlerError(f"{name} must be an integer ≥ 2, got {count!r}")
+        for name, value in (
+            ("control_period", control_period),
+            ("settle_limit", settle_limit),
+            ("rest_speed", rest_speed),
+            ("friction_scale", friction_scale),
+            ("mass_scale", mass_scale),
+        ):
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise CrawlerError(f"{name} must be a positive number, got {value!r}")
+        if settle_limit < control_period:
+            raise CrawlerError(
+                f"settle_limit ({settle_limit}) must be ≥ control_period ({control_period}): it caps the decision"
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise CrawlerError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        for name, size in (("width", width), ("height", height)):
+            if not isinstance(size, (int, np.integer)) or isinstance(size, bool) or not 16 <= size <= 4096:
+                raise CrawlerError(f"{name} must be an integer in [16, 4096] pixels, got {size!r}")
+
+        self.physics = CrawlerPhysics(default_xml_file() if xml_file is None else xml_file, friction_scale, mass_scale)
+        self.arm_angles = self._bucket_angles("arm", arm_range, int(arm_buckets))
+        self.hand_angles = self._bucket_angles("hand", hand_range, int(hand_buckets))
+        self.arm_buckets, self.hand_buckets = int(arm_buckets), int(hand_buckets)
+        self.arm_range = (float(arm_range[0]), float(arm_range[1]))
+        self.hand_range = (float(hand_range[0]), float(hand_range[1]))
+        self.control_period, self.settle_limit, self.rest_speed = control_period, settle_limit, rest_speed
+        self.friction_scale, self.mass_scale = friction_scale, mass_scale
+
+        dt = self.physics.timestep
+        self._min_steps = max(1, round(control_period / dt))
+        self._chunk_steps = max(1, round(0.05 / dt))
+        self._max_steps = max(self._min_steps, round(settle_limit / dt))
+
+        self.n_states = self.arm_buckets * self.hand_buckets
+        self.observation_space = spaces.Discrete(self.n_states)
+        self.action_space = spaces.Discrete(4)
+        self.action_masks = self._all_action_masks()
+
+        arm_len, hand_len = self.physics.limb_lengths()
+        largest_step = max(np.diff(self.arm_angles).max(), np.diff(self.hand_angles).max())
+        self.max_step_reward = float((arm_len + hand_len) * largest_step)
+
+        self.render_mode = render_mode
+        self.width, self.height = int(width), int(height)
+        self._renderer: Any = None
+        self.divergences = 0
+        self.unsettled_decisions = 0
+        self.arm_bucket, self.hand_bucket = self.arm_buckets // 2, self.hand_buckets // 2
+        self._settled_state: np.ndarray | None = None
+
+    # --- buckets ---
+    def _bucket_angles(self, joint: str, angle_range: tuple[float, float], count: int) -> np.ndarray:
+        try:
+            lo, hi = (float(a) for a in angle_range)
+        except (TypeError, ValueError):
+            raise CrawlerError(f"{joint}_range must be two numbers (degrees), got {angle_range!r}") from None
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
+            raise CrawlerError(f"{joint}_range must be (low, high) degrees with low < high, got {angle_range!r}")
+        joint_lo, joint_hi = np.degrees(self.physics.joint_range(joint))
+        if lo < joint_lo - 1e-9 or hi > joint_hi + 1e-9:
+            raise CrawlerError(
+                f"{joint}_range {angle_range!r} leaves the {joint} joint's range "
+                f"[{joint_lo:.1f}, {joint_hi:.1f}] degrees in {self.physics.xml_file}"
+            )
+        return np.radians(np.linspace(lo, hi, count))
+
+    def state_index(self, arm_bucket: int, hand_bucket: int) -> int:
+        """Observation index of (arm_bucket, hand_bucket)."""
+        return int(arm_bucket) * self.hand_buckets + int(hand_bucket)
+
+    def buckets(self, state: int) -> tuple[int, int]:
+        """(arm_bucket, hand_bucket) of an observation index."""
+        arm_bucket, hand_bucket = divmod(int(state), self.hand_buckets)
+        return arm_bucket, hand_bucket
+
+    def next_buckets(self, arm_bucket: int, hand_bucket: int, action: int) -> tuple[int, int]:
+        """Buckets after `action`; an illegal action leaves them unchanged."""
+        da, dh = ACTION_MOVES[action]
+        arm, hand = arm_bucket + da, hand_bucket + dh
+        if 0 <= arm < self.arm_buckets and 0 <= hand < self.hand_buckets:
+            return int(arm), int(hand)
+        return arm_bucket, hand_bucket
+
+    def _all_action_masks(self) -> np.ndarray:
+        masks = np.zeros((self.n_states, 4), dtype=np.int8)
+        for s in range(self.n_states):
+            a, h = self.buckets(s)
+            masks[s] = [a < self.arm_buckets - 1, a > 0, h < self.hand_buckets - 1, h > 0]
+        return masks
+
+    def action_mask(self, state: int | None = None) -> np.ndarray:
+        """Legal actions (np.int8, shape (4,)) in `state` (default: the current state)."""
+        if state is None:
+            state = self.state_index(self.arm_bucket, self.hand_bucket)
+        return self.action_masks[state].copy()
+
+    # --- Gymnasium API ---
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]:
+        super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - {"arm_bucket", "hand_bucket"}
+        if unknown:
+            raise CrawlerError(f"unknown reset option(s) {sorted(unknown)}; use arm_bucket and hand_bucket")
+        arm_bucket = options.get("arm_bucket", self.arm_buckets // 2)
+        hand_bucket = options.get("hand_bucket", self.hand_buckets // 2)
+        for name, value, count in (
+            ("arm_bucket", arm_bucket, self.arm_buckets),
+            ("hand_bucket", hand_bucket, self.hand_buckets),
+        ):
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or not 0 <= value < count:
+                raise CrawlerError(f"reset option {name} must be an integer in [0, {count - 1}], got {value!r}")
+        self.arm_bucket, self.hand_bucket = int(arm_bucket), int(hand_bucket)
+        self._place_settled()
+        return self.state_index(self.arm_bucket, self.hand_bucket), self._info(0.0, 0.0, False, True)
+
+    def _place_settled(self) -> None:
+        physics = self.physics
+        physics.place(self.arm_angles[self.arm_bucket], self.hand_angles[self.hand_bucket])
+        # Drop onto the floor and come to rest: one second, then until still.
+        settle_steps = round(1.0 / physics.timestep)
+        physics.move(settle_steps, self._chunk_steps, settle_steps + self._max_steps, self.rest_speed)
+        self._settled_state = physics.get_state()
+
+    def step(self, action: int) -> tuple[int, float, bool, bool, dict]:
+        if self._settled_state is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        action = int(action)
+        if not 0 <= action < 4:
+            raise CrawlerError(f"action must be 0..3 (arm up, arm down, hand up, hand down), got {action}")
+        physics = self.physics
+        self.arm_bucket, self.hand_bucket = self.next_buckets(self.arm_bucket, self.hand_bucket, action)
+        x_before = physics.torso_x()
+        physics.set_targets(self.arm_angles[self.arm_bucket], self.hand_angles[self.hand_bucket])
+        result = physics.move(self._min_steps, self._chunk_steps, self._max_steps, self.rest_speed)
+        seconds = result.steps * physics.timestep
+        if result.diverged:
+            self.divergences += 1
+            self._recover()
+            reward = 0.0
+        else:
+            reward = physics.torso_x() - x_before
+            self._settled_state = physics.get_state()
+            if not result.settled:
+                self.unsettled_decisions += 1
+        state = self.state_index(self.arm_bucket, self.hand_bucket)
+        return state, reward, False, False, self._info(reward, seconds, result.diverged, result.settled)
+
+    def _recover(self) -> None:
+        # Back to the last settled state, and the buckets that go with it, as if the move had not happened.
+        assert self._settled_state is not None
+        self.physics.set_state(self._settled_state)
+        if not self.physics.is_finite():  # cannot happen for a state we saved, but never hand out NaN
+            self._place_settled()
+        self.arm_bucket = int(np.argmin(np.abs(self.arm_angles - self.physics.data.ctrl[0])))
+        self.hand_bucket = int(np.argmin(np.abs(self.hand_angles - self.physics.data.ctrl[1])))
+
+    def _info(self, reward: float, seconds: float, diverged: bool, settled: bool) -> dict[str, Any]:
+        physics = self.physics
+        return {
+            "x_position": physics.torso_x(),
+            "x_velocity": reward / seconds if seconds > 0 else 0.0,
+            "arm_angle": math.degrees(physics.arm_angle()),
+            "hand_angle": math.degrees(physics.hand_angle()),
+            "arm_bucket": self.arm_bucket,
+            "hand_bucket": self.hand_bucket,
+            "action_mask": self.action_mask(),
+            "diverged": diverged,
+            "settled": settled,
+            "decision_seconds": seconds,
+            "divergences": self.divergences,
+        }
+
+    # --- exact state, for checkpoints ---
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Everything needed to continue exactly: physics state, buckets, counters (numpy arrays only)."""
+        if self._settled_state is None:
+            raise gym.error.ResetNeeded("call reset() before get_state()")
+        return {
+            "physics": self.physics.get_state(),
+            "settled_physics": self._settled_state.copy(),
+            "buckets": np.array([self.arm_bucket, self.hand_bucket], dtype=np.int64),
+            "counters": np.array([self.divergences, self.unsettled_decisions], dtype=np.int64),
+        }
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore a `get_state()` snapshot of an environment with the same model and discretisation."""
+        try:
+            arm_bucket, hand_bucket = (int(b) for b in state["buckets"])
+            divergences, unsettled = (int(c) for c in state["counters"])
+            physics_state, settled = np.asarray(state["physics"]), np.asarray(state["settled_physics"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CrawlerError(f"environment state is incomplete or malformed ({exc})") from None
+        if not (0 <= arm_bucket < self.arm_buckets and 0 <= hand_bucket < self.hand_buckets):
+            raise CrawlerError(
+                f"environment state has buckets ({arm_bucket}, {hand_bucket}), outside this "
+                f"{self.arm_buckets} × {self.hand_buckets} discretisation"
+            )
+        self.physics.set_state(physics_state)
+        self.physics.set_state(settled)  # validates the shape before we keep it
+        self.physics.set_state(physics_state)
+        self._settled_state = settled.copy()
+        self.arm_bucket, self.hand_bucket = arm_bucket, hand_bucket
+        self.divergences, self.unsettled_decisions = divergences, unsettled
+
+    # --- rendering ---
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        import mujoco
+
+        if self._renderer is None:
+            model = self.physics.model
+            model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+            model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+            self._renderer = mujoco.Renderer(model, self.height, self.width)
+            # Shadows and reflections cost most of the frame time and show nothing we need.
+            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        self._renderer.update_scene(self.physics.data, camera="track")
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,173 @@
+"""The MuJoCo side of the crawler: model loading, joint targets, settling, divergence recovery.
+
+`CrawlerPhysics` knows nothing of buckets or rewards (that is the MDP in `crawler.env`); it moves the arm and
+hand to target angles and reports where the torso is.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from crawler.errors import CrawlerError
+
+# Headless rendering without set-up: EGL works with Mesa on a machine with no display; respect a user's choice.
+if "MUJOCO_GL" not in os.environ and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    os.environ["MUJOCO_GL"] = "egl"
+
+import mujoco
+
+log = logging.getLogger("crawler.physics")
+
+REQUIRED_JOINTS = ("root_x", "root_z", "root_pitch", "arm", "hand")
+REQUIRED_ACTUATORS = ("arm", "hand")
+
+
+def default_xml_file() -> Path:
+    """The packaged crawler model (installed as package data, so it is found from any working directory)."""
+    try:
+        return Path(str(resources.files("crawler.models").joinpath("crawler.xml")))
+    except ModuleNotFoundError:  # running from a source checkout that is not installed
+        return Path(__file__).resolve().parents[1] / "models" / "crawler.xml"
+
+
+def _route_mujoco_warning(message: str) -> None:
+    # Without a user handler MuJoCo prints and writes MUJOCO_LOG.TXT into the working directory.
+    log.warning("MuJoCo: %s", message.strip())
+
+
+mujoco.set_mju_user_warning(_route_mujoco_warning)
+
+
+@dataclass(frozen=True)
+class SettleResult:
+    """What one move of the joints cost: physics steps taken and whether the body came to rest in time."""
+
+    steps: int
+    settled: bool
+    diverged: bool
+
+
+class CrawlerPhysics:
+    """A MuJoCo crawler model and its data, with named accessors.
+
+    Args:
+        xml_file: MJCF file; it must have joints root_x, root_z, root_pitch, arm, hand and position actuators
+            arm, hand.
+        friction_scale: multiplies every geom's friction coefficients (robustness studies).
+        mass_scale: multiplies every body's mass and inertia.
+    """
+
+    def __init__(self, xml_file: str | Path, friction_scale: float = 1.0, mass_scale: float = 1.0) -> None:
+        path = Path(xml_file)
+        if not path.is_file():
+            raise CrawlerError(f"MJCF file not found: {path}")
+        try:
+            self.model = mujoco.MjModel.from_xml_path(str(path))
+        except ValueError as exc:  # MuJoCo's parse/compile errors
+            detail = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip()) or "unknown error"
+            raise CrawlerError(f"malformed MJCF file {path}: {detail}") from None
+        names = {mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(self.model.njnt)}
+        missing = [n for n in REQUIRED_JOINTS if n not in names]
+        actuators = {mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(self.model.nu)}
+        missing += [f"actuator {n}" for n in REQUIRED_ACTUATORS if n not in actuators]
+        if missing:
+            raise CrawlerError(f"MJCF file {path} is not a crawler: missing {', '.join(missing)}")
+
+        self.model.geom_friction[:] *= friction_scale
+        self.model.body_mass[:] *= mass_scale
+        self.model.body_inertia[:] *= mass_scale
+        # We detect divergence ourselves and restore a settled state; MuJoCo's silent auto-reset would hide it.
+        self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+        self.data = mujoco.MjData(self.model)
+        self.xml_file = path
+
+        def qpos_index(joint: str) -> int:
+            return int(self.model.jnt_qposadr[self.model.joint(joint).id])
+
+        self._x, self._z, self._pitch = qpos_index("root_x"), qpos_index("root_z"), qpos_index("root_pitch")
+        self._arm, self._hand = qpos_index("arm"), qpos_index("hand")
+        self._arm_ctrl = self.model.actuator("arm").id
+        self._hand_ctrl = self.model.actuator("hand").id
+        self.torso_id = self.model.body("torso").id
+        self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self.state_size = mujoco.mj_stateSize(self.model, self._state_spec)
+        self.timestep = float(self.model.opt.timestep)
+
+    # --- named accessors (radians, metres) ---
+    def joint_range(self, joint: str) -> tuple[float, float]:
+        """A hinge's range in radians, from the MJCF."""
+        lo, hi = self.model.jnt_range[self.model.joint(joint).id]
+        return float(lo), float(hi)
+
+    def torso_x(self) -> float:
+        return float(self.data.qpos[self._x])
+
+    def arm_angle(self) -> float:
+        return float(self.data.qpos[self._arm])
+
+    def hand_angle(self) -> float:
+        return float(self.data.qpos[self._hand])
+
+    def limb_lengths(self) -> tuple[float, float]:
+        """Arm and hand lengths in metres (hinge-to-hinge and hinge-to-tip), from the model geometry."""
+        arm_len = float(np.linalg.norm(self.model.body("hand").pos))
+        hand_geom = self.model.geom("hand")
+        return arm_len, float(2 * hand_geom.size[1] + hand_geom.size[0])
+
+    def is_finite(self) -> bool:
+        d = self.data
+        # Finite and not absurd: MuJoCo flags |qacc| > 1e10; a 1e3 m/s body is already lost.
+        return bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all() and np.abs(d.qvel).max() < 1e3)
+
+    # --- motion ---
+    def set_targets(self, arm: float, hand: float) -> None:
+        self.data.ctrl[self._arm_ctrl] = arm
+        self.data.ctrl[self._hand_ctrl] = hand
+
+    def place(self, arm: float, hand: float) -> None:
+        """Reset to the MJCF pose (torso flat on the floor, x = 0) with the joints at these angles, unsettled."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self._arm] = arm
+        self.data.qpos[self._hand] = hand
+        self.set_targets(arm, hand)
+        mujoco.mj_forward(self.model, self.data)
+
+    def move(self, min_steps: int, chunk_steps: int, max_steps: int, rest_speed: float) -> SettleResult:
+        """Step at least `min_steps`, then in chunks until every joint speed < `rest_speed`, at most `max_steps`.
+
+        Stops early (with `diverged`) when the state stops being finite; the caller restores a settled state.
+        """
+        model, data = self.model, self.data
+        mujoco.mj_step(model, data, nstep=min_steps)
+        steps = min_steps
+        while True:
+            if not self.is_finite():
+                return SettleResult(steps, settled=False, diverged=True)
+            if np.abs(data.qvel).max() < rest_speed:
+                return SettleResult(steps, settled=True, diverged=False)
+            if steps >= max_steps:
+                return SettleResult(steps, settled=False, diverged=False)
+            n = min(chunk_steps, max_steps - steps)
+            mujoco.mj_step(model, data, nstep=n)
+            steps += n
+
+    # --- exact state, for checkpoints and divergence recovery ---
+    def get_state(self) -> np.ndarray:
+        state = np.empty(self.state_size)
+        mujoco.mj_getState(self.model, self.data, state, self._state_spec)
+        return state
+
+    def set_state(self, state: np.ndarray) -> None:
+        if state.shape != (self.state_size,):
+            raise CrawlerError(
+                f"physics state has shape {state.shape}, this model needs ({self.state_size},): "
+                "the checkpoint was made with a different MJCF model"
+            )
+        mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=np.float64), self._state_spec)
+        mujoco.mj_forward(self.model, self.data)

@@ -1,0 +1,1 @@
+"""The crawler robot models (MJCF), shipped as package data."""
