@@ -1,0 +1,347 @@
+"""The abstract tabular agent every learner builds on: argument checks, legal-action masks,
+reproducible tie-breaking, counters, and checkpoints that survive JSON + ``np.savez``.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from numbers import Integral, Real
+from typing import Any, ClassVar
+
+import numpy as np
+
+# Values this close to the maximum count as ties; exact ties (e.g. untouched initial values) are the
+# common case, the slack only absorbs rounding noise from planning.
+TIE_RTOL = 1e-12
+
+
+class LearnerConfigError(ValueError):
+    """A hyperparameter or checkpoint is invalid; the message says what to change."""
+
+
+class NonFiniteRewardError(ValueError):
+    """``update`` got a NaN or infinite reward; raised before any table is touched."""
+
+
+class InvalidMaskError(ValueError):
+    """An action mask has the wrong shape or allows no action."""
+
+
+def check_real(
+    name: str,
+    value: Any,
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> float:
+    """Return ``value`` as a Python float, or raise LearnerConfigError naming the allowed interval."""
+    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(float(value)):
+        raise LearnerConfigError(f"{name} must be a finite number, got {value!r}")
+    value = float(value)
+    too_low = low is not None and (value <= low if low_open else value < low)
+    too_high = high is not None and (value >= high if high_open else value > high)
+    if too_low or too_high:
+        left = "(" if low_open else "["
+        right = ")" if high_open else "]"
+        low_text = "-inf" if low is None else f"{low:g}"
+        high_text = "inf" if high is None else f"{high:g}"
+        raise LearnerConfigError(f"{name} must be in {left}{low_text}, {high_text}{right}, got {value:g}")
+    return value
+
+
+def check_int(name: str, value: Any, low: int) -> int:
+    """Return ``value`` as a Python int >= ``low``, or raise LearnerConfigError."""
+    if isinstance(value, bool) or not isinstance(value, Integral):
+        raise LearnerConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+    if int(value) < low:
+        raise LearnerConfigError(f"{name} must be an integer >= {low}, got {int(value)}")
+    return int(value)
+
+
+def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
+    """Return ``value`` if it is one of ``choices``, or raise LearnerConfigError listing them."""
+    if value not in choices:
+        raise LearnerConfigError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return str(value)
+
+
+def step_size(schedule: str, alpha: float, omega: float, count: int) -> float:
+    """Learning rate for the ``count``-th update of a pair (count >= 1) under an alpha schedule.
+
+    "constant" uses ``alpha``; "inverse_count" is 1/N (the running mean, exact for deterministic
+    tasks); "polynomial" is 1/N**omega, which with omega in (0.5, 1] still meets the Robbins-Monro
+    conditions but forgets early, optimistic targets faster than 1/N.
+    """
+    if schedule == "constant":
+        return alpha
+    if schedule == "inverse_count":
+        return 1.0 / count
+    return 1.0 / count**omega
+
+
+class Agent(ABC):
+    """A tabular agent over ``n_states`` integer states and ``n_actions`` integer actions.
+
+    Arguments:
+        n_states: number of states (>= 1); states are ``0 .. n_states - 1``.
+        n_actions: number of actions (>= 1); masks are ``np.int8`` arrays of this length, 1 = legal.
+        seed: seed of ``self.rng = np.random.default_rng(seed)``, the only randomness the agent uses
+            (exploration and tie-breaking). Default None (fresh entropy); pass an int to reproduce a run.
+
+    Legal actions are learnt from the masks the agent is shown: ``act`` records the mask of its
+    state and ``update`` the mask of the next state. A state never shown has all actions assumed
+    legal, so it is planned over optimistically rather than ignored.
+
+    Subclasses set ``name``, call ``_set_hyperparameters`` from their constructor, and implement
+    ``_choose`` (behaviour action), ``_greedy_table`` (values exploited by greedy actions),
+    ``_learn`` and ``exploration_level``. Extra arrays listed in ``_array_names`` (attribute
+    ``"_" + key``) and scalars in ``_scalar_names`` are checkpointed automatically.
+    """
+
+    name: ClassVar[str] = ""
+    _array_names: ClassVar[tuple[str, ...]] = ("q", "counts", "legal_masks", "seen_states")
+    _scalar_names: ClassVar[tuple[str, ...]] = ("decisions",)
+
+    def __init__(self, n_states: int, n_actions: int, *, seed: int | None = None) -> None:
+        self.n_states = check_int("n_states", n_states, 1)
+        self.n_actions = check_int("n_actions", n_actions, 1)
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        self.decisions = 0  # number of update() calls, i.e. transitions learnt from
+        self._hyperparameters: dict[str, Any] = {}
+        self._q = np.zeros((self.n_states, self.n_actions), dtype=np.float64)
+        self._counts = np.zeros((self.n_states, self.n_actions), dtype=np.int64)
+        # Unseen states: every action assumed legal until a mask says otherwise.
+        self._legal_masks = np.ones((self.n_states, self.n_actions), dtype=np.int8)
+        self._seen_states = np.zeros(self.n_states, dtype=np.int8)
+
+    # ----- hyperparameters -------------------------------------------------------------------
+    def _set_hyperparameters(self, **hyperparameters: Any) -> None:
+        """Validate and store hyperparameters; subclasses override to check and derive, then call this."""
+        self._hyperparameters = dict(hyperparameters)
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """The resolved hyperparameters (JSON-able), enough to rebuild the agent with ``cls(**...)``."""
+        return dict(self._hyperparameters)
+
+    # ----- masks and choices -----------------------------------------------------------------
+    def _check_state(self, name: str, state: Any) -> int:
+        if isinstance(state, bool) or not isinstance(state, Integral) or not 0 <= state < self.n_states:
+            raise ValueError(f"{name} must be an integer in [0, {self.n_states}), got {state!r}")
+        return int(state)
+
+    def _legal(self, action_mask: np.ndarray) -> np.ndarray:
+        mask = np.asarray(action_mask)
+        if mask.shape != (self.n_actions,):
+            raise InvalidMaskError(f"action_mask must have shape ({self.n_actions},), got {mask.shape}")
+        legal = mask != 0
+        if not legal.any():
+            raise InvalidMaskError("action_mask allows no action; a non-terminal state needs a legal one")
+        return legal
+
+    def _record_mask(self, state: int, legal: np.ndarray) -> None:
+        self._legal_masks[state] = legal
+        self._seen_states[state] = 1
+
+    def _argmax(self, values: np.ndarray, legal: np.ndarray) -> int:
+        """Index of the largest legal value; ties broken uniformly at random with ``self.rng``."""
+        masked = np.where(legal, values, -np.inf)
+        best = masked.max()
+        ties = np.flatnonzero(masked >= best - TIE_RTOL * max(1.0, abs(best)))
+        if ties.size == 1:
+            return int(ties[0])
+        return int(ties[self.rng.integers(ties.size)])
+
+    def act(self, state: int, action_mask: np.ndarray) -> int:
+        """Behaviour action in ``state`` (with exploration); always legal under ``action_mask``."""
+        state = self._check_state("state", state)
+        legal = self._legal(action_mask)
+        self._record_mask(state, legal)
+        return self._choose(state, legal)
+
+    def greedy_action(self, state: int, action_mask: np.ndarray) -> int:
+        """Exploiting action in ``state``; ties broken at random with the agent's RNG (reproducible)."""
+        state = self._check_state("state", state)
+        return self._argmax(self._greedy_table()[state], self._legal(action_mask))
+
+    def greedy_policy(self, action_masks: np.ndarray) -> np.ndarray:
+        """One greedy action per state for (n_states, n_actions) masks, ties to the lowest index.
+
+        Uses no randomness, so evaluating a policy mid-training never perturbs the training run.
+        """
+        masks = np.asarray(action_masks)
+        if masks.shape != (self.n_states, self.n_actions):
+            raise InvalidMaskError(
+                f"action_masks must have shape ({self.n_states}, {self.n_actions}), got {masks.shape}"
+            )
+        legal = masks != 0
+        if not legal.any(axis=1).all():
+            empty = np.flatnonzero(~legal.any(axis=1))
+            raise InvalidMaskError(f"action_masks allow no action in states {empty[:10].tolist()}")
+        masked = np.where(legal, self._greedy_table(), -np.inf)
+        best = masked.max(axis=1, keepdims=True)
+        ties = masked >= best - TIE_RTOL * np.maximum(1.0, np.abs(best))
+        return np.argmax(ties, axis=1).astype(np.int64)  # argmax of booleans = first True
+
+    # ----- learning ----------------------------------------------------------------------------
+    def update(
+        self, state: int, action: int, reward: float, next_state: int, next_mask: np.ndarray, terminated: bool = False
+    ) -> None:
+        """Learn from one transition; ``terminated=True`` means ``next_state`` is terminal (value 0).
+
+        All checks run before anything changes, so a rejected call leaves the agent untouched.
+        """
+        state = self._check_state("state", state)
+        next_state = self._check_state("next_state", next_state)
+        if isinstance(action, bool) or not isinstance(action, Integral) or not 0 <= action < self.n_actions:
+            raise ValueError(f"action must be an integer in [0, {self.n_actions}), got {action!r}")
+        action = int(action)
+        if not self._legal_masks[state, action]:
+            raise InvalidMaskError(f"action {action} is illegal in state {state} under its last mask")
+        if isinstance(reward, bool) or not isinstance(reward, Real) or not math.isfinite(float(reward)):
+            raise NonFiniteRewardError(f"reward must be a finite number, got {reward!r}")
+        terminated = bool(terminated)
+        # A terminal next state needs no legal action (nothing is bootstrapped from it).
+        next_legal = None if terminated else self._legal(next_mask)
+        if next_legal is not None:
+            self._record_mask(next_state, next_legal)
+        self._learn(state, action, float(reward), next_state, next_legal, terminated)
+        self.decisions += 1
+
+    @abstractmethod
+    def _choose(self, state: int, legal: np.ndarray) -> int:
+        """Behaviour action among ``legal`` (a boolean array)."""
+
+    @abstractmethod
+    def _greedy_table(self) -> np.ndarray:
+        """(n_states, n_actions) values whose legal argmax is the exploiting action."""
+
+    @abstractmethod
+    def _learn(
+        self, state: int, action: int, reward: float, next_state: int, next_legal: np.ndarray | None, terminated: bool
+    ) -> None:
+        """Apply one checked transition; ``next_legal`` is None when ``terminated``."""
+
+    @abstractmethod
+    def exploration_level(self) -> float:
+        """One scalar that tracks how much the agent still explores (meaning per agent)."""
+
+    # ----- views ------------------------------------------------------------------------------
+    def q_values(self) -> np.ndarray:
+        """(n_states, n_actions) float64 read-only view of the action values the agent acts on."""
+        view = self._q.view()
+        view.flags.writeable = False
+        return view
+
+    def visit_counts(self) -> np.ndarray:
+        """(n_states, n_actions) int64 read-only view of how often each pair was learnt from."""
+        view = self._counts.view()
+        view.flags.writeable = False
+        return view
+
+    # ----- checkpoints ------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to resume bit-identically.
+
+        ``config``, ``rng`` and the scalars are JSON-able; ``arrays`` are plain numeric arrays
+        (copies) that load with ``np.load(..., allow_pickle=False)``.
+        """
+        state: dict[str, Any] = {
+            "agent": self.name,
+            "config": {"n_states": self.n_states, "n_actions": self.n_actions, **self.hyperparameters()},
+            "arrays": {key: getattr(self, "_" + key).copy() for key in self._array_names},
+            "rng": self.rng.bit_generator.state,
+        }
+        for key in self._scalar_names:
+            value = getattr(self, key)
+            state[key] = bool(value) if isinstance(value, (bool, np.bool_)) else int(value)
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a ``state_dict`` (hyperparameters, tables, RNG, counters) into this agent.
+
+        Raises LearnerConfigError if the checkpoint is for another agent, other sizes, or has
+        missing or mis-shaped arrays; checks run before anything is overwritten.
+        """
+        if not isinstance(state, dict):
+            raise LearnerConfigError(f"state must be a dict from state_dict(), got {type(state).__name__}")
+        required = ("agent", "config", "arrays", "rng", *self._scalar_names)
+        missing = [key for key in required if key not in state]
+        if missing:
+            raise LearnerConfigError(f"checkpoint lacks {missing}; was it written by state_dict()?")
+        if state["agent"] != self.name:
+            raise LearnerConfigError(f"checkpoint is for agent {state['agent']!r}, cannot load into {self.name!r}")
+        config = dict(state["config"])
+        for key in ("n_states", "n_actions"):
+            if config.get(key) != getattr(self, key):
+                raise LearnerConfigError(
+                    f"checkpoint has {key}={config.get(key)!r}, this agent has {getattr(self, key)}; "
+                    f"build the agent with {key}={config.get(key)!r}"
+                )
+            del config[key]
+        arrays = state["arrays"]
+        if set(arrays) != set(self._array_names):
+            raise LearnerConfigError(f"checkpoint arrays {sorted(arrays)} do not match {sorted(self._array_names)}")
+        restored = {}
+        for key in self._array_names:
+            current = getattr(self, "_" + key)
+            array = np.asarray(arrays[key])
+            if array.shape != current.shape:
+                raise LearnerConfigError(f"checkpoint array {key!r} has shape {array.shape}, expected {current.shape}")
+            if not np.can_cast(array.dtype, current.dtype, casting="same_kind"):
+                raise LearnerConfigError(f"checkpoint array {key!r} has dtype {array.dtype}, expected {current.dtype}")
+            if array.dtype.kind == "f" and not np.isfinite(array).all():
+                raise LearnerConfigError(f"checkpoint array {key!r} holds NaN or inf")
+            restored[key] = array.astype(current.dtype, copy=True)
+        rng = np.random.default_rng()
+        try:
+            rng.bit_generator.state = state["rng"]
+        except (TypeError, ValueError, KeyError) as error:
+            raise LearnerConfigError(f"checkpoint rng state is not a PCG64 state: {error}") from error
+        valid = set(self.hyperparameters())
+        if set(config) != valid:
+            raise LearnerConfigError(
+                f"checkpoint hyperparameters {sorted(config)} do not match {type(self).__name__}'s {sorted(valid)}"
+            )
+        self._set_hyperparameters(**config)  # validates values before anything is assigned
+        for key, array in restored.items():
+            setattr(self, "_" + key, array)
+        for key in self._scalar_names:
+            setattr(self, key, state[key])
+        self.rng = rng
+        self._after_load()
+
+    def _after_load(self) -> None:  # noqa: B027 - optional hook, deliberately empty here
+        """Hook to rebuild derived (not checkpointed) data after ``load_state_dict``."""
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> Agent:
+        """Build an agent from a checkpoint; on ``Agent`` itself the class is found by ``state["agent"]``."""
+        target: type[Agent] = cls
+        if not cls.name:
+            found = {sub.name: sub for sub in _subclasses(cls) if sub.name}
+            if state.get("agent") not in found:
+                raise LearnerConfigError(f"unknown agent {state.get('agent')!r}; known: {sorted(found)}")
+            target = found[state["agent"]]
+        config = dict(state.get("config", {}))
+        try:
+            agent = target(config.pop("n_states"), config.pop("n_actions"), **config)
+        except (KeyError, TypeError) as error:
+            raise LearnerConfigError(f"checkpoint config does not fit {target.__name__}: {error}") from error
+        agent.load_state_dict(state)
+        return agent
+
+    def __repr__(self) -> str:
+        settings = ", ".join(f"{key}={value!r}" for key, value in self.hyperparameters().items())
+        return f"{type(self).__name__}(n_states={self.n_states}, n_actions={self.n_actions}, {settings})"
+
+
+def _subclasses(cls: type[Agent]) -> list[type[Agent]]:
+    found = []
+    for sub in cls.__subclasses__():
+        found.append(sub)
+        found.extend(_subclasses(sub))
+    return found
