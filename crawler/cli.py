@@ -3,10 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from crawler.errors import CrawlerError
+
+if TYPE_CHECKING:
+    from crawler.experiment import RunConfig
 
 EXIT_USAGE = 2
 
@@ -68,6 +75,205 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+# Agent hyperparameter flags: (name, type, help). Only the ones given are passed on; each agent checks ranges.
+HYPERPARAMETER_FLAGS: list[tuple[str, type, str]] = [
+    ("gamma", float, "discount factor in [0, 1) (qlearning/explore 0.9, rmax 0.99)"),
+    ("alpha", float, "learning rate in (0, 1] for the constant schedule (default 0.5)"),
+    ("alpha_schedule", str, "learning-rate schedule: constant, inverse_count (1/N) or polynomial (1/N^omega)"),
+    ("omega", float, "exponent of the polynomial schedule, in (0.5, 1] (default 0.8)"),
+    ("epsilon", float, "qlearning: exploration rate in [0, 1] (start value when decayed; default 0.8)"),
+    ("epsilon_schedule", str, "qlearning: constant, linear or exponential decay of epsilon"),
+    ("epsilon_final", float, "qlearning: epsilon reached by the decay (default 0.05)"),
+    ("epsilon_decay_decisions", float, "qlearning: decisions of the linear decay / exponential time constant"),
+    ("k", float, "explore: bonus scale of f(u, n) = u + k/n (default reward_bound / (1 - gamma))"),
+    ("initial_q", float, "qlearning/explore: initial Q value (optimistic initialisation allowed; default 0)"),
+    ("reward_bound", float, "explore/rmax: bound on one decision's reward in metres (default: from the robot)"),
+    ("known_visits", int, "rmax: visits after which a pair is known, not optimistic (default 1)"),
+    ("bonus_beta", float, "rmax: MBIE-EB bonus beta/sqrt(N) on known pairs (default 0)"),
+    ("replan_every", int, "rmax: full replanning at least every N decisions (default 100)"),
+]
+
+
+def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
+    from crawler.experiment import RunConfig
+
+    defaults = RunConfig()
+    run = parser.add_argument_group("run")
+    run.add_argument("--agent", default=None, help=f"learner: qlearning, explore or rmax (default {defaults.agent})")
+    run.add_argument(
+        "--decisions",
+        type=_positive_int,
+        default=None,
+        help=f"decisions to train for; with --resume, the new total (default {defaults.decisions})",
+    )
+    run.add_argument("--seed", type=int, default=None, help=f"seed of the agent (default {defaults.seed})")
+    run.add_argument(
+        "--eval-interval",
+        type=_positive_int,
+        default=None,
+        help=f"evaluate the greedy policy every N decisions (default {defaults.eval_interval})",
+    )
+    run.add_argument(
+        "--eval-decisions",
+        type=_positive_int,
+        default=None,
+        help=f"decisions measured per evaluation, after a warm-up of {defaults.eval_warmup} "
+        f"(default {defaults.eval_decisions})",
+    )
+    hyper = parser.add_argument_group("agent hyperparameters (each agent takes only its own)")
+    for name, kind, text in HYPERPARAMETER_FLAGS:
+        hyper.add_argument("--" + name.replace("_", "-"), dest=f"hp_{name}", type=kind, default=None, help=text)
+    env = parser.add_argument_group("environment")
+    env.add_argument("--arm-buckets", type=int, default=None, help="number of arm angle buckets (default 9)")
+    env.add_argument("--hand-buckets", type=int, default=None, help="number of hand angle buckets (default 13)")
+    env.add_argument("--xml", default=None, help="MJCF model file (default: the packaged crawler)")
+
+
+def _run_config(args: argparse.Namespace) -> RunConfig:
+    from crawler.experiment import EnvConfig, RunConfig
+
+    defaults = RunConfig()
+    env = EnvConfig(
+        xml_file=str(Path(args.xml).resolve()) if args.xml else None,
+        arm_buckets=args.arm_buckets if args.arm_buckets is not None else 9,
+        hand_buckets=args.hand_buckets if args.hand_buckets is not None else 13,
+    )
+    hyperparameters = {name: getattr(args, f"hp_{name}") for name, _, _ in HYPERPARAMETER_FLAGS}
+    config = RunConfig(
+        agent=args.agent or defaults.agent,
+        decisions=args.decisions or defaults.decisions,
+        seed=args.seed if args.seed is not None else defaults.seed,
+        eval_interval=args.eval_interval or defaults.eval_interval,
+        eval_decisions=args.eval_decisions or defaults.eval_decisions,
+        hyperparameters={k: v for k, v in hyperparameters.items() if v is not None},
+        env=env,
+    )
+    config.validate()
+    _check_hyperparameters_apply(config)
+    return config
+
+
+def _check_hyperparameters_apply(config: RunConfig) -> None:
+    import learners
+
+    accepted = set(learners.hyperparameter_names(learners.AGENTS[config.agent]))
+    foreign = sorted(set(config.hyperparameters) - accepted)
+    if foreign:
+        flags = ", ".join("--" + name.replace("_", "-") for name in foreign)
+        raise CrawlerError(f"{flags} does not apply to agent {config.agent!r}")
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Train an agent on the crawler; Ctrl-C stops cleanly and `--resume` continues exactly."""
+    from crawler.training import exit_code, print_summary, train_session
+
+    if args.resume is not None:
+        given = [flag for flag, value in _run_flags(args).items() if value is not None]
+        if given or args.run_dir is not None:
+            flags = ", ".join(given + (["--run-dir"] if args.run_dir is not None else []))
+            raise CrawlerError(f"{flags} cannot change a run being resumed (only --decisions can)")
+        config, folder = None, Path(args.resume)
+    else:
+        config = _run_config(args)
+        folder = Path(args.run_dir) if args.run_dir else _default_run_dir(config)
+    with _TrainingProgress(enabled=not args.quiet) as progress:
+        result = train_session(
+            config,
+            folder,
+            resume=args.resume is not None,
+            decisions=args.decisions,
+            record=not args.no_record,
+            checkpoint_interval=args.checkpoint_interval,
+            on_progress=progress.update,
+        )
+    print_summary(result)
+    return exit_code(result)
+
+
+def _run_flags(args: argparse.Namespace) -> dict[str, object]:
+    """Flags that define the run (everything but --decisions), by their command-line names."""
+    names = ["agent", "seed", "eval_interval", "eval_decisions", "arm_buckets", "hand_buckets", "xml"]
+    flags = {"--" + n.replace("_", "-"): getattr(args, n) for n in names}
+    flags.update({"--" + n.replace("_", "-"): getattr(args, f"hp_{n}") for n, _, _ in HYPERPARAMETER_FLAGS})
+    return flags
+
+
+def _default_run_dir(config: RunConfig) -> Path:
+    from crawler.run_folder import RunFolder
+
+    return RunFolder.default_path(Path("logs"), config.agent, config.seed)
+
+
+class _TrainingProgress:
+    """A rich progress bar with the live greedy speed; silent when disabled."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self._progress: Any = None
+        self._task: Any = None
+
+    def __enter__(self) -> _TrainingProgress:
+        if self.enabled:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self._progress = Progress(
+                TextColumn("[bold]{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("greedy speed {task.fields[speed]}"),
+                TimeRemainingColumn(),
+                transient=True,
+            )
+            self._progress.__enter__()
+        return self
+
+    def update(self, run: Any, row: Any) -> None:
+        if self._progress is None:
+            return
+        if self._task is None:
+            self._task = self._progress.add_task(run.config.agent, total=run.config.decisions, speed="-")
+        speed = f"{row.greedy_speed * 1000:+.2f} mm/decision" if row is not None else "-"
+        self._progress.update(self._task, completed=run.decision, speed=speed)
+
+    def __exit__(self, *exc: object) -> None:
+        if self._progress is not None:
+            self._progress.__exit__(*exc)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Replay a run's learned greedy gait and record it at physics rate for the rerun viewer."""
+    import shutil
+    import subprocess
+
+    from crawler.replay import replay
+    from crawler.run_folder import RunFolder
+
+    if args.spawn and args.web:
+        raise CrawlerError("choose one of --spawn and --web")
+    folder = RunFolder.open(Path(args.run_dir))
+    output = Path(args.output) if args.output else None
+    result = replay(folder, args.decisions, output, Path(args.video) if args.video else None)
+    print(
+        f"replayed {result.decisions} greedy decisions ({result.frames} frames): "
+        f"{result.speed * 1000:+.2f} mm per decision, {result.speed_per_second * 1000:+.2f} mm/s"
+    )
+    print(f"  recording: {result.recording}")
+    if result.video:
+        print(f"  video: {result.video}")
+    viewer = shutil.which("rerun") or "rerun"
+    if args.spawn:
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise CrawlerError("--spawn needs a display; use --web, or open the file on a machine with one")
+        subprocess.Popen([viewer, str(result.recording)], start_new_session=True)
+    elif args.web:
+        print("  serving the web viewer on localhost (Ctrl-C to stop)")
+        with contextlib.suppress(KeyboardInterrupt):
+            subprocess.run([viewer, "--web-viewer", str(result.recording)], check=False)
+    else:
+        print(f"  open it with: rerun {result.recording}   (or: rerun --web-viewer {result.recording})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="crawler", description="A MuJoCo crawler robot that learns to crawl.")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -86,6 +292,43 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seed", type=int, default=0, help="seed of the random actions (default 0)")
     _add_env_arguments(bench)
     bench.set_defaults(handler=cmd_bench)
+
+    train = commands.add_parser(
+        "train", help="train an agent (Ctrl-C saves; --resume continues)", description=cmd_train.__doc__
+    )
+    _add_train_arguments(train)
+    files = train.add_argument_group("files")
+    files.add_argument(
+        "--run-dir",
+        default=None,
+        help="run folder (default logs/<agent>-seed<seed>-<time>/); must not exist or be empty",
+    )
+    files.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        default=None,
+        help="continue the run in RUN_DIR from its checkpoint, exactly where it stopped",
+    )
+    files.add_argument("--no-record", action="store_true", help="do not write a rerun recording")
+    files.add_argument(
+        "--checkpoint-interval",
+        type=_positive_int,
+        default=1000,
+        help="write the checkpoint every N decisions (default 1000; always at the end)",
+    )
+    files.add_argument("--quiet", action="store_true", help="no progress bar")
+    train.set_defaults(handler=cmd_train)
+
+    replay = commands.add_parser(
+        "replay", help="replay a learned gait into a rerun recording", description=cmd_replay.__doc__
+    )
+    replay.add_argument("run_dir", metavar="RUN_DIR", help="a run folder written by crawler train")
+    replay.add_argument("--decisions", type=_positive_int, default=56, help="greedy decisions to replay (default 56)")
+    replay.add_argument("--output", default=None, help="recording file (default RUN_DIR/replay.rrd)")
+    replay.add_argument("--spawn", action="store_true", help="open the native rerun viewer (needs a display)")
+    replay.add_argument("--web", action="store_true", help="serve rerun's web viewer on localhost")
+    replay.add_argument("--video", metavar="FILE", default=None, help="also write an .mp4 (or .gif) of the gait")
+    replay.set_defaults(handler=cmd_replay)
     return parser
 
 
@@ -93,9 +336,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     handler: Callable[[argparse.Namespace], int] = args.handler
+    from learners import LearnerConfigError
+
     try:
         return handler(args)
-    except CrawlerError as exc:
+    except (CrawlerError, LearnerConfigError) as exc:
         sys.stderr.write(f"crawler {args.command}: error: {exc}\n")
         return EXIT_USAGE
 

@@ -6,6 +6,7 @@ Registered as `Crawler-v0` when `crawler` is imported.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -199,6 +200,8 @@ class CrawlerEnv(gym.Env):
         self.unsettled_decisions = 0
         self.arm_bucket, self.hand_bucket = self.arm_buckets // 2, self.hand_buckets // 2
         self._settled_state: np.ndarray | None = None
+        # Called with the MjData every few physics steps during step() when set (replays, videos).
+        self.frame_callback: Callable[[Any], None] | None = None
 
     # --- buckets ---
     def _bucket_angles(self, joint: str, angle_range: tuple[float, float], count: int) -> np.ndarray:
@@ -283,7 +286,7 @@ class CrawlerEnv(gym.Env):
         self.arm_bucket, self.hand_bucket = self.next_buckets(self.arm_bucket, self.hand_bucket, action)
         x_before = physics.torso_x()
         physics.set_targets(self.arm_angles[self.arm_bucket], self.hand_angles[self.hand_bucket])
-        result = physics.move(self._min_steps, self._chunk_steps, self._max_steps, self.rest_speed)
+        result = physics.move(self._min_steps, self._chunk_steps, self._max_steps, self.rest_speed, self.frame_callback)
         seconds = result.steps * physics.timestep
         if result.diverged:
             self.divergences += 1

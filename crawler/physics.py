@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -26,6 +27,7 @@ log = logging.getLogger("crawler.physics")
 
 REQUIRED_JOINTS = ("root_x", "root_z", "root_pitch", "arm", "hand")
 REQUIRED_ACTUATORS = ("arm", "hand")
+FRAME_STEPS = 5  # physics steps between replay frames: 20 ms at the 4 ms timestep, 50 frames per second
 
 
 def default_xml_file() -> Path:
@@ -138,13 +140,33 @@ class CrawlerPhysics:
         self.set_targets(arm, hand)
         mujoco.mj_forward(self.model, self.data)
 
-    def move(self, min_steps: int, chunk_steps: int, max_steps: int, rest_speed: float) -> SettleResult:
+    def move(
+        self,
+        min_steps: int,
+        chunk_steps: int,
+        max_steps: int,
+        rest_speed: float,
+        on_frame: Callable[[mujoco.MjData], None] | None = None,
+    ) -> SettleResult:
         """Step at least `min_steps`, then in chunks until every joint speed < `rest_speed`, at most `max_steps`.
 
         Stops early (with `diverged`) when the state stops being finite; the caller restores a settled state.
+        `on_frame`, if given, is called every `FRAME_STEPS` physics steps (for replays and videos); the
+        motion is the same either way, since `mj_step(nstep=k)` equals k single steps.
         """
         model, data = self.model, self.data
-        mujoco.mj_step(model, data, nstep=min_steps)
+
+        def advance(n: int) -> None:
+            if on_frame is None:
+                mujoco.mj_step(model, data, nstep=n)
+                return
+            while n > 0:
+                piece = min(FRAME_STEPS, n)
+                mujoco.mj_step(model, data, nstep=piece)
+                on_frame(data)
+                n -= piece
+
+        advance(min_steps)
         steps = min_steps
         while True:
             if not self.is_finite():
@@ -154,7 +176,7 @@ class CrawlerPhysics:
             if steps >= max_steps:
                 return SettleResult(steps, settled=False, diverged=False)
             n = min(chunk_steps, max_steps - steps)
-            mujoco.mj_step(model, data, nstep=n)
+            advance(n)
             steps += n
 
     # --- exact state, for checkpoints and divergence recovery ---

@@ -1,0 +1,88 @@
+"""`crawler replay`: run a trained agent's greedy gait and record it at physics rate (and optionally as video)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crawler.errors import CrawlerError
+from crawler.experiment import TrainingRun
+from crawler.physics import FRAME_STEPS
+from crawler.record import Recording, replay_blueprint
+from crawler.run_folder import RunFolder
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    decisions: int
+    frames: int
+    speed: float  # metres per decision
+    speed_per_second: float  # metres per second
+    recording: Path
+    video: Path | None
+
+
+def replay(
+    folder: RunFolder,
+    decisions: int,
+    output: Path | None = None,
+    video: Path | None = None,
+    width: int = 480,
+    height: int = 360,
+) -> ReplayResult:
+    """Run the checkpoint's greedy policy for `decisions` from the settled middle state and record it."""
+    run = TrainingRun.from_checkpoint(folder.checkpoint_file)
+    policy = run.agent.greedy_policy(run.env.action_masks)
+    run.close()
+    output = output or folder.path / "replay.rrd"
+    env = run.config.env.make(render_mode="rgb_array" if video else None, width=width, height=height)
+    writer = _video_writer(video, FRAME_STEPS * env.physics.timestep) if video else None
+    times: list[float] = []
+    qpos: list[np.ndarray] = []
+    x_velocity: list[float] = []
+
+    def on_frame(data: Any) -> None:
+        times.append(float(data.time))
+        qpos.append(data.qpos.copy())
+        x_velocity.append(float(data.qvel[0]))
+        if writer is not None:
+            writer.append_data(env.render())
+
+    state, info = env.reset()
+    x_start, t_start = info["x_position"], float(env.physics.data.time)
+    on_frame(env.physics.data)
+    env.frame_callback = on_frame
+    try:
+        for _ in range(decisions):
+            state, _, _, _, info = env.step(int(policy[state]))
+    finally:
+        env.frame_callback = None
+        if writer is not None:
+            writer.close()
+    distance = info["x_position"] - x_start
+    seconds = float(env.physics.data.time) - t_start
+    recording = Recording(output, env.physics.model, f"replay-{folder.path.name}", replay_blueprint())
+    t = np.asarray(times) - t_start
+    positions = np.asarray(qpos)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_speed = np.where(t > 0, (positions[:, 0] - x_start) / t, 0.0)
+    recording.log_replay(t, positions, np.asarray(x_velocity), mean_speed)
+    recording.close()
+    env.close()
+    return ReplayResult(decisions, len(times), distance / decisions, distance / seconds, output, video)
+
+
+def _video_writer(path: Path, frame_seconds: float) -> Any:
+    try:
+        import imageio.v2 as imageio
+    except ImportError:
+        raise CrawlerError("--video needs imageio with ffmpeg: pip install 'crawler[video]'") from None
+    if path.suffix.lower() not in (".mp4", ".gif"):
+        raise CrawlerError(f"--video must name an .mp4 or .gif file, got {path}")
+    try:
+        return imageio.get_writer(str(path), fps=round(1 / frame_seconds), macro_block_size=1)
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise CrawlerError(f"cannot write the video {path}: {exc}") from None

@@ -1,0 +1,214 @@
+"""A training session as `crawler train` runs it: run folder, recording, checkpoints, signals, progress.
+
+The loop itself is `TrainingRun.run`; this module wires it to files and to the user. Ctrl-C or SIGTERM stop
+between decisions, write a final checkpoint, flush metrics and recording, and leave a resumable folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import signal
+import sys
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+
+import numpy as np
+
+from crawler.errors import CrawlerError
+from crawler.experiment import EvaluationRow, RunConfig, TrainingRun, write_text_atomically
+from crawler.record import Recording, training_blueprint
+from crawler.run_folder import RunFolder
+
+EXIT_SIGINT, EXIT_SIGTERM = 130, 143
+
+
+@dataclass
+class SessionResult:
+    run: TrainingRun
+    folder: RunFolder
+    completed: bool
+    stop_signal: int | None
+    seconds: float
+    recordings: list[Path]
+
+
+class _StopRequest:
+    """Remembers the first SIGINT/SIGTERM; the loop polls it between decisions."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def __call__(self) -> bool:
+        return self.signal is not None
+
+    def handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.signal is None:
+            self.signal = signum
+
+
+@contextmanager
+def _catch_stop_signals(stop: _StopRequest) -> Iterator[None]:
+    previous = {s: signal.signal(s, stop.handle) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+class _RecordingSink:
+    """Feeds a `Recording` from the run's history in batches, one batch per evaluation."""
+
+    def __init__(self, recording: Recording, run: TrainingRun) -> None:
+        self.recording, self.run = recording, run
+        self.logged_decisions = run.decision
+
+    def on_evaluation(self, row: EvaluationRow) -> None:
+        run, start = self.run, self.logged_decisions
+        self.recording.log_decisions(start, run.rewards[start : run.decision], run.qpos[start : run.decision])
+        self.logged_decisions = run.decision
+        self.recording.log_evaluations(
+            [row.decision],
+            {
+                "greedy_speed": [row.greedy_speed],
+                "exploration": [row.exploration],
+                "cumulative_reward": [row.cumulative_reward],
+                "cumulative_regret": [row.cumulative_regret],
+            },
+        )
+        env = run.env
+        self.recording.log_tables(
+            row.decision,
+            run.agent.q_values(),
+            run.agent.visit_counts(),
+            run.agent.greedy_policy(env.action_masks),
+            (env.arm_buckets, env.hand_buckets),
+        )
+
+    def close(self) -> None:
+        run, start = self.run, self.logged_decisions
+        self.recording.log_decisions(start, run.rewards[start : run.decision], run.qpos[start : run.decision])
+        self.recording.close()
+
+
+def train_session(
+    config: RunConfig | None,
+    folder_path: Path,
+    *,
+    resume: bool = False,
+    decisions: int | None = None,
+    record: bool = True,
+    checkpoint_interval: int = 1000,
+    optimal_speed: float | None = None,
+    on_progress: Callable[[TrainingRun, EvaluationRow | None], None] | None = None,
+) -> SessionResult:
+    """Start (or resume) a run in `folder_path`, train to its total, and save everything on the way out."""
+    if resume:
+        folder = RunFolder.open(folder_path)
+        config = folder.read_config()
+        if decisions is not None:
+            config = dataclasses.replace(config, decisions=decisions)
+        run = TrainingRun.from_checkpoint(folder.checkpoint_file, config)
+        if run.decision > config.decisions:
+            raise CrawlerError(
+                f"the run is already at decision {run.decision}; pass --decisions above that to continue it"
+            )
+    else:
+        assert config is not None
+        config.validate()
+        folder = RunFolder.create(folder_path)
+        run = TrainingRun(config, optimal_speed=optimal_speed)
+        folder.write_config(config, {"recording_id": str(uuid.uuid4())})
+        run.save_checkpoint(folder.checkpoint_file)
+
+    sink = None
+    if record:
+        recording_id = json.loads(folder.config_file.read_text()).get("recording_id", str(uuid.uuid4()))
+        recording = Recording(
+            folder.recording_file(run.decision),
+            run.env.physics.model,
+            recording_id,
+            training_blueprint(),
+        )
+        sink = _RecordingSink(recording, run)
+
+    def save() -> None:
+        run.save_checkpoint(folder.checkpoint_file)
+        write_text_atomically(folder.metrics_file, run.metrics_csv())
+
+    def on_evaluation(row: EvaluationRow) -> None:
+        if sink is not None:
+            sink.on_evaluation(row)
+        if run.decision % checkpoint_interval == 0:
+            save()
+        if on_progress is not None:
+            on_progress(run, row)
+
+    stop = _StopRequest()
+    began = time.perf_counter()
+    try:
+        with _catch_stop_signals(stop):
+            completed = run.run(should_stop=stop, on_evaluation=on_evaluation)
+    finally:
+        # Whatever ended the loop (done, a signal, an error), keep what was learnt.
+        save()
+        if sink is not None:
+            sink.close()
+        run.close()
+    seconds = time.perf_counter() - began
+    return SessionResult(run, folder, completed, stop.signal, seconds, folder.recordings() if record else [])
+
+
+def decisions_to_forward_gait(run: TrainingRun) -> int | None:
+    """First evaluation decision at which the greedy policy moved forward (> 0.5 mm per decision)."""
+    for row in run.evaluations:
+        if row.greedy_speed > 0.0005:
+            return row.decision
+    return None
+
+
+def exit_code(result: SessionResult) -> int:
+    if result.stop_signal == signal.SIGINT:
+        return EXIT_SIGINT
+    if result.stop_signal == signal.SIGTERM:
+        return EXIT_SIGTERM
+    return 0
+
+
+def summary_lines(result: SessionResult) -> list[str]:
+    run, folder = result.run, result.folder
+    last = run.evaluations[-1] if run.evaluations else None
+    rate = run.decision / result.seconds if result.seconds > 0 else float("nan")
+    lines = []
+    if result.completed:
+        lines.append(f"trained {run.config.agent} for {run.decision} decisions ({rate:.0f} decisions/s)")
+    else:
+        lines.append(f"stopped at decision {run.decision} of {run.config.decisions}; checkpoint written")
+    if last is not None:
+        lines.append(f"  greedy speed: {last.greedy_speed * 1000:+.2f} mm per decision")
+    first = decisions_to_forward_gait(run)
+    lines.append(f"  first forward gait at decision {first}" if first else "  no forward gait yet")
+    if np.isfinite(last.cumulative_regret if last else np.nan):
+        lines.append(f"  cumulative regret: {last.cumulative_regret:.3f} m")  # type: ignore[union-attr]
+    if run.env.divergences:
+        lines.append(f"  physics divergences recovered: {run.env.divergences}")
+    lines.append(f"  run folder: {folder.path}")
+    for path in result.recordings:
+        lines.append(f"  recording: {path}   (open with: rerun {path})")
+    if result.completed:
+        lines.append(f"  replay the gait: crawler replay {folder.path}")
+    else:
+        lines.append(f"  resume with: crawler train --resume {folder.path}")
+    return lines
+
+
+def print_summary(result: SessionResult) -> None:
+    stream = sys.stdout if result.completed else sys.stderr
+    for line in summary_lines(result):
+        print(line, file=stream)
