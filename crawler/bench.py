@@ -64,3 +64,33 @@ def measure_throughput(decisions: int = 2000, seed: int = 0, rounds: int = 3, **
         raw_seconds = min(raw_seconds, time.perf_counter() - began)
     env.close()
     return Throughput(decisions, int(steps.sum()), decisions / env_seconds, decisions / raw_seconds)
+
+
+@dataclass(frozen=True)
+class RecordingOverhead:
+    decisions: int
+    seconds_without: float
+    seconds_with: float
+
+    @property
+    def overhead(self) -> float:
+        """Extra training time the recording costs, as a fraction of training without it."""
+        return self.seconds_with / self.seconds_without - 1.0
+
+
+def measure_recording_overhead(decisions: int = 2000, agent: str = "qlearning", rounds: int = 2) -> RecordingOverhead:
+    """Wall time of the same training run with and without the rerun recording (best of `rounds` each)."""
+    import tempfile
+    from pathlib import Path
+
+    from crawler.experiment import RunConfig
+    from crawler.training import train_session
+
+    config = RunConfig(agent=agent, decisions=decisions)
+    best = {True: np.inf, False: np.inf}
+    with tempfile.TemporaryDirectory() as folder:
+        for round_ in range(rounds):
+            for record in (False, True):
+                result = train_session(config, Path(folder) / f"{round_}-{record}", record=record)
+                best[record] = min(best[record], result.seconds)
+    return RecordingOverhead(decisions, best[False], best[True])

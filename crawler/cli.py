@@ -72,6 +72,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     print(f"  env.step         : {result.env_decisions_per_second:8.0f} decisions/s")
     print(f"  bare mj_step loop: {result.raw_decisions_per_second:8.0f} decisions/s")
     print(f"  ratio            : {result.ratio:8.3f}  (target ≥ 0.85)")
+    if args.recording:
+        from crawler.bench import measure_recording_overhead
+
+        cost = measure_recording_overhead(args.decisions)
+        print(f"training {cost.decisions} decisions (qlearning), best of 2 rounds each:")
+        print(f"  without recording: {cost.seconds_without:6.2f} s")
+        print(f"  with recording   : {cost.seconds_with:6.2f} s")
+        print(f"  overhead         : {cost.overhead:6.1%}  (target ≤ 10 %)")
     return 0
 
 
@@ -290,6 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--decisions", type=_positive_int, default=2000, help="decisions per round (default 2000)")
     bench.add_argument("--rounds", type=_positive_int, default=3, help="timed rounds, best kept (default 3)")
     bench.add_argument("--seed", type=int, default=0, help="seed of the random actions (default 0)")
+    bench.add_argument(
+        "--recording", action="store_true", help="also measure what the rerun recording adds to training time"
+    )
     _add_env_arguments(bench)
     bench.set_defaults(handler=cmd_bench)
 

@@ -64,6 +64,8 @@ class Recording:
         model: the MuJoCo model whose geometry and poses are recorded.
         recording_id: rerun recording id; resumed segments of one run share it so the viewer merges them.
         blueprint: the default layout stored in the file.
+        timeline: "decision" (a sequence, for training) or "time" (seconds, for replays); the geometry is
+            logged at its start, since rerun-loader-mjcf logs capsules at the current time, not as static.
     """
 
     def __init__(
@@ -72,6 +74,7 @@ class Recording:
         model: mujoco.MjModel,
         recording_id: str,
         blueprint: rrb.Blueprint,
+        timeline: str = "decision",
     ) -> None:
         self.path = path
         self.stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
@@ -82,6 +85,11 @@ class Recording:
         self.model = model
         self._scratch = mujoco.MjData(model)
         self._mjcf = MJCFLogger(model)
+        self.stream.set_log_time_enabled(False)  # our own timelines say when; wall-clock time is noise here
+        if timeline == "decision":
+            self.stream.set_time("decision", sequence=0)
+        else:
+            self.stream.set_time("time", duration=0.0)
         self._mjcf.log_model(recording=self.stream)  # each file opens on its own, so each has the geometry
 
     # --- poses ---

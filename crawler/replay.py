@@ -34,7 +34,7 @@ def replay(
     height: int = 360,
 ) -> ReplayResult:
     """Run the checkpoint's greedy policy for `decisions` from the settled middle state and record it."""
-    run = TrainingRun.from_checkpoint(folder.checkpoint_file)
+    run = TrainingRun.from_checkpoint(folder.checkpoint_file, folder.read_config())
     policy = run.agent.greedy_policy(run.env.action_masks)
     run.close()
     output = output or folder.path / "replay.rrd"
@@ -64,7 +64,7 @@ def replay(
             writer.close()
     distance = info["x_position"] - x_start
     seconds = float(env.physics.data.time) - t_start
-    recording = Recording(output, env.physics.model, f"replay-{folder.path.name}", replay_blueprint())
+    recording = Recording(output, env.physics.model, f"replay-{folder.path.name}", replay_blueprint(), timeline="time")
     t = np.asarray(times) - t_start
     positions = np.asarray(qpos)
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -1,0 +1,210 @@
+"""Tests for `crawler.compare`: the stability and forward marks, the intervals, and a small real comparison."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rich.console import Console
+from scipy.stats import binomtest
+
+from crawler.compare import (
+    CSV_COLUMNS,
+    AgentSummary,
+    Comparison,
+    SeedResult,
+    compare,
+    decisions_to_forward,
+    decisions_to_stable,
+    median_ci,
+    wilson_interval,
+)
+from crawler.errors import CrawlerError
+from crawler.experiment import EnvConfig
+
+YARDSTICK = 0.0096
+SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)  # 5 × 7 buckets learn in a few hundred decisions
+EVALS = np.array([100, 200, 300, 400, 500])
+
+
+# --- decisions_to_stable / decisions_to_forward on hand-made curves ---
+def test_stable_ignores_a_reach_that_is_lost_again() -> None:
+    speeds = np.array([0.0, 0.0095, 0.002, 0.009, 0.0093])
+    assert decisions_to_stable(EVALS, speeds, 0.9 * YARDSTICK) == 400
+
+
+def test_stable_at_the_last_evaluation() -> None:
+    speeds = np.array([0.0, 0.001, 0.002, 0.003, 0.0096])
+    assert decisions_to_stable(EVALS, speeds, 0.9 * YARDSTICK) == 500
+
+
+def test_stable_never() -> None:
+    speeds = np.array([0.0, 0.0095, 0.0096, 0.0095, 0.001])
+    assert decisions_to_stable(EVALS, speeds, 0.9 * YARDSTICK) is None
+    assert decisions_to_stable(EVALS[:0], speeds[:0], 0.9 * YARDSTICK) is None
+
+
+def test_stable_counts_exactly_at_threshold_and_nan_as_below() -> None:
+    target = 0.9 * YARDSTICK
+    assert decisions_to_stable(EVALS, np.array([0.0, target, target, target, target]), target) == 200
+    assert decisions_to_stable(EVALS, np.array([target, target, np.nan, target, target]), target) == 400
+    assert decisions_to_stable(EVALS, np.array([target] * 4 + [np.nextafter(target, 0)]), target) is None
+
+
+def test_forward_is_the_first_evaluation_above_half_a_millimetre() -> None:
+    assert decisions_to_forward(EVALS, np.array([0.0, 0.0005, 0.0006, 0.0, 0.0])) == 300
+    assert decisions_to_forward(EVALS, np.array([0.0, -0.01, 0.0005, 0.0, 0.0001])) is None
+
+
+# --- intervals ---
+@pytest.mark.parametrize(
+    ("successes", "trials", "expected"),
+    [(5, 10, (0.2366, 0.7634)), (0, 10, (0.0, 0.2775)), (10, 10, (0.7225, 1.0)), (8, 10, (0.4902, 0.9433))],
+)
+def test_wilson_known_values(successes: int, trials: int, expected: tuple[float, float]) -> None:
+    low, high = wilson_interval(successes, trials)
+    assert low == pytest.approx(expected[0], abs=1e-4)
+    assert high == pytest.approx(expected[1], abs=1e-4)
+    reference = binomtest(successes, trials).proportion_ci(method="wilson")
+    assert (low, high) == pytest.approx((reference.low, reference.high), abs=1e-12)
+
+
+def test_wilson_without_trials_is_nan() -> None:
+    assert all(np.isnan(wilson_interval(0, 0)))
+
+
+def test_bootstrap_interval_contains_the_median_and_is_reproducible() -> None:
+    values = np.random.default_rng(3).lognormal(7, 1, size=10)
+    median, low, high = median_ci(values)
+    assert median == pytest.approx(np.median(values))
+    assert low <= median <= high
+    assert low < high
+    assert median_ci(values) == (median, low, high)
+
+
+@pytest.mark.parametrize(
+    ("values", "expected"),
+    [([], (np.nan,) * 3), ([42.0], (42.0,) * 3), ([7.0] * 10, (7.0,) * 3)],
+)
+def test_degenerate_samples_give_no_warnings(values: list[float], expected: tuple[float, ...]) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = median_ci(values)
+    np.testing.assert_equal(result, expected)
+
+
+def test_curve_bands_handle_constant_columns_quietly() -> None:
+    # Early in training every seed's greedy speed is zero: a constant column next to varying ones.
+    data = np.array([[0.0, 0.1, 0.5], [0.0, 0.3, 0.6], [0.0, 0.2, 0.9]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        median, low, high = median_ci(data)
+    np.testing.assert_allclose(median, [0.0, 0.2, 0.6])
+    assert low[0] == high[0] == 0.0
+    assert np.all(low <= median) and np.all(median <= high)
+
+
+def _result(seed: int, stable: int | None, forward: int | None = 100, regret: float = 1.0) -> SeedResult:
+    return SeedResult(
+        agent="a",
+        seed=seed,
+        decisions=1000,
+        decisions_to_stable=stable,
+        reached=stable is not None,
+        decisions_to_forward=forward,
+        final_speed=0.009,
+        final_fraction=0.009 / YARDSTICK,
+        cumulative_regret=regret,
+        decisions_per_second=500.0,
+        divergences=0,
+    )
+
+
+def test_summary_counts_capped_seeds_as_the_budget() -> None:
+    results = [_result(0, 200), _result(1, None, forward=None), _result(2, None), _result(3, 400)]
+    summary = AgentSummary.of("a", results, 0.9)
+    assert summary.reached == 2 and summary.reached_fraction == 0.5
+    assert summary.stable_median == np.median([200, 1000, 1000, 400]) == 700
+    assert not summary.stable_capped
+    assert summary.forward_median == 100
+    assert summary.stable_ci[0] <= summary.stable_median <= summary.stable_ci[1] <= 1000
+    capped = AgentSummary.of("a", [_result(0, 200), _result(1, None), _result(2, None)], 0.9)
+    assert capped.stable_capped and capped.stable_median == 1000
+    single = AgentSummary.of("a", [_result(0, None)], 0.9)
+    assert single.stable_ci == (1000, 1000) and single.reached_ci[0] == 0.0
+
+
+def test_user_errors_are_crawler_errors() -> None:
+    with pytest.raises(CrawlerError, match="unknown agent"):
+        compare(["nope"], [0], 100, YARDSTICK)
+    with pytest.raises(CrawlerError, match="unknown hyperparameter"):
+        compare(["rmax"], [0], 100, YARDSTICK, hyperparameters={"rmax": {"gamma_typo": 0.9}})
+    with pytest.raises(CrawlerError, match="not compared"):
+        compare(["rmax"], [0], 100, YARDSTICK, hyperparameters={"qlearning": {}})
+    with pytest.raises(CrawlerError, match="jobs"):
+        compare(["rmax"], [0], 100, YARDSTICK, jobs=0)
+    with pytest.raises(CrawlerError, match="yardstick"):
+        compare(["rmax"], [0], 100, 0.0)
+    with pytest.raises(CrawlerError, match="repeat"):
+        compare(["rmax"], [0, 0], 100, YARDSTICK)
+
+
+# --- a small real comparison ---
+AGENTS, SEEDS, DECISIONS = ["rmax", "qlearning"], [0, 1], 500
+
+
+@pytest.fixture(scope="module")
+def serial() -> tuple[Comparison, list[SeedResult]]:
+    seen: list[SeedResult] = []
+    return compare(AGENTS, SEEDS, DECISIONS, YARDSTICK, env=SMALL_ENV, on_result=seen.append), seen
+
+
+def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path: Path) -> None:
+    comparison, seen = serial
+    assert [(r.agent, r.seed) for r in comparison.results] == [(a, s) for a in AGENTS for s in SEEDS]
+    assert len(seen) == 4
+    for r in comparison.results:
+        assert r.decisions == DECISIONS and r.decisions_per_second > 0
+        assert list(r.curve_decisions) == [100, 200, 300, 400, 500]
+        assert r.final_speed == r.curve_speeds[-1]
+        assert r.cumulative_regret == pytest.approx(r.curve_regret[-1])
+    rmax = [r for r in comparison.results if r.agent == "rmax"]
+    assert all(r.reached and r.decisions_to_forward is not None for r in rmax)  # 5 × 7 is easy for R-max
+
+    path = tmp_path / "seeds.csv"
+    comparison.write_csv(path)
+    with open(path, newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert list(rows[0]) == CSV_COLUMNS
+    assert [(row["agent"], int(row["seed"])) for row in rows] == [(r.agent, r.seed) for r in comparison.results]
+    for row, r in zip(rows, comparison.results, strict=True):
+        assert float(row["final_speed_m_per_decision"]) == r.final_speed
+        assert row["decisions_to_stable"] == ("" if r.decisions_to_stable is None else str(r.decisions_to_stable))
+
+    png = tmp_path / "curves.png"
+    comparison.plot(png)
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    console = Console(record=True, width=200)
+    console.print(comparison.table())
+    text = console.export_text()
+    assert "rmax" in text and "2/2" in text
+    markdown = comparison.to_markdown()
+    assert markdown.count("\n| ") == 1 + len(AGENTS)  # header then one row per agent (the first line has no \n)
+
+
+def test_parallel_gives_the_same_numbers(serial: tuple[Comparison, list[SeedResult]]) -> None:
+    before = os.environ.get("OMP_NUM_THREADS")
+    parallel = compare(AGENTS, SEEDS, DECISIONS, YARDSTICK, env=SMALL_ENV, jobs=2)
+    assert os.environ.get("OMP_NUM_THREADS") == before
+    for one, two in zip(serial[0].results, parallel.results, strict=True):
+        for f in dataclasses.fields(SeedResult):
+            if f.name == "decisions_per_second":  # wall clock
+                continue
+            a, b = getattr(one, f.name), getattr(two, f.name)
+            assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b, f.name

@@ -1,0 +1,254 @@
+"""Tests of the training loop, run folders, checkpoints, resume, signals, recordings and replay."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from crawler.cli import main
+from crawler.experiment import EnvConfig, RunConfig, read_checkpoint
+from crawler.training import train_session
+
+SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)
+
+
+def _config(agent: str, decisions: int, seed: int = 0) -> RunConfig:
+    return RunConfig(agent=agent, decisions=decisions, seed=seed, eval_interval=50, env=SMALL_ENV)
+
+
+def _assert_same_run(first: Path, second: Path) -> None:
+    a, meta_a = read_checkpoint(first / "checkpoint.npz")
+    b, meta_b = read_checkpoint(second / "checkpoint.npz")
+    assert meta_a["decision"] == meta_b["decision"]
+    assert meta_a["agent"] == meta_b["agent"]  # RNG state, counters
+    assert set(a) == set(b)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert (first / "metrics.csv").read_text() == (second / "metrics.csv").read_text()
+
+
+@pytest.mark.parametrize("agent", ["qlearning", "explore", "rmax"])
+def test_resumed_run_is_bit_identical_to_an_uninterrupted_one(tmp_path: Path, agent: str) -> None:
+    straight = train_session(_config(agent, 400), tmp_path / "straight", record=False)
+    assert straight.completed and straight.run.decision == 400
+    half = train_session(_config(agent, 200), tmp_path / "resumed", record=False)
+    assert half.run.decision == 200
+    resumed = train_session(None, tmp_path / "resumed", resume=True, decisions=400, record=False)
+    assert resumed.completed and resumed.run.decision == 400
+    _assert_same_run(tmp_path / "straight", tmp_path / "resumed")
+
+
+def _crawler(*args: str, cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "crawler.cli", *args],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_mid_run_saves_and_resume_matches_a_straight_run(tmp_path: Path, signum: int, code: int) -> None:
+    flags = ["--agent", "qlearning", "--arm-buckets", "5", "--hand-buckets", "7", "--eval-interval", "50", "--quiet"]
+    run_dir = tmp_path / "interrupted"
+    process = _crawler("train", *flags, "--decisions", "100000", "--run-dir", str(run_dir), cwd=tmp_path)
+    deadline = time.time() + 60
+    while not (run_dir / "checkpoint.npz").exists() and time.time() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.5)  # well into training
+    process.send_signal(signum)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == code, stderr
+    assert "resume with: crawler train --resume" in stderr
+    assert "Traceback" not in stderr
+    _, meta = read_checkpoint(run_dir / "checkpoint.npz")
+    stopped = meta["decision"]
+    assert 0 < stopped < 100000
+    assert (run_dir / "recording.rrd").stat().st_size > 0
+
+    total = stopped + 120
+    resumed = _crawler("train", "--resume", str(run_dir), "--decisions", str(total), "--quiet", cwd=tmp_path)
+    _, stderr = resumed.communicate(timeout=120)
+    assert resumed.returncode == 0, stderr
+    straight_dir = tmp_path / "straight"
+    straight = _crawler("train", *flags, "--decisions", str(total), "--run-dir", str(straight_dir), cwd=tmp_path)
+    _, stderr = straight.communicate(timeout=300)
+    assert straight.returncode == 0, stderr
+    _assert_same_run(straight_dir, run_dir)
+    assert (run_dir / f"recording-from-{stopped}.rrd").exists()
+
+
+def _rows_by_entity(path: Path) -> dict[str, int]:
+    rows: dict[str, int] = {}
+    for chunk in RrdReader(str(path)).stream():
+        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    return rows
+
+
+def test_recording_holds_the_expected_entities_and_rows(tmp_path: Path) -> None:
+    result = train_session(_config("rmax", 300), tmp_path / "run", record=True)
+    (recording,) = result.recordings
+    rows = _rows_by_entity(recording)
+    evaluations = 300 // 50
+    assert rows["/metrics/reward"] == 300
+    assert rows["/bodies/torso"] >= 300 and rows["/bodies/hand"] >= 300  # + the initial pose
+    assert rows["/metrics/greedy_speed"] == evaluations
+    assert rows["/metrics/exploration"] == evaluations
+    assert rows["/tables/max_q"] == evaluations and rows["/tables/greedy_action"] == evaluations
+    assert any(entity.startswith("/visual_geometries/torso") for entity in rows)
+    assert "/metrics/cumulative_regret" not in rows  # no yardstick given: no made-up regret
+
+
+def test_replay_writes_a_recording_of_the_asked_length(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    train_session(_config("rmax", 300), tmp_path / "run", record=False)
+    assert main(["replay", str(tmp_path / "run"), "--decisions", "10", "--video", str(tmp_path / "gait.mp4")]) == 0
+    out = capsys.readouterr().out
+    frames = int(out.split("(")[1].split(" frames")[0])
+    rows = _rows_by_entity(tmp_path / "run" / "replay.rrd")
+    assert rows["/replay/mean_speed"] == frames
+    assert rows["/bodies/torso"] >= frames
+    # At least the control period (0.3 s = 15 frames of 20 ms) per decision.
+    assert frames >= 10 * 15
+    assert (tmp_path / "gait.mp4").stat().st_size > 1000
+    timelines = {
+        name for chunk in RrdReader(str(tmp_path / "run" / "replay.rrd")).stream() for name in chunk.timeline_names
+    }
+    assert "time" in timelines
+
+
+# --- bad input: one line on stderr, exit code 2, no traceback ---
+
+
+def _expect_usage_error(args: list[str], capsys: pytest.CaptureFixture, needle: str) -> None:
+    try:
+        code = main(args)
+    except SystemExit as exit_:  # argparse errors
+        code = exit_.code
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    assert needle in lines[0], lines[0]
+
+
+@pytest.mark.parametrize(
+    ("flags", "needle"),
+    [
+        (["--decisions", "0"], "--decisions"),
+        (["--decisions", "ten"], "--decisions"),
+        (["--agent", "nope"], "unknown agent"),
+        (["--gamma", "1.5"], "gamma"),
+        (["--agent", "qlearning", "--epsilon", "-0.1"], "epsilon"),
+        (["--agent", "explore", "--k", "-1"], "k"),
+        (["--agent", "qlearning", "--k", "5"], "does not apply"),
+        (["--agent", "qlearning", "--alpha-schedule", "weird"], "alpha_schedule"),
+        (["--arm-buckets", "1"], "arm_buckets"),
+        (["--xml", "/nonexistent.xml"], "not found"),
+        (["--eval-interval", "-5"], "--eval-interval"),
+        (["--no-such-flag"], "unrecognized"),
+    ],
+)
+def test_invalid_train_flags(tmp_path: Path, capsys: pytest.CaptureFixture, flags: list[str], needle: str) -> None:
+    _expect_usage_error(["train", "--run-dir", str(tmp_path / "run"), "--quiet", *flags], capsys, needle)
+    assert not (tmp_path / "run").exists() or not any((tmp_path / "run").iterdir())
+
+
+def test_malformed_mjcf(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    broken = tmp_path / "broken.xml"
+    broken.write_text("<mujoco><worldbody><geom type='boxx'/></worldbody>")
+    _expect_usage_error(["train", "--xml", str(broken), "--run-dir", str(tmp_path / "r"), "--quiet"], capsys, "MJCF")
+
+
+def test_existing_run_folder_is_never_overwritten(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "keep.txt").write_text("mine")
+    _expect_usage_error(["train", "--run-dir", str(tmp_path / "run"), "--quiet"], capsys, "already exists")
+    assert (tmp_path / "run" / "keep.txt").read_text() == "mine"
+
+
+def test_unwritable_run_folder(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    _expect_usage_error(["train", "--run-dir", str(blocker / "run"), "--quiet"], capsys, "cannot write")
+
+
+@pytest.fixture(scope="module")
+def finished_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    base = tmp_path_factory.mktemp("runs")
+    runs = {
+        "qlearning": _config("qlearning", 100),
+        "rmax": _config("rmax", 100),
+        "rmax-9x13": RunConfig(agent="rmax", decisions=100, eval_interval=50),
+    }
+    for name, config in runs.items():
+        train_session(config, base / name, record=False)
+    return {name: base / name for name in runs}
+
+
+def test_resume_errors(tmp_path: Path, capsys: pytest.CaptureFixture, finished_runs: dict[str, Path]) -> None:
+    _expect_usage_error(["train", "--resume", str(tmp_path / "missing")], capsys, "no run folder")
+    (tmp_path / "empty").mkdir()
+    _expect_usage_error(["train", "--resume", str(tmp_path / "empty")], capsys, "config.json")
+    _expect_usage_error(["train", "--resume", str(finished_runs["rmax"]), "--agent", "qlearning"], capsys, "--agent")
+    _expect_usage_error(["train", "--resume", str(finished_runs["rmax"]), "--decisions", "50"], capsys, "already")
+
+
+def _copy_run(source: Path, target: Path) -> Path:
+    target.mkdir()
+    for item in source.iterdir():
+        (target / item.name).write_bytes(item.read_bytes())
+    return target
+
+
+@pytest.mark.parametrize(
+    ("donor", "needle"),
+    [(None, "corrupt"), ("qlearning", "different run configuration"), ("rmax-9x13", "different run configuration")],
+)
+def test_bad_checkpoints(
+    tmp_path: Path, capsys: pytest.CaptureFixture, finished_runs: dict[str, Path], donor: str | None, needle: str
+) -> None:
+    run = _copy_run(finished_runs["rmax"], tmp_path / "run")
+    if donor is None:
+        (run / "checkpoint.npz").write_bytes(b"PK\x03\x04 not really a zip file")
+    else:
+        (run / "checkpoint.npz").write_bytes((finished_runs[donor] / "checkpoint.npz").read_bytes())
+    _expect_usage_error(["train", "--resume", str(run), "--decisions", "200", "--quiet"], capsys, needle)
+    _expect_usage_error(["replay", str(run)], capsys, needle)
+
+
+def test_missing_checkpoint(tmp_path: Path, capsys: pytest.CaptureFixture, finished_runs: dict[str, Path]) -> None:
+    run = _copy_run(finished_runs["rmax"], tmp_path / "run")
+    (run / "checkpoint.npz").unlink()
+    _expect_usage_error(["train", "--resume", str(run), "--decisions", "200", "--quiet"], capsys, "no checkpoint")
+
+
+def test_replay_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture, finished_runs: dict[str, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _expect_usage_error(["replay", str(tmp_path / "nowhere")], capsys, "no run folder")
+    _expect_usage_error(["replay", str(finished_runs["rmax"]), "--decisions", "0"], capsys, "--decisions")
+    _expect_usage_error(["replay", str(finished_runs["rmax"]), "--video", str(tmp_path / "x.avi")], capsys, "mp4")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    _expect_usage_error(
+        ["replay", str(finished_runs["rmax"]), "--spawn", "--output", str(tmp_path / "r.rrd")], capsys, "display"
+    )
+
+
+def test_checkpoint_is_written_atomically(tmp_path: Path, finished_runs: dict[str, Path]) -> None:
+    # No temporary file is left behind, and the checkpoint loads without pickle.
+    leftovers = [p.name for p in finished_runs["rmax"].iterdir() if p.name.endswith(".tmp")]
+    assert leftovers == []
+    with np.load(finished_runs["rmax"] / "checkpoint.npz", allow_pickle=False) as data:
+        assert "meta" in data.files and data["history.rewards"].shape == (100,)
+    assert os.access(finished_runs["rmax"] / "config.json", os.R_OK)
