@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 from crawler.errors import CrawlerError
 
 if TYPE_CHECKING:
-    from crawler.experiment import RunConfig
+    from crawler.experiment import EnvConfig, RunConfig
 
 EXIT_USAGE = 2
 
@@ -138,14 +138,10 @@ def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_config(args: argparse.Namespace) -> RunConfig:
-    from crawler.experiment import EnvConfig, RunConfig
+    from crawler.experiment import RunConfig
 
     defaults = RunConfig()
-    env = EnvConfig(
-        xml_file=str(Path(args.xml).resolve()) if args.xml else None,
-        arm_buckets=args.arm_buckets if args.arm_buckets is not None else 9,
-        hand_buckets=args.hand_buckets if args.hand_buckets is not None else 13,
-    )
+    env = _env_config(args)
     hyperparameters = {name: getattr(args, f"hp_{name}") for name, _, _ in HYPERPARAMETER_FLAGS}
     config = RunConfig(
         agent=args.agent or defaults.agent,
@@ -184,6 +180,18 @@ def cmd_train(args: argparse.Namespace) -> int:
     else:
         config = _run_config(args)
         folder = Path(args.run_dir) if args.run_dir else _default_run_dir(config)
+    optimal_speed = None
+    if config is not None:
+        from crawler.run_folder import RunFolder
+
+        RunFolder.create(folder)  # fail on a bad folder before spending time on the optimal gait
+    if config is not None and not args.no_regret:
+        from crawler.oracle import solve_oracle
+
+        oracle = solve_oracle(config.env)
+        optimal_speed = oracle.yardstick
+        origin = "cached" if oracle.from_cache else f"solved in {oracle.solve_seconds:.0f} s, now cached"
+        print(f"optimal gait (for regret): {optimal_speed * 1000:.2f} mm per decision ({origin})")
     with _TrainingProgress(enabled=not args.quiet) as progress:
         result = train_session(
             config,
@@ -192,6 +200,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             decisions=args.decisions,
             record=not args.no_record,
             checkpoint_interval=args.checkpoint_interval,
+            optimal_speed=optimal_speed,
             on_progress=progress.update,
         )
     print_summary(result)
@@ -282,6 +291,68 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _env_config(args: argparse.Namespace) -> EnvConfig:
+    from crawler.experiment import EnvConfig
+
+    return EnvConfig(
+        xml_file=str(Path(args.xml).resolve()) if args.xml else None,
+        arm_buckets=args.arm_buckets if args.arm_buckets is not None else 9,
+        hand_buckets=args.hand_buckets if args.hand_buckets is not None else 13,
+    )
+
+
+def cmd_optimal(args: argparse.Namespace) -> int:
+    """Compute the discretised crawler's optimal gait, check it in the simulator, and report how Markov it is."""
+    import json
+
+    from crawler.oracle import solve_oracle
+
+    result = solve_oracle(
+        _env_config(args), walk_decisions=args.walk_decisions, seed=args.seed, use_cache=not args.no_cache
+    )
+    if args.json:
+        print(json.dumps(result.to_json(), indent=2))
+        return 0
+    mm = 1000.0
+    print(f"optimal speed (model, Karp's max-mean cycle): {result.optimal_model_speed * mm:.3f} mm per decision")
+    print(f"  cross-check, relative value iteration gain : {result.rvi_gain * mm:.3f} mm per decision")
+    print(f"optimal cycle, {len(result.cycle_actions)} moves from buckets {result.cycle_start}:")
+    print(f"  {', '.join(result.cycle_moves)}")
+    print(
+        f"  executed in the simulator: {result.executed_speed * mm:.3f} mm per decision "
+        f"({result.executed_speed / result.optimal_model_speed:.1%} of its model speed)"
+    )
+    print("runners-up (model -> executed, mm per decision):")
+    for rank, runner in enumerate(result.runners_up, start=2):
+        print(
+            f"  #{rank}: {runner['model_speed'] * mm:.3f} -> {runner['executed_speed'] * mm:.3f}, "
+            f"{len(runner['actions'])} moves"
+        )
+    print(f"yardstick (best executed): {result.yardstick * mm:.3f} mm per decision")
+    print("gait chosen by γ-discounted optimisation (mm per decision):")
+    print("  γ       model    executed   of yardstick")
+    for gamma, row in result.discounted.items():
+        print(
+            f"  {gamma:<6}  {row['model_speed'] * mm:6.3f}   {row['executed_speed'] * mm:6.3f}     "
+            f"{row['fraction_of_yardstick']:6.1%}"
+        )
+    markov = result.markov
+    print("Markov check over the model walk:")
+    print(
+        f"  reward spread of a (state, action): median {markov['spread_median_mm']:.3f} mm "
+        f"({markov['spread_median_fraction']:.1%} of the yardstick), 90th percentile "
+        f"{markov['spread_p90_mm']:.3f} mm ({markov['spread_p90_fraction']:.1%}); "
+        f"on the optimal cycle's pairs: median {markov['cycle_spread_median_mm']:.3f} mm"
+    )
+    print(
+        f"  next-state purity: min {markov['purity_min']:.3f}, mean {markov['purity_mean']:.3f} "
+        f"({markov['legal_pairs']} legal pairs, each visited ≥ {markov['visits_min']} times)"
+    )
+    origin = "read from cache" if result.from_cache else f"solved in {result.solve_seconds:.1f} s and cached"
+    print(f"({origin}; walk of {result.walk_decisions} decisions, seed {result.seed})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="crawler", description="A MuJoCo crawler robot that learns to crawl.")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -328,6 +399,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="write the checkpoint every N decisions (default 1000; always at the end)",
     )
     files.add_argument("--quiet", action="store_true", help="no progress bar")
+    files.add_argument(
+        "--no-regret",
+        action="store_true",
+        help="do not solve the optimal gait (the yardstick regret is measured against)",
+    )
     train.set_defaults(handler=cmd_train)
 
     replay = commands.add_parser(
@@ -340,6 +416,23 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--web", action="store_true", help="serve rerun's web viewer on localhost")
     replay.add_argument("--video", metavar="FILE", default=None, help="also write an .mp4 (or .gif) of the gait")
     replay.set_defaults(handler=cmd_replay)
+
+    optimal = commands.add_parser(
+        "optimal", help="the optimal gait (the yardstick), its real speed, γ table", description=cmd_optimal.__doc__
+    )
+    optimal.add_argument(
+        "--walk-decisions",
+        type=_positive_int,
+        default=6000,
+        help="length of the exploratory walk that measures the model (default 6000)",
+    )
+    optimal.add_argument("--seed", type=int, default=0, help="seed of the walk (default 0)")
+    optimal.add_argument("--no-cache", action="store_true", help="solve again even if a cached result exists")
+    optimal.add_argument("--json", action="store_true", help="print the whole result as JSON")
+    optimal.add_argument("--arm-buckets", type=int, default=None, help="number of arm angle buckets (default 9)")
+    optimal.add_argument("--hand-buckets", type=int, default=None, help="number of hand angle buckets (default 13)")
+    optimal.add_argument("--xml", default=None, help="MJCF model file (default: the packaged crawler)")
+    optimal.set_defaults(handler=cmd_optimal)
     return parser
 
 

@@ -304,7 +304,7 @@ class Comparison:
                 s.agent,
                 f"{s.reached}/{s.seeds} [{low:.2f}, {high:.2f}]",
                 stable,
-                f"{100 * s.final_fraction_median:.0f} %",
+                _percent(s.final_fraction_median),
                 f"{s.regret_median:.2f} [{s.regret_ci[0]:.2f}, {s.regret_ci[1]:.2f}]",
                 f"{s.decisions_per_second_median:,.0f}",
             ]
@@ -349,37 +349,45 @@ class Comparison:
     def plot(self, path: Path | str) -> None:
         """PNG: fraction of optimal speed (left) and cumulative regret (right) vs decisions, median and 95 % band."""
         import matplotlib
+        from matplotlib.figure import Figure
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        # A bare Figure renders with Agg and leaves pyplot's global state (and the user's backend) alone.
+        figure = Figure(figsize=(12, 4.5), layout="constrained")
+        speed_axis, regret_axis = figure.subplots(1, 2)
+        colours = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+        for index, summary in enumerate(self.summaries):
+            colour = colours[index % len(colours)]
+            results = [r for r in self.results if r.agent == summary.agent and len(r.curve_decisions)]
+            if not results:
+                continue
+            # Seeds of one agent share budget and interval; truncate to the shortest to be safe.
+            length = min(len(r.curve_decisions) for r in results)
+            x = results[0].curve_decisions[:length]
+            fractions = np.array([r.curve_speeds[:length] / self.yardstick for r in results])
+            regrets = np.array([r.curve_regret[:length] for r in results])
+            for axis, data in ((speed_axis, fractions), (regret_axis, regrets)):
+                median, low, high = median_ci(data)
+                axis.plot(x, median, color=colour, label=f"{summary.agent} (n={len(results)})")
+                axis.fill_between(x, low, high, color=colour, alpha=0.2, linewidth=0)
+        speed_axis.axhline(
+            self.threshold,
+            color="grey",
+            linestyle="--",
+            linewidth=1,
+            label=f"{100 * self.threshold:.0f} % threshold",
+        )
+        speed_axis.set(xlabel="decisions", ylabel="greedy speed / optimal", title="Fraction of optimal speed")
+        regret_axis.set(xlabel="decisions", ylabel="cumulative regret (m)", title="Cumulative regret")
+        for axis in (speed_axis, regret_axis):
+            axis.grid(alpha=0.3)
+            axis.legend(loc="best", fontsize="small")
+        figure.suptitle("median over seeds, band = 95 % bootstrap CI of the median", fontsize="small")
+        figure.savefig(path, dpi=110)
 
-        figure, (speed_axis, regret_axis) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
-        try:
-            colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-            for index, summary in enumerate(self.summaries):
-                colour = colours[index % len(colours)]
-                results = [r for r in self.results if r.agent == summary.agent and len(r.curve_decisions)]
-                if not results:
-                    continue
-                # Seeds of one agent share budget and interval; truncate to the shortest to be safe.
-                length = min(len(r.curve_decisions) for r in results)
-                x = results[0].curve_decisions[:length]
-                fractions = np.array([r.curve_speeds[:length] / self.yardstick for r in results])
-                regrets = np.array([r.curve_regret[:length] for r in results])
-                for axis, data in ((speed_axis, fractions), (regret_axis, regrets)):
-                    median, low, high = median_ci(data)
-                    axis.plot(x, median, color=colour, label=f"{summary.agent} (n={len(results)})")
-                    axis.fill_between(x, low, high, color=colour, alpha=0.2, linewidth=0)
-            speed_axis.axhline(self.threshold, color="grey", linestyle="--", linewidth=1, label="threshold")
-            speed_axis.set(xlabel="decisions", ylabel="greedy speed / optimal", title="Fraction of optimal speed")
-            regret_axis.set(xlabel="decisions", ylabel="cumulative regret (m)", title="Cumulative regret")
-            for axis in (speed_axis, regret_axis):
-                axis.grid(alpha=0.3)
-                axis.legend(loc="best", fontsize="small")
-            figure.suptitle("median over seeds, band = 95 % bootstrap CI of the median", fontsize="small")
-            figure.savefig(path, dpi=110)
-        finally:
-            plt.close(figure)
+
+def _percent(fraction: float) -> str:
+    # round() gives an int, so a slightly negative speed prints as "0 %", not "-0 %".
+    return f"{round(100 * fraction)} %" if math.isfinite(fraction) else "–"
 
 
 def _limit_threads() -> None:
@@ -428,6 +436,10 @@ def _validate(
     strays = sorted(set(hyperparameters) - set(agents))
     if strays:
         raise CrawlerError(f"hyperparameters given for agent(s) not compared: {', '.join(strays)}")
+    if isinstance(decisions, int) and isinstance(eval_interval, int) and 0 < decisions < eval_interval:
+        raise CrawlerError(
+            f"decisions ({decisions}) must be at least eval_interval ({eval_interval}) to measure a gait"
+        )
     for agent in agents:
         RunConfig(agent=agent, decisions=decisions, eval_interval=eval_interval).validate()
         valid = learners.hyperparameter_names(learners.AGENTS[agent])

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 import learners
 from crawler.env import CrawlerEnv
@@ -158,6 +159,13 @@ class TrainingRun:
         """
         until = self.config.decisions if until is None else until
         self._grow(until)
+        # The learners' linear algebra is tiny: BLAS threads only contend (measured 10x slower under load).
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._run(until, should_stop, on_evaluation)
+
+    def _run(
+        self, until: int, should_stop: Callable[[], bool], on_evaluation: Callable[[EvaluationRow], None] | None
+    ) -> bool:
         env, agent, interval = self.env, self.agent, self.config.eval_interval
         state, mask = self.state, self.mask
         qpos, rewards = self.env.physics.data.qpos, self.rewards
@@ -166,7 +174,8 @@ class TrainingRun:
                 action = agent.act(state, mask)
                 next_state, reward, _, _, info = env.step(action)
                 mask = info["action_mask"]
-                agent.update(state, action, reward, next_state, mask)
+                if not info["diverged"]:  # a restored state says nothing about what the action does
+                    agent.update(state, action, reward, next_state, mask)
                 rewards[self.decision] = reward
                 self.qpos[self.decision] = qpos
                 state = next_state

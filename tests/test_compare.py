@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import os
 import warnings
 from pathlib import Path
@@ -152,6 +153,15 @@ def test_user_errors_are_crawler_errors() -> None:
         compare(["rmax"], [0], 100, 0.0)
     with pytest.raises(CrawlerError, match="repeat"):
         compare(["rmax"], [0, 0], 100, YARDSTICK)
+    with pytest.raises(CrawlerError, match="at least eval_interval"):
+        compare(["rmax"], [0], 50, YARDSTICK, eval_interval=100)
+
+
+def test_a_slightly_negative_final_speed_prints_as_zero_percent() -> None:
+    stuck = dataclasses.replace(_result(0, None), final_speed=-2e-5, final_fraction=-2e-5 / YARDSTICK)
+    comparison = Comparison([stuck], [AgentSummary.of("a", [stuck], 0.9)], YARDSTICK, 0.9)
+    assert "| 0 % |" in comparison.to_markdown()
+    assert "≥1,000" in comparison.to_markdown()
 
 
 # --- a small real comparison ---
@@ -190,12 +200,13 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path
     comparison.plot(png)
     assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
-    console = Console(record=True, width=200)
+    console = Console(record=True, width=200, file=io.StringIO())
     console.print(comparison.table())
     text = console.export_text()
     assert "rmax" in text and "2/2" in text
     markdown = comparison.to_markdown()
-    assert markdown.count("\n| ") == 1 + len(AGENTS)  # header then one row per agent (the first line has no \n)
+    table_rows = [line for line in markdown.splitlines() if line.startswith("| ")]
+    assert len(table_rows) == 1 + len(AGENTS) and table_rows[1].startswith("| rmax |")  # header, then one row per agent
 
 
 def test_parallel_gives_the_same_numbers(serial: tuple[Comparison, list[SeedResult]]) -> None:
