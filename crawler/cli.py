@@ -353,6 +353,70 @@ def cmd_optimal(args: argparse.Namespace) -> int:
     return 0
 
 
+def _agent_settings(items: list[str], agents: list[str]) -> dict[str, dict[str, object]]:
+    """Parse repeated `--set AGENT.NAME=VALUE` into {agent: {name: value}} (numbers where they parse)."""
+    settings: dict[str, dict[str, object]] = {agent: {} for agent in agents}
+    for item in items:
+        target, equals, text = item.partition("=")
+        agent, dot, name = target.partition(".")
+        if not (equals and dot and name):
+            raise CrawlerError(f"--set takes AGENT.NAME=VALUE (e.g. qlearning.epsilon=0.5), got {item!r}")
+        if agent not in settings:
+            raise CrawlerError(f"--set names agent {agent!r}, which is not among --agents {','.join(agents)}")
+        value: object = text
+        for kind in (int, float):
+            try:
+                value = kind(text)
+                break
+            except ValueError:
+                continue
+        settings[agent][name] = value
+    return settings
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Compare agents over many seeds: decisions to a stable 90 % gait, success rate, final speed, regret."""
+    import time
+
+    from rich.console import Console
+
+    from crawler.compare import compare
+    from crawler.oracle import solve_oracle
+    from crawler.run_folder import RunFolder
+
+    agents = [a.strip() for a in args.agents.split(",") if a.strip()]
+    settings = _agent_settings(args.set or [], agents)
+    env = _env_config(args)
+    output = Path(args.output_dir) if args.output_dir else Path("logs") / f"compare-{time.strftime('%Y%m%d-%H%M%S')}"
+    RunFolder.create(output)
+    oracle = solve_oracle(env)
+    console = Console(stderr=True)
+    console.print(f"yardstick (optimal gait, executed): {oracle.yardstick * 1000:.3f} mm per decision")
+    total = len(agents) * args.seeds
+    done = 0
+
+    def on_result(result: Any) -> None:
+        nonlocal done
+        done += 1
+        stable = result.decisions_to_stable if result.decisions_to_stable is not None else "never"
+        console.print(f"[{done}/{total}] {result.agent} seed {result.seed}: stable at 90 % from {stable}, "
+                      f"final {result.final_fraction:.0%} of optimal")
+
+    comparison = compare(
+        agents, list(range(args.first_seed, args.first_seed + args.seeds)), args.decisions, oracle.yardstick,
+        env=env, hyperparameters=settings, eval_interval=args.eval_interval, threshold=args.threshold,
+        jobs=args.jobs, on_result=on_result,
+    )
+    comparison.write_csv(output / "results.csv")
+    comparison.plot(output / "curves.png")
+    (output / "summary.md").write_text(comparison.to_markdown())
+    Console().print(comparison.table())
+    print(f"per-seed results: {output / 'results.csv'}")
+    print(f"learning curves : {output / 'curves.png'}")
+    print(f"summary table   : {output / 'summary.md'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="crawler", description="A MuJoCo crawler robot that learns to crawl.")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -433,6 +497,29 @@ def build_parser() -> argparse.ArgumentParser:
     optimal.add_argument("--hand-buckets", type=int, default=None, help="number of hand angle buckets (default 13)")
     optimal.add_argument("--xml", default=None, help="MJCF model file (default: the packaged crawler)")
     optimal.set_defaults(handler=cmd_optimal)
+
+    compare = commands.add_parser("compare", help="agents x seeds with confidence intervals, CSV and PNG",
+                                  description=cmd_compare.__doc__)
+    compare.add_argument("--agents", default="rmax,explore,qlearning",
+                         help="comma-separated agents (default rmax,explore,qlearning)")
+    compare.add_argument("--seeds", type=_positive_int, default=20, help="seeds per agent (default 20)")
+    compare.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed, first-seed+1, … (default 0)")
+    compare.add_argument("--decisions", type=_positive_int, default=10000,
+                         help="decisions per run: the budget (default 10000)")
+    compare.add_argument("--eval-interval", type=_positive_int, default=100,
+                         help="evaluate the greedy policy every N decisions (default 100)")
+    compare.add_argument("--threshold", type=float, default=0.9,
+                         help="fraction of the optimal speed that counts as learnt (default 0.9)")
+    compare.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
+                         help="worker processes (default: one per CPU)")
+    compare.add_argument("--set", action="append", metavar="AGENT.NAME=VALUE",
+                         help="an agent hyperparameter, e.g. --set qlearning.epsilon=0.5 (repeatable)")
+    compare.add_argument("--output-dir", default=None,
+                         help="folder for results.csv, curves.png, summary.md (default logs/compare-<time>/)")
+    compare.add_argument("--arm-buckets", type=int, default=None, help="number of arm angle buckets (default 9)")
+    compare.add_argument("--hand-buckets", type=int, default=None, help="number of hand angle buckets (default 13)")
+    compare.add_argument("--xml", default=None, help="MJCF model file (default: the packaged crawler)")
+    compare.set_defaults(handler=cmd_compare)
     return parser
 
 
