@@ -68,6 +68,20 @@ def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
     return str(value)
 
 
+ALPHA_SCHEDULES = ("constant", "inverse_count", "polynomial")
+
+
+def check_td_settings(alpha: Any, alpha_schedule: Any, omega: Any, gamma: Any, initial_q: Any) -> dict[str, Any]:
+    """Checked learning-rate, discount and initial-value settings shared by the temporal-difference learners."""
+    return {
+        "alpha": check_real("alpha", alpha, 0.0, 1.0, low_open=True),
+        "alpha_schedule": check_choice("alpha_schedule", alpha_schedule, ALPHA_SCHEDULES),
+        "omega": check_real("omega", omega, 0.5, 1.0, low_open=True),
+        "gamma": check_real("gamma", gamma, 0.0, 1.0, high_open=True),
+        "initial_q": check_real("initial_q", initial_q),
+    }
+
+
 def step_size(schedule: str, alpha: float, omega: float, count: int) -> float:
     """Learning rate for the ``count``-th update of a pair (count >= 1) under an alpha schedule.
 

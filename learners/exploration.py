@@ -8,8 +8,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import Agent, check_choice, check_real, step_size
-from learners.qlearning import ALPHA_SCHEDULES
+from learners.base import Agent, check_real, check_td_settings, step_size
 
 
 class ExplorationQAgent(Agent):
@@ -83,15 +82,11 @@ class ExplorationQAgent(Agent):
         initial_q: float,
     ) -> None:
         reward_bound = check_real("reward_bound", reward_bound, 0.0, low_open=True)
-        gamma = check_real("gamma", gamma, 0.0, 1.0, high_open=True)
+        td_settings = check_td_settings(alpha, alpha_schedule, omega, gamma, initial_q)
         checked: dict[str, Any] = {
-            "k": reward_bound / (1.0 - gamma) if k is None else check_real("k", k, 0.0),
+            "k": reward_bound / (1.0 - td_settings["gamma"]) if k is None else check_real("k", k, 0.0),
             "reward_bound": reward_bound,
-            "gamma": gamma,
-            "alpha": check_real("alpha", alpha, 0.0, 1.0, low_open=True),
-            "alpha_schedule": check_choice("alpha_schedule", alpha_schedule, ALPHA_SCHEDULES),
-            "omega": check_real("omega", omega, 0.5, 1.0, low_open=True),
-            "initial_q": check_real("initial_q", initial_q),
+            **td_settings,
         }
         for key, value in checked.items():
             setattr(self, key, value)

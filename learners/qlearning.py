@@ -9,10 +9,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import Agent, check_choice, check_real, step_size
+from learners.base import Agent, check_choice, check_real, check_td_settings, step_size
 
 EPSILON_SCHEDULES = ("constant", "linear", "exponential")
-ALPHA_SCHEDULES = ("constant", "inverse_count", "polynomial")
 
 
 class QLearningAgent(Agent):
@@ -99,11 +98,7 @@ class QLearningAgent(Agent):
             "epsilon_decay_decisions": check_real(
                 "epsilon_decay_decisions", epsilon_decay_decisions, 0.0, low_open=True
             ),
-            "alpha": check_real("alpha", alpha, 0.0, 1.0, low_open=True),
-            "alpha_schedule": check_choice("alpha_schedule", alpha_schedule, ALPHA_SCHEDULES),
-            "omega": check_real("omega", omega, 0.5, 1.0, low_open=True),
-            "gamma": check_real("gamma", gamma, 0.0, 1.0, high_open=True),
-            "initial_q": check_real("initial_q", initial_q),
+            **check_td_settings(alpha, alpha_schedule, omega, gamma, initial_q),
         }
         for key, value in checked.items():
             setattr(self, key, value)
