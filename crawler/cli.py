@@ -399,13 +399,22 @@ def cmd_compare(args: argparse.Namespace) -> int:
         nonlocal done
         done += 1
         stable = result.decisions_to_stable if result.decisions_to_stable is not None else "never"
-        console.print(f"[{done}/{total}] {result.agent} seed {result.seed}: stable at 90 % from {stable}, "
-                      f"final {result.final_fraction:.0%} of optimal")
+        console.print(
+            f"[{done}/{total}] {result.agent} seed {result.seed}: stable at 90 % from {stable}, "
+            f"final {result.final_fraction:.0%} of optimal"
+        )
 
     comparison = compare(
-        agents, list(range(args.first_seed, args.first_seed + args.seeds)), args.decisions, oracle.yardstick,
-        env=env, hyperparameters=settings, eval_interval=args.eval_interval, threshold=args.threshold,
-        jobs=args.jobs, on_result=on_result,
+        agents,
+        list(range(args.first_seed, args.first_seed + args.seeds)),
+        args.decisions,
+        oracle.yardstick,
+        env=env,
+        hyperparameters=settings,
+        eval_interval=args.eval_interval,
+        threshold=args.threshold,
+        jobs=args.jobs,
+        on_result=on_result,
     )
     comparison.write_csv(output / "results.csv")
     comparison.plot(output / "curves.png")
@@ -498,24 +507,40 @@ def build_parser() -> argparse.ArgumentParser:
     optimal.add_argument("--xml", default=None, help="MJCF model file (default: the packaged crawler)")
     optimal.set_defaults(handler=cmd_optimal)
 
-    compare = commands.add_parser("compare", help="agents x seeds with confidence intervals, CSV and PNG",
-                                  description=cmd_compare.__doc__)
-    compare.add_argument("--agents", default="rmax,explore,qlearning",
-                         help="comma-separated agents (default rmax,explore,qlearning)")
+    compare = commands.add_parser(
+        "compare", help="agents x seeds with confidence intervals, CSV and PNG", description=cmd_compare.__doc__
+    )
+    compare.add_argument(
+        "--agents", default="rmax,explore,qlearning", help="comma-separated agents (default rmax,explore,qlearning)"
+    )
     compare.add_argument("--seeds", type=_positive_int, default=20, help="seeds per agent (default 20)")
     compare.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed, first-seed+1, … (default 0)")
-    compare.add_argument("--decisions", type=_positive_int, default=10000,
-                         help="decisions per run: the budget (default 10000)")
-    compare.add_argument("--eval-interval", type=_positive_int, default=100,
-                         help="evaluate the greedy policy every N decisions (default 100)")
-    compare.add_argument("--threshold", type=float, default=0.9,
-                         help="fraction of the optimal speed that counts as learnt (default 0.9)")
-    compare.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
-                         help="worker processes (default: one per CPU)")
-    compare.add_argument("--set", action="append", metavar="AGENT.NAME=VALUE",
-                         help="an agent hyperparameter, e.g. --set qlearning.epsilon=0.5 (repeatable)")
-    compare.add_argument("--output-dir", default=None,
-                         help="folder for results.csv, curves.png, summary.md (default logs/compare-<time>/)")
+    compare.add_argument(
+        "--decisions", type=_positive_int, default=10000, help="decisions per run: the budget (default 10000)"
+    )
+    compare.add_argument(
+        "--eval-interval",
+        type=_positive_int,
+        default=100,
+        help="evaluate the greedy policy every N decisions (default 100)",
+    )
+    compare.add_argument(
+        "--threshold", type=float, default=0.9, help="fraction of the optimal speed that counts as learnt (default 0.9)"
+    )
+    compare.add_argument(
+        "--jobs", type=_positive_int, default=os.cpu_count() or 1, help="worker processes (default: one per CPU)"
+    )
+    compare.add_argument(
+        "--set",
+        action="append",
+        metavar="AGENT.NAME=VALUE",
+        help="an agent hyperparameter, e.g. --set qlearning.epsilon=0.5 (repeatable)",
+    )
+    compare.add_argument(
+        "--output-dir",
+        default=None,
+        help="folder for results.csv, curves.png, summary.md (default logs/compare-<time>/)",
+    )
     compare.add_argument("--arm-buckets", type=int, default=None, help="number of arm angle buckets (default 9)")
     compare.add_argument("--hand-buckets", type=int, default=None, help="number of hand angle buckets (default 13)")
     compare.add_argument("--xml", default=None, help="MJCF model file (default: the packaged crawler)")

@@ -6,7 +6,7 @@ sent in batches with `send_columns`, never one `log` call per decision.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import mujoco
@@ -21,12 +21,29 @@ APPLICATION_ID = "crawler"
 SCALARS = ("reward", "greedy_speed", "exploration", "cumulative_reward", "cumulative_regret")
 
 
-def training_blueprint() -> rrb.Blueprint:
-    """3-D view of the robot beside the learning curves, with the tables underneath."""
+def _robot_view(focus: Sequence[float]) -> rrb.Spatial3DView:
+    # The floor is long and the robot small: a fitted view would show a speck, so look at `focus` from 1.3 m.
+    x, _, z = focus
+    return rrb.Spatial3DView(
+        name="crawler",
+        origin="/",
+        contents=["/visual_geometries/**", "/bodies/**"],
+        eye_controls=rrb.EyeControls3D(
+            kind=rrb.Eye3DKind.Orbital, position=[x, -1.3, z + 0.45], look_target=[x, 0.0, z], eye_up=[0, 0, 1]
+        ),
+    )
+
+
+def _heatmap(name: str, origin: str) -> rrb.TensorView:
+    return rrb.TensorView(name=name, origin=origin, scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"))
+
+
+def training_blueprint(focus: Sequence[float]) -> rrb.Blueprint:
+    """3-D view of the robot (looking at `focus`) beside the learning curves, with the tables underneath."""
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
-                rrb.Spatial3DView(name="crawler", origin="/", contents=["/visual_geometries/**", "/bodies/**"]),
+                _robot_view(focus),
                 rrb.Vertical(
                     rrb.TimeSeriesView(name="reward (m per decision)", origin="/metrics/reward"),
                     rrb.TimeSeriesView(name="greedy speed (m per decision)", origin="/metrics/greedy_speed"),
@@ -35,23 +52,26 @@ def training_blueprint() -> rrb.Blueprint:
                 ),
             ),
             rrb.Horizontal(
-                rrb.TensorView(name="max Q (arm x hand)", origin="/tables/max_q"),
-                rrb.TensorView(name="visits (arm x hand)", origin="/tables/visits"),
-                rrb.TensorView(name="greedy action (arm x hand)", origin="/tables/greedy_action"),
+                _heatmap("max Q (arm x hand)", "/tables/max_q"),
+                _heatmap("visits (arm x hand)", "/tables/visits"),
+                _heatmap("greedy action: 0 arm up, 1 arm down, 2 hand up, 3 hand down", "/tables/greedy_action"),
             ),
             row_shares=[3, 2],
         ),
+        # Open at the end of training (the learnt gait, whole curves); scrub back to watch it learn.
+        rrb.TimePanel(timeline="decision", play_state="following", state="collapsed"),
         collapse_panels=True,
     )
 
 
-def replay_blueprint() -> rrb.Blueprint:
+def replay_blueprint(focus: Sequence[float]) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(name="crawler", origin="/", contents=["/visual_geometries/**", "/bodies/**"]),
-            rrb.TimeSeriesView(name="speed", origin="/replay"),
+            _robot_view(focus),
+            rrb.TimeSeriesView(name="speed (m/s)", origin="/replay"),
             column_shares=[3, 2],
         ),
+        rrb.TimePanel(timeline="time", play_state="playing"),
         collapse_panels=True,
     )
 
@@ -63,7 +83,8 @@ class Recording:
         path: the .rrd file to write.
         model: the MuJoCo model whose geometry and poses are recorded.
         recording_id: rerun recording id; resumed segments of one run share it so the viewer merges them.
-        blueprint: the default layout stored in the file.
+        blueprint: the default layout for a robot position; stored with the start position, and again on
+            `close` with the last recorded one, where the time cursor opens (training) .
         timeline: "decision" (a sequence, for training) or "time" (seconds, for replays); the geometry is
             logged at its start, since rerun-loader-mjcf logs capsules at the current time, not as static.
     """
@@ -73,16 +94,21 @@ class Recording:
         path: Path,
         model: mujoco.MjModel,
         recording_id: str,
-        blueprint: rrb.Blueprint,
+        blueprint: Callable[[Sequence[float]], rrb.Blueprint],
         timeline: str = "decision",
     ) -> None:
         self.path = path
         self.stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
         try:
-            self.stream.save(path, default_blueprint=blueprint)
+            self.stream.save(path)
         except Exception as exc:  # rerun raises its own error types for I/O problems
             raise CrawlerError(f"cannot write the recording {path}: {exc}") from None
         self.model = model
+        self._blueprint = blueprint
+        self._torso = model.body("torso").id
+        # Training recordings open at their last decision, so the camera goes where the robot ended up.
+        self._focus_follows = timeline == "decision"
+        self._tables: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
         self._scratch = mujoco.MjData(model)
         self._mjcf = MJCFLogger(model)
         self.stream.set_log_time_enabled(False)  # our own timelines say when; wall-clock time is noise here
@@ -91,6 +117,10 @@ class Recording:
         else:
             self.stream.set_time("time", duration=0.0)
         self._mjcf.log_model(recording=self.stream)  # each file opens on its own, so each has the geometry
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        self._focus = data.xpos[self._torso].copy()
+        self.stream.send_blueprint(blueprint(self._focus))
 
     # --- poses ---
     def _body_poses(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -108,6 +138,8 @@ class Recording:
     def send_poses(self, index: rr.TimeColumn, qpos: np.ndarray) -> None:
         """Body poses for joint positions `qpos` (T, nq) at the times in `index`."""
         positions, quaternions = self._body_poses(qpos)
+        if self._focus_follows:
+            self._focus = positions[-1, self._torso]
         for body in range(1, self.model.nbody):  # body 0 is the world
             rr.send_columns(
                 self._mjcf.paths.body_path(self.model.body(body).name),
@@ -141,21 +173,26 @@ class Recording:
     def log_tables(
         self, decision: int, q_values: np.ndarray, visits: np.ndarray, policy: np.ndarray, shape: tuple[int, int]
     ) -> None:
-        """Q-table (max over actions), visit counts and greedy action as arm x hand grids."""
-        self.stream.set_time("decision", sequence=decision)
-        rr.log(
-            "tables/max_q",
-            rr.Tensor(q_values.max(axis=1).reshape(shape), dim_names=["arm", "hand"]),
-            recording=self.stream,
+        """Queue the Q-table (max over actions), visit counts and greedy action as arm x hand grids."""
+        self._tables.append(
+            (decision, q_values.max(axis=1).reshape(shape), visits.sum(axis=1).reshape(shape), policy.reshape(shape))
         )
-        rr.log(
-            "tables/visits",
-            rr.Tensor(visits.sum(axis=1).reshape(shape), dim_names=["arm", "hand"]),
-            recording=self.stream,
-        )
-        rr.log(
-            "tables/greedy_action", rr.Tensor(policy.reshape(shape), dim_names=["arm", "hand"]), recording=self.stream
-        )
+
+    def flush_tables(self) -> None:
+        """Log the queued table snapshots (a few per run: one per evaluation, not per decision)."""
+        for decision, max_q, visits, policy in self._tables:
+            self.stream.set_time("decision", sequence=decision)
+            for entity, grid, value_range in (
+                ("tables/max_q", max_q, (float(max_q.min()), float(max_q.max()))),
+                ("tables/visits", visits, (0.0, float(visits.max()))),
+                ("tables/greedy_action", policy, (0.0, 3.0)),
+            ):
+                low, high = value_range
+                tensor = rr.Tensor(
+                    grid.astype(np.float32), dim_names=["arm", "hand"], value_range=(low, max(high, low + 1e-9))
+                )
+                rr.log(entity, tensor, recording=self.stream)
+        self._tables.clear()
 
     # --- replay ---
     def log_replay(self, times: np.ndarray, qpos: np.ndarray, x_velocity: np.ndarray, mean_speed: np.ndarray) -> None:
@@ -167,5 +204,8 @@ class Recording:
 
     def close(self) -> None:
         """Flush everything to the file and close it (complete .rrd with footer)."""
+        self.flush_tables()
+        if self._focus_follows:
+            self.stream.send_blueprint(self._blueprint(self._focus))
         self.stream.flush()
         self.stream.disconnect()

@@ -64,7 +64,7 @@ def replay(
             writer.close()
     distance = info["x_position"] - x_start
     seconds = float(env.physics.data.time) - t_start
-    recording = Recording(output, env.physics.model, f"replay-{folder.path.name}", replay_blueprint(), timeline="time")
+    recording = Recording(output, env.physics.model, f"replay-{folder.path.name}", replay_blueprint, timeline="time")
     t = np.asarray(times) - t_start
     positions = np.asarray(qpos)
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -134,11 +134,13 @@ def train_session(
             folder.recording_file(run.decision),
             run.env.physics.model,
             recording_id,
-            training_blueprint(),
+            training_blueprint,
         )
         sink = _RecordingSink(recording, run)
 
     def save() -> None:
+        if sink is not None:
+            sink.recording.flush_tables()
         run.save_checkpoint(folder.checkpoint_file)
         write_text_atomically(folder.metrics_file, run.metrics_csv())
 
