@@ -93,7 +93,7 @@ HYPERPARAMETER_FLAGS: list[tuple[str, type, str]] = [
     ("epsilon_schedule", str, "qlearning: constant, linear or exponential decay of epsilon"),
     ("epsilon_final", float, "qlearning: epsilon reached by the decay (default 0.05)"),
     ("epsilon_decay_decisions", float, "qlearning: decisions of the linear decay / exponential time constant"),
-    ("k", float, "explore: bonus scale of f(u, n) = u + k/n (default reward_bound / (1 - gamma))"),
+    ("k", float, "explore: bonus scale of f(u, n) = u + k/(n+1) (default reward_bound / (4 (1 - gamma)))"),
     ("initial_q", float, "qlearning/explore: initial Q value (optimistic initialisation allowed; default 0)"),
     ("reward_bound", float, "explore/rmax: bound on one decision's reward in metres (default: from the robot)"),
     ("known_visits", int, "rmax: visits after which a pair is known, not optimistic (default 1)"),

@@ -27,9 +27,14 @@ class ExplorationQAgent(Agent):
     Arguments (all keyword-only after ``n_states``, ``n_actions``):
         seed: RNG seed (tie-breaking only), see ``Agent``. Default None.
         k: bonus scale, >= 0; 0 turns this into greedy Q-learning. Default None, meaning
-            ``reward_bound / (1 - gamma)``: the bonus must be on the scale of Q-values, not of one
-            reward, or the agent locks into the first positive loop it finds (on the classic crawler a
-            small k never left it; k = 50 at gamma = 0.9 found the gait). The resolved value is stored.
+            ``reward_bound / (4 * (1 - gamma))``, a quarter of the largest possible Q-value: the bonus
+            must be on the scale of Q-values, not of one reward, or the agent locks into the first
+            positive loop it finds (on the classic crawler a small k never left it; k = 50 at
+            gamma = 0.9 found the gait), but a bonus as large as the largest Q keeps it exploring
+            long after it has found the gait. On Crawler-v0 (10 seeds, 10,000 decisions, bound
+            0.059 m): k = 0.59 (the full bound) ended at a median 0 % of the optimal speed, k = 0.3 at
+            64 %, k = 0.15 (the quarter) at 84 %, k = 0.05 at 46 % (6,000 decisions). The resolved
+            value is stored.
         reward_bound: an upper bound on |reward| of one step, > 0; only used for the default of ``k``.
             Default 1.0, right for 0/1-reward tasks; set it from the task (e.g. the furthest one bucket
             move can carry the body).
@@ -84,7 +89,7 @@ class ExplorationQAgent(Agent):
         reward_bound = check_real("reward_bound", reward_bound, 0.0, low_open=True)
         td_settings = check_td_settings(alpha, alpha_schedule, omega, gamma, initial_q)
         checked: dict[str, Any] = {
-            "k": reward_bound / (1.0 - td_settings["gamma"]) if k is None else check_real("k", k, 0.0),
+            "k": reward_bound / (4.0 * (1.0 - td_settings["gamma"])) if k is None else check_real("k", k, 0.0),
             "reward_bound": reward_bound,
             **td_settings,
         }

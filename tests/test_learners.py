@@ -398,8 +398,9 @@ def test_error_messages_say_what_to_change() -> None:
         OptimisticModelAgent(5_000, 4)
 
 
-def test_default_k_is_the_q_value_scale() -> None:
-    assert ExplorationQAgent(2, 2, reward_bound=5.0, gamma=0.9).k == pytest.approx(50.0)
+def test_default_k_is_on_the_q_value_scale() -> None:
+    # A quarter of the largest possible Q-value, reward_bound / (1 - gamma) = 50.
+    assert ExplorationQAgent(2, 2, reward_bound=5.0, gamma=0.9).k == pytest.approx(12.5)
     assert ExplorationQAgent(2, 2, k=3.0).hyperparameters()["k"] == 3.0
 
 
