@@ -1,0 +1,84 @@
+"""Learning-speed regression tests on Crawler-v0 (default 9 x 13 buckets), against the oracle's yardstick.
+
+Fixed seeds 0-9, default hyperparameters, the one training loop (through `crawler.compare`). Thresholds sit
+at a margin from the figures measured by `crawler compare --seeds 20` on this machine (seeds 0-9 quoted).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from crawler.compare import Comparison, compare
+from crawler.experiment import EnvConfig
+from crawler.oracle import solve_oracle
+
+SEEDS = list(range(10))
+
+
+@pytest.fixture(scope="module")
+def yardstick() -> float:
+    # Measured: 9.559 mm per decision (the 14-move optimal cycle, executed).
+    return solve_oracle(EnvConfig()).yardstick
+
+
+@pytest.fixture(scope="module")
+def rmax(yardstick: float) -> Comparison:
+    return compare(["rmax"], SEEDS, 1500, yardstick, jobs=2)
+
+
+@pytest.fixture(scope="module")
+def model_free(yardstick: float) -> Comparison:
+    return compare(["explore", "qlearning"], SEEDS, 10000, yardstick, jobs=2)
+
+
+def _per_seed(comparison: Comparison, agent: str, field: str) -> np.ndarray:
+    values = [getattr(r, field) for r in comparison.results if r.agent == agent]
+    return np.array([np.nan if v is None else v for v in values], dtype=float)
+
+
+def test_yardstick_is_the_known_optimal_gait(yardstick: float) -> None:
+    assert 0.0085 < yardstick < 0.0105
+
+
+def test_rmax_is_stable_at_90_percent_within_a_few_hundred_decisions(rmax: Comparison) -> None:
+    # Measured (seeds 0-9): stable at >= 90 % from 200-500 decisions, median 300, 10 of 10 seeds; final speed
+    # 100 % of the yardstick on every seed. Issue target: median <= 1,500, 19/20 within 3,000.
+    stable = _per_seed(rmax, "rmax", "decisions_to_stable")
+    assert np.isfinite(stable).sum() >= 9
+    assert np.nanmedian(stable) <= 600
+    assert np.median(_per_seed(rmax, "rmax", "final_fraction")) >= 0.95
+
+
+def test_every_agent_learns_a_forward_gait_quickly(rmax: Comparison, model_free: Comparison) -> None:
+    # Measured first forward greedy gait (> 0.5 mm/decision), seeds 0-9: rmax median 100 (100-300),
+    # explore median 300 (100-1,300), qlearning median 200 (100-800).
+    for comparison, agent, limit in ((rmax, "rmax", 300), (model_free, "explore", 800), (model_free, "qlearning", 600)):
+        forward = _per_seed(comparison, agent, "decisions_to_forward")
+        assert np.isfinite(forward).all(), agent
+        assert np.median(forward) <= limit, agent
+
+
+def test_model_free_agents_reach_most_of_the_optimal_speed(model_free: Comparison) -> None:
+    # Measured after 10,000 decisions, seeds 0-9: final greedy speed median 93 % (qlearning, 83-94 %) and 89 %
+    # (explore, 77-94 %); stable at >= 90 % on 7/10 (qlearning, median 9,700) and 5/10 seeds (explore).
+    for agent, reached_at_least in (("qlearning", 4), ("explore", 2)):
+        assert np.median(_per_seed(model_free, agent, "final_fraction")) >= 0.8, agent
+        assert np.isfinite(_per_seed(model_free, agent, "decisions_to_stable")).sum() >= reached_at_least, agent
+
+
+def test_exploration_pays_off(rmax: Comparison, model_free: Comparison, yardstick: float) -> None:
+    # What the measurements show, on the same seeds:
+    # - the exploration function pays far less regret than epsilon-greedy (epsilon = 0.8 keeps wandering):
+    #   median 54.7 m against 87.6 m after 10,000 decisions; every explore seed below every qlearning seed;
+    # - but it does NOT reach a stable 90 % gait sooner (5/10 seeds against 7/10), so that is not asserted;
+    # - the model-based agent beats both on both: regret 4.6 m after 1,500 decisions (and 4.5 m after 10,000).
+    explore_regret = _per_seed(model_free, "explore", "cumulative_regret")
+    qlearning_regret = _per_seed(model_free, "qlearning", "cumulative_regret")
+    assert np.median(explore_regret) < 0.8 * np.median(qlearning_regret)
+    rmax_regret = _per_seed(rmax, "rmax", "cumulative_regret")
+    assert np.median(rmax_regret) < 0.25 * np.median(explore_regret)
+    rmax_stable = np.nan_to_num(_per_seed(rmax, "rmax", "decisions_to_stable"), nan=1500)
+    for agent in ("explore", "qlearning"):
+        stable = np.nan_to_num(_per_seed(model_free, agent, "decisions_to_stable"), nan=10000)
+        assert np.median(rmax_stable) * 5 < np.median(stable), agent
