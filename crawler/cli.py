@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -37,22 +38,28 @@ def _positive_int(text: str) -> int:
 
 
 def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
+    # Defaults are None so that `train --resume` can tell a flag that was given from one that was not.
     group = parser.add_argument_group("environment")
-    group.add_argument("--arm-buckets", type=int, default=9, help="number of arm angle buckets (default 9)")
-    group.add_argument("--hand-buckets", type=int, default=13, help="number of hand angle buckets (default 13)")
+    group.add_argument("--arm-buckets", type=int, default=None, help="number of arm angle buckets (default 9)")
+    group.add_argument("--hand-buckets", type=int, default=None, help="number of hand angle buckets (default 13)")
     group.add_argument("--xml", default=None, help="MJCF model file (default: the packaged crawler)")
 
 
-def _env_kwargs(args: argparse.Namespace) -> dict[str, object]:
-    return {"xml_file": args.xml, "arm_buckets": args.arm_buckets, "hand_buckets": args.hand_buckets}
+def _env_config(args: argparse.Namespace) -> EnvConfig:
+    from crawler.experiment import EnvConfig
+
+    return EnvConfig(
+        xml_file=str(Path(args.xml).resolve()) if args.xml else None,
+        arm_buckets=args.arm_buckets if args.arm_buckets is not None else 9,
+        hand_buckets=args.hand_buckets if args.hand_buckets is not None else 13,
+    )
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """Run the hand-written gait and its reverse, print their speeds."""
-    from crawler.env import CrawlerEnv
     from crawler.gaits import gait_speed, handwritten_gait, reverse_gait
 
-    env = CrawlerEnv(**_env_kwargs(args))  # type: ignore[arg-type]
+    env = _env_config(args).make()
     start, actions = handwritten_gait(env)
     forward = gait_speed(env, start, actions, cycles=args.cycles)
     backward = gait_speed(env, *reverse_gait(start, actions), cycles=args.cycles)
@@ -66,7 +73,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """Decisions per second of env.step and of the bare mj_step loop doing the same physics work."""
     from crawler.bench import measure_throughput
 
-    result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **_env_kwargs(args))
+    env = dataclasses.asdict(_env_config(args))
+    result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **env)
     steps = result.physics_steps / result.decisions
     print(f"{result.decisions} decisions, {steps:.1f} physics steps per decision (best of {args.rounds} rounds)")
     print(f"  env.step         : {result.env_decisions_per_second:8.0f} decisions/s")
@@ -130,11 +138,9 @@ def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
     )
     hyper = parser.add_argument_group("agent hyperparameters (each agent takes only its own)")
     for name, kind, text in HYPERPARAMETER_FLAGS:
-        hyper.add_argument("--" + name.replace("_", "-"), dest=f"hp_{name}", type=kind, default=None, help=text)
-    env = parser.add_argument_group("environment")
-    env.add_argument("--arm-buckets", type=int, default=None, help="number of arm angle buckets (default 9)")
-    env.add_argument("--hand-buckets", type=int, default=None, help="number of hand angle buckets (default 13)")
-    env.add_argument("--xml", default=None, help="MJCF model file (default: the packaged crawler)")
+        flag = "--" + name.replace("_", "-")
+        hyper.add_argument(flag, dest=f"hp_{name}", metavar=name.upper(), type=kind, default=None, help=text)
+    _add_env_arguments(parser)
 
 
 def _run_config(args: argparse.Namespace) -> RunConfig:
@@ -289,16 +295,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
     else:
         print(f"  open it with: rerun {result.recording}   (or: rerun --web-viewer {result.recording})")
     return 0
-
-
-def _env_config(args: argparse.Namespace) -> EnvConfig:
-    from crawler.experiment import EnvConfig
-
-    return EnvConfig(
-        xml_file=str(Path(args.xml).resolve()) if args.xml else None,
-        arm_buckets=args.arm_buckets if args.arm_buckets is not None else 9,
-        hand_buckets=args.hand_buckets if args.hand_buckets is not None else 13,
-    )
 
 
 def cmd_optimal(args: argparse.Namespace) -> int:
@@ -502,9 +498,7 @@ def build_parser() -> argparse.ArgumentParser:
     optimal.add_argument("--seed", type=int, default=0, help="seed of the walk (default 0)")
     optimal.add_argument("--no-cache", action="store_true", help="solve again even if a cached result exists")
     optimal.add_argument("--json", action="store_true", help="print the whole result as JSON")
-    optimal.add_argument("--arm-buckets", type=int, default=None, help="number of arm angle buckets (default 9)")
-    optimal.add_argument("--hand-buckets", type=int, default=None, help="number of hand angle buckets (default 13)")
-    optimal.add_argument("--xml", default=None, help="MJCF model file (default: the packaged crawler)")
+    _add_env_arguments(optimal)
     optimal.set_defaults(handler=cmd_optimal)
 
     compare = commands.add_parser(
@@ -541,9 +535,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="folder for results.csv, curves.png, summary.md (default logs/compare-<time>/)",
     )
-    compare.add_argument("--arm-buckets", type=int, default=None, help="number of arm angle buckets (default 9)")
-    compare.add_argument("--hand-buckets", type=int, default=None, help="number of hand angle buckets (default 13)")
-    compare.add_argument("--xml", default=None, help="MJCF model file (default: the packaged crawler)")
+    _add_env_arguments(compare)
     compare.set_defaults(handler=cmd_compare)
     return parser
 
