@@ -265,9 +265,9 @@ class _TrainingProgress:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Replay a run's learned greedy gait and record it at physics rate for the rerun viewer."""
-    import shutil
     import subprocess
 
+    from crawler.executables import installed_command
     from crawler.replay import replay
     from crawler.run_folder import RunFolder
 
@@ -283,7 +283,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     print(f"  recording: {result.recording}")
     if result.video:
         print(f"  video: {result.video}")
-    viewer = shutil.which("rerun") or "rerun"
+    viewer = installed_command("rerun")
     if args.spawn:
         if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             raise CrawlerError("--spawn needs a display; use --web, or open the file on a machine with one")
@@ -293,7 +293,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         with contextlib.suppress(KeyboardInterrupt):
             subprocess.run([viewer, "--web-viewer", str(result.recording)], check=False)
     else:
-        print(f"  open it with: rerun {result.recording}   (or: rerun --web-viewer {result.recording})")
+        print(f"  open it with: {viewer} {result.recording}   (or: {viewer} --web-viewer {result.recording})")
     return 0
 
 

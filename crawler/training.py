@@ -21,6 +21,7 @@ from types import FrameType
 import numpy as np
 
 from crawler.errors import CrawlerError
+from crawler.executables import installed_command
 from crawler.experiment import EvaluationRow, RunConfig, TrainingRun, write_text_atomically
 from crawler.record import Recording, training_blueprint
 from crawler.run_folder import RunFolder
@@ -202,11 +203,11 @@ def summary_lines(result: SessionResult) -> list[str]:
         lines.append(f"  physics divergences recovered: {run.env.divergences}")
     lines.append(f"  run folder: {folder.path}")
     for path in result.recordings:
-        lines.append(f"  recording: {path}   (open with: rerun {path})")
+        lines.append(f"  recording: {path}   (open with: {installed_command('rerun')} {path})")
     if result.completed:
-        lines.append(f"  replay the gait: crawler replay {folder.path}")
+        lines.append(f"  replay the gait: {installed_command('crawler')} replay {folder.path}")
     else:
-        lines.append(f"  resume with: crawler train --resume {folder.path}")
+        lines.append(f"  resume with: {installed_command('crawler')} train --resume {folder.path}")
     return lines
 
 

@@ -68,7 +68,7 @@ def test_signal_mid_run_saves_and_resume_matches_a_straight_run(tmp_path: Path, 
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == code, stderr
-    assert "resume with: crawler train --resume" in stderr
+    assert "resume with: " in stderr and f"crawler train --resume {run_dir}" in stderr
     assert "Traceback" not in stderr
     _, meta = read_checkpoint(run_dir / "checkpoint.npz")
     stopped = meta["decision"]
