@@ -78,7 +78,7 @@ class RecordingOverhead:
         return self.seconds_with / self.seconds_without - 1.0
 
 
-def measure_recording_overhead(decisions: int = 2000, agent: str = "qlearning", rounds: int = 2) -> RecordingOverhead:
+def measure_recording_overhead(decisions: int = 2000, agent: str = "qlearning", rounds: int = 3) -> RecordingOverhead:
     """Wall time of the same training run with and without the rerun recording (best of `rounds` each)."""
     import tempfile
     from pathlib import Path
@@ -94,3 +94,35 @@ def measure_recording_overhead(decisions: int = 2000, agent: str = "qlearning", 
                 result = train_session(config, Path(folder) / f"{round_}-{record}", record=record)
                 best[record] = min(best[record], result.seconds)
     return RecordingOverhead(decisions, best[False], best[True])
+
+
+def measure_agent_throughput(agent: str, decisions: int = 5000, seed: int = 0) -> float:
+    """Decisions per second of an agent alone (act + update), on the crawler's bucket graph without physics.
+
+    Rewards are a fixed random table on the scale of the real ones (±10 mm), so model-based planning does
+    the same kind of work as in training; the physics is left out to show what the learner itself costs.
+    """
+    import learners
+
+    env = CrawlerEnv()
+    rng = np.random.default_rng(seed)
+    rewards = rng.normal(0.0, 0.01, size=(env.n_states, 4))
+    next_state = np.array(
+        [[env.state_index(*env.next_buckets(*env.buckets(s), a)) for a in range(4)] for s in range(env.n_states)]
+    )
+    masks = env.action_masks
+    hyper = {"reward_bound": env.max_step_reward} if agent in ("explore", "rmax") else {}
+    learner = learners.make_agent(agent, env.n_states, 4, seed=seed, **hyper)
+    state = env.state_index(env.arm_buckets // 2, env.hand_buckets // 2)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        began = time.perf_counter()
+        for _ in range(decisions):
+            action = learner.act(state, masks[state])
+            following = int(next_state[state, action])
+            learner.update(state, action, float(rewards[state, action]), following, masks[following])
+            state = following
+        seconds = time.perf_counter() - began
+    env.close()
+    return decisions / seconds

@@ -80,14 +80,21 @@ def cmd_bench(args: argparse.Namespace) -> int:
     print(f"  env.step         : {result.env_decisions_per_second:8.0f} decisions/s")
     print(f"  bare mj_step loop: {result.raw_decisions_per_second:8.0f} decisions/s")
     print(f"  ratio            : {result.ratio:8.3f}  (target ≥ 0.85)")
+    if args.agents:
+        from crawler.bench import measure_agent_throughput
+
+        print(f"agents alone (act + update, no physics), {args.decisions} decisions on the bucket graph:")
+        for agent in ("qlearning", "explore", "rmax"):
+            print(f"  {agent:<10}: {measure_agent_throughput(agent, args.decisions, args.seed):8.0f} decisions/s")
     if args.recording:
         from crawler.bench import measure_recording_overhead
 
-        cost = measure_recording_overhead(args.decisions)
-        print(f"training {cost.decisions} decisions (qlearning), best of 2 rounds each:")
-        print(f"  without recording: {cost.seconds_without:6.2f} s")
-        print(f"  with recording   : {cost.seconds_with:6.2f} s")
-        print(f"  overhead         : {cost.overhead:6.1%}  (target ≤ 10 %)")
+        for agent in ("qlearning", "rmax"):
+            cost = measure_recording_overhead(args.decisions, agent)
+            print(f"training {cost.decisions} decisions ({agent}), best of 3 rounds each:")
+            print(f"  without recording: {cost.seconds_without:6.2f} s")
+            print(f"  with recording   : {cost.seconds_with:6.2f} s")
+            print(f"  overhead         : {cost.overhead:6.1%}  (target ≤ 10 %)")
     return 0
 
 
@@ -438,6 +445,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--decisions", type=_positive_int, default=2000, help="decisions per round (default 2000)")
     bench.add_argument("--rounds", type=_positive_int, default=3, help="timed rounds, best kept (default 3)")
     bench.add_argument("--seed", type=int, default=0, help="seed of the random actions (default 0)")
+    bench.add_argument("--agents", action="store_true", help="also measure each agent alone (act + update)")
     bench.add_argument(
         "--recording", action="store_true", help="also measure what the rerun recording adds to training time"
     )

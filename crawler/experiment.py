@@ -131,6 +131,7 @@ class TrainingRun:
         self.rewards = np.zeros(config.decisions)
         self.qpos = np.zeros((config.decisions, self.env.physics.model.nq))
         self.evaluations: list[EvaluationRow] = []
+        self.greedy_policy: np.ndarray | None = None  # the policy of the last evaluation
         # The last evaluation's rollout: (visited states, actions taken there, speed). The physics is
         # deterministic, so a policy that agrees on those states repeats the rollout exactly.
         self._last_rollout: tuple[np.ndarray, np.ndarray, float] | None = None
@@ -200,6 +201,7 @@ class TrainingRun:
     def greedy_speed(self) -> float:
         """Speed (metres per decision) of the current greedy policy, measured on the evaluation env."""
         policy = self.agent.greedy_policy(self.env.action_masks)
+        self.greedy_policy = policy
         if self._last_rollout is not None:
             visited, actions, speed = self._last_rollout
             if np.array_equal(policy[visited], actions):

@@ -64,11 +64,19 @@ def _catch_stop_signals(stop: _StopRequest) -> Iterator[None]:
 
 
 class _RecordingSink:
-    """Feeds a `Recording` from the run's history in batches, one batch per evaluation."""
+    """Feeds a `Recording` from the run's history in batches, one batch per evaluation.
+
+    The tables (Q, visits, greedy action) go in at every `TABLE_EVERY`-th evaluation and at the end: each
+    snapshot costs about a millisecond in rerun's tensor encoding, the per-decision data much less.
+    """
+
+    TABLE_EVERY = 5
 
     def __init__(self, recording: Recording, run: TrainingRun) -> None:
         self.recording, self.run = recording, run
         self.logged_decisions = run.decision
+        self.evaluations = 0
+        self.tables_at = -1
 
     def on_evaluation(self, row: EvaluationRow) -> None:
         run, start = self.run, self.logged_decisions
@@ -83,18 +91,22 @@ class _RecordingSink:
                 "cumulative_regret": [row.cumulative_regret],
             },
         )
-        env = run.env
-        self.recording.log_tables(
-            row.decision,
-            run.agent.q_values(),
-            run.agent.visit_counts(),
-            run.agent.greedy_policy(env.action_masks),
-            (env.arm_buckets, env.hand_buckets),
-        )
+        self.evaluations += 1
+        if self.evaluations % self.TABLE_EVERY == 0:
+            self._log_tables()
+
+    def _log_tables(self) -> None:
+        run, env = self.run, self.run.env
+        policy = run.greedy_policy if run.greedy_policy is not None else run.agent.greedy_policy(env.action_masks)
+        shape = (env.arm_buckets, env.hand_buckets)
+        self.recording.log_tables(run.decision, run.agent.q_values(), run.agent.visit_counts(), policy, shape)
+        self.tables_at = run.decision
 
     def close(self) -> None:
         run, start = self.run, self.logged_decisions
         self.recording.log_decisions(start, run.rewards[start : run.decision], run.qpos[start : run.decision])
+        if self.tables_at != run.decision:
+            self._log_tables()
         self.recording.close()
 
 

@@ -103,7 +103,8 @@ def test_recording_holds_the_expected_entities_and_rows(tmp_path: Path) -> None:
     assert rows["/bodies/torso"] >= 300 and rows["/bodies/hand"] >= 300  # + the initial pose
     assert rows["/metrics/greedy_speed"] == evaluations
     assert rows["/metrics/exploration"] == evaluations
-    assert rows["/tables/max_q"] == evaluations and rows["/tables/greedy_action"] == evaluations
+    # Tables at every 5th evaluation (decision 250) and at the end (300).
+    assert rows["/tables/max_q"] == 2 and rows["/tables/greedy_action"] == 2 and rows["/tables/visits"] == 2
     assert any(entity.startswith("/visual_geometries/torso") for entity in rows)
     assert "/metrics/cumulative_regret" not in rows  # no yardstick given: no made-up regret
 
