@@ -298,7 +298,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     elif args.web:
         print("  serving the web viewer on localhost (Ctrl-C to stop)")
         with contextlib.suppress(KeyboardInterrupt):
-            subprocess.run([viewer, "--web-viewer", str(result.recording)], check=False)
+            subprocess.run([viewer, "--web-viewer", "--bind", "127.0.0.1", str(result.recording)], check=False)
     else:
         print(f"  open it with: {viewer} {result.recording}   (or: {viewer} --web-viewer {result.recording})")
     return 0
