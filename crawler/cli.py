@@ -383,13 +383,16 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from crawler.compare import compare
+    from crawler.compare import compare, validate_comparison
     from crawler.oracle import solve_oracle
     from crawler.run_folder import RunFolder
 
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
     settings = _agent_settings(args.set or [], agents)
     env = _env_config(args)
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    validate_comparison(agents, seeds, args.decisions, settings, args.eval_interval, args.threshold, args.jobs)
+    env.make().close()  # a bad model or discretisation fails here, before the oracle's walk
     output = Path(args.output_dir) if args.output_dir else Path("logs") / f"compare-{time.strftime('%Y%m%d-%H%M%S')}"
     RunFolder.create(output)
     oracle = solve_oracle(env)

@@ -410,24 +410,29 @@ def _single_threaded_children() -> Iterator[None]:
                 os.environ[name] = value
 
 
-def _validate(
+def validate_comparison(
     agents: list[str],
     seeds: list[int],
     decisions: int,
-    yardstick: float,
     hyperparameters: dict[str, dict],
     eval_interval: int,
     threshold: float,
     jobs: int,
+    yardstick: float | None = None,
 ) -> None:
-    """Catch what a user can get wrong here, before any worker starts."""
+    """Catch what a user can get wrong, before any worker starts (and, from the CLI, before the oracle runs).
+
+    `yardstick=None` skips its check, for callers that have not solved the oracle yet.
+    """
     if not agents:
         raise CrawlerError("give at least one agent to compare")
     if not seeds:
         raise CrawlerError("give at least one seed")
     if len(set(agents)) != len(agents) or len(set(seeds)) != len(seeds):
         raise CrawlerError("agents and seeds must not repeat")
-    if not (isinstance(yardstick, int | float) and math.isfinite(yardstick) and yardstick > 0):
+    if yardstick is not None and not (
+        isinstance(yardstick, int | float) and math.isfinite(yardstick) and yardstick > 0
+    ):
         raise CrawlerError(f"the yardstick (optimal speed) must be a positive number of metres, got {yardstick!r}")
     if not 0 < threshold <= 1:
         raise CrawlerError(f"threshold is a fraction of the optimal speed in (0, 1], got {threshold!r}")
@@ -448,6 +453,10 @@ def _validate(
             raise CrawlerError(
                 f"unknown hyperparameter(s) {', '.join(unknown)} for agent {agent!r}; valid: {', '.join(valid)}"
             )
+        try:  # out-of-range values: the agent's own checks, on a one-state stand-in
+            learners.make_agent(agent, 1, 4, **hyperparameters.get(agent, {}))
+        except learners.LearnerConfigError as exc:
+            raise CrawlerError(f"{agent}: {exc}") from None
 
 
 def compare(
@@ -469,7 +478,7 @@ def compare(
     """
     env = EnvConfig() if env is None else env
     hyperparameters = hyperparameters or {}
-    _validate(agents, seeds, decisions, yardstick, hyperparameters, eval_interval, threshold, jobs)
+    validate_comparison(agents, seeds, decisions, hyperparameters, eval_interval, threshold, jobs, yardstick)
     tasks = [
         (agent, seed, decisions, yardstick, env, hyperparameters.get(agent, {}), eval_interval, threshold)
         for agent in agents

@@ -1,0 +1,102 @@
+"""The `optimal`, `compare`, `demo` and `bench` commands as a user runs them, and their bad-input lines."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from crawler.cli import main
+
+SMALL = ["--arm-buckets", "5", "--hand-buckets", "7"]
+
+
+def _usage_error(args: list[str], capsys: pytest.CaptureFixture) -> str:
+    try:
+        code = main(args)
+    except SystemExit as exit_:
+        code = exit_.code
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+def test_optimal_prints_the_yardstick_cycle_gamma_table_and_markov_figures(capsys: pytest.CaptureFixture) -> None:
+    assert main(["optimal", *SMALL]) == 0
+    out = capsys.readouterr().out
+    for expected in (
+        "optimal speed (model",
+        "relative value iteration",
+        "executed in the simulator",
+        "yardstick (best executed)",
+        "0.8 ",
+        "0.99",
+        "reward spread",
+        "next-state purity",
+    ):
+        assert expected in out, expected
+
+
+def test_compare_writes_csv_png_and_summary(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out_dir = tmp_path / "cmp"
+    args = [
+        "compare",
+        "--agents",
+        "rmax,qlearning",
+        "--seeds",
+        "2",
+        "--decisions",
+        "300",
+        "--jobs",
+        "1",
+        "--set",
+        "qlearning.epsilon=0.5",
+        "--output-dir",
+        str(out_dir),
+        *SMALL,
+    ]
+    assert main(args) == 0
+    rows = list(csv.DictReader((out_dir / "results.csv").open()))
+    assert [(r["agent"], r["seed"]) for r in rows] == [
+        ("rmax", "0"),
+        ("rmax", "1"),
+        ("qlearning", "0"),
+        ("qlearning", "1"),
+    ]
+    assert (out_dir / "curves.png").stat().st_size > 10_000
+    assert "| rmax |" in (out_dir / "summary.md").read_text()
+    assert "rmax" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["compare", "--set", "qlearning.epsilon"], "AGENT.NAME=VALUE"),
+        (["compare", "--agents", "rmax", "--set", "qlearning.epsilon=0.5"], "not among"),
+        (["compare", "--agents", "rmax,nope"], "nope"),
+        (["compare", "--agents", "qlearning", "--set", "qlearning.epsilon=2"], "epsilon"),
+        (["compare", "--seeds", "0"], "--seeds"),
+        (["compare", "--threshold", "1.5"], "threshold"),
+        (["optimal", "--walk-decisions", "-1"], "--walk-decisions"),
+        (["optimal", "--hand-buckets", "1"], "hand_buckets"),
+        (["demo", "--xml", "/nonexistent.xml"], "not found"),
+        (["bench", "--decisions", "0"], "--decisions"),
+        (["nonsense"], "invalid choice"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture, args: list[str], needle: str
+) -> None:
+    if args[0] == "compare":
+        args = [*args, "--output-dir", str(tmp_path / "cmp"), "--decisions", "200", *SMALL]
+    assert needle in _usage_error(args, capsys)
+
+
+def test_demo_and_bench_run(capsys: pytest.CaptureFixture) -> None:
+    assert main(["demo", *SMALL, "--cycles", "2"]) == 0
+    assert "forward" in capsys.readouterr().out
+    assert main(["bench", *SMALL, "--decisions", "100", "--rounds", "1"]) == 0
+    assert "ratio" in capsys.readouterr().out
