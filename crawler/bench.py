@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -27,9 +28,9 @@ class Throughput:
         return self.env_decisions_per_second / self.raw_decisions_per_second
 
 
-def measure_throughput(decisions: int = 2000, seed: int = 0, rounds: int = 3, **env_kwargs: object) -> Throughput:
+def measure_throughput(decisions: int = 2000, seed: int = 0, rounds: int = 3, **env_kwargs: Any) -> Throughput:
     """Time `decisions` random legal env.steps, then the bare loop doing the same physics work, `rounds` times."""
-    env = CrawlerEnv(**env_kwargs)  # type: ignore[arg-type]
+    env = CrawlerEnv(**env_kwargs)
     rng = np.random.default_rng(seed)
     _, info = env.reset(seed=seed)
     start_state = env.physics.get_state()
@@ -78,15 +79,17 @@ class RecordingOverhead:
         return self.seconds_with / self.seconds_without - 1.0
 
 
-def measure_recording_overhead(decisions: int = 2000, agent: str = "qlearning", rounds: int = 3) -> RecordingOverhead:
+def measure_recording_overhead(
+    decisions: int = 2000, agent: str = "qlearning", rounds: int = 3, **env_kwargs: Any
+) -> RecordingOverhead:
     """Wall time of the same training run with and without the rerun recording (best of `rounds` each)."""
     import tempfile
     from pathlib import Path
 
-    from crawler.experiment import RunConfig
+    from crawler.experiment import EnvConfig, RunConfig
     from crawler.training import train_session
 
-    config = RunConfig(agent=agent, decisions=decisions)
+    config = RunConfig(agent=agent, decisions=decisions, env=EnvConfig(**env_kwargs))
     best = {True: np.inf, False: np.inf}
     with tempfile.TemporaryDirectory() as folder:
         for round_ in range(rounds):
@@ -96,26 +99,25 @@ def measure_recording_overhead(decisions: int = 2000, agent: str = "qlearning", 
     return RecordingOverhead(decisions, best[False], best[True])
 
 
-def measure_agent_throughput(agent: str, decisions: int = 5000, seed: int = 0) -> float:
+def measure_agent_throughput(agent: str, decisions: int = 5000, seed: int = 0, **env_kwargs: Any) -> float:
     """Decisions per second of an agent alone (act + update), on the crawler's bucket graph without physics.
 
     Rewards are a fixed random table on the scale of the real ones (±10 mm), so model-based planning does
     the same kind of work as in training; the physics is left out to show what the learner itself costs.
     """
-    import learners
+    from threadpoolctl import threadpool_limits
 
-    env = CrawlerEnv()
+    from crawler.experiment import make_agent_for
+
+    env = CrawlerEnv(**env_kwargs)
     rng = np.random.default_rng(seed)
     rewards = rng.normal(0.0, 0.01, size=(env.n_states, 4))
     next_state = np.array(
         [[env.state_index(*env.next_buckets(*env.buckets(s), a)) for a in range(4)] for s in range(env.n_states)]
     )
     masks = env.action_masks
-    hyper = {"reward_bound": env.max_step_reward} if agent in ("explore", "rmax") else {}
-    learner = learners.make_agent(agent, env.n_states, 4, seed=seed, **hyper)
+    learner = make_agent_for(agent, env, seed, {})
     state = env.state_index(env.arm_buckets // 2, env.hand_buckets // 2)
-    from threadpoolctl import threadpool_limits
-
     with threadpool_limits(limits=1, user_api="blas"):
         began = time.perf_counter()
         for _ in range(decisions):

@@ -17,6 +17,7 @@ if TYPE_CHECKING:
     from crawler.experiment import EnvConfig, RunConfig
 
 EXIT_USAGE = 2
+EXIT_SIGINT = 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -34,6 +35,16 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
     if value <= 0:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
     return value
 
 
@@ -63,6 +74,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     start, actions = handwritten_gait(env)
     forward = gait_speed(env, start, actions, cycles=args.cycles)
     backward = gait_speed(env, *reverse_gait(start, actions), cycles=args.cycles)
+    env.close()
     print(f"hand-written gait: {len(actions)} moves per cycle from buckets {start}")
     print(f"  forward : {forward * 1000:+.2f} mm per decision")
     print(f"  reversed: {backward * 1000:+.2f} mm per decision")
@@ -85,12 +97,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         print(f"agents alone (act + update, no physics), {args.decisions} decisions on the bucket graph:")
         for agent in ("qlearning", "explore", "rmax"):
-            print(f"  {agent:<10}: {measure_agent_throughput(agent, args.decisions, args.seed):8.0f} decisions/s")
+            print(
+                f"  {agent:<10}: {measure_agent_throughput(agent, args.decisions, args.seed, **env):8.0f} decisions/s"
+            )
     if args.recording:
         from crawler.bench import measure_recording_overhead
 
         for agent in ("qlearning", "rmax"):
-            cost = measure_recording_overhead(args.decisions, agent)
+            cost = measure_recording_overhead(args.decisions, agent, **env)
             print(f"training {cost.decisions} decisions ({agent}), best of 3 rounds each:")
             print(f"  without recording: {cost.seconds_without:6.2f} s")
             print(f"  with recording   : {cost.seconds_with:6.2f} s")
@@ -129,7 +143,9 @@ def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help=f"decisions to train for; with --resume, the new total (default {defaults.decisions})",
     )
-    run.add_argument("--seed", type=int, default=None, help=f"seed of the agent (default {defaults.seed})")
+    run.add_argument(
+        "--seed", type=_non_negative_int, default=None, help=f"seed of the agent (default {defaults.seed})"
+    )
     run.add_argument(
         "--eval-interval",
         type=_positive_int,
@@ -166,18 +182,25 @@ def _run_config(args: argparse.Namespace) -> RunConfig:
         env=env,
     )
     config.validate()
-    _check_hyperparameters_apply(config)
+    _check_agent(config)
     return config
 
 
-def _check_hyperparameters_apply(config: RunConfig) -> None:
+def _check_agent(config: RunConfig) -> None:
+    """Flags that do not apply, out-of-range values, a bad model: all found now, before any slow work."""
     import learners
+    from crawler.experiment import make_agent_for
 
     accepted = set(learners.hyperparameter_names(learners.AGENTS[config.agent]))
     foreign = sorted(set(config.hyperparameters) - accepted)
     if foreign:
         flags = ", ".join("--" + name.replace("_", "-") for name in foreign)
         raise CrawlerError(f"{flags} does not apply to agent {config.agent!r}")
+    env = config.env.make()
+    try:
+        make_agent_for(config.agent, env, config.seed, config.hyperparameters)
+    finally:
+        env.close()
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -193,18 +216,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     else:
         config = _run_config(args)
         folder = Path(args.run_dir) if args.run_dir else _default_run_dir(config)
-    optimal_speed = None
-    if config is not None:
-        from crawler.run_folder import RunFolder
-
-        RunFolder.create(folder)  # fail on a bad folder before spending time on the optimal gait
-    if config is not None and not args.no_regret:
-        from crawler.oracle import solve_oracle
-
-        oracle = solve_oracle(config.env)
-        optimal_speed = oracle.yardstick
-        origin = "cached" if oracle.from_cache else f"solved in {oracle.solve_seconds:.0f} s, now cached"
-        print(f"optimal gait (for regret): {optimal_speed * 1000:.2f} mm per decision ({origin})")
     with _TrainingProgress(enabled=not args.quiet) as progress:
         result = train_session(
             config,
@@ -213,11 +224,20 @@ def cmd_train(args: argparse.Namespace) -> int:
             decisions=args.decisions,
             record=not args.no_record,
             checkpoint_interval=args.checkpoint_interval,
-            optimal_speed=optimal_speed,
+            optimal_speed_for=None if args.no_regret else _yardstick,
             on_progress=progress.update,
         )
     print_summary(result)
     return exit_code(result)
+
+
+def _yardstick(config: RunConfig) -> float:
+    from crawler.oracle import solve_oracle
+
+    oracle = solve_oracle(config.env)
+    origin = "cached" if oracle.from_cache else f"solved in {oracle.solve_seconds:.0f} s, now cached"
+    print(f"optimal gait (for regret): {oracle.yardstick * 1000:.2f} mm per decision ({origin})")
+    return oracle.yardstick
 
 
 def _run_flags(args: argparse.Namespace) -> dict[str, object]:
@@ -243,7 +263,12 @@ class _TrainingProgress:
         self._task: Any = None
 
     def __enter__(self) -> _TrainingProgress:
-        if self.enabled:
+        return self
+
+    def update(self, run: Any, row: Any) -> None:
+        if not self.enabled:
+            return
+        if self._progress is None:  # started by the first evaluation, so errors before it print alone
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
             self._progress = Progress(
@@ -255,11 +280,6 @@ class _TrainingProgress:
                 transient=True,
             )
             self._progress.__enter__()
-        return self
-
-    def update(self, run: Any, row: Any) -> None:
-        if self._progress is None:
-            return
         if self._task is None:
             self._task = self._progress.add_task(run.config.agent, total=run.config.decisions, speed="-")
         speed = f"{row.greedy_speed * 1000:+.2f} mm/decision" if row is not None else "-"
@@ -280,6 +300,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
     if args.spawn and args.web:
         raise CrawlerError("choose one of --spawn and --web")
+    if args.spawn and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise CrawlerError("--spawn needs a display; use --web, or open the file on a machine with one")
     folder = RunFolder.open(Path(args.run_dir))
     output = Path(args.output) if args.output else None
     result = replay(folder, args.decisions, output, Path(args.video) if args.video else None)
@@ -292,8 +314,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print(f"  video: {result.video}")
     viewer = installed_command("rerun")
     if args.spawn:
-        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-            raise CrawlerError("--spawn needs a display; use --web, or open the file on a machine with one")
         subprocess.Popen([viewer, str(result.recording)], start_new_session=True)
     elif args.web:
         print("  serving the web viewer on localhost (Ctrl-C to stop)")
@@ -391,8 +411,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     settings = _agent_settings(args.set or [], agents)
     env = _env_config(args)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    validate_comparison(agents, seeds, args.decisions, settings, args.eval_interval, args.threshold, args.jobs)
-    env.make().close()  # a bad model or discretisation fails here, before the oracle's walk
+    validate_comparison(agents, seeds, args.decisions, settings, args.eval_interval, args.threshold, args.jobs, env=env)
     output = Path(args.output_dir) if args.output_dir else Path("logs") / f"compare-{time.strftime('%Y%m%d-%H%M%S')}"
     RunFolder.create(output)
     oracle = solve_oracle(env)
@@ -412,7 +431,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     comparison = compare(
         agents,
-        list(range(args.first_seed, args.first_seed + args.seeds)),
+        seeds,
         args.decisions,
         oracle.yardstick,
         env=env,
@@ -447,7 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--decisions", type=_positive_int, default=2000, help="decisions per round (default 2000)")
     bench.add_argument("--rounds", type=_positive_int, default=3, help="timed rounds, best kept (default 3)")
-    bench.add_argument("--seed", type=int, default=0, help="seed of the random actions (default 0)")
+    bench.add_argument("--seed", type=_non_negative_int, default=0, help="seed of the random actions (default 0)")
     bench.add_argument("--agents", action="store_true", help="also measure each agent alone (act + update)")
     bench.add_argument(
         "--recording", action="store_true", help="also measure what the rerun recording adds to training time"
@@ -506,7 +525,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=6000,
         help="length of the exploratory walk that measures the model (default 6000)",
     )
-    optimal.add_argument("--seed", type=int, default=0, help="seed of the walk (default 0)")
+    optimal.add_argument("--seed", type=_non_negative_int, default=0, help="seed of the walk (default 0)")
     optimal.add_argument("--no-cache", action="store_true", help="solve again even if a cached result exists")
     optimal.add_argument("--json", action="store_true", help="print the whole result as JSON")
     _add_env_arguments(optimal)
@@ -519,7 +538,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--agents", default="rmax,explore,qlearning", help="comma-separated agents (default rmax,explore,qlearning)"
     )
     compare.add_argument("--seeds", type=_positive_int, default=20, help="seeds per agent (default 20)")
-    compare.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed, first-seed+1, … (default 0)")
+    compare.add_argument(
+        "--first-seed", type=_non_negative_int, default=0, help="seeds are first-seed, first-seed+1, … (default 0)"
+    )
     compare.add_argument(
         "--decisions", type=_positive_int, default=10000, help="decisions per run: the budget (default 10000)"
     )
@@ -562,6 +583,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (CrawlerError, LearnerConfigError) as exc:
         sys.stderr.write(f"crawler {args.command}: error: {exc}\n")
         return EXIT_USAGE
+    except KeyboardInterrupt:  # outside a training loop (which saves and exits by itself): nothing to keep
+        sys.stderr.write(f"crawler {args.command}: interrupted\n")
+        return EXIT_SIGINT
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ import inspect
 import math
 import multiprocessing
 import os
+import signal
 import time
 import warnings
 from collections.abc import Callable, Iterator
@@ -25,9 +26,8 @@ from typing import Any
 import numpy as np
 from rich.table import Table
 
-import learners
 from crawler.errors import CrawlerError
-from crawler.experiment import EnvConfig, RunConfig, TrainingRun
+from crawler.experiment import EnvConfig, RunConfig, TrainingRun, make_agent_for
 
 FORWARD_SPEED = 0.0005  # metres per decision: a greedy gait faster than this counts as crawling forward
 CONFIDENCE = 0.95
@@ -395,6 +395,12 @@ def _limit_threads() -> None:
         os.environ[name] = "1"
 
 
+def _start_worker() -> None:
+    _limit_threads()
+    # Ctrl-C is the parent's to handle (it cancels the queue and stops the workers), not each worker's.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 @contextmanager
 def _single_threaded_children() -> Iterator[None]:
     """Set the thread limits in os.environ while workers start (they copy it), then restore it."""
@@ -419,6 +425,7 @@ def validate_comparison(
     threshold: float,
     jobs: int,
     yardstick: float | None = None,
+    env: EnvConfig | None = None,
 ) -> None:
     """Catch what a user can get wrong, before any worker starts (and, from the CLI, before the oracle runs).
 
@@ -447,16 +454,13 @@ def validate_comparison(
         )
     for agent in agents:
         RunConfig(agent=agent, decisions=decisions, eval_interval=eval_interval).validate()
-        valid = learners.hyperparameter_names(learners.AGENTS[agent])
-        unknown = sorted(set(hyperparameters.get(agent, {})) - set(valid))
-        if unknown:
-            raise CrawlerError(
-                f"unknown hyperparameter(s) {', '.join(unknown)} for agent {agent!r}; valid: {', '.join(valid)}"
-            )
-        try:  # out-of-range values: the agent's own checks, on a one-state stand-in
-            learners.make_agent(agent, 1, 4, **hyperparameters.get(agent, {}))
-        except learners.LearnerConfigError as exc:
-            raise CrawlerError(f"{agent}: {exc}") from None
+    # Out-of-range values and tables too large: the agents' own checks, on the environment to be used.
+    environment = (env or EnvConfig()).make()
+    try:
+        for agent in agents:
+            make_agent_for(agent, environment, None, hyperparameters.get(agent, {}))
+    finally:
+        environment.close()
 
 
 def compare(
@@ -478,7 +482,7 @@ def compare(
     """
     env = EnvConfig() if env is None else env
     hyperparameters = hyperparameters or {}
-    validate_comparison(agents, seeds, decisions, hyperparameters, eval_interval, threshold, jobs, yardstick)
+    validate_comparison(agents, seeds, decisions, hyperparameters, eval_interval, threshold, jobs, yardstick, env)
     tasks = [
         (agent, seed, decisions, yardstick, env, hyperparameters.get(agent, {}), eval_interval, threshold)
         for agent in agents
@@ -494,7 +498,7 @@ def compare(
     else:
         # Spawned workers: a forked MuJoCo/BLAS state is not safe. Workers start on submit and copy os.environ.
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(min(jobs, len(tasks)), mp_context=context, initializer=_limit_threads) as pool:
+        with ProcessPoolExecutor(min(jobs, len(tasks)), mp_context=context, initializer=_start_worker) as pool:
             with _single_threaded_children():
                 futures = [pool.submit(run_seed, *task) for task in tasks]
             try:
@@ -504,8 +508,10 @@ def compare(
                     if on_result is not None:
                         on_result(result)
             except BaseException:
-                # A failed seed or Ctrl-C: do not train the seeds still queued.
+                # A failed seed or Ctrl-C: do not train the seeds still queued, nor finish the running ones.
                 pool.shutdown(wait=False, cancel_futures=True)
+                for process in list(getattr(pool, "_processes", {}).values()):  # no public way to stop them
+                    process.terminate()
                 raise
     ordered = [results[(agent, seed)] for agent in agents for seed in seeds]
     summaries = [AgentSummary.of(agent, [r for r in ordered if r.agent == agent], threshold) for agent in agents]

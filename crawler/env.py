@@ -306,8 +306,9 @@ class CrawlerEnv(gym.Env):
         self.physics.set_state(self._settled_state)
         if not self.physics.is_finite():  # cannot happen for a state we saved, but never hand out NaN
             self._place_settled()
-        self.arm_bucket = int(np.argmin(np.abs(self.arm_angles - self.physics.data.ctrl[0])))
-        self.hand_bucket = int(np.argmin(np.abs(self.hand_angles - self.physics.data.ctrl[1])))
+        arm_target, hand_target = self.physics.targets()
+        self.arm_bucket = int(np.argmin(np.abs(self.arm_angles - arm_target)))
+        self.hand_bucket = int(np.argmin(np.abs(self.hand_angles - hand_target)))
 
     def _info(self, reward: float, seconds: float, diverged: bool, settled: bool) -> dict[str, Any]:
         physics = self.physics
@@ -350,8 +351,7 @@ class CrawlerEnv(gym.Env):
                 f"environment state has buckets ({arm_bucket}, {hand_bucket}), outside this "
                 f"{self.arm_buckets} × {self.hand_buckets} discretisation"
             )
-        self.physics.set_state(physics_state)
-        self.physics.set_state(settled)  # validates the shape before we keep it
+        self.physics.check_state(settled)
         self.physics.set_state(physics_state)
         self._settled_state = settled.copy()
         self.arm_bucket, self.hand_bucket = arm_bucket, hand_bucket

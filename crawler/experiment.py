@@ -1,6 +1,6 @@
 """The one training loop: an agent on the crawler as a continuing task, with greedy evaluation and metrics.
 
-`TrainingRun` is used by `crawler train`, `crawler compare`, the sweeps and the tests; they differ only in
+`TrainingRun` is used by `crawler train`, `crawler compare` and the tests; they differ only in
 what they do with its history. Its state (agent, environment, history) round-trips through `checkpoint`
 files so that a resumed run is bit-identical to one that was never interrupted.
 """
@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import platform
 import zipfile
 from collections.abc import Callable
@@ -21,6 +20,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 import learners
+from crawler.atomic import write_atomically
 from crawler.env import CrawlerEnv
 from crawler.errors import CrawlerError
 
@@ -56,6 +56,8 @@ class RunConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
 
     def validate(self) -> None:
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise CrawlerError(f"seed must be a non-negative integer, got {self.seed!r}")
         for name in ("decisions", "eval_interval", "eval_decisions"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
@@ -124,7 +126,7 @@ class TrainingRun:
         self.optimal_speed = optimal_speed
         self.env = config.env.make()
         self.eval_env = config.env.make()
-        self.agent = self._make_agent()
+        self.agent = make_agent_for(config.agent, self.env, config.seed, config.hyperparameters)
         self.decision = 0
         self.state, info = self.env.reset(seed=config.seed)
         self.mask = info["action_mask"]
@@ -136,36 +138,33 @@ class TrainingRun:
         # deterministic, so a policy that agrees on those states repeats the rollout exactly.
         self._last_rollout: tuple[np.ndarray, np.ndarray, float] | None = None
 
-    def _make_agent(self) -> learners.Agent:
-        hyper = dict(self.config.hyperparameters)
-        accepted = learners.hyperparameter_names(learners.AGENTS[self.config.agent])
-        if "reward_bound" in accepted and "reward_bound" not in hyper:
-            # One bucket move cannot carry the body further than the limbs can swing: the optimism bound.
-            hyper["reward_bound"] = self.env.max_step_reward
-        try:
-            return learners.make_agent(self.config.agent, self.env.n_states, 4, seed=self.config.seed, **hyper)
-        except learners.LearnerConfigError as exc:
-            raise CrawlerError(str(exc)) from None
-
     # --- the loop ---
     def run(
         self,
         until: int | None = None,
         should_stop: Callable[[], bool] = lambda: False,
         on_evaluation: Callable[[EvaluationRow], None] | None = None,
+        on_checkpoint: Callable[[], None] | None = None,
+        checkpoint_interval: int = 0,
     ) -> bool:
         """Train up to decision `until` (default: the config's total). False if `should_stop()` cut it short.
 
         `should_stop` is checked between decisions, so a stop always leaves a consistent state.
+        `on_checkpoint` is called after every `checkpoint_interval`-th decision (0: never).
         """
         until = self.config.decisions if until is None else until
         self._grow(until)
         # The learners' linear algebra is tiny: BLAS threads only contend (measured 10x slower under load).
         with threadpool_limits(limits=1, user_api="blas"):
-            return self._run(until, should_stop, on_evaluation)
+            return self._run(until, should_stop, on_evaluation, on_checkpoint, checkpoint_interval)
 
     def _run(
-        self, until: int, should_stop: Callable[[], bool], on_evaluation: Callable[[EvaluationRow], None] | None
+        self,
+        until: int,
+        should_stop: Callable[[], bool],
+        on_evaluation: Callable[[EvaluationRow], None] | None,
+        on_checkpoint: Callable[[], None] | None,
+        checkpoint_interval: int,
     ) -> bool:
         env, agent, interval = self.env, self.agent, self.config.eval_interval
         state, mask = self.state, self.mask
@@ -186,6 +185,9 @@ class TrainingRun:
                     row = self.evaluate()
                     if on_evaluation is not None:
                         on_evaluation(row)
+                if on_checkpoint is not None and checkpoint_interval and self.decision % checkpoint_interval == 0:
+                    self.state, self.mask = state, mask
+                    on_checkpoint()
                 if should_stop():
                     break
         finally:
@@ -262,28 +264,35 @@ class TrainingRun:
         elif _identity(config) != _identity(saved):
             raise CrawlerError(f"checkpoint {path} was made by a different run configuration: {_identity(saved)}")
         run = cls(config, optimal_speed=meta.get("optimal_speed"))
+        try:
+            run._restore(path, arrays, meta)
+        except BaseException:
+            run.close()
+            raise
+        return run
+
+    def _restore(self, path: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
         agent_state = dict(meta["agent"])
         agent_state["arrays"] = {k[6:]: v for k, v in arrays.items() if k.startswith("agent.")}
         try:
-            run.agent.load_state_dict(agent_state)
+            self.agent.load_state_dict(agent_state)
         except learners.LearnerConfigError as exc:
             raise CrawlerError(f"checkpoint {path} does not fit this agent: {exc}") from None
-        run.env.set_state({k[4:]: v for k, v in arrays.items() if k.startswith("env.")})
-        run.decision = int(meta["decision"])
+        self.env.set_state({k[4:]: v for k, v in arrays.items() if k.startswith("env.")})
+        self.decision = int(meta["decision"])
         try:
             rewards, qpos = arrays["history.rewards"], arrays["history.qpos"]
             evaluations = arrays["history.evaluations"]
         except KeyError as exc:
             raise CrawlerError(f"checkpoint {path} lacks its history ({exc})") from None
-        if len(rewards) != run.decision or qpos.shape != (run.decision, run.qpos.shape[1]):
+        if len(rewards) != self.decision or qpos.shape != (self.decision, self.qpos.shape[1]):
             raise CrawlerError(f"checkpoint {path} history does not match its decision count")
-        run._grow(max(config.decisions, run.decision))
-        run.rewards[: run.decision] = rewards
-        run.qpos[: run.decision] = qpos
-        run.evaluations = [_row(values) for values in evaluations]
-        run.state = run.env.state_index(run.env.arm_bucket, run.env.hand_bucket)
-        run.mask = run.env.action_mask()
-        return run
+        self._grow(max(self.config.decisions, self.decision))
+        self.rewards[: self.decision] = rewards
+        self.qpos[: self.decision] = qpos
+        self.evaluations = [_row(values) for values in evaluations]
+        self.state = self.env.state_index(self.env.arm_bucket, self.env.hand_bucket)
+        self.mask = self.env.action_mask()
 
     def metrics_csv(self) -> str:
         lines = [",".join(METRIC_COLUMNS)]
@@ -293,6 +302,19 @@ class TrainingRun:
     def close(self) -> None:
         self.env.close()
         self.eval_env.close()
+
+
+def make_agent_for(agent: str, env: CrawlerEnv, seed: int | None, hyperparameters: dict[str, Any]) -> learners.Agent:
+    """The learner `agent` sized for `env`; its optimism bound defaults to what one bucket move can carry the body."""
+    hyper = dict(hyperparameters)
+    if agent not in learners.AGENTS:
+        raise CrawlerError(f"unknown agent {agent!r}; choose one of {', '.join(learners.AGENTS)}")
+    if "reward_bound" in learners.hyperparameter_names(learners.AGENTS[agent]) and "reward_bound" not in hyper:
+        hyper["reward_bound"] = env.max_step_reward
+    try:
+        return learners.make_agent(agent, env.n_states, 4, seed=seed, **hyper)
+    except learners.LearnerConfigError as exc:
+        raise CrawlerError(str(exc)) from None
 
 
 def _identity(config: RunConfig) -> dict[str, Any]:
@@ -338,17 +360,3 @@ def read_checkpoint(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
         raise CrawlerError(f"checkpoint {path} has an unknown format; it was not written by this crawler")
     return arrays, meta
-
-
-def write_atomically(path: Path, write: Callable[[Any], None]) -> None:
-    """Write via `write(file)` into a temporary sibling, fsync, then rename over `path` (never half-written)."""
-    temporary = path.with_name(f".{path.name}.tmp")
-    with open(temporary, "wb") as handle:
-        write(handle)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(temporary, path)
-
-
-def write_text_atomically(path: Path, text: str) -> None:
-    write_atomically(path, lambda f: f.write(text.encode()))

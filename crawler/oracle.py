@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from crawler.atomic import write_text_atomically
 from crawler.env import ACTION_NAMES, CrawlerEnv
 from crawler.errors import CrawlerError
 from crawler.gaits import gait_speed
@@ -406,33 +407,6 @@ class OracleResult:
         result.cycle_start = (int(result.cycle_start[0]), int(result.cycle_start[1]))
         return result
 
-    def summary(self) -> str:
-        """A few lines for people: the yardstick, the optimal cycle, runners-up and the discount table."""
-        mm = 1000.0
-        lines = [
-            f"yardstick {self.yardstick * mm:.3f} mm/decision (best executed cycle)",
-            f"optimal cycle: model {self.optimal_model_speed * mm:.3f} (RVI gain {self.rvi_gain * mm:.3f}), "
-            f"executed {self.executed_speed * mm:.3f} mm/decision, {len(self.cycle_actions)} moves from "
-            f"{self.cycle_start}: {', '.join(self.cycle_moves)}",
-        ]
-        for rank, runner in enumerate(self.runners_up, start=2):
-            lines.append(
-                f"  #{rank}: model {runner['model_speed'] * mm:.3f}, executed {runner['executed_speed'] * mm:.3f}"
-                f" mm/decision, {len(runner['actions'])} moves from {tuple(runner['buckets'][0])}"
-            )
-        for gamma, row in self.discounted.items():
-            lines.append(
-                f"γ = {gamma}: model {row['model_speed'] * mm:.3f}, executed {row['executed_speed'] * mm:.3f} "
-                f"mm/decision = {row['fraction_of_yardstick']:.0%} of the yardstick"
-            )
-        m = self.markov
-        lines.append(
-            f"reward spread: median {m['spread_median_mm']:.3f} mm ({m['spread_median_fraction']:.1%}), "
-            f"90th percentile {m['spread_p90_mm']:.3f} mm ({m['spread_p90_fraction']:.1%}); next-state purity "
-            f"min {m['purity_min']:.3f}, mean {m['purity_mean']:.3f}; solved in {self.solve_seconds:.1f} s"
-        )
-        return "\n".join(lines)
-
 
 def default_cache_dir() -> Path:
     """`$CRAWLER_CACHE_DIR` if set, else `~/.cache/crawler`."""
@@ -500,15 +474,10 @@ def _read_cache(path: Path, key: str) -> OracleResult | None:
 
 
 def _write_cache(path: Path, result: OracleResult) -> None:
-    """Write atomically (temporary sibling, then rename); a cache we cannot write is skipped, never fatal."""
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    """Write atomically; a cache we cannot write is skipped, never fatal."""
+    with contextlib.suppress(OSError):
         path.parent.mkdir(parents=True, exist_ok=True)
-        temporary.write_text(json.dumps(result.to_json(), indent=1))
-        os.replace(temporary, path)
-    except OSError:
-        with contextlib.suppress(OSError):
-            temporary.unlink(missing_ok=True)
+        write_text_atomically(path, json.dumps(result.to_json(), indent=1))
 
 
 def solve_oracle(

@@ -27,6 +27,9 @@ log = logging.getLogger("crawler.physics")
 
 REQUIRED_JOINTS = ("root_x", "root_z", "root_pitch", "arm", "hand")
 REQUIRED_ACTUATORS = ("arm", "hand")
+REQUIRED_BODIES = ("torso", "arm", "hand")
+REQUIRED_GEOMS = ("torso", "hand")
+REQUIRED_CAMERAS = ("track",)
 FRAME_STEPS = 5  # physics steps between replay frames: 20 ms at the 4 ms timestep, 50 frames per second
 
 
@@ -74,12 +77,22 @@ class CrawlerPhysics:
         except ValueError as exc:  # MuJoCo's parse/compile errors
             detail = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip()) or "unknown error"
             raise CrawlerError(f"malformed MJCF file {path}: {detail}") from None
-        names = {mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(self.model.njnt)}
-        missing = [n for n in REQUIRED_JOINTS if n not in names]
-        actuators = {mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(self.model.nu)}
-        missing += [f"actuator {n}" for n in REQUIRED_ACTUATORS if n not in actuators]
+        missing = []
+        for kind, count, required in (
+            (mujoco.mjtObj.mjOBJ_JOINT, self.model.njnt, REQUIRED_JOINTS),
+            (mujoco.mjtObj.mjOBJ_ACTUATOR, self.model.nu, REQUIRED_ACTUATORS),
+            (mujoco.mjtObj.mjOBJ_BODY, self.model.nbody, REQUIRED_BODIES),
+            (mujoco.mjtObj.mjOBJ_GEOM, self.model.ngeom, REQUIRED_GEOMS),
+            (mujoco.mjtObj.mjOBJ_CAMERA, self.model.ncam, REQUIRED_CAMERAS),
+        ):
+            names = {mujoco.mj_id2name(self.model, kind, i) for i in range(count)}
+            label = kind.name.removeprefix("mjOBJ_").lower()
+            missing += [f"{label} {name}" for name in required if name not in names]
         if missing:
             raise CrawlerError(f"MJCF file {path} is not a crawler: missing {', '.join(missing)}")
+        for joint in ("arm", "hand"):
+            if not self.model.jnt_limited[self.model.joint(joint).id]:
+                raise CrawlerError(f"MJCF file {path}: the {joint} joint needs a range (its bucket angles lie in it)")
 
         self.model.geom_friction[:] *= friction_scale
         self.model.body_mass[:] *= mass_scale
@@ -94,6 +107,7 @@ class CrawlerPhysics:
 
         self._x, self._z, self._pitch = qpos_index("root_x"), qpos_index("root_z"), qpos_index("root_pitch")
         self._arm, self._hand = qpos_index("arm"), qpos_index("hand")
+        self._x_dof = int(self.model.jnt_dofadr[self.model.joint("root_x").id])
         self._arm_ctrl = self.model.actuator("arm").id
         self._hand_ctrl = self.model.actuator("hand").id
         self.torso_id = self.model.body("torso").id
@@ -109,6 +123,13 @@ class CrawlerPhysics:
 
     def torso_x(self) -> float:
         return float(self.data.qpos[self._x])
+
+    def torso_x_velocity(self) -> float:
+        return float(self.data.qvel[self._x_dof])
+
+    def targets(self) -> tuple[float, float]:
+        """The arm and hand joint targets currently set (radians)."""
+        return float(self.data.ctrl[self._arm_ctrl]), float(self.data.ctrl[self._hand_ctrl])
 
     def arm_angle(self) -> float:
         return float(self.data.qpos[self._arm])
@@ -185,11 +206,17 @@ class CrawlerPhysics:
         mujoco.mj_getState(self.model, self.data, state, self._state_spec)
         return state
 
-    def set_state(self, state: np.ndarray) -> None:
+    def check_state(self, state: np.ndarray) -> None:
+        """Raise unless `state` is a finite `get_state()` snapshot of this model."""
         if state.shape != (self.state_size,):
             raise CrawlerError(
                 f"physics state has shape {state.shape}, this model needs ({self.state_size},): "
                 "the checkpoint was made with a different MJCF model"
             )
+        if not np.isfinite(state).all():
+            raise CrawlerError("physics state holds NaN or inf; the checkpoint is corrupt")
+
+    def set_state(self, state: np.ndarray) -> None:
+        self.check_state(state)
         mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=np.float64), self._state_spec)
         mujoco.mj_forward(self.model, self.data)

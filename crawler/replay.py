@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from crawler.env import CrawlerEnv
 from crawler.errors import CrawlerError
 from crawler.experiment import TrainingRun
 from crawler.physics import FRAME_STEPS
@@ -39,15 +40,26 @@ def replay(
     run.close()
     output = output or folder.path / "replay.rrd"
     env = run.config.env.make(render_mode="rgb_array" if video else None, width=width, height=height)
+    try:
+        return _replay(env, policy, decisions, output, video, f"replay-{folder.path.name}")
+    finally:
+        env.close()
+
+
+def _replay(
+    env: CrawlerEnv, policy: np.ndarray, decisions: int, output: Path, video: Path | None, recording_id: str
+) -> ReplayResult:
     writer = _video_writer(video, FRAME_STEPS * env.physics.timestep) if video else None
     times: list[float] = []
     qpos: list[np.ndarray] = []
+    torso_x: list[float] = []
     x_velocity: list[float] = []
 
     def on_frame(data: Any) -> None:
         times.append(float(data.time))
         qpos.append(data.qpos.copy())
-        x_velocity.append(float(data.qvel[0]))
+        torso_x.append(env.physics.torso_x())
+        x_velocity.append(env.physics.torso_x_velocity())
         if writer is not None:
             writer.append_data(env.render())
 
@@ -64,14 +76,12 @@ def replay(
             writer.close()
     distance = info["x_position"] - x_start
     seconds = float(env.physics.data.time) - t_start
-    recording = Recording(output, env.physics.model, f"replay-{folder.path.name}", replay_blueprint, timeline="time")
     t = np.asarray(times) - t_start
-    positions = np.asarray(qpos)
     with np.errstate(invalid="ignore", divide="ignore"):
-        mean_speed = np.where(t > 0, (positions[:, 0] - x_start) / t, 0.0)
-    recording.log_replay(t, positions, np.asarray(x_velocity), mean_speed)
+        mean_speed = np.where(t > 0, (np.asarray(torso_x) - x_start) / t, 0.0)
+    recording = Recording(output, env.physics.model, recording_id, replay_blueprint, timeline="time")
+    recording.log_replay(t, np.asarray(qpos), np.asarray(x_velocity), mean_speed)
     recording.close()
-    env.close()
     return ReplayResult(decisions, len(times), distance / decisions, distance / seconds, output, video)
 
 

@@ -11,8 +11,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from crawler.atomic import write_text_atomically
 from crawler.errors import CrawlerError
-from crawler.experiment import RunConfig, software_versions, write_text_atomically
+from crawler.experiment import RunConfig, software_versions
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,12 @@ class RunFolder:
 
     def write_config(self, config: RunConfig, extra: dict[str, Any] | None = None) -> None:
         document = {"run": config.to_json(), "versions": software_versions(), **(extra or {})}
+        write_text_atomically(self.config_file, json.dumps(document, indent=2) + "\n")
+
+    def update_config(self, config: RunConfig) -> None:
+        """Rewrite the run part of config.json (a resumed run's new total), keeping everything else."""
+        document = json.loads(self.config_file.read_text())
+        document["run"] = config.to_json()
         write_text_atomically(self.config_file, json.dumps(document, indent=2) + "\n")
 
     def read_config(self) -> RunConfig:

@@ -20,9 +20,11 @@ from types import FrameType
 
 import numpy as np
 
+from crawler.atomic import write_text_atomically
+from crawler.compare import decisions_to_forward
 from crawler.errors import CrawlerError
 from crawler.executables import installed_command
-from crawler.experiment import EvaluationRow, RunConfig, TrainingRun, write_text_atomically
+from crawler.experiment import EvaluationRow, RunConfig, TrainingRun
 from crawler.record import Recording, training_blueprint
 from crawler.run_folder import RunFolder
 
@@ -35,6 +37,7 @@ class SessionResult:
     folder: RunFolder
     completed: bool
     stop_signal: int | None
+    decisions_this_session: int
     seconds: float
     recordings: list[Path]
 
@@ -118,24 +121,32 @@ def train_session(
     decisions: int | None = None,
     record: bool = True,
     checkpoint_interval: int = 1000,
-    optimal_speed: float | None = None,
+    optimal_speed_for: Callable[[RunConfig], float | None] | None = None,
     on_progress: Callable[[TrainingRun, EvaluationRow | None], None] | None = None,
 ) -> SessionResult:
-    """Start (or resume) a run in `folder_path`, train to its total, and save everything on the way out."""
+    """Start (or resume) a run in `folder_path`, train to its total, and save everything on the way out.
+
+    `optimal_speed_for` gives the yardstick for regret; it is asked only for a new run, after the folder is
+    known to be usable (a resumed run keeps the yardstick of its checkpoint).
+    """
     if resume:
         folder = RunFolder.open(folder_path)
         config = folder.read_config()
         if decisions is not None:
             config = dataclasses.replace(config, decisions=decisions)
         run = TrainingRun.from_checkpoint(folder.checkpoint_file, config)
-        if run.decision > config.decisions:
+        if run.decision >= config.decisions:
+            run.close()
             raise CrawlerError(
-                f"the run is already at decision {run.decision}; pass --decisions above that to continue it"
+                f"the run is already at decision {run.decision} of {config.decisions}; "
+                "pass --decisions above that to continue it"
             )
+        folder.update_config(config)  # the new total, so a later plain --resume continues to it
     else:
         assert config is not None
         config.validate()
         folder = RunFolder.create(folder_path)
+        optimal_speed = optimal_speed_for(config) if optimal_speed_for is not None else None
         run = TrainingRun(config, optimal_speed=optimal_speed)
         folder.write_config(config, {"recording_id": str(uuid.uuid4())})
         run.save_checkpoint(folder.checkpoint_file)
@@ -160,32 +171,37 @@ def train_session(
     def on_evaluation(row: EvaluationRow) -> None:
         if sink is not None:
             sink.on_evaluation(row)
-        if run.decision % checkpoint_interval == 0:
-            save()
         if on_progress is not None:
             on_progress(run, row)
 
     stop = _StopRequest()
+    start_decision = run.decision
     began = time.perf_counter()
-    try:
-        with _catch_stop_signals(stop):
-            completed = run.run(should_stop=stop, on_evaluation=on_evaluation)
-    finally:
-        # Whatever ended the loop (done, a signal, an error), keep what was learnt.
-        save()
-        if sink is not None:
-            sink.close()
-        run.close()
+    # The handlers stay in place through the final save, so a second Ctrl-C cannot cut it short.
+    with _catch_stop_signals(stop):
+        try:
+            completed = run.run(
+                should_stop=stop,
+                on_evaluation=on_evaluation,
+                on_checkpoint=save,
+                checkpoint_interval=checkpoint_interval,
+            )
+        finally:
+            # Whatever ended the loop (done, a signal, an error), keep what was learnt.
+            save()
+            if sink is not None:
+                sink.close()
+            run.close()
     seconds = time.perf_counter() - began
-    return SessionResult(run, folder, completed, stop.signal, seconds, folder.recordings() if record else [])
-
-
-def decisions_to_forward_gait(run: TrainingRun) -> int | None:
-    """First evaluation decision at which the greedy policy moved forward (> 0.5 mm per decision)."""
-    for row in run.evaluations:
-        if row.greedy_speed > 0.0005:
-            return row.decision
-    return None
+    return SessionResult(
+        run,
+        folder,
+        completed,
+        stop.signal,
+        run.decision - start_decision,
+        seconds,
+        folder.recordings() if record else [],
+    )
 
 
 def exit_code(result: SessionResult) -> int:
@@ -199,7 +215,7 @@ def exit_code(result: SessionResult) -> int:
 def summary_lines(result: SessionResult) -> list[str]:
     run, folder = result.run, result.folder
     last = run.evaluations[-1] if run.evaluations else None
-    rate = run.decision / result.seconds if result.seconds > 0 else float("nan")
+    rate = result.decisions_this_session / result.seconds if result.seconds > 0 else float("nan")
     lines = []
     if result.completed:
         lines.append(f"trained {run.config.agent} for {run.decision} decisions ({rate:.0f} decisions/s)")
@@ -207,7 +223,9 @@ def summary_lines(result: SessionResult) -> list[str]:
         lines.append(f"stopped at decision {run.decision} of {run.config.decisions}; checkpoint written")
     if last is not None:
         lines.append(f"  greedy speed: {last.greedy_speed * 1000:+.2f} mm per decision")
-    first = decisions_to_forward_gait(run)
+    first = decisions_to_forward(
+        np.array([row.decision for row in run.evaluations]), np.array([row.greedy_speed for row in run.evaluations])
+    )
     lines.append(f"  first forward gait at decision {first}" if first else "  no forward gait yet")
     if np.isfinite(last.cumulative_regret if last else np.nan):
         lines.append(f"  cumulative regret: {last.cumulative_regret:.3f} m")  # type: ignore[union-attr]

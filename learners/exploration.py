@@ -8,7 +8,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import Agent, check_real, check_td_settings, step_size
+from learners.base import Agent, LearnerConfigError, check_real, check_td_settings, step_size
 
 
 class ExplorationQAgent(Agent):
@@ -88,8 +88,11 @@ class ExplorationQAgent(Agent):
     ) -> None:
         reward_bound = check_real("reward_bound", reward_bound, 0.0, low_open=True)
         td_settings = check_td_settings(alpha, alpha_schedule, omega, gamma, initial_q)
+        default_k = reward_bound / (4.0 * (1.0 - td_settings["gamma"]))
+        if k is None and not default_k < 1e300:  # the bonus must stay finite when added to Q
+            raise LearnerConfigError("reward_bound / (4 (1 - gamma)) overflows; use a smaller reward_bound or set k")
         checked: dict[str, Any] = {
-            "k": reward_bound / (4.0 * (1.0 - td_settings["gamma"])) if k is None else check_real("k", k, 0.0),
+            "k": default_k if k is None else check_real("k", k, 0.0, 1e300),
             "reward_bound": reward_bound,
             **td_settings,
         }

@@ -4,6 +4,7 @@ rewards and next states, and plans on the empirical model with unknown pairs val
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -127,6 +128,8 @@ class OptimisticModelAgent(Agent):
         for key, value in checked.items():
             setattr(self, key, value)
         self.optimistic_value = self.reward_bound / (1.0 - self.gamma)
+        if not math.isfinite(self.optimistic_value) or self.optimistic_value > 1e300:
+            raise LearnerConfigError("reward_bound / (1 - gamma) overflows; use a smaller reward_bound or gamma")
         super()._set_hyperparameters(**checked)
 
     def _after_load(self) -> None:

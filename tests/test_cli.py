@@ -97,6 +97,9 @@ def test_bad_input_is_one_line_and_exit_2(
 
 def test_demo_and_bench_run(capsys: pytest.CaptureFixture) -> None:
     assert main(["demo", *SMALL, "--cycles", "2"]) == 0
-    assert "forward" in capsys.readouterr().out
+    lines = capsys.readouterr().out.splitlines()
+    forward = next(line for line in lines if "forward" in line)
+    backward = next(line for line in lines if "reversed" in line)
+    assert float(forward.split(":")[1].split()[0]) > 5 and float(backward.split(":")[1].split()[0]) < -5
     assert main(["bench", *SMALL, "--decisions", "100", "--rounds", "1"]) == 0
     assert "ratio" in capsys.readouterr().out

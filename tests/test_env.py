@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import crawler
 from crawler import CrawlerEnv, CrawlerError
 from crawler.env import ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP
 from crawler.gaits import gait_speed, handwritten_gait, reverse_gait
@@ -213,6 +212,44 @@ def test_malformed_and_foreign_mjcf_rejected(tmp_path: Path) -> None:
         CrawlerEnv(xml_file=foreign)
 
 
+@pytest.mark.parametrize(
+    ("edit", "needle"),
+    [
+        (('<camera name="track"', '<camera name="elsewhere"'), "camera track"),
+        (('<body name="hand"', '<body name="paw"'), "body hand"),
+        (('<geom name="torso"', '<geom name="trunk"'), "geom torso"),
+        (('range="-160 10"', 'limited="false"'), "needs a range"),
+    ],
+)
+def test_a_model_missing_a_crawler_part_is_rejected(tmp_path: Path, edit: tuple[str, str], needle: str) -> None:
+    from crawler.physics import default_xml_file
+
+    text = default_xml_file().read_text()
+    assert edit[0] in text
+    model = tmp_path / "robot.xml"
+    model.write_text(text.replace(edit[0], edit[1]))
+    with pytest.raises(CrawlerError, match=needle):
+        CrawlerEnv(xml_file=model)
+
+
+def test_divergence_recovery_respects_the_actuator_order(tmp_path: Path) -> None:
+    # Actuators listed hand first: recovery must still read the arm target from the arm actuator.
+    from crawler.physics import default_xml_file
+
+    text = default_xml_file().read_text()
+    start, end = text.index("<actuator>"), text.index("</actuator>")
+    lines = [line for line in text[start:end].splitlines() if "<position" in line]
+    swapped = text[:start] + "<actuator>\n" + "\n".join(reversed(lines)) + "\n  " + text[end:]
+    model = tmp_path / "swapped.xml"
+    model.write_text(swapped)
+    environment = CrawlerEnv(xml_file=model)
+    environment.reset(options={"arm_bucket": 6, "hand_bucket": 4})
+    environment.physics.data.qvel[:] = np.nan
+    next_state, _, _, _, info = environment.step(ARM_UP)
+    assert info["diverged"] and environment.buckets(next_state) == (6, 4)
+    environment.close()
+
+
 def test_invalid_reset_options_rejected(env: CrawlerEnv) -> None:
     with pytest.raises(CrawlerError, match="arm_bucket"):
         env.reset(options={"arm_bucket": 9})
@@ -256,4 +293,3 @@ def test_installed_package_finds_its_model(tmp_path: Path) -> None:
     result = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert Path(result.stdout.strip()).name == "crawler.xml"
-    assert Path(crawler.__file__).parent.exists()

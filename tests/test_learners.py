@@ -380,9 +380,10 @@ INVALID = [
 
 @pytest.mark.parametrize(("agent_name", "hyperparameters"), INVALID, ids=[f"{a}-{h}" for a, h in INVALID])
 def test_invalid_hyperparameters_rejected(agent_name: str, hyperparameters: dict[str, Any]) -> None:
-    with pytest.raises(LearnerConfigError) as error:
+    # The message names what to change: the hyperparameter of the case, or the unknown agent.
+    name = next(iter(hyperparameters), agent_name)
+    with pytest.raises(LearnerConfigError, match=name):
         make_agent(agent_name, 4, 2, **hyperparameters)
-    assert str(error.value)  # a message that says what to change
 
 
 def test_error_messages_say_what_to_change() -> None:

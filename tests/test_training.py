@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -157,6 +156,9 @@ def _expect_usage_error(args: list[str], capsys: pytest.CaptureFixture, needle: 
         (["--xml", "/nonexistent.xml"], "not found"),
         (["--eval-interval", "-5"], "--eval-interval"),
         (["--no-such-flag"], "unrecognized"),
+        (["--seed", "-1"], "--seed"),
+        (["--agent", "rmax", "--reward-bound", "1e308"], "overflows"),
+        (["--agent", "rmax", "--arm-buckets", "60", "--hand-buckets", "60"], "dense limit"),
     ],
 )
 def test_invalid_train_flags(tmp_path: Path, capsys: pytest.CaptureFixture, flags: list[str], needle: str) -> None:
@@ -246,10 +248,64 @@ def test_replay_errors(
     )
 
 
-def test_checkpoint_is_written_atomically(tmp_path: Path, finished_runs: dict[str, Path]) -> None:
-    # No temporary file is left behind, and the checkpoint loads without pickle.
-    leftovers = [p.name for p in finished_runs["rmax"].iterdir() if p.name.endswith(".tmp")]
-    assert leftovers == []
-    with np.load(finished_runs["rmax"] / "checkpoint.npz", allow_pickle=False) as data:
+def test_checkpoint_write_is_atomic(
+    tmp_path: Path, finished_runs: dict[str, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A write that dies half-way (disk full, a crash) leaves the previous checkpoint intact and no debris.
+    run_dir = _copy_run(finished_runs["rmax"], tmp_path / "run")
+    before = (run_dir / "checkpoint.npz").read_bytes()
+    from crawler.experiment import TrainingRun
+
+    run = TrainingRun.from_checkpoint(run_dir / "checkpoint.npz")
+
+    def dies_half_way(handle: object, **arrays: object) -> None:
+        handle.write(b"PK\x03\x04 half a zip")  # type: ignore[attr-defined]
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(np, "savez", dies_half_way)
+    with pytest.raises(OSError, match="No space"):
+        run.save_checkpoint(run_dir / "checkpoint.npz")
+    run.close()
+    assert (run_dir / "checkpoint.npz").read_bytes() == before
+    assert sorted(p.name for p in run_dir.iterdir() if p.name.startswith(".")) == []
+    with np.load(run_dir / "checkpoint.npz", allow_pickle=False) as data:
         assert "meta" in data.files and data["history.rewards"].shape == (100,)
-    assert os.access(finished_runs["rmax"] / "config.json", os.R_OK)
+
+
+def test_checkpoints_follow_the_checkpoint_interval(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from crawler.experiment import TrainingRun
+
+    saved_at: list[int] = []
+    original = TrainingRun.save_checkpoint
+
+    def spy(self: TrainingRun, path: Path) -> None:
+        saved_at.append(self.decision)
+        original(self, path)
+
+    monkeypatch.setattr(TrainingRun, "save_checkpoint", spy)
+    config = RunConfig(agent="qlearning", decisions=250, eval_interval=300, env=SMALL_ENV)  # no evaluation at all
+    train_session(config, tmp_path / "run", record=False, checkpoint_interval=100)
+    assert saved_at == [0, 100, 200, 250]
+
+
+def test_resume_records_the_new_total(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    train_session(_config("qlearning", 100), tmp_path / "run", record=False)
+    train_session(None, tmp_path / "run", resume=True, decisions=150, record=False)
+    # config.json now holds the new total, so a plain --resume (as the stop message prints it) continues to it
+    # and, once there, says the run is complete instead of training nothing.
+    from crawler.run_folder import RunFolder
+
+    assert RunFolder.open(tmp_path / "run").read_config().decisions == 150
+    _expect_usage_error(["train", "--resume", str(tmp_path / "run"), "--quiet"], capsys, "already at decision 150")
+
+
+def test_interrupt_outside_training_is_one_line(capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch) -> None:
+    import crawler.oracle
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(crawler.oracle, "solve_oracle", interrupted)
+    assert main(["optimal"]) == 130
+    err = capsys.readouterr().err
+    assert err.strip() == "crawler optimal: interrupted"
