@@ -509,9 +509,10 @@ def compare(
                         on_result(result)
             except BaseException:
                 # A failed seed or Ctrl-C: do not train the seeds still queued, nor finish the running ones.
-                pool.shutdown(wait=False, cancel_futures=True)
-                for process in list(getattr(pool, "_processes", {}).values()):  # no public way to stop them
-                    process.terminate()
+                workers = list((getattr(pool, "_processes", None) or {}).values())  # no public way to stop them
+                for worker in workers:
+                    worker.terminate()
+                pool.shutdown(wait=True, cancel_futures=True)
                 raise
     ordered = [results[(agent, seed)] for agent in agents for seed in seeds]
     summaries = [AgentSummary.of(agent, [r for r in ordered if r.agent == agent], threshold) for agent in agents]
