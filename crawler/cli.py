@@ -59,10 +59,11 @@ def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
 def _env_config(args: argparse.Namespace) -> EnvConfig:
     from crawler.experiment import EnvConfig
 
+    defaults = EnvConfig()
     return EnvConfig(
         xml_file=str(Path(args.xml).resolve()) if args.xml else None,
-        arm_buckets=args.arm_buckets if args.arm_buckets is not None else 9,
-        hand_buckets=args.hand_buckets if args.hand_buckets is not None else 13,
+        arm_buckets=args.arm_buckets if args.arm_buckets is not None else defaults.arm_buckets,
+        hand_buckets=args.hand_buckets if args.hand_buckets is not None else defaults.hand_buckets,
     )
 
 
