@@ -89,7 +89,7 @@ def _video_writer(path: Path, frame_seconds: float) -> Any:
     try:
         import imageio.v2 as imageio
     except ImportError:
-        raise CrawlerError("--video needs imageio with ffmpeg: pip install 'crawler[video]'") from None
+        raise CrawlerError("--video needs imageio with ffmpeg: from the checkout, pip install '.[video]'") from None
     if path.suffix.lower() not in (".mp4", ".gif"):
         raise CrawlerError(f"--video must name an .mp4 or .gif file, got {path}")
     try:
