@@ -584,6 +584,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (CrawlerError, LearnerConfigError) as exc:
         sys.stderr.write(f"crawler {args.command}: error: {exc}\n")
         return EXIT_USAGE
+    except BrokenPipeError:  # output piped into `head` and the like: not an error of ours
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:  # outside a training loop (which saves and exits by itself): nothing to keep
         sys.stderr.write(f"crawler {args.command}: interrupted\n")
         return EXIT_SIGINT

@@ -30,7 +30,6 @@ REQUIRED_ACTUATORS = ("arm", "hand")
 REQUIRED_BODIES = ("torso", "arm", "hand")
 REQUIRED_GEOMS = ("torso", "hand")
 REQUIRED_CAMERAS = ("track",)
-FRAME_STEPS = 5  # physics steps between replay frames: 20 ms at the 4 ms timestep, 50 frames per second
 
 
 def default_xml_file() -> Path:
@@ -172,7 +171,7 @@ class CrawlerPhysics:
         """Step at least `min_steps`, then in chunks until every joint speed < `rest_speed`, at most `max_steps`.
 
         Stops early (with `diverged`) when the state stops being finite; the caller restores a settled state.
-        `on_frame`, if given, is called every `FRAME_STEPS` physics steps (for replays and videos); the
+        `on_frame`, if given, is called after every physics step (replays record at physics rate); the
         motion is the same either way, since `mj_step(nstep=k)` equals k single steps.
         """
         model, data = self.model, self.data
@@ -181,11 +180,9 @@ class CrawlerPhysics:
             if on_frame is None:
                 mujoco.mj_step(model, data, nstep=n)
                 return
-            while n > 0:
-                piece = min(FRAME_STEPS, n)
-                mujoco.mj_step(model, data, nstep=piece)
+            for _ in range(n):
+                mujoco.mj_step(model, data)
                 on_frame(data)
-                n -= piece
 
         advance(min_steps)
         steps = min_steps

@@ -11,9 +11,10 @@ import numpy as np
 from crawler.env import CrawlerEnv
 from crawler.errors import CrawlerError
 from crawler.experiment import TrainingRun
-from crawler.physics import FRAME_STEPS
 from crawler.record import Recording, replay_blueprint
 from crawler.run_folder import RunFolder
+
+VIDEO_FPS = 50  # video frames per simulated second (the recording itself has every physics step)
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,8 @@ def replay(
 def _replay(
     env: CrawlerEnv, policy: np.ndarray, decisions: int, output: Path, video: Path | None, recording_id: str
 ) -> ReplayResult:
-    writer = _video_writer(video, FRAME_STEPS * env.physics.timestep) if video else None
+    writer = _video_writer(video, VIDEO_FPS) if video else None
+    next_frame_time = [float(env.physics.data.time)]
     times: list[float] = []
     qpos: list[np.ndarray] = []
     torso_x: list[float] = []
@@ -60,10 +62,12 @@ def _replay(
         qpos.append(data.qpos.copy())
         torso_x.append(env.physics.torso_x())
         x_velocity.append(env.physics.torso_x_velocity())
-        if writer is not None:
+        if writer is not None and data.time >= next_frame_time[0] - 1e-9:
             writer.append_data(env.render())
+            next_frame_time[0] += 1.0 / VIDEO_FPS
 
     state, info = env.reset()
+    next_frame_time[0] = float(env.physics.data.time)
     x_start, t_start = info["x_position"], float(env.physics.data.time)
     on_frame(env.physics.data)
     env.frame_callback = on_frame
@@ -85,7 +89,7 @@ def _replay(
     return ReplayResult(decisions, len(times), distance / decisions, distance / seconds, output, video)
 
 
-def _video_writer(path: Path, frame_seconds: float) -> Any:
+def _video_writer(path: Path, fps: int) -> Any:
     try:
         import imageio.v2 as imageio
     except ImportError:
@@ -93,6 +97,6 @@ def _video_writer(path: Path, frame_seconds: float) -> Any:
     if path.suffix.lower() not in (".mp4", ".gif"):
         raise CrawlerError(f"--video must name an .mp4 or .gif file, got {path}")
     try:
-        return imageio.get_writer(str(path), fps=round(1 / frame_seconds), macro_block_size=1)
+        return imageio.get_writer(str(path), fps=fps, macro_block_size=1)
     except (OSError, ValueError, RuntimeError) as exc:
         raise CrawlerError(f"cannot write the video {path}: {exc}") from None

@@ -116,8 +116,8 @@ def test_replay_writes_a_recording_of_the_asked_length(tmp_path: Path, capsys: p
     rows = _rows_by_entity(tmp_path / "run" / "replay.rrd")
     assert rows["/replay/mean_speed"] == frames
     assert rows["/bodies/torso"] >= frames
-    # At least the control period (0.3 s = 15 frames of 20 ms) per decision.
-    assert frames >= 10 * 15
+    # Every physics step is a frame: at least the control period (0.3 s = 75 steps of 4 ms) per decision.
+    assert frames >= 10 * 75
     assert (tmp_path / "gait.mp4").stat().st_size > 1000
     timelines = {
         name for chunk in RrdReader(str(tmp_path / "run" / "replay.rrd")).stream() for name in chunk.timeline_names
