@@ -18,7 +18,6 @@ from rerun_loader_mjcf import MJCFLogger
 from crawler.errors import CrawlerError
 
 APPLICATION_ID = "crawler"
-SCALARS = ("reward", "greedy_speed", "exploration", "cumulative_reward", "cumulative_regret")
 
 
 def _robot_view(focus: Sequence[float]) -> rrb.Spatial3DView:
