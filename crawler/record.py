@@ -83,7 +83,7 @@ class Recording:
         model: the MuJoCo model whose geometry and poses are recorded.
         recording_id: rerun recording id; resumed segments of one run share it so the viewer merges them.
         blueprint: the default layout for a robot position; stored with the start position, and again on
-            `close` with the last recorded one, where the time cursor opens (training) .
+            `close` with the last recorded one, where the time cursor opens (training).
         timeline: "decision" (a sequence, for training) or "time" (seconds, for replays); the geometry is
             logged at its start, since rerun-loader-mjcf logs capsules at the current time, not as static.
     """
@@ -178,7 +178,7 @@ class Recording:
         )
 
     def flush_tables(self) -> None:
-        """Log the queued table snapshots (a few per run: one per evaluation, not per decision)."""
+        """Log the queued table snapshots (every fifth evaluation and the last: a few per run, never per decision)."""
         for decision, max_q, visits, policy in self._tables:
             self.stream.set_time("decision", sequence=decision)
             for entity, grid, value_range in (

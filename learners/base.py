@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
+from functools import partial
 from numbers import Integral, Real
 from typing import Any, ClassVar
 
@@ -68,32 +70,11 @@ def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
     return str(value)
 
 
-ALPHA_SCHEDULES = ("constant", "inverse_count", "polynomial")
+# A hyperparameter check: ``check(name, value)`` returns the value to store or raises LearnerConfigError.
+Checker = Callable[[str, Any], Any]
 
-
-def check_td_settings(alpha: Any, alpha_schedule: Any, omega: Any, gamma: Any, initial_q: Any) -> dict[str, Any]:
-    """Checked learning-rate, discount and initial-value settings shared by the temporal-difference learners."""
-    return {
-        "alpha": check_real("alpha", alpha, 0.0, 1.0, low_open=True),
-        "alpha_schedule": check_choice("alpha_schedule", alpha_schedule, ALPHA_SCHEDULES),
-        "omega": check_real("omega", omega, 0.5, 1.0, low_open=True),
-        "gamma": check_real("gamma", gamma, 0.0, 1.0, high_open=True),
-        "initial_q": check_real("initial_q", initial_q),
-    }
-
-
-def step_size(schedule: str, alpha: float, omega: float, count: int) -> float:
-    """Learning rate for the ``count``-th update of a pair (count >= 1) under an alpha schedule.
-
-    "constant" uses ``alpha``; "inverse_count" is 1/N (the running mean, exact for deterministic
-    tasks); "polynomial" is 1/N**omega, which with omega in (0.5, 1] still meets the Robbins-Monro
-    conditions but forgets early, optimistic targets faster than 1/N.
-    """
-    if schedule == "constant":
-        return alpha
-    if schedule == "inverse_count":
-        return 1.0 / count
-    return 1.0 / count**omega
+POSITIVE: Checker = partial(check_real, low=0.0, low_open=True)
+DISCOUNT: Checker = partial(check_real, low=0.0, high=1.0, high_open=True)
 
 
 class Agent(ABC):
@@ -102,22 +83,26 @@ class Agent(ABC):
     Arguments:
         n_states: number of states (>= 1); states are ``0 .. n_states - 1``.
         n_actions: number of actions (>= 1); masks are ``np.int8`` arrays of this length, 1 = legal.
-        seed: seed of ``self.rng = np.random.default_rng(seed)``, the only randomness the agent uses
-            (exploration and tie-breaking). Default None (fresh entropy); pass an int to reproduce a run.
+        seed: seed of ``self.rng``, the agent's only source of randomness (exploration and tie-breaking).
+            Default None, fresh entropy; pass an int to reproduce a run.
 
     Legal actions are learnt from the masks the agent is shown: ``act`` records the mask of its
     state and ``update`` the mask of the next state. A state never shown has all actions assumed
     legal, so it is planned over optimistically rather than ignored.
 
-    Subclasses set ``name``, call ``_set_hyperparameters`` from their constructor, and implement
-    ``_choose`` (behaviour action), ``_greedy_table`` (values exploited by greedy actions),
-    ``_learn`` and ``exploration_level``. Extra arrays listed in ``_array_names`` (attribute
-    ``"_" + key``) and scalars in ``_scalar_names`` are checkpointed automatically.
+    Subclasses set ``name`` and ``_hyperparameter_checks`` (one ``Checker`` per hyperparameter, i.e.
+    keyword argument but ``seed``, in the order ``hyperparameters()`` lists them), call
+    ``self._set_hyperparameters(locals())`` from their constructor (``TDAgent`` does it for the TD
+    learners), and implement ``_choose``
+    (behaviour action), ``_greedy_table`` (values exploited by greedy actions), ``_learn`` and
+    ``exploration_level``. Extra arrays listed in ``_array_names`` (attribute ``"_" + key``) and
+    scalars in ``_scalar_names`` are checkpointed automatically.
     """
 
     name: ClassVar[str] = ""
     _array_names: ClassVar[tuple[str, ...]] = ("q", "counts", "legal_masks", "seen_states")
     _scalar_names: ClassVar[tuple[str, ...]] = ("decisions",)
+    _hyperparameter_checks: ClassVar[dict[str, Checker]] = {}
 
     def __init__(self, n_states: int, n_actions: int, *, seed: int | None = None) -> None:
         self.n_states = check_int("n_states", n_states, 1)
@@ -133,9 +118,22 @@ class Agent(ABC):
         self._seen_states = np.zeros(self.n_states, dtype=np.int8)
 
     # ----- hyperparameters -------------------------------------------------------------------
-    def _set_hyperparameters(self, **hyperparameters: Any) -> None:
-        """Validate and store hyperparameters; subclasses override to check and derive, then call this."""
-        self._hyperparameters = dict(hyperparameters)
+    def _set_hyperparameters(self, arguments: Mapping[str, Any]) -> None:
+        """Check the hyperparameters found in ``arguments``, then set each as an attribute and store them.
+
+        ``arguments`` maps at least every name of ``_hyperparameter_checks`` to its value (a
+        constructor passes ``locals()``, a checkpoint its config); other keys are ignored. Every
+        check runs before anything is assigned.
+        """
+        checked = {name: check(name, arguments[name]) for name, check in self._hyperparameter_checks.items()}
+        checked = self._resolve_hyperparameters(checked)
+        for key, value in checked.items():
+            setattr(self, key, value)
+        self._hyperparameters = checked
+
+    def _resolve_hyperparameters(self, checked: dict[str, Any]) -> dict[str, Any]:
+        """Hook for checks across hyperparameters and for resolving defaults; returns what is stored."""
+        return checked
 
     def hyperparameters(self) -> dict[str, Any]:
         """The resolved hyperparameters (JSON-able), enough to rebuild the agent with ``cls(**...)``."""
@@ -320,7 +318,7 @@ class Agent(ABC):
             raise LearnerConfigError(
                 f"checkpoint hyperparameters {sorted(config)} do not match {type(self).__name__}'s {sorted(valid)}"
             )
-        self._set_hyperparameters(**config)  # validates values before anything is assigned
+        self._set_hyperparameters(config)  # validates values before anything is assigned
         for key, array in restored.items():
             setattr(self, "_" + key, array)
         for key in self._scalar_names:

@@ -5,11 +5,12 @@ rewards and next states, and plans on the empirical model with unknown pairs val
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import Agent, LearnerConfigError, check_int, check_real
+from learners.base import DISCOUNT, POSITIVE, Agent, Checker, LearnerConfigError, check_int, check_real
 
 # Dense (S, A, S + 1) tables; above this many entries (two such arrays of 8 bytes each, ~160 MB)
 # a sparse model would be needed, so refuse rather than exhaust memory.
@@ -47,14 +48,12 @@ class OptimisticModelAgent(Agent):
     The model is dense: memory grows as S * A * S; more than 10 million entries is refused (a few
     thousand states with 4 actions). Planning cost per replan grows as S**3.
 
-    Arguments (all keyword-only after ``n_states``, ``n_actions``):
-        seed: RNG seed (tie-breaking only), see ``Agent``. Default None.
+    Arguments (keyword-only; ``seed`` as for ``Agent``):
         reward_bound: R_max, an upper bound on the reward of one step, > 0. Default 1.0, right for
-            0/1-reward tasks; set it from the task, not from rewards seen (on a crawler prototype a bound
-            from "twice the largest reward so far" explored too little and missed the best gait).
-        gamma: discount in [0, 1). Default 0.99: the crawler is a continuing task, and a short horizon
-            silently caps the gait (gamma = 0.8 reached 51 % of the optimum, 0.99 the optimum). Planning,
-            unlike TD learning, does not get slower with a longer horizon.
+            0/1-reward tasks only; set it from the task, not from the rewards seen so far, which
+            under-estimate it and stop exploration too early.
+        gamma: discount in [0, 1). Default 0.99: a long horizon, so a continuing task's best cycle is not
+            capped by discounting; planning, unlike TD learning, does not get slower with it.
         known_visits: m, visits after which a pair's estimate is trusted, >= 1. Default 1, right for
             (near-)deterministic moves; raise it for noisy rewards or transitions.
         bonus_beta: MBIE-EB bonus ``beta / sqrt(N)`` added to known pairs, >= 0. Default 0.0 (plain
@@ -75,6 +74,13 @@ class OptimisticModelAgent(Agent):
         "exploit_policy",
     )
     _scalar_names: ClassVar[tuple[str, ...]] = (*Agent._scalar_names, "exploit_stale")
+    _hyperparameter_checks: ClassVar[dict[str, Checker]] = {
+        "reward_bound": POSITIVE,
+        "gamma": DISCOUNT,
+        "known_visits": partial(check_int, low=1),
+        "bonus_beta": partial(check_real, low=0.0),
+        "replan_every": partial(check_int, low=1),
+    }
 
     def __init__(
         self,
@@ -95,13 +101,7 @@ class OptimisticModelAgent(Agent):
                 f"n_states={self.n_states}, n_actions={self.n_actions} needs {entries:,} model entries, more "
                 f"than the dense limit {MAX_MODEL_ENTRIES:,}; use fewer states (coarser buckets)"
             )
-        self._set_hyperparameters(
-            reward_bound=reward_bound,
-            gamma=gamma,
-            known_visits=known_visits,
-            bonus_beta=bonus_beta,
-            replan_every=replan_every,
-        )
+        self._set_hyperparameters(locals())
         shape = (self.n_states, self.n_actions)
         self._reward_sums = np.zeros(shape, dtype=np.float64)
         # Last column: the virtual terminal state reached by terminated transitions.
@@ -115,22 +115,16 @@ class OptimisticModelAgent(Agent):
         self.exploit_stale = True
         self._after_load()
 
-    def _set_hyperparameters(
-        self, *, reward_bound: float, gamma: float, known_visits: int, bonus_beta: float, replan_every: int
-    ) -> None:
-        checked: dict[str, Any] = {
-            "reward_bound": check_real("reward_bound", reward_bound, 0.0, low_open=True),
-            "gamma": check_real("gamma", gamma, 0.0, 1.0, high_open=True),
-            "known_visits": check_int("known_visits", known_visits, 1),
-            "bonus_beta": check_real("bonus_beta", bonus_beta, 0.0),
-            "replan_every": check_int("replan_every", replan_every, 1),
-        }
-        for key, value in checked.items():
-            setattr(self, key, value)
-        self.optimistic_value = self.reward_bound / (1.0 - self.gamma)
-        if not math.isfinite(self.optimistic_value) or self.optimistic_value > 1e300:
+    def _resolve_hyperparameters(self, checked: dict[str, Any]) -> dict[str, Any]:
+        optimistic_value = checked["reward_bound"] / (1.0 - checked["gamma"])
+        if not math.isfinite(optimistic_value) or optimistic_value > 1e300:
             raise LearnerConfigError("reward_bound / (1 - gamma) overflows; use a smaller reward_bound or gamma")
-        super()._set_hyperparameters(**checked)
+        return checked
+
+    @property
+    def optimistic_value(self) -> float:
+        """``R_max / (1 - gamma)``, the value of an unknown pair: R_max at every step forever."""
+        return self.reward_bound / (1.0 - self.gamma)
 
     def _after_load(self) -> None:
         # The empirical model is derived from the counts; it is rebuilt, not checkpointed.

@@ -4,6 +4,7 @@ Q-learning's convergence to Q*, checkpoints, action masks, argument checks and N
 
 from __future__ import annotations
 
+import inspect
 import io
 import json
 from typing import Any
@@ -21,6 +22,9 @@ from learners import (
     NonFiniteRewardError,
     OptimisticModelAgent,
     QLearningAgent,
+    TDAgent,
+    hyperparameter_docs,
+    hyperparameter_names,
     make_agent,
 )
 
@@ -419,3 +423,56 @@ def test_non_finite_reward_rejected_without_side_effects(agent_name: str, reward
     for key, array in before["arrays"].items():
         np.testing.assert_array_equal(after["arrays"][key], array, err_msg=key)
     assert np.isfinite(agent.q_values()).all()
+
+
+# ----- shared TD update and generated documentation -------------------------------------------------
+
+
+def test_td_learners_share_one_update() -> None:
+    # Both TD learners inherit the update; with k = 0 the exploration function is Q itself, so fed the
+    # same transitions (no act, whose RNG use differs) the two must build bit-identical tables.
+    for agent_class in (QLearningAgent, ExplorationQAgent):
+        assert issubclass(agent_class, TDAgent) and "_learn" not in vars(agent_class)
+    world = np.random.default_rng(11)
+    settings = {"seed": 0, "gamma": 0.95, "alpha_schedule": "polynomial", "initial_q": 0.3}
+    agents = (QLearningAgent(6, 3, **settings), ExplorationQAgent(6, 3, k=0.0, **settings))
+    masks = np.ones((6, 3), dtype=np.int8)  # the last mask shown per state, as the agents keep it
+    for _ in range(2_000):
+        state, next_state = (int(x) for x in world.integers(6, size=2))
+        action = int(world.choice(np.flatnonzero(masks[state])))
+        mask = (world.random(3) < 0.7).astype(np.int8)
+        mask[world.integers(3)] = 1
+        reward, terminated = float(world.normal()), bool(world.random() < 0.05)
+        for agent in agents:
+            agent.update(state, action, reward, next_state, mask, terminated=terminated)
+        if not terminated:
+            masks[next_state] = mask
+    assert agents[0].q_values().tobytes() == agents[1].q_values().tobytes()
+    np.testing.assert_array_equal(agents[0].visit_counts(), agents[1].visit_counts())
+    with pytest.raises(TypeError):
+        QLearningAgent(2, 2, lambda_=0.9)  # an unknown keyword still fails when built directly
+
+
+def signature_defaults(agent_class: type[Agent]) -> dict[str, Any]:
+    """Default of each keyword-only argument of the constructor, as ``inspect.signature`` shows it."""
+    parameters = inspect.signature(agent_class.__init__).parameters.values()
+    return {p.name: p.default for p in parameters if p.kind is inspect.Parameter.KEYWORD_ONLY}
+
+
+@pytest.mark.parametrize("agent_name", sorted(AGENTS))
+def test_every_hyperparameter_is_documented(agent_name: str) -> None:
+    agent_class = AGENTS[agent_name]
+    names = hyperparameter_names(agent_class)
+    defaults = signature_defaults(agent_class)
+    assert "seed" in names and names == list(defaults)
+    assert all(p.kind is not p.VAR_KEYWORD for p in inspect.signature(agent_class).parameters.values())
+    assert set(names) == {"seed", *agent_class(2, 2).hyperparameters()}
+    docs = hyperparameter_docs(agent_class)
+    assert list(docs) == names, f"undocumented: {sorted(set(names) - set(docs))}"
+    for name, text in docs.items():
+        assert text.endswith(".") and "Default" not in text, f"{name}: not one sentence: {text!r}"
+    # The whole description states the default the signature really has.
+    for name, text in hyperparameter_docs(agent_class, full=True).items():
+        default = defaults[name]
+        shown = f'"{default}"' if isinstance(default, str) else str(default)
+        assert f"Default {shown}" in text, f"{name}: documented default differs from {shown}"

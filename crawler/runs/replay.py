@@ -1,4 +1,6 @@
-"""`crawler replay`: run a trained agent's greedy gait and record it at physics rate (and optionally as video)."""
+"""Replaying a run: its learned greedy gait, recorded at physics rate for the rerun viewer (and optionally as
+a video).
+"""
 
 from __future__ import annotations
 
@@ -8,17 +10,19 @@ from typing import Any
 
 import numpy as np
 
-from crawler.env import CrawlerEnv
+from crawler.envs import CrawlerEnv
+from crawler.envs.rollout import rollout
 from crawler.errors import CrawlerError
-from crawler.experiment import TrainingRun
 from crawler.record import Recording, replay_blueprint
-from crawler.run_folder import RunFolder
+from crawler.runs.folder import RunFolder
 
 VIDEO_FPS = 50  # video frames per simulated second (the recording itself has every physics step)
 
 
 @dataclass(frozen=True)
 class ReplayResult:
+    """What a replay did: decisions and physics frames recorded, the gait's speed, the files written."""
+
     decisions: int
     frames: int
     speed: float  # metres per decision
@@ -36,8 +40,8 @@ def replay(
     height: int = 360,
 ) -> ReplayResult:
     """Run the checkpoint's greedy policy for `decisions` from the settled middle state and record it."""
-    run = TrainingRun.from_checkpoint(folder.checkpoint_file, folder.read_config())
-    policy = run.agent.greedy_policy(run.env.action_masks)
+    run = folder.load_run()
+    policy = run.greedy_policy()
     run.close()
     output = output or folder.path / "replay.rrd"
     env = run.config.env.make(render_mode="rgb_array" if video else None, width=width, height=height)
@@ -51,40 +55,47 @@ def _replay(
     env: CrawlerEnv, policy: np.ndarray, decisions: int, output: Path, video: Path | None, recording_id: str
 ) -> ReplayResult:
     writer = _video_writer(video, VIDEO_FPS) if video else None
-    next_frame_time = [float(env.physics.data.time)]
+    frame_interval = 1.0 / VIDEO_FPS
     times: list[float] = []
-    qpos: list[np.ndarray] = []
+    poses: list[np.ndarray] = []
     torso_x: list[float] = []
     x_velocity: list[float] = []
+    next_frame_time = 0.0
 
-    def on_frame(data: Any) -> None:
-        times.append(float(data.time))
-        qpos.append(data.qpos.copy())
+    def on_frame(_: Any) -> None:
+        nonlocal next_frame_time
+        now = env.sim_time()
+        times.append(now)
+        poses.append(env.pose())
         torso_x.append(env.physics.torso_x())
         x_velocity.append(env.physics.torso_x_velocity())
-        if writer is not None and data.time >= next_frame_time[0] - 1e-9:
+        if writer is not None and now >= next_frame_time - 1e-9:
             writer.append_data(env.render())
-            next_frame_time[0] += 1.0 / VIDEO_FPS
+            next_frame_time += frame_interval
 
-    state, info = env.reset()
-    next_frame_time[0] = float(env.physics.data.time)
-    x_start, t_start = info["x_position"], float(env.physics.data.time)
-    on_frame(env.physics.data)
-    env.frame_callback = on_frame
+    start: list[float] = []
+
+    def begin() -> None:  # the robot stands settled: its pose is the first frame
+        nonlocal next_frame_time
+        next_frame_time = env.sim_time()
+        start.extend([env.physics.torso_x(), env.sim_time()])
+        on_frame(None)
+        env.frame_callback = on_frame
+
     try:
-        for _ in range(decisions):
-            state, _, _, _, info = env.step(int(policy[state]))
+        rewards = rollout(env, lambda state, _: policy[state], decisions, on_reset=begin).rewards
     finally:
         env.frame_callback = None
         if writer is not None:
             writer.close()
-    distance = info["x_position"] - x_start
-    seconds = float(env.physics.data.time) - t_start
+    x_start, t_start = start
+    distance = float(np.sum(rewards))
+    seconds = env.sim_time() - t_start
     t = np.asarray(times) - t_start
     with np.errstate(invalid="ignore", divide="ignore"):
         mean_speed = np.where(t > 0, (np.asarray(torso_x) - x_start) / t, 0.0)
     recording = Recording(output, env.physics.model, recording_id, replay_blueprint, timeline="time")
-    recording.log_replay(t, np.asarray(qpos), np.asarray(x_velocity), mean_speed)
+    recording.log_replay(t, np.asarray(poses), np.asarray(x_velocity), mean_speed)
     recording.close()
     return ReplayResult(decisions, len(times), distance / decisions, distance / seconds, output, video)
 

@@ -1,7 +1,8 @@
-"""A training session as `crawler train` runs it: run folder, recording, checkpoints, signals, progress.
+"""A training session as `crawler train` runs it: run folder, recording, checkpoints and signals.
 
-The loop itself is `TrainingRun.run`; this module wires it to files and to the user. Ctrl-C or SIGTERM stop
-between decisions, write a final checkpoint, flush metrics and recording, and leave a resumable folder.
+`start_session` begins a new run in a new folder, `resume_session` continues one; both train with the one loop
+(`TrainingRun.run`). Ctrl-C or SIGTERM stop between decisions, write a final checkpoint, flush metrics and
+recording, and leave a resumable folder.
 """
 
 from __future__ import annotations
@@ -9,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import signal
-import sys
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -18,21 +18,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 
-import numpy as np
-
 from crawler.atomic import write_text_atomically
-from crawler.compare import decisions_to_forward
 from crawler.errors import CrawlerError
-from crawler.executables import installed_command
-from crawler.experiment import EvaluationRow, RunConfig, TrainingRun
 from crawler.record import Recording, training_blueprint
-from crawler.run_folder import RunFolder
-
-EXIT_SIGINT, EXIT_SIGTERM = 130, 143
+from crawler.runs.config import RunConfig
+from crawler.runs.folder import RunFolder
+from crawler.runs.loop import EvaluationRow, TrainingRun
 
 
 @dataclass
 class SessionResult:
+    """How a session ended: the run (closed), its folder, whether it reached its total or which signal stopped
+    it, and what this session did."""
+
     run: TrainingRun
     folder: RunFolder
     completed: bool
@@ -83,7 +81,7 @@ class _RecordingSink:
 
     def on_evaluation(self, row: EvaluationRow) -> None:
         run, start = self.run, self.logged_decisions
-        self.recording.log_decisions(start, run.rewards[start : run.decision], run.qpos[start : run.decision])
+        self.recording.log_decisions(start, run.rewards[start : run.decision], run.poses[start : run.decision])
         self.logged_decisions = run.decision
         self.recording.log_evaluations(
             [row.decision],
@@ -100,66 +98,91 @@ class _RecordingSink:
 
     def _log_tables(self) -> None:
         run, env = self.run, self.run.env
-        policy = run.greedy_policy if run.greedy_policy is not None else run.agent.greedy_policy(env.action_masks)
+        policy = run.last_policy if run.last_policy is not None else run.greedy_policy()
         shape = (env.arm_buckets, env.hand_buckets)
         self.recording.log_tables(run.decision, run.agent.q_values(), run.agent.visit_counts(), policy, shape)
         self.tables_at = run.decision
 
     def close(self) -> None:
         run, start = self.run, self.logged_decisions
-        self.recording.log_decisions(start, run.rewards[start : run.decision], run.qpos[start : run.decision])
+        self.recording.log_decisions(start, run.rewards[start : run.decision], run.poses[start : run.decision])
         if self.tables_at != run.decision:
             self._log_tables()
         self.recording.close()
 
 
-def train_session(
-    config: RunConfig | None,
+ProgressCallback = Callable[[TrainingRun, EvaluationRow | None], None]
+
+
+def start_session(
+    config: RunConfig,
     folder_path: Path,
     *,
-    resume: bool = False,
-    decisions: int | None = None,
     record: bool = True,
     checkpoint_interval: int = 1000,
     optimal_speed_for: Callable[[RunConfig], float | None] | None = None,
-    on_progress: Callable[[TrainingRun, EvaluationRow | None], None] | None = None,
+    on_progress: ProgressCallback | None = None,
 ) -> SessionResult:
-    """Start (or resume) a run in `folder_path`, train to its total, and save everything on the way out.
+    """Start a new run of `config` in a new (or empty) folder, train it to its total, save everything on the way.
 
-    `optimal_speed_for` gives the yardstick for regret; it is asked only for a new run, after the folder is
-    known to be usable (a resumed run keeps the yardstick of its checkpoint).
+    The configuration is checked in full and the folder made before `optimal_speed_for` (the yardstick for
+    regret, which may take seconds to solve) is asked.
     """
-    if resume:
-        folder = RunFolder.open(folder_path)
-        config = folder.read_config()
-        if decisions is not None:
-            config = dataclasses.replace(config, decisions=decisions)
-        run = TrainingRun.from_checkpoint(folder.checkpoint_file, config)
-        if run.decision >= config.decisions:
-            run.close()
-            raise CrawlerError(
-                f"the run is already at decision {run.decision} of {config.decisions}; "
-                "pass --decisions above that to continue it"
-            )
-        folder.update_config(config)  # the new total, so a later plain --resume continues to it
-    else:
-        assert config is not None
-        config.validate()
+    run = TrainingRun.from_config(config)
+    try:
         folder = RunFolder.create(folder_path)
-        optimal_speed = optimal_speed_for(config) if optimal_speed_for is not None else None
-        run = TrainingRun(config, optimal_speed=optimal_speed)
+        run.optimal_speed = optimal_speed_for(config) if optimal_speed_for is not None else None
         folder.write_config(config, {"recording_id": str(uuid.uuid4())})
         run.save_checkpoint(folder.checkpoint_file)
+    except BaseException:
+        run.close()
+        raise
+    return _train(run, folder, record, checkpoint_interval, on_progress)
 
+
+def resume_session(
+    folder_path: Path,
+    *,
+    decisions: int | None = None,
+    record: bool = True,
+    checkpoint_interval: int = 1000,
+    on_progress: ProgressCallback | None = None,
+) -> SessionResult:
+    """Continue the run in `folder_path` from its checkpoint, to `decisions` in all (default: its own total).
+
+    A resumed run keeps the yardstick of its checkpoint.
+    """
+    folder = RunFolder.open(folder_path)
+    config = folder.read_config()
+    if decisions is not None:
+        config = dataclasses.replace(config, decisions=decisions)
+    run = TrainingRun.from_checkpoint(folder.checkpoint_file, config)
+    if run.decision >= config.decisions:
+        run.close()
+        raise CrawlerError(
+            f"the run is already at decision {run.decision} of {config.decisions}; "
+            "pass --decisions above that to continue it"
+        )
+    folder.update_config(config)  # the new total, so a later plain --resume continues to it
+    return _train(run, folder, record, checkpoint_interval, on_progress)
+
+
+def _train(
+    run: TrainingRun,
+    folder: RunFolder,
+    record: bool,
+    checkpoint_interval: int,
+    on_progress: ProgressCallback | None,
+) -> SessionResult:
     sink = None
     if record:
         recording_id = json.loads(folder.config_file.read_text()).get("recording_id", str(uuid.uuid4()))
-        recording = Recording(
-            folder.recording_file(run.decision),
-            run.env.physics.model,
-            recording_id,
-            training_blueprint,
-        )
+        try:
+            path = folder.recording_file(run.decision)
+            recording = Recording(path, run.env.physics.model, recording_id, training_blueprint)
+        except BaseException:
+            run.close()
+            raise
         sink = _RecordingSink(recording, run)
 
     def save() -> None:
@@ -202,46 +225,3 @@ def train_session(
         seconds,
         folder.recordings() if record else [],
     )
-
-
-def exit_code(result: SessionResult) -> int:
-    if result.stop_signal == signal.SIGINT:
-        return EXIT_SIGINT
-    if result.stop_signal == signal.SIGTERM:
-        return EXIT_SIGTERM
-    return 0
-
-
-def summary_lines(result: SessionResult) -> list[str]:
-    run, folder = result.run, result.folder
-    last = run.evaluations[-1] if run.evaluations else None
-    rate = result.decisions_this_session / result.seconds if result.seconds > 0 else float("nan")
-    lines = []
-    if result.completed:
-        lines.append(f"trained {run.config.agent} for {run.decision} decisions ({rate:.0f} decisions/s)")
-    else:
-        lines.append(f"stopped at decision {run.decision} of {run.config.decisions}; checkpoint written")
-    if last is not None:
-        lines.append(f"  greedy speed: {last.greedy_speed * 1000:+.2f} mm per decision")
-    first = decisions_to_forward(
-        np.array([row.decision for row in run.evaluations]), np.array([row.greedy_speed for row in run.evaluations])
-    )
-    lines.append(f"  first forward gait at decision {first}" if first else "  no forward gait yet")
-    if np.isfinite(last.cumulative_regret if last else np.nan):
-        lines.append(f"  cumulative regret: {last.cumulative_regret:.3f} m")  # type: ignore[union-attr]
-    if run.env.divergences:
-        lines.append(f"  physics divergences recovered: {run.env.divergences}")
-    lines.append(f"  run folder: {folder.path}")
-    for path in result.recordings:
-        lines.append(f"  recording: {path}   (open with: {installed_command('rerun')} {path})")
-    if result.completed:
-        lines.append(f"  replay the gait: {installed_command('crawler')} replay {folder.path}")
-    else:
-        lines.append(f"  resume with: {installed_command('crawler')} train --resume {folder.path}")
-    return lines
-
-
-def print_summary(result: SessionResult) -> None:
-    stream = sys.stdout if result.completed else sys.stderr
-    for line in summary_lines(result):
-        print(line, file=stream)

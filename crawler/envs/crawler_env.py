@@ -1,6 +1,6 @@
 """`CrawlerEnv`: the discretised crawler MDP (buckets, four actions, forward-displacement reward) on MuJoCo.
 
-Registered as `Crawler-v0` when `crawler` is imported.
+Registered as `Crawler-v0` when `crawler` is imported; `crawler.envs.physics` is the simulator underneath.
 """
 
 from __future__ import annotations
@@ -14,13 +14,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from crawler.envs.actions import ACTION_MOVES, N_ACTIONS
+from crawler.envs.physics import CrawlerPhysics, default_xml_file
 from crawler.errors import CrawlerError
-from crawler.physics import CrawlerPhysics, default_xml_file
 
-ARM_UP, ARM_DOWN, HAND_UP, HAND_DOWN = 0, 1, 2, 3
-ACTION_NAMES = ("arm up", "arm down", "hand up", "hand down")
-# Bucket change (arm, hand) made by each action.
-ACTION_MOVES = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.int64)
+# After the minimum `control_period`, a decision checks for rest this often (simulated seconds).
+SETTLE_CHUNK_SECONDS = 0.05
 
 
 class CrawlerEnv(gym.Env):
@@ -181,12 +180,12 @@ class CrawlerEnv(gym.Env):
 
         dt = self.physics.timestep
         self._min_steps = max(1, round(control_period / dt))
-        self._chunk_steps = max(1, round(0.05 / dt))
+        self._chunk_steps = max(1, round(SETTLE_CHUNK_SECONDS / dt))
         self._max_steps = max(self._min_steps, round(settle_limit / dt))
 
         self.n_states = self.arm_buckets * self.hand_buckets
         self.observation_space = spaces.Discrete(self.n_states)
-        self.action_space = spaces.Discrete(4)
+        self.action_space = spaces.Discrete(N_ACTIONS)
         self.action_masks = self._all_action_masks()
 
         arm_len, hand_len = self.physics.limb_lengths()
@@ -195,7 +194,6 @@ class CrawlerEnv(gym.Env):
 
         self.render_mode = render_mode
         self.width, self.height = int(width), int(height)
-        self._renderer: Any = None
         self.divergences = 0
         self.unsettled_decisions = 0
         self.arm_bucket, self.hand_bucket = self.arm_buckets // 2, self.hand_buckets // 2
@@ -237,7 +235,7 @@ class CrawlerEnv(gym.Env):
         return arm_bucket, hand_bucket
 
     def _all_action_masks(self) -> np.ndarray:
-        masks = np.zeros((self.n_states, 4), dtype=np.int8)
+        masks = np.zeros((self.n_states, N_ACTIONS), dtype=np.int8)
         for s in range(self.n_states):
             a, h = self.buckets(s)
             masks[s] = [a < self.arm_buckets - 1, a > 0, h < self.hand_buckets - 1, h > 0]
@@ -280,7 +278,7 @@ class CrawlerEnv(gym.Env):
         if self._settled_state is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         action = int(action)
-        if not 0 <= action < 4:
+        if not 0 <= action < N_ACTIONS:
             raise CrawlerError(f"action must be 0..3 (arm up, arm down, hand up, hand down), got {action}")
         physics = self.physics
         self.arm_bucket, self.hand_bucket = self.next_buckets(self.arm_bucket, self.hand_bucket, action)
@@ -326,6 +324,20 @@ class CrawlerEnv(gym.Env):
             "divergences": self.divergences,
         }
 
+    # --- what recordings and replays read ---
+    @property
+    def pose_size(self) -> int:
+        """Length of `pose()`: the model's joint positions (nq)."""
+        return int(self.physics.model.nq)
+
+    def pose(self) -> np.ndarray:
+        """A copy of the joint positions (MuJoCo qpos: root x, z, pitch, arm, hand), metres and radians."""
+        return self.physics.data.qpos.copy()
+
+    def sim_time(self) -> float:
+        """Simulated seconds since the last reset."""
+        return float(self.physics.data.time)
+
     # --- exact state, for checkpoints ---
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything needed to continue exactly: physics state, buckets, counters (numpy arrays only)."""
@@ -361,20 +373,7 @@ class CrawlerEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        import mujoco
-
-        if self._renderer is None:
-            model = self.physics.model
-            model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
-            model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
-            self._renderer = mujoco.Renderer(model, self.height, self.width)
-            # Shadows and reflections cost most of the frame time and show nothing we need.
-            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-        self._renderer.update_scene(self.physics.data, camera="track")
-        return self._renderer.render()
+        return self.physics.render(self.width, self.height)
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self.physics.close()

@@ -6,14 +6,17 @@ decision), so the ratio is the cost of everything the environment adds: buckets,
 
 from __future__ import annotations
 
+import tempfile
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from crawler.env import CrawlerEnv
+from crawler.envs import N_ACTIONS, CrawlerEnv, EnvConfig
+from crawler.runs import RunConfig, agent_for, one_blas_thread, start_session
 
 
 @dataclass(frozen=True)
@@ -83,18 +86,12 @@ def measure_recording_overhead(
     decisions: int = 2000, agent: str = "qlearning", rounds: int = 3, **env_kwargs: Any
 ) -> RecordingOverhead:
     """Wall time of the same training run with and without the rerun recording (best of `rounds` each)."""
-    import tempfile
-    from pathlib import Path
-
-    from crawler.experiment import EnvConfig, RunConfig
-    from crawler.training import train_session
-
     config = RunConfig(agent=agent, decisions=decisions, env=EnvConfig(**env_kwargs))
     best = {True: np.inf, False: np.inf}
     with tempfile.TemporaryDirectory() as folder:
         for round_ in range(rounds):
             for record in (False, True):
-                result = train_session(config, Path(folder) / f"{round_}-{record}", record=record)
+                result = start_session(config, Path(folder) / f"{round_}-{record}", record=record)
                 best[record] = min(best[record], result.seconds)
     return RecordingOverhead(decisions, best[False], best[True])
 
@@ -105,20 +102,19 @@ def measure_agent_throughput(agent: str, decisions: int = 5000, seed: int = 0, *
     Rewards are a fixed random table on the scale of the real ones (±10 mm), so model-based planning does
     the same kind of work as in training; the physics is left out to show what the learner itself costs.
     """
-    from threadpoolctl import threadpool_limits
-
-    from crawler.experiment import make_agent_for
-
     env = CrawlerEnv(**env_kwargs)
     rng = np.random.default_rng(seed)
-    rewards = rng.normal(0.0, 0.01, size=(env.n_states, 4))
+    rewards = rng.normal(0.0, 0.01, size=(env.n_states, N_ACTIONS))
     next_state = np.array(
-        [[env.state_index(*env.next_buckets(*env.buckets(s), a)) for a in range(4)] for s in range(env.n_states)]
+        [
+            [env.state_index(*env.next_buckets(*env.buckets(s), a)) for a in range(N_ACTIONS)]
+            for s in range(env.n_states)
+        ]
     )
     masks = env.action_masks
-    learner = make_agent_for(agent, env, seed, {})
+    learner = agent_for(env, agent, seed)
     state = env.state_index(env.arm_buckets // 2, env.hand_buckets // 2)
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         began = time.perf_counter()
         for _ in range(decisions):
             action = learner.act(state, masks[state])

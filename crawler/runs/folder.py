@@ -6,18 +6,24 @@ Folders are never silently overwritten: a new run needs a folder that does not e
 from __future__ import annotations
 
 import json
+import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from crawler.atomic import write_text_atomically
 from crawler.errors import CrawlerError
-from crawler.experiment import RunConfig, software_versions
+from crawler.runs.config import RunConfig
+from crawler.runs.loop import TrainingRun
 
 
 @dataclass(frozen=True)
 class RunFolder:
+    """The files of one run in `path`; `create` makes a new folder, `open` finds an existing one."""
+
     path: Path
 
     @property
@@ -83,3 +89,28 @@ class RunFolder:
             return RunConfig.from_json(document["run"])
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise CrawlerError(f"{self.config_file} is not a valid run configuration ({exc})") from None
+
+    def load_run(self) -> TrainingRun:
+        """The run as its checkpoint left it: config, agent, environment state, history (close it when done)."""
+        return TrainingRun.from_checkpoint(self.checkpoint_file, self.read_config())
+
+
+def load_run(path: str | Path) -> TrainingRun:
+    """The finished (or stopped) run in the run folder `path`, e.g. `load_run(p).greedy_policy()`."""
+    return RunFolder.open(Path(path)).load_run()
+
+
+def software_versions() -> dict[str, str]:
+    """Versions that matter for repeating a run."""
+    import gymnasium
+    import mujoco
+
+    import crawler
+
+    return {
+        "crawler": crawler.__version__,
+        "mujoco": mujoco.__version__,
+        "gymnasium": gymnasium.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }

@@ -1,7 +1,7 @@
 """The MuJoCo side of the crawler: model loading, joint targets, settling, divergence recovery.
 
-`CrawlerPhysics` knows nothing of buckets or rewards (that is the MDP in `crawler.env`); it moves the arm and
-hand to target angles and reports where the torso is.
+`CrawlerPhysics` knows nothing of buckets or rewards (that is the MDP in `crawler.envs.crawler_env`); it moves
+the arm and hand to target angles, reports where the torso is, and renders frames.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -109,10 +110,10 @@ class CrawlerPhysics:
         self._x_dof = int(self.model.jnt_dofadr[self.model.joint("root_x").id])
         self._arm_ctrl = self.model.actuator("arm").id
         self._hand_ctrl = self.model.actuator("hand").id
-        self.torso_id = self.model.body("torso").id
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self.state_size = mujoco.mj_stateSize(self.model, self._state_spec)
         self.timestep = float(self.model.opt.timestep)
+        self._renderer: Any = None
 
     # --- named accessors (radians, metres) ---
     def joint_range(self, joint: str) -> tuple[float, float]:
@@ -217,3 +218,23 @@ class CrawlerPhysics:
         self.check_state(state)
         mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=np.float64), self._state_spec)
         mujoco.mj_forward(self.model, self.data)
+
+    # --- rendering ---
+    def render(self, width: int, height: int, camera: str = "track") -> np.ndarray:
+        """An RGB frame (height, width, 3) of the current state from `camera`; the renderer is made once."""
+        if self._renderer is None:
+            model = self.model
+            model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+            model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+            self._renderer = mujoco.Renderer(model, height, width)
+            # Shadows and reflections cost most of the frame time and show nothing we need.
+            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        self._renderer.update_scene(self.data, camera=camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        """Free the renderer (its GL context), if one was made."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,4 +1,4 @@
-"""Hand-written gaits and a helper that runs a fixed action cycle and measures its speed.
+"""Hand-written gaits for any crawler discretisation (run them with `crawler.envs.rollout.gait_speed`).
 
 The forward gait reaches forward with the arm raised, plants the hand, and drags the body while the hand
 folds; `reverse_gait` plays the same bucket cycle backwards.
@@ -8,12 +8,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import numpy as np
-
-from crawler.env import ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP, CrawlerEnv
-
-# Opposite of each action: arm up <-> arm down, hand up <-> hand down.
-INVERSE_ACTION = (ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP)
+from crawler.envs.actions import ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP, INVERSE_ACTION
+from crawler.envs.crawler_env import CrawlerEnv
 
 
 def handwritten_gait(env: CrawlerEnv) -> tuple[tuple[int, int], list[int]]:
@@ -36,15 +32,3 @@ def handwritten_gait(env: CrawlerEnv) -> tuple[tuple[int, int], list[int]]:
 def reverse_gait(start: tuple[int, int], actions: Sequence[int]) -> tuple[tuple[int, int], list[int]]:
     """The same bucket cycle traversed backwards (it starts and ends in the same state)."""
     return start, [INVERSE_ACTION[a] for a in reversed(actions)]
-
-
-def gait_speed(
-    env: CrawlerEnv, start: tuple[int, int], actions: Sequence[int], cycles: int = 5, warmup_cycles: int = 1
-) -> float:
-    """Mean reward per decision (metres) of repeating `actions` from a settled `start`, after warm-up cycles."""
-    env.reset(options={"arm_bucket": start[0], "hand_bucket": start[1]})
-    for _ in range(warmup_cycles):
-        for a in actions:
-            env.step(a)
-    rewards = [env.step(a)[1] for _ in range(cycles) for a in actions]
-    return float(np.mean(rewards))

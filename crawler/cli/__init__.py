@@ -1,0 +1,47 @@
+"""The `crawler` command line: one module per command; flags come from their sources (`flags`), and a user
+error becomes one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+
+from crawler.cli import bench, compare, demo, optimal, replay, train
+from crawler.cli.console import EXIT_SIGINT, EXIT_USAGE
+from crawler.cli.flags import Parser
+from crawler.errors import CrawlerError
+
+COMMANDS = (train, replay, optimal, compare, demo, bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    import crawler
+
+    parser = Parser(prog="crawler", description="A MuJoCo crawler robot that learns to crawl.")
+    parser.add_argument("--version", action="version", version=f"crawler {crawler.__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    commands.required = True
+    for command in COMMANDS:
+        command.add_parser(commands)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler: Callable[[argparse.Namespace], int] = args.handler
+    from learners import LearnerConfigError
+
+    try:
+        return handler(args)
+    except (CrawlerError, LearnerConfigError) as exc:
+        sys.stderr.write(f"crawler {args.command}: error: {exc}\n")
+        return EXIT_USAGE
+    except BrokenPipeError:  # output piped into `head` and the like: not an error of ours
+        sys.stderr.close()
+        return 0
+    except KeyboardInterrupt:  # outside a training loop (which saves and exits by itself): nothing to keep
+        sys.stderr.write(f"crawler {args.command}: interrupted\n")
+        return EXIT_SIGINT

@@ -1,0 +1,52 @@
+"""`crawler bench`: decisions per second of env.step against the bare physics loop, of each learner alone,
+and what the recording costs."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from typing import Any
+
+import learners
+from crawler.cli import flags
+
+
+def add_parser(commands: Any) -> None:
+    parser = commands.add_parser(
+        "bench", help="throughput of env.step vs the bare physics loop", description=run.__doc__
+    )
+    parser.add_argument("--decisions", type=flags.count(1), default=2000, help="decisions per round (default 2000)")
+    parser.add_argument("--rounds", type=flags.count(1), default=3, help="timed rounds, best kept (default 3)")
+    parser.add_argument("--seed", type=flags.count(0), default=0, help="seed of the random actions (default 0)")
+    parser.add_argument("--agents", action="store_true", help="also measure each agent alone (act + update)")
+    parser.add_argument(
+        "--recording", action="store_true", help="also measure what the rerun recording adds to training time"
+    )
+    flags.add_env_flags(parser)
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Decisions per second of env.step and of the bare mj_step loop doing the same physics work."""
+    from crawler.studies.bench import measure_agent_throughput, measure_recording_overhead, measure_throughput
+
+    env = dataclasses.asdict(flags.env_config(args))
+    result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **env)
+    steps = result.physics_steps / result.decisions
+    print(f"{result.decisions} decisions, {steps:.1f} physics steps per decision (best of {args.rounds} rounds)")
+    print(f"  env.step         : {result.env_decisions_per_second:8.0f} decisions/s")
+    print(f"  bare mj_step loop: {result.raw_decisions_per_second:8.0f} decisions/s")
+    print(f"  ratio            : {result.ratio:8.3f}  (target ≥ 0.85)")
+    if args.agents:
+        print(f"agents alone (act + update, no physics), {args.decisions} decisions on the bucket graph:")
+        for agent in learners.AGENTS:
+            speed = measure_agent_throughput(agent, args.decisions, args.seed, **env)
+            print(f"  {agent:<10}: {speed:8.0f} decisions/s")
+    if args.recording:
+        for agent in ("qlearning", "rmax"):
+            cost = measure_recording_overhead(args.decisions, agent, **env)
+            print(f"training {cost.decisions} decisions ({agent}), best of 3 rounds each:")
+            print(f"  without recording: {cost.seconds_without:6.2f} s")
+            print(f"  with recording   : {cost.seconds_with:6.2f} s")
+            print(f"  overhead         : {cost.overhead:6.1%}  (target ≤ 10 %)")
+    return 0

@@ -1,0 +1,122 @@
+"""`crawler compare`: agents × seeds with confidence intervals; writes results.csv, curves.png, summary.md."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import learners
+from crawler.cli import flags
+from crawler.errors import CrawlerError
+
+
+def add_parser(commands: Any) -> None:
+    parser = commands.add_parser(
+        "compare", help="agents x seeds with confidence intervals, CSV and PNG", description=run.__doc__
+    )
+    every = ",".join(reversed(list(learners.AGENTS)))
+    parser.add_argument("--agents", default=every, help=f"comma-separated agents (default {every})")
+    parser.add_argument("--seeds", type=flags.count(1), default=20, help="seeds per agent (default 20)")
+    parser.add_argument(
+        "--first-seed", type=flags.count(0), default=0, help="seeds are first-seed, first-seed+1, … (default 0)"
+    )
+    parser.add_argument(
+        "--decisions", type=flags.count(1), default=10000, help="decisions per run: the budget (default 10000)"
+    )
+    parser.add_argument(
+        "--eval-interval", type=flags.count(1), default=100, help="evaluate the greedy policy every N decisions (default 100)"
+    )
+    parser.add_argument(
+        "--threshold", type=float, default=0.9, help="fraction of the optimal speed that counts as learnt (default 0.9)"
+    )
+    parser.add_argument(
+        "--jobs", type=flags.count(1), default=os.cpu_count() or 1, help="worker processes (default: one per CPU)"
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="AGENT.NAME=VALUE",
+        help="an agent hyperparameter, e.g. --set qlearning.epsilon=0.5 (repeatable)",
+    )
+    parser.add_argument(
+        "--output-dir", default=None, help="folder for results.csv, curves.png, summary.md (default logs/compare-<time>/)"
+    )
+    flags.add_env_flags(parser)
+    parser.set_defaults(handler=run)
+
+
+def agent_settings(items: list[str], agents: list[str]) -> dict[str, dict[str, object]]:
+    """Parse repeated `--set AGENT.NAME=VALUE` into {agent: {name: value}} (numbers where they parse)."""
+    settings: dict[str, dict[str, object]] = {agent: {} for agent in agents}
+    for item in items:
+        target, equals, text = item.partition("=")
+        agent, dot, name = target.partition(".")
+        if not (equals and dot and name):
+            raise CrawlerError(f"--set takes AGENT.NAME=VALUE (e.g. qlearning.epsilon=0.5), got {item!r}")
+        if agent not in settings:
+            raise CrawlerError(f"--set names agent {agent!r}, which is not among --agents {','.join(agents)}")
+        value: object = text
+        for kind in (int, float):
+            try:
+                value = kind(text)
+                break
+            except ValueError:
+                continue
+        settings[agent][name] = value
+    return settings
+
+
+def run(args: argparse.Namespace) -> int:
+    """Compare agents over many seeds: decisions to a stable gait near the optimum, success rate, regret."""
+    from rich.console import Console
+
+    from crawler.oracle import solve_oracle
+    from crawler.runs import RunFolder
+    from crawler.studies import compare, validate_comparison
+    from crawler.studies.reports import plot_curves, summary_markdown, summary_table, write_csv
+
+    agents = [a.strip() for a in args.agents.split(",") if a.strip()]
+    settings = agent_settings(args.set or [], agents)
+    env = flags.env_config(args)
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    validate_comparison(agents, seeds, args.decisions, settings, args.eval_interval, args.threshold, args.jobs, env=env)
+    output = Path(args.output_dir) if args.output_dir else Path("logs") / f"compare-{time.strftime('%Y%m%d-%H%M%S')}"
+    RunFolder.create(output)
+    oracle = solve_oracle(env)
+    console = Console(stderr=True)
+    console.print(f"yardstick (optimal gait, executed): {oracle.yardstick * 1000:.3f} mm per decision")
+    total = len(agents) * args.seeds
+    done = 0
+
+    def on_result(result: Any) -> None:
+        nonlocal done
+        done += 1
+        stable = result.decisions_to_stable if result.decisions_to_stable is not None else "never"
+        console.print(
+            f"[{done}/{total}] {result.agent} seed {result.seed}: stable at {args.threshold:.0%} from {stable}, "
+            f"final {result.final_fraction:.0%} of optimal"
+        )
+
+    comparison = compare(
+        agents,
+        seeds,
+        args.decisions,
+        oracle.yardstick,
+        env=env,
+        hyperparameters=settings,
+        eval_interval=args.eval_interval,
+        threshold=args.threshold,
+        jobs=args.jobs,
+        on_result=on_result,
+    )
+    write_csv(comparison, output / "results.csv")
+    plot_curves(comparison, output / "curves.png")
+    (output / "summary.md").write_text(summary_markdown(comparison))
+    Console().print(summary_table(comparison))
+    print(f"per-seed results: {output / 'results.csv'}")
+    print(f"learning curves : {output / 'curves.png'}")
+    print(f"summary table   : {output / 'summary.md'}")
+    return 0

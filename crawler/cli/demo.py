@@ -1,0 +1,33 @@
+"""`crawler demo`: the hand-written gait and its reverse, and their speeds."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from crawler.cli import flags
+
+
+def add_parser(commands: Any) -> None:
+    parser = commands.add_parser("demo", help="run the hand-written gait and its reverse", description=run.__doc__)
+    parser.add_argument("--cycles", type=flags.count(1), default=5, help="gait cycles to measure (default 5)")
+    flags.add_env_flags(parser)
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the hand-written gait and its reverse, print their speeds."""
+    from crawler.envs.gaits import handwritten_gait, reverse_gait
+    from crawler.envs.rollout import gait_speed
+
+    env = flags.env_config(args).make()
+    try:
+        start, actions = handwritten_gait(env)
+        forward = gait_speed(env, start, actions, cycles=args.cycles)
+        backward = gait_speed(env, *reverse_gait(start, actions), cycles=args.cycles)
+    finally:
+        env.close()
+    print(f"hand-written gait: {len(actions)} moves per cycle from buckets {start}")
+    print(f"  forward : {forward * 1000:+.2f} mm per decision")
+    print(f"  reversed: {backward * 1000:+.2f} mm per decision")
+    return 0

@@ -1,0 +1,179 @@
+"""Command-line flags generated from their sources: `RunConfig` and `EnvConfig` field metadata (help text,
+defaults, bounds) and the learners' signatures and docstrings (`learners.AGENTS`). A new hyperparameter or
+environment argument appears in every command's `--help` without being typed twice.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import inspect
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import learners
+from crawler.cli.console import EXIT_USAGE
+from crawler.envs import EnvConfig
+from crawler.runs.config import DERIVED_DEFAULTS, RunConfig
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (what is wrong and where to look) instead of usage + error."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        sys.exit(EXIT_USAGE)
+
+
+def flag_name(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def count(low: int) -> Callable[[str], int]:
+    """An argparse type: an integer ≥ `low` (1 = positive, 0 = non-negative)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer ≥ {low}, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"expected an integer ≥ {low}, got {value}")
+        return value
+
+    parse.__name__ = "integer"  # argparse names the type in its messages
+    return parse
+
+
+def number_pair(text: str) -> tuple[float, float]:
+    """An argparse type: two numbers, "LOW,HIGH"."""
+    try:
+        low, high = (float(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected two numbers LOW,HIGH, got {text!r}") from None
+    return low, high
+
+
+def _parser_type(annotation: str) -> tuple[Callable[[str], Any], str | None]:
+    """argparse type and metavar for a field or parameter annotation (a string under postponed annotations)."""
+    base = annotation.replace(" | None", "").strip()
+    if base.startswith("tuple["):
+        return number_pair, "LOW,HIGH"
+    return {"int": int, "float": float, "str": str}.get(base, str), None
+
+
+def add_dataclass_flags(group: Any, cls: type, names: list[str] | None = None) -> None:
+    """One flag per field of the dataclass `cls` (or the fields in `names`), default None (given = not None)."""
+    for item in dataclasses.fields(cls):
+        if names is not None and item.name not in names:
+            continue
+        kind, metavar = _parser_type(str(item.type))
+        if "min" in item.metadata:
+            kind = count(item.metadata["min"])
+        default = item.default if item.default is not dataclasses.MISSING else None
+        shown = f"{default[0]:g},{default[1]:g}" if isinstance(default, tuple) else default
+        flags = [flag_name(item.name), *([item.metadata["flag"]] if "flag" in item.metadata else [])]
+        text = item.metadata.get("help", "")
+        group.add_argument(
+            *flags,
+            dest=item.name,
+            type=kind,
+            metavar=metavar or item.name.upper(),
+            default=None,
+            help=f"{text} (default {shown})" if shown is not None else text,
+        )
+
+
+def given_fields(args: argparse.Namespace, cls: type) -> dict[str, Any]:
+    """The fields of `cls` whose flags were given."""
+    values = {}
+    for item in dataclasses.fields(cls):
+        value = getattr(args, item.name, None)
+        if value is not None:
+            values[item.name] = value
+    return values
+
+
+# --- environment ---
+def add_env_flags(parser: argparse.ArgumentParser) -> None:
+    add_dataclass_flags(parser.add_argument_group("environment"), EnvConfig)
+
+
+def env_config(args: argparse.Namespace) -> EnvConfig:
+    values = given_fields(args, EnvConfig)
+    if "xml_file" in values:
+        values["xml_file"] = str(Path(values["xml_file"]).resolve())
+    return EnvConfig(**values)
+
+
+# --- agent hyperparameters ---
+def hyperparameters() -> dict[str, dict[str, Any]]:
+    """Every hyperparameter of every agent: {name: {"type", "help", "defaults": {agent: default}}}."""
+    table: dict[str, dict[str, Any]] = {}
+    for agent, cls in learners.AGENTS.items():
+        docs = learners.hyperparameter_docs(cls)
+        for name, parameter in inspect.signature(cls.__init__).parameters.items():
+            if parameter.kind is not inspect.Parameter.KEYWORD_ONLY or name == "seed":
+                continue
+            entry = table.setdefault(
+                name, {"type": str(parameter.annotation), "help": docs.get(name, ""), "defaults": {}}
+            )
+            entry["defaults"][agent] = parameter.default
+    return table
+
+
+def _defaults_text(name: str, defaults: dict[str, Any]) -> str:
+    """Where the flag applies and its default for each agent, read from the agents' signatures."""
+    if name in DERIVED_DEFAULTS:
+        return f"{', '.join(defaults)}; default {DERIVED_DEFAULTS[name]}"
+
+    def shown(value: Any) -> str:
+        if value is None:
+            return "computed by the agent"
+        return f"{value:g}" if isinstance(value, float) else str(value)
+
+    return "default " + ", ".join(f"{agent} {shown(value)}" for agent, value in defaults.items())
+
+
+def add_hyperparameter_flags(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("agent hyperparameters (each agent takes only its own)")
+    for name, entry in hyperparameters().items():
+        kind, _ = _parser_type(entry["type"])
+        group.add_argument(
+            flag_name(name),
+            dest=f"hp_{name}",
+            metavar=name.upper(),
+            type=kind,
+            default=None,
+            help=f"{entry['help']} ({_defaults_text(name, entry['defaults'])})",
+        )
+
+
+def given_hyperparameters(args: argparse.Namespace) -> dict[str, Any]:
+    return {name: getattr(args, f"hp_{name}") for name in hyperparameters() if getattr(args, f"hp_{name}") is not None}
+
+
+# --- run ---
+RUN_FLAGS = ["agent", "decisions", "seed", "eval_interval", "eval_decisions", "eval_warmup"]
+
+
+def add_run_flags(parser: argparse.ArgumentParser) -> None:
+    add_dataclass_flags(parser.add_argument_group("run"), RunConfig, RUN_FLAGS)
+    add_hyperparameter_flags(parser)
+    add_env_flags(parser)
+
+
+def run_config(args: argparse.Namespace) -> RunConfig:
+    """The run the flags describe; what was not given keeps `RunConfig`'s default. Checked later, once."""
+    run = {name: value for name, value in given_fields(args, RunConfig).items() if name in RUN_FLAGS}
+    return RunConfig(**run, hyperparameters=given_hyperparameters(args), env=env_config(args))
+
+
+def given_run_flags(args: argparse.Namespace) -> list[str]:
+    """The flags given that define a run (all but --decisions), by their command-line names."""
+    names = [n for n in RUN_FLAGS if n != "decisions" and getattr(args, n) is not None]
+    names += [n for n in given_fields(args, EnvConfig)]
+    flags = [flag_name(n) for n in names]
+    return flags + [flag_name(n) for n in given_hyperparameters(args)]

@@ -1,0 +1,108 @@
+"""`crawler train`: train an agent in a run folder; Ctrl-C saves, `--resume` continues exactly."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crawler.cli import flags
+from crawler.cli.console import EXIT_SIGINT, EXIT_SIGTERM, TrainingProgress, installed_command
+from crawler.errors import CrawlerError
+
+
+def add_parser(commands: Any) -> None:
+    parser = commands.add_parser(
+        "train", help="train an agent (Ctrl-C saves; --resume continues)", description=run.__doc__
+    )
+    flags.add_run_flags(parser)
+    files = parser.add_argument_group("files")
+    files.add_argument(
+        "--run-dir", default=None, help="run folder (default logs/<agent>-seed<seed>-<time>/); must not exist or be empty"
+    )
+    files.add_argument(
+        "--resume", metavar="RUN_DIR", default=None, help="continue the run in RUN_DIR from its checkpoint, exactly"
+    )
+    files.add_argument("--no-record", action="store_true", help="do not write a rerun recording")
+    files.add_argument(
+        "--checkpoint-interval",
+        type=flags.count(1),
+        default=1000,
+        help="write the checkpoint every N decisions (default 1000; always at the end)",
+    )
+    files.add_argument("--quiet", action="store_true", help="no progress bar")
+    files.add_argument(
+        "--no-regret", action="store_true", help="do not solve the optimal gait (the yardstick regret is measured against)"
+    )
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Train an agent on the crawler; Ctrl-C stops cleanly and `--resume` continues exactly."""
+    from crawler.runs import RunFolder, resume_session, start_session
+
+    options: dict[str, Any] = {"record": not args.no_record, "checkpoint_interval": args.checkpoint_interval}
+    with TrainingProgress(enabled=not args.quiet) as progress:
+        if args.resume is not None:
+            given = flags.given_run_flags(args) + (["--run-dir"] if args.run_dir is not None else [])
+            if given:
+                raise CrawlerError(f"{', '.join(given)} cannot change a run being resumed (only --decisions can)")
+            result = resume_session(Path(args.resume), decisions=args.decisions, on_progress=progress.update, **options)
+        else:
+            config = flags.run_config(args)
+            folder = Path(args.run_dir) if args.run_dir else RunFolder.default_path(Path("logs"), config.agent, config.seed)
+            yardstick = None if args.no_regret else _yardstick
+            result = start_session(config, folder, optimal_speed_for=yardstick, on_progress=progress.update, **options)
+    stream = sys.stdout if result.completed else sys.stderr
+    for line in summary_lines(result):
+        print(line, file=stream)
+    if result.stop_signal == signal.SIGINT:
+        return EXIT_SIGINT
+    if result.stop_signal == signal.SIGTERM:
+        return EXIT_SIGTERM
+    return 0
+
+
+def _yardstick(config: Any) -> float:
+    from crawler.oracle import solve_oracle
+
+    oracle = solve_oracle(config.env)
+    origin = "cached" if oracle.from_cache else f"solved in {oracle.solve_seconds:.0f} s, now cached"
+    print(f"optimal gait (for regret): {oracle.yardstick * 1000:.2f} mm per decision ({origin})")
+    return oracle.yardstick
+
+
+def summary_lines(result: Any) -> list[str]:
+    """What a finished or stopped session tells the user: speed, first gait, regret, files, what to do next."""
+    from crawler.runs import decisions_to_forward
+
+    run, folder = result.run, result.folder
+    last = run.evaluations[-1] if run.evaluations else None
+    rate = result.decisions_this_session / result.seconds if result.seconds > 0 else float("nan")
+    lines = []
+    if result.completed:
+        lines.append(f"trained {run.config.agent} for {run.decision} decisions ({rate:.0f} decisions/s)")
+    else:
+        lines.append(f"stopped at decision {run.decision} of {run.config.decisions}; checkpoint written")
+    if last is not None:
+        lines.append(f"  greedy speed: {last.greedy_speed * 1000:+.2f} mm per decision")
+    first = decisions_to_forward(
+        np.array([row.decision for row in run.evaluations]), np.array([row.greedy_speed for row in run.evaluations])
+    )
+    lines.append(f"  first forward gait at decision {first}" if first else "  no forward gait yet")
+    if last is not None and np.isfinite(last.cumulative_regret):
+        lines.append(f"  cumulative regret: {last.cumulative_regret:.3f} m")
+    if run.env.divergences:
+        lines.append(f"  physics divergences recovered: {run.env.divergences}")
+    lines.append(f"  run folder: {folder.path}")
+    for path in result.recordings:
+        lines.append(f"  recording: {path}   (open with: {installed_command('rerun')} {path})")
+    if result.completed:
+        lines.append(f"  replay the gait: {installed_command('crawler')} replay {folder.path}")
+    else:
+        lines.append(f"  resume with: {installed_command('crawler')} train --resume {folder.path}")
+    return lines

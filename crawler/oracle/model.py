@@ -1,0 +1,137 @@
+"""The oracle's model of the discretised crawler: per-(state, action) statistics from one continuous random
+walk (`WalkModel`), and its reduction to one outcome per pair (`DeterministicModel`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from crawler.envs import N_ACTIONS, CrawlerEnv
+
+
+@dataclass
+class WalkModel:
+    """Statistics of (state, action) pairs gathered along one continuous walk.
+
+    Attributes:
+        visits: (S, A) number of times each pair was taken.
+        reward_sum, reward_sq_sum: (S, A) sums of reward and squared reward (metres, metres²).
+        next_counts: (S, A, S) how often each pair led to each next state.
+        legal: (S, A) int8 action masks of the environment.
+        reset_fills: pairs the walk missed that were then tried once from a settled reset.
+        divergences: decisions dropped from the statistics because the physics diverged.
+    """
+
+    visits: np.ndarray
+    reward_sum: np.ndarray
+    reward_sq_sum: np.ndarray
+    next_counts: np.ndarray
+    legal: np.ndarray
+    reset_fills: int = 0
+    divergences: int = 0
+
+    @classmethod
+    def empty(cls, n_states: int, n_actions: int, legal: np.ndarray) -> WalkModel:
+        return cls(
+            visits=np.zeros((n_states, n_actions), dtype=np.int64),
+            reward_sum=np.zeros((n_states, n_actions)),
+            reward_sq_sum=np.zeros((n_states, n_actions)),
+            next_counts=np.zeros((n_states, n_actions, n_states), dtype=np.int64),
+            legal=legal.copy(),
+        )
+
+    def add(self, state: int, action: int, reward: float, next_state: int) -> None:
+        self.visits[state, action] += 1
+        self.reward_sum[state, action] += reward
+        self.reward_sq_sum[state, action] += reward * reward
+        self.next_counts[state, action, next_state] += 1
+
+    def mean_reward(self) -> np.ndarray:
+        """(S, A) mean reward per pair; NaN where never visited."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self.visits > 0, self.reward_sum / self.visits, np.nan)
+
+    def reward_spread(self, min_visits: int = 3) -> np.ndarray:
+        """(S, A) standard deviation of a pair's reward across its visits; NaN below `min_visits`."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = self.reward_sum / self.visits
+            var = np.maximum(self.reward_sq_sum / self.visits - mean**2, 0.0)
+        return np.where(self.visits >= min_visits, np.sqrt(var), np.nan)
+
+    def next_state_purity(self, min_visits: int = 3) -> np.ndarray:
+        """(S, A) fraction of visits that went to the pair's most common next state; NaN below `min_visits`."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            purity = self.next_counts.max(axis=2) / self.visits
+        return np.where(self.visits >= min_visits, purity, np.nan)
+
+    def most_likely_next(self) -> np.ndarray:
+        """(S, A) most common next state of each pair (-1 where never visited)."""
+        return np.where(self.visits > 0, self.next_counts.argmax(axis=2), -1)
+
+
+def walk_model(env: CrawlerEnv, decisions: int, seed: int) -> WalkModel:
+    """Random walk over legal actions for `decisions` steps from the middle state, as one continuous motion.
+
+    Pairs the walk has not tried by the end are then tried from a settled reset into their state, so the
+    model covers every legal pair.
+    """
+    rng = np.random.default_rng(seed)
+    model = WalkModel.empty(env.n_states, N_ACTIONS, env.action_masks)
+    state, info = env.reset(seed=seed)
+    for _ in range(decisions):
+        action = int(rng.choice(np.flatnonzero(info["action_mask"])))
+        next_state, reward, _, _, info = env.step(action)
+        if info["diverged"]:
+            model.divergences += 1
+        else:
+            model.add(state, action, reward, next_state)
+        state = next_state
+    for state, action in np.argwhere((model.visits == 0) & (env.action_masks == 1)):
+        arm_bucket, hand_bucket = env.buckets(state)
+        env.reset(options={"arm_bucket": int(arm_bucket), "hand_bucket": int(hand_bucket)})
+        next_state, reward, _, _, info = env.step(int(action))
+        model.reset_fills += 1
+        if info["diverged"]:
+            model.divergences += 1
+        else:
+            model.add(int(state), int(action), reward, next_state)
+    return model
+
+
+@dataclass(frozen=True)
+class DeterministicModel:
+    """The walk model reduced to one outcome per legal pair: mean reward and most likely next state.
+
+    Attributes:
+        reward: (S, A) mean reward in metres; -inf for illegal or never-seen pairs (so no planner picks them).
+        next_state: (S, A) most likely next state; the state itself for illegal pairs.
+    """
+
+    reward: np.ndarray
+    next_state: np.ndarray
+
+    @classmethod
+    def from_walk(cls, model: WalkModel) -> DeterministicModel:
+        known = (model.legal == 1) & (model.visits > 0)
+        reward = np.where(known, model.mean_reward(), -np.inf)
+        self_loops = np.broadcast_to(np.arange(model.legal.shape[0])[:, None], model.legal.shape)
+        next_state = np.where(known, model.most_likely_next(), self_loops)
+        return cls(reward=reward, next_state=next_state)
+
+    @property
+    def n_states(self) -> int:
+        return self.reward.shape[0]
+
+    def edge_weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """(S, S) graph weights (mean reward of u → v, -inf if no legal action leads there) and the action used."""
+        weights = np.full((self.n_states, self.n_states), -np.inf)
+        edge_action = np.full((self.n_states, self.n_states), -1, dtype=np.int64)
+        for state, action in np.argwhere(np.isfinite(self.reward)):
+            target = self.next_state[state, action]
+            # Two actions into one state cannot happen with bucket moves; if it ever does, the better one counts.
+            if self.reward[state, action] > weights[state, target]:
+                weights[state, target] = self.reward[state, action]
+                edge_action[state, target] = action
+        return weights, edge_action

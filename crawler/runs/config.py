@@ -1,0 +1,121 @@
+"""`RunConfig`, what defines a training run, and `prepare`, the one place that checks a configuration and
+builds its environment and agent. `agent_for` sizes and bounds a learner for a crawler environment.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import learners
+from crawler.envs import N_ACTIONS, CrawlerEnv, EnvConfig
+from crawler.errors import CrawlerError
+
+# Hyperparameters whose default the crawler derives from the environment rather than the learner's own.
+DERIVED_DEFAULTS = {"reward_bound": "from the robot: how far one bucket move can carry the body (max_step_reward)"}
+
+
+@dataclass
+class RunConfig:
+    """Everything that defines a training run; it feeds the CLI, config.json and the study tables.
+
+    A field's metadata holds its help text and, for counts, the smallest allowed value (`min`), which both
+    `check` and the CLI's flag parsing read.
+    """
+
+    agent: str = field(default="rmax", metadata={"help": f"learner: one of {', '.join(learners.AGENTS)}"})
+    decisions: int = field(
+        default=2000, metadata={"help": "decisions to train for (with --resume, the new total)", "min": 1}
+    )
+    seed: int = field(default=0, metadata={"help": "seed of the agent's random generator", "min": 0})
+    eval_interval: int = field(
+        default=100, metadata={"help": "evaluate the greedy policy every N decisions", "min": 1}
+    )
+    eval_decisions: int = field(default=56, metadata={"help": "decisions measured per evaluation", "min": 1})
+    eval_warmup: int = field(
+        default=14, metadata={"help": "greedy decisions run before measuring an evaluation", "min": 0}
+    )
+    hyperparameters: dict[str, Any] = field(default_factory=dict, metadata={"help": "agent hyperparameters"})
+    env: EnvConfig = field(default_factory=EnvConfig)
+
+    def check(self) -> None:
+        """Types and ranges of the run's own fields, the agent's name and its hyperparameters' names.
+
+        Values of hyperparameters and environment arguments are checked where they are used, by building the
+        agent and the environment: `prepare` does both.
+        """
+        for item in dataclasses.fields(self):
+            if "min" in item.metadata:
+                check_count(item.name, getattr(self, item.name), item.metadata["min"])
+        if self.agent not in learners.AGENTS:
+            raise CrawlerError(f"unknown agent {self.agent!r}; choose one of {', '.join(learners.AGENTS)}")
+        if not isinstance(self.hyperparameters, dict):
+            raise CrawlerError(f"hyperparameters must be a mapping of names to values, got {self.hyperparameters!r}")
+        if not isinstance(self.env, EnvConfig):
+            raise CrawlerError(f"env must be an EnvConfig, got {type(self.env).__name__}")
+        # The seed is the run's own field, not a hyperparameter.
+        accepted = [name for name in learners.hyperparameter_names(learners.AGENTS[self.agent]) if name != "seed"]
+        foreign = sorted(set(self.hyperparameters) - set(accepted))
+        if foreign:
+            raise CrawlerError(
+                f"unknown hyperparameter(s) {', '.join(foreign)} for agent {self.agent!r} "
+                f"(does not apply; valid: {', '.join(accepted)})"
+            )
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_json(cls, data: Any) -> RunConfig:
+        """From `to_json` output; a document that is not one is a `CrawlerError`."""
+        if not isinstance(data, dict) or not isinstance(data.get("env", {}), dict):
+            raise CrawlerError("config does not describe a training run: expected an object with an env object")
+        try:
+            env = EnvConfig.from_json(data.get("env", {}))
+            names = {f.name for f in dataclasses.fields(cls)} - {"env"}
+            return cls(**{k: v for k, v in data.items() if k in names}, env=env)
+        except TypeError as exc:
+            raise CrawlerError(f"config does not describe a training run: {exc}") from None
+
+    def identity(self) -> dict[str, Any]:
+        """What a resumed run must share with its checkpoint: everything but the decision total."""
+        data = self.to_json()
+        data.pop("decisions")
+        return data
+
+
+def check_count(name: str, value: Any, low: int) -> int:
+    """`value` as an int ≥ `low`, or a `CrawlerError` that names the field."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise CrawlerError(f"{name} must be an integer ≥ {low}, got {value!r}")
+    return value
+
+
+def agent_for(env: CrawlerEnv, agent: str, seed: int | None = None, **hyperparameters: Any) -> learners.Agent:
+    """The learner `agent` sized for `env`, with its optimism bound (`reward_bound`, for the agents that
+    take one) defaulting to `env.max_step_reward`: how far one bucket move can carry the body.
+    """
+    if agent not in learners.AGENTS:
+        raise CrawlerError(f"unknown agent {agent!r}; choose one of {', '.join(learners.AGENTS)}")
+    if "reward_bound" in learners.hyperparameter_names(learners.AGENTS[agent]):  # see DERIVED_DEFAULTS
+        hyperparameters.setdefault("reward_bound", env.max_step_reward)
+    try:
+        return learners.make_agent(agent, env.n_states, N_ACTIONS, seed=seed, **hyperparameters)
+    except learners.LearnerConfigError as exc:
+        raise CrawlerError(str(exc)) from None
+
+
+def prepare(config: RunConfig) -> tuple[CrawlerEnv, learners.Agent]:
+    """Check `config` in full and build what it describes: its environment and its agent.
+
+    Every error a user can make in a configuration (a field, the agent, a hyperparameter's name or value, an
+    environment argument, a model file) surfaces here as one `CrawlerError`, before any training.
+    """
+    config.check()
+    env = config.env.make()
+    try:
+        return env, agent_for(env, config.agent, config.seed, **config.hyperparameters)
+    except BaseException:
+        env.close()
+        raise

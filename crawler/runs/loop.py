@@ -1,0 +1,282 @@
+"""The one training loop: an agent on a crawler as a continuing task, with greedy evaluation and metrics.
+
+`TrainingRun` is used by `crawler train`, the studies (`crawler compare`), the Python API and the tests; they
+differ only in what they do with its history. Its state (agent, environment, history) round-trips through a
+checkpoint, so a resumed run is bit-identical to one that was never interrupted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+import learners
+from crawler.envs import CrawlerEnv, EnvConfig
+from crawler.envs.rollout import policy_rollout
+from crawler.errors import CrawlerError
+from crawler.runs.checkpoint import read_checkpoint, write_checkpoint
+from crawler.runs.config import RunConfig, prepare
+
+
+@dataclass
+class EvaluationRow:
+    """One line of metrics.csv: the state of learning at an evaluation point."""
+
+    decision: int
+    greedy_speed: float  # metres per decision
+    exploration: float
+    mean_reward: float  # over the last eval interval, metres per decision
+    cumulative_reward: float
+    cumulative_regret: float  # NaN when the optimal speed is unknown
+    divergences: int
+
+
+METRIC_COLUMNS = [f.name for f in dataclasses.fields(EvaluationRow)]
+
+
+def one_blas_thread() -> Any:
+    """A context in which BLAS uses one thread: the learners' linear algebra is tiny, so more threads only
+    contend for the cores (measured 10x slower under load)."""
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+class TrainingRun:
+    """An agent learning on a crawler, one decision at a time, with periodic greedy evaluation.
+
+    Build one with `from_config` (checks the configuration and builds env and agent) or `for_agent` (an env
+    and an agent you made); `run()` trains. The agent's linear algebra runs on one BLAS thread inside `run`.
+
+    Args:
+        config: what is run; it must describe `env` and `agent` (the constructors ensure it).
+        env: the environment trained on; a second one like it (`eval_env`) measures greedy policies.
+        agent: the learner.
+        optimal_speed: the yardstick v* (metres per decision) for regret, or None if not known.
+    """
+
+    def __init__(
+        self, config: RunConfig, env: CrawlerEnv, agent: learners.Agent, optimal_speed: float | None = None
+    ) -> None:
+        self.config = config
+        self.optimal_speed = optimal_speed
+        self.env = env
+        self.eval_env = config.env.make()
+        self.agent = agent
+        self.decision = 0
+        self.state, info = self.env.reset(seed=config.seed)
+        self.mask = info["action_mask"]
+        self.rewards = np.zeros(config.decisions)
+        self.poses = np.zeros((config.decisions, self.env.pose_size))
+        self.evaluations: list[EvaluationRow] = []
+        self.last_policy: np.ndarray | None = None  # the greedy policy of the last evaluation
+        # The last evaluation's rollout: (visited states, actions taken there, speed). The physics is
+        # deterministic, so a policy that agrees on those states repeats the rollout exactly.
+        self._last_rollout: tuple[np.ndarray, np.ndarray, float] | None = None
+
+    @classmethod
+    def from_config(cls, config: RunConfig, optimal_speed: float | None = None) -> TrainingRun:
+        """A new run of `config`, checked in full first (`prepare`)."""
+        env, agent = prepare(config)
+        return cls(config, env, agent, optimal_speed)
+
+    @classmethod
+    def for_agent(
+        cls, env: CrawlerEnv, agent: learners.Agent, decisions: int, optimal_speed: float | None = None, **run: Any
+    ) -> TrainingRun:
+        """A run of `agent` on `env` for `decisions`; `run` takes the other `RunConfig` fields (eval_interval…).
+
+        The agent needs an integer seed, so that the run's configuration repeats it.
+        """
+        unwrapped = getattr(env, "unwrapped", env)
+        if not isinstance(unwrapped, CrawlerEnv):
+            raise CrawlerError(f"env must be a crawler environment, got {type(unwrapped).__name__}")
+        if not isinstance(agent.seed, int):
+            raise CrawlerError("give the agent an integer seed, so that the run can be repeated")
+        config = RunConfig(
+            agent=agent.name,
+            decisions=decisions,
+            seed=agent.seed,
+            hyperparameters=agent.hyperparameters(),
+            env=EnvConfig.of(unwrapped),
+            **run,
+        )
+        config.check()
+        return cls(config, unwrapped, agent, optimal_speed)
+
+    # --- the loop ---
+    def run(
+        self,
+        until: int | None = None,
+        should_stop: Callable[[], bool] = lambda: False,
+        on_evaluation: Callable[[EvaluationRow], None] | None = None,
+        on_checkpoint: Callable[[], None] | None = None,
+        checkpoint_interval: int = 0,
+    ) -> bool:
+        """Train up to decision `until` (default: the config's total). False if `should_stop()` cut it short.
+
+        `should_stop` is checked between decisions, so a stop always leaves a consistent state.
+        `on_checkpoint` is called after every `checkpoint_interval`-th decision (0: never).
+        """
+        until = self.config.decisions if until is None else until
+        self._grow(until)
+        with one_blas_thread():
+            return self._run(until, should_stop, on_evaluation, on_checkpoint, checkpoint_interval)
+
+    def _run(
+        self,
+        until: int,
+        should_stop: Callable[[], bool],
+        on_evaluation: Callable[[EvaluationRow], None] | None,
+        on_checkpoint: Callable[[], None] | None,
+        checkpoint_interval: int,
+    ) -> bool:
+        env, agent, interval = self.env, self.agent, self.config.eval_interval
+        state, mask = self.state, self.mask
+        rewards, poses = self.rewards, self.poses
+        try:
+            while self.decision < until:
+                action = agent.act(state, mask)
+                next_state, reward, _, _, info = env.step(action)
+                mask = info["action_mask"]
+                if not info["diverged"]:  # a restored state says nothing about what the action does
+                    agent.update(state, action, reward, next_state, mask)
+                rewards[self.decision] = reward
+                poses[self.decision] = env.pose()
+                state = next_state
+                self.decision += 1
+                if self.decision % interval == 0:
+                    self.state, self.mask = state, mask
+                    row = self.evaluate()
+                    if on_evaluation is not None:
+                        on_evaluation(row)
+                if on_checkpoint is not None and checkpoint_interval and self.decision % checkpoint_interval == 0:
+                    self.state, self.mask = state, mask
+                    on_checkpoint()
+                if should_stop():
+                    break
+        finally:
+            self.state, self.mask = state, mask
+        return self.decision >= until
+
+    def _grow(self, until: int) -> None:
+        if until > len(self.rewards):
+            extra = until - len(self.rewards)
+            self.rewards = np.concatenate([self.rewards, np.zeros(extra)])
+            self.poses = np.concatenate([self.poses, np.zeros((extra, self.poses.shape[1]))])
+
+    # --- measuring ---
+    def greedy_policy(self) -> np.ndarray:
+        """The agent's current greedy policy, one action per state (no randomness used)."""
+        return self.agent.greedy_policy(self.env.action_masks)
+
+    def greedy_speed(self) -> float:
+        """Speed (metres per decision) of the current greedy policy, measured on the evaluation env."""
+        policy = self.greedy_policy()
+        self.last_policy = policy
+        if self._last_rollout is not None:
+            visited, actions, speed = self._last_rollout
+            if np.array_equal(policy[visited], actions):
+                return speed
+        rollout = policy_rollout(self.eval_env, policy, self.config.eval_decisions, self.config.eval_warmup)
+        visited = np.unique(rollout.states)
+        self._last_rollout = (visited, policy[visited], rollout.speed)
+        return rollout.speed
+
+    def regret(self) -> float:
+        """Cumulative regret so far (metres): decisions × yardstick − distance travelled; NaN without one."""
+        if self.optimal_speed is None:
+            return float("nan")
+        return float(self.decision * self.optimal_speed - self.rewards[: self.decision].sum())
+
+    def evaluate(self) -> EvaluationRow:
+        t = self.decision
+        window = self.rewards[max(0, t - self.config.eval_interval) : t]
+        row = EvaluationRow(
+            decision=t,
+            greedy_speed=self.greedy_speed(),
+            exploration=float(self.agent.exploration_level()),
+            mean_reward=float(window.mean()) if len(window) else 0.0,
+            cumulative_reward=float(self.rewards[:t].sum()),
+            cumulative_regret=self.regret(),
+            divergences=self.env.divergences,
+        )
+        self.evaluations.append(row)
+        return row
+
+    # --- checkpoints ---
+    def save_checkpoint(self, path: Path) -> None:
+        """Write the run's whole state atomically (a temporary file in the same folder, then a rename)."""
+        agent_state = self.agent.state_dict()
+        meta = {
+            "config": self.config.to_json(),
+            "decision": self.decision,
+            "optimal_speed": self.optimal_speed,
+            "agent": {k: v for k, v in agent_state.items() if k != "arrays"},
+        }
+        arrays = {f"agent.{k}": v for k, v in agent_state["arrays"].items()}
+        arrays.update({f"env.{k}": v for k, v in self.env.get_state().items()})
+        arrays["history.rewards"] = self.rewards[: self.decision]
+        arrays["history.qpos"] = self.poses[: self.decision]
+        arrays["history.evaluations"] = np.array(
+            [dataclasses.astuple(row) for row in self.evaluations], dtype=np.float64
+        ).reshape(-1, len(METRIC_COLUMNS))
+        write_checkpoint(path, meta, arrays)
+
+    @classmethod
+    def from_checkpoint(cls, path: Path, config: RunConfig | None = None) -> TrainingRun:
+        """Rebuild a run from `save_checkpoint`'s file; `config` may raise the decision total."""
+        arrays, meta = read_checkpoint(path)
+        saved = RunConfig.from_json(meta.get("config"))
+        if config is None:
+            config = saved
+        elif config.identity() != saved.identity():
+            raise CrawlerError(f"checkpoint {path} was made by a different run configuration: {saved.identity()}")
+        run = cls.from_config(config, optimal_speed=meta.get("optimal_speed"))
+        try:
+            run._restore(path, arrays, meta)
+        except BaseException:
+            run.close()
+            raise
+        return run
+
+    def _restore(self, path: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+        agent_state = dict(meta["agent"])
+        agent_state["arrays"] = {k[6:]: v for k, v in arrays.items() if k.startswith("agent.")}
+        try:
+            self.agent.load_state_dict(agent_state)
+        except learners.LearnerConfigError as exc:
+            raise CrawlerError(f"checkpoint {path} does not fit this agent: {exc}") from None
+        self.env.set_state({k[4:]: v for k, v in arrays.items() if k.startswith("env.")})
+        self.decision = int(meta["decision"])
+        try:
+            rewards, poses = arrays["history.rewards"], arrays["history.qpos"]
+            evaluations = arrays["history.evaluations"]
+        except KeyError as exc:
+            raise CrawlerError(f"checkpoint {path} lacks its history ({exc})") from None
+        if len(rewards) != self.decision or poses.shape != (self.decision, self.poses.shape[1]):
+            raise CrawlerError(f"checkpoint {path} history does not match its decision count")
+        self._grow(max(self.config.decisions, self.decision))
+        self.rewards[: self.decision] = rewards
+        self.poses[: self.decision] = poses
+        self.evaluations = [_row(values) for values in evaluations]
+        self.state = self.env.state_index(self.env.arm_bucket, self.env.hand_bucket)
+        self.mask = self.env.action_mask()
+
+    def metrics_csv(self) -> str:
+        lines = [",".join(METRIC_COLUMNS)]
+        lines += [",".join(repr(v) for v in dataclasses.astuple(row)) for row in self.evaluations]
+        return "\n".join(lines) + "\n"
+
+    def close(self) -> None:
+        self.env.close()
+        self.eval_env.close()
+
+
+def _row(values: np.ndarray) -> EvaluationRow:
+    kinds = [f.type for f in dataclasses.fields(EvaluationRow)]
+    return EvaluationRow(*(int(v) if kind == "int" else float(v) for v, kind in zip(values, kinds, strict=True)))

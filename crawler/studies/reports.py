@@ -1,0 +1,156 @@
+"""A comparison written out: one CSV row per seed, the per-agent summary as a rich table and as Markdown, and
+a two-panel learning-curve figure (PNG).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+from rich.table import Table
+
+from crawler.studies.compare import Comparison
+from crawler.studies.stats import median_ci
+
+CSV_COLUMNS = [
+    "agent",
+    "seed",
+    "decisions",
+    "yardstick_m_per_decision",
+    "threshold_fraction",
+    "decisions_to_stable",
+    "reached",
+    "decisions_to_forward",
+    "final_speed_m_per_decision",
+    "final_fraction_of_optimal",
+    "cumulative_regret_m",
+    "decisions_per_second",
+    "divergences",
+]
+
+
+def write_csv(comparison: Comparison, path: Path | str) -> None:
+    """One row per seed; empty cells where a seed never reached the mark."""
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(CSV_COLUMNS)
+        for r in comparison.results:
+            writer.writerow(
+                [
+                    r.agent,
+                    r.seed,
+                    r.decisions,
+                    repr(comparison.yardstick),
+                    repr(comparison.threshold),
+                    "" if r.decisions_to_stable is None else r.decisions_to_stable,
+                    int(r.reached),
+                    "" if r.decisions_to_forward is None else r.decisions_to_forward,
+                    repr(r.final_speed),
+                    repr(r.final_fraction),
+                    repr(r.cumulative_regret),
+                    repr(r.decisions_per_second),
+                    r.divergences,
+                ]
+            )
+
+
+def _rows(comparison: Comparison) -> Iterator[list[str]]:
+    for s in comparison.summaries:
+        low, high = s.reached_ci
+        capped = "≥" if s.stable_capped else ""
+        stable = f"{capped}{s.stable_median:,.0f} [{s.stable_ci[0]:,.0f}, {s.stable_ci[1]:,.0f}]"
+        yield [
+            s.agent,
+            f"{s.reached}/{s.seeds} [{low:.2f}, {high:.2f}]",
+            stable,
+            _percent(s.final_fraction_median),
+            f"{s.regret_median:.2f} [{s.regret_ci[0]:.2f}, {s.regret_ci[1]:.2f}]",
+            f"{s.decisions_per_second_median:,.0f}",
+        ]
+
+
+def _headers(comparison: Comparison) -> list[str]:
+    percent = f"{100 * comparison.threshold:.0f} %"
+    return [
+        "agent",
+        f"reached {percent} [Wilson 95 % CI]",
+        f"median decisions to stable {percent} [95 % CI]",
+        "final % of optimal (median)",
+        "regret m (median) [95 % CI]",
+        "decisions/s",
+    ]
+
+
+def summary_table(comparison: Comparison) -> Table:
+    """The per-agent summary as a rich table."""
+    table = Table(title=f"yardstick {1000 * comparison.yardstick:.2f} mm/decision")
+    for i, header in enumerate(_headers(comparison)):
+        table.add_column(header, justify="left" if i == 0 else "right")
+    for row in _rows(comparison):
+        table.add_row(*row)
+    return table
+
+
+def summary_markdown(comparison: Comparison) -> str:
+    """The summary as a Markdown table with a note on how to read it (for the README's Results)."""
+    headers = _headers(comparison)
+    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(["---"] + ["---:"] * (len(headers) - 1)) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in _rows(comparison)]
+    seeds = ", ".join(sorted({str(s.seeds) for s in comparison.summaries}))
+    budgets = ", ".join(f"{s.agent} {s.budget:,}" for s in comparison.summaries)
+    lines += [
+        "",
+        f'{seeds} seeds per agent; budgets (decisions): {budgets}. "Stable" = the greedy policy stays at or '
+        f"above {100 * comparison.threshold:.0f} % of the yardstick ({1000 * comparison.yardstick:.2f} mm/decision) at "
+        "every later evaluation. Seeds that never get there count as the budget, so the medians are "
+        "conservative (≥ marks a capped median). Intervals: percentile bootstrap of the median, Wilson for "
+        "the fraction reached. Regret = decisions · yardstick − distance travelled.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def plot_curves(comparison: Comparison, path: Path | str) -> None:
+    """PNG: fraction of optimal speed (left) and cumulative regret (right) vs decisions, median and 95 % band."""
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    # A bare Figure renders with Agg and leaves pyplot's global state (and the user's backend) alone.
+    figure = Figure(figsize=(12, 4.5), layout="constrained")
+    speed_axis, regret_axis = figure.subplots(1, 2)
+    colours = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+    for index, summary in enumerate(comparison.summaries):
+        colour = colours[index % len(colours)]
+        results = [r for r in comparison.results if r.agent == summary.agent and len(r.curve_decisions)]
+        if not results:
+            continue
+        # Seeds of one agent share budget and interval; truncate to the shortest to be safe.
+        length = min(len(r.curve_decisions) for r in results)
+        x = results[0].curve_decisions[:length]
+        fractions = np.array([r.curve_speeds[:length] / comparison.yardstick for r in results])
+        regrets = np.array([r.curve_regret[:length] for r in results])
+        for axis, data in ((speed_axis, fractions), (regret_axis, regrets)):
+            median, low, high = median_ci(data)
+            axis.plot(x, median, color=colour, label=f"{summary.agent} (n={len(results)})")
+            axis.fill_between(x, low, high, color=colour, alpha=0.2, linewidth=0)
+    speed_axis.axhline(
+        comparison.threshold,
+        color="grey",
+        linestyle="--",
+        linewidth=1,
+        label=f"{100 * comparison.threshold:.0f} % threshold",
+    )
+    speed_axis.set(xlabel="decisions", ylabel="greedy speed / optimal", title="Fraction of optimal speed")
+    regret_axis.set(xlabel="decisions", ylabel="cumulative regret (m)", title="Cumulative regret")
+    for axis in (speed_axis, regret_axis):
+        axis.grid(alpha=0.3)
+        axis.legend(loc="best", fontsize="small")
+    figure.suptitle("median over seeds, band = 95 % bootstrap CI of the median", fontsize="small")
+    figure.savefig(path, dpi=110)
+
+
+def _percent(fraction: float) -> str:
+# round() gives an int, so a slightly negative speed prints as "0 %", not "-0 %".
+return f"{round(100 * fraction)} %" if math.isfinite(fraction) else "–"
