@@ -1,4 +1,4 @@
-"""Tests for `crawler.compare`: the stability and forward marks, the intervals, and a small real comparison."""
+"""Tests for `crawler.studies`: stability and forward marks, intervals, reports and a small real comparison."""
 
 from __future__ import annotations
 
@@ -14,19 +14,11 @@ import pytest
 from rich.console import Console
 from scipy.stats import binomtest
 
-from crawler.compare import (
-    CSV_COLUMNS,
-    AgentSummary,
-    Comparison,
-    SeedResult,
-    compare,
-    decisions_to_forward,
-    decisions_to_stable,
-    median_ci,
-    wilson_interval,
-)
+from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
-from crawler.experiment import EnvConfig
+from crawler.runs import decisions_to_forward, decisions_to_stable
+from crawler.studies import AgentSummary, Comparison, SeedResult, compare, median_ci, wilson_interval
+from crawler.studies.reports import CSV_COLUMNS, plot_curves, summary_markdown, summary_table, write_csv
 
 YARDSTICK = 0.0096
 SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)  # 5 × 7 buckets learn in a few hundred decisions
@@ -160,8 +152,8 @@ def test_user_errors_are_crawler_errors() -> None:
 def test_a_slightly_negative_final_speed_prints_as_zero_percent() -> None:
     stuck = dataclasses.replace(_result(0, None), final_speed=-2e-5, final_fraction=-2e-5 / YARDSTICK)
     comparison = Comparison([stuck], [AgentSummary.of("a", [stuck], 0.9)], YARDSTICK, 0.9)
-    assert "| 0 % |" in comparison.to_markdown()
-    assert "≥1,000" in comparison.to_markdown()
+    assert "| 0 % |" in summary_markdown(comparison)
+    assert "≥1,000" in summary_markdown(comparison)
 
 
 # --- a small real comparison ---
@@ -187,7 +179,7 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path
     assert all(r.reached and r.decisions_to_forward is not None for r in rmax)  # 5 × 7 is easy for R-max
 
     path = tmp_path / "seeds.csv"
-    comparison.write_csv(path)
+    write_csv(comparison, path)
     with open(path, newline="") as handle:
         rows = list(csv.DictReader(handle))
     assert list(rows[0]) == CSV_COLUMNS
@@ -197,14 +189,14 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path
         assert row["decisions_to_stable"] == ("" if r.decisions_to_stable is None else str(r.decisions_to_stable))
 
     png = tmp_path / "curves.png"
-    comparison.plot(png)
+    plot_curves(comparison, png)
     assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     console = Console(record=True, width=200, file=io.StringIO())
-    console.print(comparison.table())
+    console.print(summary_table(comparison))
     text = console.export_text()
     assert "rmax" in text and "2/2" in text
-    markdown = comparison.to_markdown()
+    markdown = summary_markdown(comparison)
     table_rows = [line for line in markdown.splitlines() if line.startswith("| ")]
     assert len(table_rows) == 1 + len(AGENTS) and table_rows[1].startswith("| rmax |")  # header, then one row per agent
 

@@ -13,8 +13,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from crawler import CrawlerEnv, CrawlerError
-from crawler.env import ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP
-from crawler.gaits import gait_speed, handwritten_gait, reverse_gait
+from crawler.envs import ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP
+from crawler.envs.gaits import handwritten_gait, reverse_gait
+from crawler.envs.rollout import gait_speed
 from crawler.oracle import walk_model
 
 
@@ -218,23 +219,28 @@ def test_malformed_and_foreign_mjcf_rejected(tmp_path: Path) -> None:
         (('<camera name="track"', '<camera name="elsewhere"'), "camera track"),
         (('<body name="hand"', '<body name="paw"'), "body hand"),
         (('<geom name="torso"', '<geom name="trunk"'), "geom torso"),
-        (('range="-160 10"', 'limited="false"'), "needs a range"),
+        # The packaged servos inherit their ctrlrange from the joint range: MuJoCo itself refuses a rangeless joint.
+        (('range="-160 10"', 'limited="false"'), "malformed MJCF"),
+        # A model whose actuators do not inherit reaches the environment's own check.
+        (('range="-160 10"', 'limited="false"', ' inheritrange="1"', ""), "needs a range"),
     ],
 )
-def test_a_model_missing_a_crawler_part_is_rejected(tmp_path: Path, edit: tuple[str, str], needle: str) -> None:
-    from crawler.physics import default_xml_file
+def test_a_model_missing_a_crawler_part_is_rejected(tmp_path: Path, edit: tuple[str, ...], needle: str) -> None:
+    from crawler.envs import default_xml_file
 
     text = default_xml_file().read_text()
-    assert edit[0] in text
+    for old, new in zip(edit[::2], edit[1::2], strict=True):
+        assert old in text
+        text = text.replace(old, new)
     model = tmp_path / "robot.xml"
-    model.write_text(text.replace(edit[0], edit[1]))
+    model.write_text(text)
     with pytest.raises(CrawlerError, match=needle):
         CrawlerEnv(xml_file=model)
 
 
 def test_divergence_recovery_respects_the_actuator_order(tmp_path: Path) -> None:
     # Actuators listed hand first: recovery must still read the arm target from the arm actuator.
-    from crawler.physics import default_xml_file
+    from crawler.envs import default_xml_file
 
     text = default_xml_file().read_text()
     start, end = text.index("<actuator>"), text.index("</actuator>")
@@ -286,7 +292,7 @@ def test_installed_package_finds_its_model(tmp_path: Path) -> None:
     # From an unrelated working directory, the package must find the MJCF as package data.
     code = (
         "import crawler, gymnasium as gym\n"
-        "from crawler.physics import default_xml_file\n"
+        "from crawler.envs import default_xml_file\n"
         "path = default_xml_file(); assert path.is_file(), path\n"
         "env = gym.make('Crawler-v0'); env.reset(); env.step(0); print(path)\n"
     )

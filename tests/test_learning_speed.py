@@ -1,6 +1,6 @@
 """Learning-speed regression tests on Crawler-v0 (default 9 x 13 buckets), against the oracle's yardstick.
 
-Fixed seeds 0-9, default hyperparameters, the one training loop (through `crawler.compare`). Thresholds sit
+Fixed seeds 0-9, default hyperparameters, the one training loop (through `crawler.studies.compare`). Thresholds sit
 at a margin from the figures measured by `crawler compare --seeds 20` on this machine (seeds 0-9 quoted).
 """
 
@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from crawler.compare import Comparison, compare
-from crawler.experiment import EnvConfig
+from crawler.envs import EnvConfig
 from crawler.oracle import solve_oracle
+from crawler.studies import Comparison, compare
 
 SEEDS = list(range(10))
 

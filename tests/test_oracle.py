@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crawler.env import ACTION_MOVES
-from crawler.experiment import EnvConfig
-from crawler.gaits import gait_speed, handwritten_gait
+from crawler.envs import ACTION_MOVES, EnvConfig, default_xml_file
+from crawler.envs.gaits import handwritten_gait
+from crawler.envs.rollout import gait_speed
 from crawler.oracle import (
     DeterministicModel,
     OracleResult,
@@ -28,7 +28,6 @@ from crawler.oracle import (
     relative_value_iteration,
     solve_oracle,
 )
-from crawler.physics import default_xml_file
 
 SMALL = EnvConfig(arm_buckets=5, hand_buckets=7)
 SMALL_WALK = 2000  # ≈ 17 visits of each of the 116 legal pairs
@@ -202,7 +201,17 @@ def test_second_call_is_a_fast_identical_hit(small_result: OracleResult, small_c
 def test_every_config_field_and_the_model_bytes_change_the_key(tmp_path: Path) -> None:
     base = EnvConfig()
     keys = {oracle_cache_key(base, 6000, 0)}
-    changed = {"arm_buckets": 7, "hand_buckets": 11, "control_period": 0.35, "friction_scale": 0.9, "mass_scale": 1.1}
+    changed: dict[str, object] = {
+        "arm_buckets": 7,
+        "hand_buckets": 11,
+        "arm_range": (-25.0, 25.0),
+        "hand_range": (-140.0, 0.0),
+        "control_period": 0.35,
+        "settle_limit": 0.9,
+        "rest_speed": 0.03,
+        "friction_scale": 0.9,
+        "mass_scale": 1.1,
+    }
     copy = tmp_path / "crawler.xml"
     shutil.copy(default_xml_file(), copy)
     changed["xml_file"] = str(copy)

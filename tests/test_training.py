@@ -13,8 +13,9 @@ import pytest
 from rerun.chunk import RrdReader
 
 from crawler.cli import main
-from crawler.experiment import EnvConfig, RunConfig, read_checkpoint
-from crawler.training import train_session
+from crawler.envs import EnvConfig
+from crawler.runs import RunConfig, resume_session, start_session
+from crawler.runs.checkpoint import read_checkpoint
 
 SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)
 
@@ -36,11 +37,11 @@ def _assert_same_run(first: Path, second: Path) -> None:
 
 @pytest.mark.parametrize("agent", ["qlearning", "explore", "rmax"])
 def test_resumed_run_is_bit_identical_to_an_uninterrupted_one(tmp_path: Path, agent: str) -> None:
-    straight = train_session(_config(agent, 400), tmp_path / "straight", record=False)
+    straight = start_session(_config(agent, 400), tmp_path / "straight", record=False)
     assert straight.completed and straight.run.decision == 400
-    half = train_session(_config(agent, 200), tmp_path / "resumed", record=False)
+    half = start_session(_config(agent, 200), tmp_path / "resumed", record=False)
     assert half.run.decision == 200
-    resumed = train_session(None, tmp_path / "resumed", resume=True, decisions=400, record=False)
+    resumed = resume_session(tmp_path / "resumed", decisions=400, record=False)
     assert resumed.completed and resumed.run.decision == 400
     _assert_same_run(tmp_path / "straight", tmp_path / "resumed")
 
@@ -94,7 +95,7 @@ def _rows_by_entity(path: Path) -> dict[str, int]:
 
 
 def test_recording_holds_the_expected_entities_and_rows(tmp_path: Path) -> None:
-    result = train_session(_config("rmax", 300), tmp_path / "run", record=True)
+    result = start_session(_config("rmax", 300), tmp_path / "run", record=True)
     (recording,) = result.recordings
     rows = _rows_by_entity(recording)
     evaluations = 300 // 50
@@ -109,7 +110,7 @@ def test_recording_holds_the_expected_entities_and_rows(tmp_path: Path) -> None:
 
 
 def test_replay_writes_a_recording_of_the_asked_length(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    train_session(_config("rmax", 300), tmp_path / "run", record=False)
+    start_session(_config("rmax", 300), tmp_path / "run", record=False)
     assert main(["replay", str(tmp_path / "run"), "--decisions", "10", "--video", str(tmp_path / "gait.mp4")]) == 0
     out = capsys.readouterr().out
     frames = int(out.split("(")[1].split(" frames")[0])
@@ -194,7 +195,7 @@ def finished_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         "rmax-9x13": RunConfig(agent="rmax", decisions=100, eval_interval=50),
     }
     for name, config in runs.items():
-        train_session(config, base / name, record=False)
+        start_session(config, base / name, record=False)
     return {name: base / name for name in runs}
 
 
@@ -254,7 +255,7 @@ def test_checkpoint_write_is_atomic(
     # A write that dies half-way (disk full, a crash) leaves the previous checkpoint intact and no debris.
     run_dir = _copy_run(finished_runs["rmax"], tmp_path / "run")
     before = (run_dir / "checkpoint.npz").read_bytes()
-    from crawler.experiment import TrainingRun
+    from crawler.runs import TrainingRun
 
     run = TrainingRun.from_checkpoint(run_dir / "checkpoint.npz")
 
@@ -273,7 +274,7 @@ def test_checkpoint_write_is_atomic(
 
 
 def test_checkpoints_follow_the_checkpoint_interval(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from crawler.experiment import TrainingRun
+    from crawler.runs import TrainingRun
 
     saved_at: list[int] = []
     original = TrainingRun.save_checkpoint
@@ -284,16 +285,16 @@ def test_checkpoints_follow_the_checkpoint_interval(tmp_path: Path, monkeypatch:
 
     monkeypatch.setattr(TrainingRun, "save_checkpoint", spy)
     config = RunConfig(agent="qlearning", decisions=250, eval_interval=300, env=SMALL_ENV)  # no evaluation at all
-    train_session(config, tmp_path / "run", record=False, checkpoint_interval=100)
+    start_session(config, tmp_path / "run", record=False, checkpoint_interval=100)
     assert saved_at == [0, 100, 200, 250]
 
 
 def test_resume_records_the_new_total(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    train_session(_config("qlearning", 100), tmp_path / "run", record=False)
-    train_session(None, tmp_path / "run", resume=True, decisions=150, record=False)
+    start_session(_config("qlearning", 100), tmp_path / "run", record=False)
+    resume_session(tmp_path / "run", decisions=150, record=False)
     # config.json now holds the new total, so a plain --resume (as the stop message prints it) continues to it
     # and, once there, says the run is complete instead of training nothing.
-    from crawler.run_folder import RunFolder
+    from crawler.runs import RunFolder
 
     assert RunFolder.open(tmp_path / "run").read_config().decisions == 150
     _expect_usage_error(["train", "--resume", str(tmp_path / "run"), "--quiet"], capsys, "already at decision 150")

@@ -22,13 +22,23 @@ def add_parser(commands: Any) -> None:
     parser.add_argument(
         "--recording", action="store_true", help="also measure what the rerun recording adds to training time"
     )
+    parser.add_argument(
+        "--blas",
+        action="store_true",
+        help="also measure rmax alone with BLAS on one thread vs its default, with every core kept busy",
+    )
     flags.add_env_flags(parser)
     parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Decisions per second of env.step and of the bare mj_step loop doing the same physics work."""
-    from crawler.studies.bench import measure_agent_throughput, measure_recording_overhead, measure_throughput
+    from crawler.studies.bench import (
+        measure_agent_throughput,
+        measure_blas_under_load,
+        measure_recording_overhead,
+        measure_throughput,
+    )
 
     env = dataclasses.asdict(flags.env_config(args))
     result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **env)
@@ -49,4 +59,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"  without recording: {cost.seconds_without:6.2f} s")
             print(f"  with recording   : {cost.seconds_with:6.2f} s")
             print(f"  overhead         : {cost.overhead:6.1%}  (target ≤ 10 %)")
+    if args.blas:
+        load = measure_blas_under_load("rmax", args.decisions, seed=args.seed, **env)
+        print(f"rmax alone, {load.busy_processes} busy processes on the cores:")
+        print(f"  BLAS on one thread (the training loop): {load.one_thread:8.0f} decisions/s")
+        print(f"  BLAS at its default threads           : {load.default_threads:8.0f} decisions/s")
+        print(f"  one thread is {load.speedup:.1f}x faster")
     return 0

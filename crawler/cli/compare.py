@@ -27,7 +27,10 @@ def add_parser(commands: Any) -> None:
         "--decisions", type=flags.count(1), default=10000, help="decisions per run: the budget (default 10000)"
     )
     parser.add_argument(
-        "--eval-interval", type=flags.count(1), default=100, help="evaluate the greedy policy every N decisions (default 100)"
+        "--eval-interval",
+        type=flags.count(1),
+        default=100,
+        help="evaluate the greedy policy every N decisions (default 100)",
     )
     parser.add_argument(
         "--threshold", type=float, default=0.9, help="fraction of the optimal speed that counts as learnt (default 0.9)"
@@ -42,7 +45,9 @@ def add_parser(commands: Any) -> None:
         help="an agent hyperparameter, e.g. --set qlearning.epsilon=0.5 (repeatable)",
     )
     parser.add_argument(
-        "--output-dir", default=None, help="folder for results.csv, curves.png, summary.md (default logs/compare-<time>/)"
+        "--output-dir",
+        default=None,
+        help="folder for results.csv, curves.png, summary.md (default logs/compare-<time>/)",
     )
     flags.add_env_flags(parser)
     parser.set_defaults(handler=run)

@@ -74,7 +74,8 @@ def add_dataclass_flags(group: Any, cls: type, names: list[str] | None = None) -
             kind = count(item.metadata["min"])
         default = item.default if item.default is not dataclasses.MISSING else None
         shown = f"{default[0]:g},{default[1]:g}" if isinstance(default, tuple) else default
-        flags = [flag_name(item.name), *([item.metadata["flag"]] if "flag" in item.metadata else [])]
+        # A short name (`--xml`) comes first, so usage lines show it; the generated one stays accepted.
+        flags = [*([item.metadata["flag"]] if "flag" in item.metadata else []), flag_name(item.name)]
         text = item.metadata.get("help", "")
         group.add_argument(
             *flags,
@@ -147,7 +148,7 @@ def add_hyperparameter_flags(parser: argparse.ArgumentParser) -> None:
             metavar=name.upper(),
             type=kind,
             default=None,
-            help=f"{entry['help']} ({_defaults_text(name, entry['defaults'])})",
+            help=f"{entry['help'].replace('``', '').rstrip('.')} ({_defaults_text(name, entry['defaults'])})",
         )
 
 

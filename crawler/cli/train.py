@@ -22,7 +22,9 @@ def add_parser(commands: Any) -> None:
     flags.add_run_flags(parser)
     files = parser.add_argument_group("files")
     files.add_argument(
-        "--run-dir", default=None, help="run folder (default logs/<agent>-seed<seed>-<time>/); must not exist or be empty"
+        "--run-dir",
+        default=None,
+        help="run folder (default logs/<agent>-seed<seed>-<time>/); must not exist or be empty",
     )
     files.add_argument(
         "--resume", metavar="RUN_DIR", default=None, help="continue the run in RUN_DIR from its checkpoint, exactly"
@@ -36,7 +38,9 @@ def add_parser(commands: Any) -> None:
     )
     files.add_argument("--quiet", action="store_true", help="no progress bar")
     files.add_argument(
-        "--no-regret", action="store_true", help="do not solve the optimal gait (the yardstick regret is measured against)"
+        "--no-regret",
+        action="store_true",
+        help="do not solve the optimal gait (the yardstick regret is measured against)",
     )
     parser.set_defaults(handler=run)
 
@@ -54,7 +58,9 @@ def run(args: argparse.Namespace) -> int:
             result = resume_session(Path(args.resume), decisions=args.decisions, on_progress=progress.update, **options)
         else:
             config = flags.run_config(args)
-            folder = Path(args.run_dir) if args.run_dir else RunFolder.default_path(Path("logs"), config.agent, config.seed)
+            folder = (
+                Path(args.run_dir) if args.run_dir else RunFolder.default_path(Path("logs"), config.agent, config.seed)
+            )
             yardstick = None if args.no_regret else _yardstick
             result = start_session(config, folder, optimal_speed_for=yardstick, on_progress=progress.update, **options)
     stream = sys.stdout if result.completed else sys.stderr

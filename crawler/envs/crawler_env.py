@@ -1,6 +1,7 @@
 """`CrawlerEnv`: the discretised crawler MDP (buckets, four actions, forward-displacement reward) on MuJoCo.
 
 Registered as `Crawler-v0` when `crawler` is imported; `crawler.envs.physics` is the simulator underneath.
+Over 350 lines because the class docstring is the environment's manual (Gymnasium's sections, ~130 lines).
 """
 
 from __future__ import annotations

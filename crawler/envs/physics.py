@@ -24,7 +24,7 @@ if "MUJOCO_GL" not in os.environ and not (os.environ.get("DISPLAY") or os.enviro
 
 import mujoco
 
-log = logging.getLogger("crawler.physics")
+log = logging.getLogger("crawler.envs.physics")
 
 REQUIRED_JOINTS = ("root_x", "root_z", "root_pitch", "arm", "hand")
 REQUIRED_ACTUATORS = ("arm", "hand")
@@ -38,7 +38,7 @@ def default_xml_file() -> Path:
     try:
         return Path(str(resources.files("crawler.models").joinpath("crawler.xml")))
     except ModuleNotFoundError:  # running from a source checkout that is not installed
-        return Path(__file__).resolve().parents[1] / "models" / "crawler.xml"
+        return Path(__file__).resolve().parents[2] / "models" / "crawler.xml"
 
 
 def _route_mujoco_warning(message: str) -> None:

@@ -4,6 +4,7 @@ yardstick (the best executed speed) with the discounted gaits and the Markov fig
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math

@@ -29,9 +29,7 @@ class RunConfig:
         default=2000, metadata={"help": "decisions to train for (with --resume, the new total)", "min": 1}
     )
     seed: int = field(default=0, metadata={"help": "seed of the agent's random generator", "min": 0})
-    eval_interval: int = field(
-        default=100, metadata={"help": "evaluate the greedy policy every N decisions", "min": 1}
-    )
+    eval_interval: int = field(default=100, metadata={"help": "evaluate the greedy policy every N decisions", "min": 1})
     eval_decisions: int = field(default=56, metadata={"help": "decisions measured per evaluation", "min": 1})
     eval_warmup: int = field(
         default=14, metadata={"help": "greedy decisions run before measuring an evaluation", "min": 0}

@@ -6,6 +6,9 @@ decision), so the ratio is the cost of everything the environment adds: buckets,
 
 from __future__ import annotations
 
+import contextlib
+import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -96,11 +99,14 @@ def measure_recording_overhead(
     return RecordingOverhead(decisions, best[False], best[True])
 
 
-def measure_agent_throughput(agent: str, decisions: int = 5000, seed: int = 0, **env_kwargs: Any) -> float:
+def measure_agent_throughput(
+    agent: str, decisions: int = 5000, seed: int = 0, one_thread: bool = True, **env_kwargs: Any
+) -> float:
     """Decisions per second of an agent alone (act + update), on the crawler's bucket graph without physics.
 
     Rewards are a fixed random table on the scale of the real ones (±10 mm), so model-based planning does
     the same kind of work as in training; the physics is left out to show what the learner itself costs.
+    `one_thread=False` leaves BLAS at its own thread count, as a hand-written loop would.
     """
     env = CrawlerEnv(**env_kwargs)
     rng = np.random.default_rng(seed)
@@ -114,7 +120,7 @@ def measure_agent_throughput(agent: str, decisions: int = 5000, seed: int = 0, *
     masks = env.action_masks
     learner = agent_for(env, agent, seed)
     state = env.state_index(env.arm_buckets // 2, env.hand_buckets // 2)
-    with one_blas_thread():
+    with one_blas_thread() if one_thread else contextlib.nullcontext():
         began = time.perf_counter()
         for _ in range(decisions):
             action = learner.act(state, masks[state])
@@ -124,3 +130,35 @@ def measure_agent_throughput(agent: str, decisions: int = 5000, seed: int = 0, *
         seconds = time.perf_counter() - began
     env.close()
     return decisions / seconds
+
+
+@dataclass(frozen=True)
+class BlasUnderLoad:
+    agent: str
+    busy_processes: int
+    one_thread: float  # decisions per second, BLAS pinned to one thread (what the training loop does)
+    default_threads: float  # decisions per second, BLAS at its own default
+
+    @property
+    def speedup(self) -> float:
+        return self.one_thread / self.default_threads
+
+
+def measure_blas_under_load(
+    agent: str = "rmax", decisions: int = 2000, busy_processes: int = 2, seed: int = 0, **env_kwargs: Any
+) -> BlasUnderLoad:
+    """An agent alone with BLAS on one thread and at its default, while `busy_processes` spin on the cores.
+
+    This is the machine a study runs on (every core busy); the learners' matrices are small, so extra BLAS
+    threads only wait for cores.
+    """
+    spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(busy_processes)]
+    try:
+        time.sleep(0.5)  # let the spinners take the cores
+        default = measure_agent_throughput(agent, decisions, seed, one_thread=False, **env_kwargs)
+        pinned = measure_agent_throughput(agent, decisions, seed, one_thread=True, **env_kwargs)
+    finally:
+        for spinner in spinners:
+            spinner.kill()
+            spinner.wait()
+    return BlasUnderLoad(agent, busy_processes, pinned, default)

@@ -152,5 +152,5 @@ def plot_curves(comparison: Comparison, path: Path | str) -> None:
 
 
 def _percent(fraction: float) -> str:
-# round() gives an int, so a slightly negative speed prints as "0 %", not "-0 %".
-return f"{round(100 * fraction)} %" if math.isfinite(fraction) else "–"
+    # round() gives an int, so a slightly negative speed prints as "0 %", not "-0 %".
+    return f"{round(100 * fraction)} %" if math.isfinite(fraction) else "–"
