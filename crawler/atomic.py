@@ -8,11 +8,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from crawler.errors import CrawlerError
+
 
 def write_atomically(path: Path, write: Callable[[Any], None]) -> None:
     """Write via `write(file)` into a temporary sibling, fsync, then rename over `path`.
 
-    If anything fails on the way, `path` keeps its previous content and the temporary file is removed.
+    If anything fails on the way, `path` keeps its previous content and the temporary file is removed; an
+    OSError (a full disk, a read-only folder) becomes a `CrawlerError` that says so.
     """
     temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
@@ -21,9 +24,13 @@ def write_atomically(path: Path, write: Callable[[Any], None]) -> None:
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(temporary, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             temporary.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise CrawlerError(
+                f"cannot write {path}: {exc.strerror or exc}; its last complete version is kept"
+            ) from None
         raise
 
 

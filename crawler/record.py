@@ -6,11 +6,17 @@ sent in batches with `send_columns`, never one `log` call per decision.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import mujoco
 import numpy as np
+
+# rerun's own log lines (one per failed write) would flood stderr; its errors reach us as exceptions, which
+# become one line. A user who wants them sets RUST_LOG.
+os.environ.setdefault("RUST_LOG", "off")
+
 import rerun as rr
 import rerun.blueprint as rrb
 from rerun_loader_mjcf import MJCFLogger
@@ -202,9 +208,13 @@ class Recording:
         self.send_scalars("replay/mean_speed", index, mean_speed)
 
     def close(self) -> None:
-        """Flush everything to the file and close it (complete .rrd with footer)."""
-        self.flush_tables()
-        if self._focus_follows:
-            self.stream.send_blueprint(self._blueprint(self._focus))
-        self.stream.flush()
-        self.stream.disconnect()
+        """Flush everything to the file and close it (complete .rrd with footer); a failed write (a full
+        disk) is a `CrawlerError`, and what was flushed before stays readable."""
+        try:
+            self.flush_tables()
+            if self._focus_follows:
+                self.stream.send_blueprint(self._blueprint(self._focus))
+            self.stream.flush()
+            self.stream.disconnect()
+        except RuntimeError as exc:  # rerun reports I/O failures of its file sink this way
+            raise CrawlerError(f"cannot write the recording {self.path}: {str(exc).splitlines()[0]}") from None

@@ -73,8 +73,15 @@ def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
 # A hyperparameter check: ``check(name, value)`` returns the value to store or raises LearnerConfigError.
 Checker = Callable[[str, Any], Any]
 
+# Value-scale hyperparameters (reward bounds, bonuses, initial values) stay within ±1e12: far above any task's
+# values, and since 1 / (1 - gamma) <= 1e16 for a float gamma < 1, their products stay below 1e28, nowhere
+# near float overflow, so no table can ever hold inf.
+VALUE_LIMIT = 1e12
 POSITIVE: Checker = partial(check_real, low=0.0, low_open=True)
 DISCOUNT: Checker = partial(check_real, low=0.0, high=1.0, high_open=True)
+SCALE: Checker = partial(check_real, low=0.0, high=VALUE_LIMIT, low_open=True)
+BONUS: Checker = partial(check_real, low=0.0, high=VALUE_LIMIT)
+VALUE: Checker = partial(check_real, low=-VALUE_LIMIT, high=VALUE_LIMIT)
 
 
 class Agent(ABC):
@@ -286,6 +293,12 @@ class Agent(ABC):
             raise LearnerConfigError(f"checkpoint lacks {missing}; was it written by state_dict()?")
         if state["agent"] != self.name:
             raise LearnerConfigError(f"checkpoint is for agent {state['agent']!r}, cannot load into {self.name!r}")
+        if not isinstance(state["config"], dict) or not isinstance(state["arrays"], dict):
+            raise LearnerConfigError("checkpoint config and arrays must be mappings")
+        for key in self._scalar_names:  # counters are non-negative ints, flags are bools
+            value = state[key]
+            if not isinstance(value, (bool, int, np.integer)) or (not isinstance(value, bool) and value < 0):
+                raise LearnerConfigError(f"checkpoint scalar {key} must be a non-negative integer, got {value!r}")
         config = dict(state["config"])
         for key in ("n_states", "n_actions"):
             if config.get(key) != getattr(self, key):

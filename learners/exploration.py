@@ -8,13 +8,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import POSITIVE, Checker, LearnerConfigError, check_real
+from learners.base import BONUS, SCALE, Checker, LearnerConfigError
 from learners.td import TDAgent
 
 
 def check_bonus_scale(name: str, value: Any) -> float | None:
-    """``k`` is None (resolved from the reward bound) or in [0, 1e300], so that Q + bonus stays finite."""
-    return None if value is None else check_real(name, value, 0.0, 1e300)
+    """``k`` is None (resolved from the reward bound) or in [0, VALUE_LIMIT], so that Q + bonus stays finite."""
+    return None if value is None else BONUS(name, value)
 
 
 class ExplorationQAgent(TDAgent):
@@ -43,7 +43,7 @@ class ExplorationQAgent(TDAgent):
     name: ClassVar[str] = "explore"
     _hyperparameter_checks: ClassVar[dict[str, Checker]] = {
         "k": check_bonus_scale,
-        "reward_bound": POSITIVE,
+        "reward_bound": SCALE,
         **TDAgent._hyperparameter_checks,
     }
 

@@ -10,7 +10,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import DISCOUNT, POSITIVE, Agent, Checker, LearnerConfigError, check_int, check_real
+from learners.base import BONUS, DISCOUNT, SCALE, Agent, Checker, LearnerConfigError, check_int
 
 # Dense (S, A, S + 1) tables; above this many entries (two such arrays of 8 bytes each, ~160 MB)
 # a sparse model would be needed, so refuse rather than exhaust memory.
@@ -75,10 +75,10 @@ class OptimisticModelAgent(Agent):
     )
     _scalar_names: ClassVar[tuple[str, ...]] = (*Agent._scalar_names, "exploit_stale")
     _hyperparameter_checks: ClassVar[dict[str, Checker]] = {
-        "reward_bound": POSITIVE,
+        "reward_bound": SCALE,
         "gamma": DISCOUNT,
         "known_visits": partial(check_int, low=1),
-        "bonus_beta": partial(check_real, low=0.0),
+        "bonus_beta": BONUS,
         "replan_every": partial(check_int, low=1),
     }
 

@@ -5,6 +5,7 @@ initial values, and the one-step update ``Q(s,a) += alpha_t * (target - Q(s,a))`
 from __future__ import annotations
 
 import inspect
+import math
 from abc import abstractmethod
 from collections.abc import Mapping
 from functools import partial
@@ -12,7 +13,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import DISCOUNT, Agent, Checker, check_choice, check_real
+from learners.base import DISCOUNT, VALUE, Agent, Checker, LearnerConfigError, check_choice, check_real
 
 ALPHA_SCHEDULES = ("constant", "inverse_count", "polynomial")
 
@@ -65,7 +66,7 @@ class TDAgent(Agent):
         "alpha_schedule": partial(check_choice, choices=ALPHA_SCHEDULES),
         "omega": partial(check_real, low=0.5, high=1.0, low_open=True),
         "gamma": DISCOUNT,
-        "initial_q": check_real,
+        "initial_q": VALUE,
     }
 
     def __init__(
@@ -116,6 +117,8 @@ class TDAgent(Agent):
         target = reward
         if next_legal is not None:
             target += self.gamma * float(self._bootstrap_values(next_state)[next_legal].max())
+        if not math.isfinite(target):  # the hyperparameter bounds rule it out; never let it into the table
+            raise LearnerConfigError(f"the TD target of ({state}, {action}) is {target}: the values overflow")
         self._counts[state, action] += 1
         alpha = step_size(self.alpha_schedule, self.alpha, self.omega, int(self._counts[state, action]))
         self._q[state, action] += alpha * (target - self._q[state, action])

@@ -18,10 +18,26 @@ from crawler.envs.config import signature_mismatches
 ROOT = Path(__file__).resolve().parents[1]
 # What each layer may import from the project; a layer may always import itself.
 ALLOWED = {
-    "envs": {"crawler.errors", "crawler.atomic"},
-    "oracle": {"crawler.errors", "crawler.atomic", "crawler.envs"},
+    "envs": {"crawler.errors", "crawler.atomic", "crawler.stopping", "crawler.limits"},
+    "oracle": {
+        "crawler.errors",
+        "crawler.atomic",
+        "crawler.envs",
+        "crawler.stopping",
+        "crawler.limits",
+        "crawler.schema",
+    },
     "record": {"crawler.errors"},
-    "runs": {"crawler.errors", "crawler.atomic", "crawler.envs", "crawler.record", "learners"},
+    "runs": {
+        "crawler.errors",
+        "crawler.atomic",
+        "crawler.envs",
+        "crawler.record",
+        "learners",
+        "crawler.stopping",
+        "crawler.limits",
+        "crawler.schema",
+    },
     "studies": {"crawler.errors", "crawler.envs", "crawler.runs", "learners"},
 }
 

@@ -14,6 +14,7 @@ from rerun.chunk import RrdReader
 
 from crawler.cli import main
 from crawler.envs import EnvConfig
+from crawler.errors import CrawlerError
 from crawler.runs import RunConfig, resume_session, start_session
 from crawler.runs.checkpoint import read_checkpoint
 
@@ -158,7 +159,9 @@ def _expect_usage_error(args: list[str], capsys: pytest.CaptureFixture, needle: 
         (["--eval-interval", "-5"], "--eval-interval"),
         (["--no-such-flag"], "unrecognized"),
         (["--seed", "-1"], "--seed"),
-        (["--agent", "rmax", "--reward-bound", "1e308"], "overflows"),
+        (["--agent", "rmax", "--reward-bound", "1e308"], "reward_bound"),
+        (["--agent", "rmax", "--bonus-beta", "1e308"], "bonus_beta"),
+        (["--agent", "qlearning", "--initial-q", "1e308"], "initial_q"),
         (["--agent", "rmax", "--arm-buckets", "60", "--hand-buckets", "60"], "dense limit"),
     ],
 )
@@ -264,11 +267,11 @@ def test_checkpoint_write_is_atomic(
         raise OSError("No space left on device")
 
     monkeypatch.setattr(np, "savez", dies_half_way)
-    with pytest.raises(OSError, match="No space"):
+    with pytest.raises(CrawlerError, match="No space"):
         run.save_checkpoint(run_dir / "checkpoint.npz")
     run.close()
     assert (run_dir / "checkpoint.npz").read_bytes() == before
-    assert sorted(p.name for p in run_dir.iterdir() if p.name.startswith(".")) == []
+    assert sorted(p.name for p in run_dir.iterdir() if p.name.startswith(".") and p.name != ".lock") == []
     with np.load(run_dir / "checkpoint.npz", allow_pickle=False) as data:
         assert "meta" in data.files and data["history.rewards"].shape == (100,)
 
@@ -296,7 +299,7 @@ def test_resume_records_the_new_total(tmp_path: Path, capsys: pytest.CaptureFixt
     # and, once there, says the run is complete instead of training nothing.
     from crawler.runs import RunFolder
 
-    assert RunFolder.open(tmp_path / "run").read_config().decisions == 150
+    assert RunFolder.open(tmp_path / "run", write=False).read_config().decisions == 150
     _expect_usage_error(["train", "--resume", str(tmp_path / "run"), "--quiet"], capsys, "already at decision 150")
 
 
@@ -310,3 +313,30 @@ def test_interrupt_outside_training_is_one_line(capsys: pytest.CaptureFixture, m
     assert main(["optimal"]) == 130
     err = capsys.readouterr().err
     assert err.strip() == "crawler optimal: interrupted"
+
+
+def test_a_stop_inside_an_evaluation_resumes_bit_identically(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # A signal that arrives during a long greedy evaluation stops it within one decision; the evaluation is
+    # then run first on resume, and the run ends exactly as one that was never interrupted.
+    import signal as signals
+
+    from crawler import stopping
+    from crawler.runs import TrainingRun
+
+    straight = start_session(_config("qlearning", 300), tmp_path / "straight", record=False)
+    original = TrainingRun.greedy_speed
+
+    def signal_mid_evaluation(self: TrainingRun) -> float:
+        if self.decision == 200 and not stopping.stop_requested():
+            self._last_rollout = None  # force a real rollout, so the stop lands inside it
+            stopping._requested.append(signals.SIGINT)
+        return original(self)
+
+    monkeypatch.setattr(TrainingRun, "greedy_speed", signal_mid_evaluation)
+    stopped = start_session(_config("qlearning", 300), tmp_path / "resumed", record=False)
+    assert stopped.stop_signal == signals.SIGINT and not stopped.completed and stopped.run.decision == 200
+    assert [row.decision for row in stopped.run.evaluations] == [50, 100, 150]  # the one at 200 is pending
+    monkeypatch.setattr(TrainingRun, "greedy_speed", original)
+    resumed = resume_session(tmp_path / "resumed", record=False)
+    assert resumed.completed and straight.completed
+    _assert_same_run(tmp_path / "straight", tmp_path / "resumed")

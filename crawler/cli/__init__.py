@@ -5,9 +5,11 @@ error becomes one line on stderr and exit code 2.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Callable, Sequence
 
+from crawler import stopping
 from crawler.cli import bench, compare, demo, optimal, replay, train
 from crawler.cli.console import EXIT_SIGINT, EXIT_USAGE
 from crawler.cli.flags import Parser
@@ -32,10 +34,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     handler: Callable[[argparse.Namespace], int] = args.handler
+    from crawler.envs.physics import mujoco_warnings
+
+    warnings_before = mujoco_warnings()[0]
+    code = _run(handler, args)
+    _summarise_mujoco_warnings(args.command, warnings_before)
+    return code
+
+
+def _run(handler: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
     from learners import LearnerConfigError
 
     try:
-        return handler(args)
+        with stopping.stops_raise():
+            return handler(args)
+    except stopping.Stopped as stop:  # outside a training loop (which saves and exits by itself): nothing to keep
+        sys.stderr.write(f"crawler {args.command}: stopped by {signal.Signals(stop.signal).name}\n")
+        return stop.exit_code
     except (CrawlerError, LearnerConfigError) as exc:
         sys.stderr.write(f"crawler {args.command}: error: {exc}\n")
         return EXIT_USAGE
@@ -45,3 +60,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:  # outside a training loop (which saves and exits by itself): nothing to keep
         sys.stderr.write(f"crawler {args.command}: interrupted\n")
         return EXIT_SIGINT
+
+
+def _summarise_mujoco_warnings(command: str, before: int) -> None:
+    """One line for all of MuJoCo's warnings during the command (a diverging model warns on every step)."""
+    from crawler.envs.physics import mujoco_warnings
+
+    count, last = mujoco_warnings()
+    if count > before and not sys.stderr.closed:
+        sys.stderr.write(f"crawler {command}: MuJoCo warned {count - before:,} time(s); the last: {last}\n")

@@ -15,7 +15,9 @@ def add_parser(commands: Any) -> None:
     parser = commands.add_parser(
         "bench", help="throughput of env.step vs the bare physics loop", description=run.__doc__
     )
-    parser.add_argument("--decisions", type=flags.count(1), default=2000, help="decisions per round (default 2000)")
+    parser.add_argument(
+        "--decisions", type=flags.decision_count(1), default=2000, help="decisions per round (default 2000)"
+    )
     parser.add_argument("--rounds", type=flags.count(1), default=3, help="timed rounds, best kept (default 3)")
     parser.add_argument("--seed", type=flags.count(0), default=0, help="seed of the random actions (default 0)")
     parser.add_argument("--agents", action="store_true", help="also measure each agent alone (act + update)")

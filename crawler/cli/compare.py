@@ -10,6 +10,7 @@ from typing import Any
 
 import learners
 from crawler.cli import flags
+from crawler.cli.console import phase_progress
 from crawler.errors import CrawlerError
 
 
@@ -18,13 +19,13 @@ def add_parser(commands: Any) -> None:
         "compare", help="agents x seeds with confidence intervals, CSV and PNG", description=run.__doc__
     )
     every = ",".join(reversed(list(learners.AGENTS)))
-    parser.add_argument("--agents", default=every, help=f"comma-separated agents (default {every})")
+    parser.add_argument("--agents", type=flags.text, default=every, help=f"comma-separated agents (default {every})")
     parser.add_argument("--seeds", type=flags.count(1), default=20, help="seeds per agent (default 20)")
     parser.add_argument(
         "--first-seed", type=flags.count(0), default=0, help="seeds are first-seed, first-seed+1, … (default 0)"
     )
     parser.add_argument(
-        "--decisions", type=flags.count(1), default=10000, help="decisions per run: the budget (default 10000)"
+        "--decisions", type=flags.decision_count(1), default=10000, help="decisions per run: the budget (default 10000)"
     )
     parser.add_argument(
         "--eval-interval",
@@ -46,6 +47,7 @@ def add_parser(commands: Any) -> None:
     )
     parser.add_argument(
         "--output-dir",
+        type=flags.text,
         default=None,
         help="folder for results.csv, curves.png, summary.md (default logs/compare-<time>/)",
     )
@@ -89,8 +91,9 @@ def run(args: argparse.Namespace) -> int:
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     validate_comparison(agents, seeds, args.decisions, settings, args.eval_interval, args.threshold, args.jobs, env=env)
     output = Path(args.output_dir) if args.output_dir else Path("logs") / f"compare-{time.strftime('%Y%m%d-%H%M%S')}"
-    RunFolder.create(output)
-    oracle = solve_oracle(env)
+    RunFolder.create(output, hint="pick another --output-dir")
+    with phase_progress("solving the optimal gait (the yardstick)") as on_progress:
+        oracle = solve_oracle(env, on_progress=on_progress)
     console = Console(stderr=True)
     console.print(f"yardstick (optimal gait, executed): {oracle.yardstick * 1000:.3f} mm per decision")
     total = len(agents) * args.seeds

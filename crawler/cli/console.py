@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +19,26 @@ def installed_command(name: str) -> str:
         return name
     beside = Path(sys.executable).parent / name
     return str(beside) if beside.exists() else name
+
+
+@contextlib.contextmanager
+def phase_progress(description: str) -> Iterator[Callable[[int, int], None] | None]:
+    """A rich progress bar on stderr for a long phase, as a callback `(done, total)`; None when stderr is not a
+    terminal (logs and pipes get the result lines only)."""
+    if not sys.stderr.isatty():
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    columns = (TextColumn(description), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=Console(stderr=True), transient=True) as progress:
+        task = progress.add_task(description, total=None)
+
+        def update(done: int, total: int) -> None:
+            progress.update(task, completed=done, total=total)
+
+        yield update
 
 
 class TrainingProgress:

@@ -16,6 +16,7 @@ from typing import Any
 import learners
 from crawler.cli.console import EXIT_USAGE
 from crawler.envs import EnvConfig
+from crawler.limits import MAX_DECISIONS
 from crawler.runs.config import DERIVED_DEFAULTS, RunConfig
 
 
@@ -47,6 +48,30 @@ def count(low: int) -> Callable[[str], int]:
     return parse
 
 
+def decision_count(low: int) -> Callable[[str], int]:
+    """An argparse type: a number of decisions, ≥ `low` and within `crawler.limits.MAX_DECISIONS`."""
+    parse_count = count(low)
+
+    def parse(text: str) -> int:
+        value = parse_count(text)
+        if value > MAX_DECISIONS:
+            raise argparse.ArgumentTypeError(f"{value:,} is above the limit of {MAX_DECISIONS:,} decisions")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def text(value: str) -> str:
+    """An argparse type: a name or a path, which is never empty."""
+    if not value.strip():
+        raise argparse.ArgumentTypeError("expected a name or a path, got an empty string")
+    return value
+
+
+text.__name__ = "text"
+
+
 def number_pair(text: str) -> tuple[float, float]:
     """An argparse type: two numbers, "LOW,HIGH"."""
     try:
@@ -61,7 +86,7 @@ def _parser_type(annotation: str) -> tuple[Callable[[str], Any], str | None]:
     base = annotation.replace(" | None", "").strip()
     if base.startswith("tuple["):
         return number_pair, "LOW,HIGH"
-    return {"int": int, "float": float, "str": str}.get(base, str), None
+    return {"int": int, "float": float, "str": text}.get(base, text), None
 
 
 def add_dataclass_flags(group: Any, cls: type, names: list[str] | None = None) -> None:
@@ -71,7 +96,8 @@ def add_dataclass_flags(group: Any, cls: type, names: list[str] | None = None) -
             continue
         kind, metavar = _parser_type(str(item.type))
         if "min" in item.metadata:
-            kind = count(item.metadata["min"])
+            low = item.metadata["min"]
+            kind = decision_count(low) if item.metadata.get("decisions") else count(low)
         default = item.default if item.default is not dataclasses.MISSING else None
         shown = f"{default[0]:g},{default[1]:g}" if isinstance(default, tuple) else default
         # A short name (`--xml`) comes first, so usage lines show it; the generated one stays accepted.

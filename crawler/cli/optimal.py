@@ -8,6 +8,7 @@ import json
 from typing import Any
 
 from crawler.cli import flags
+from crawler.cli.console import phase_progress
 
 
 def add_parser(commands: Any) -> None:
@@ -16,7 +17,7 @@ def add_parser(commands: Any) -> None:
     )
     parser.add_argument(
         "--walk-decisions",
-        type=flags.count(1),
+        type=flags.decision_count(1),
         default=6000,
         help="length of the exploratory walk that measures the model (default 6000)",
     )
@@ -31,9 +32,14 @@ def run(args: argparse.Namespace) -> int:
     """Compute the discretised crawler's optimal gait, check it in the simulator, and report how Markov it is."""
     from crawler import oracle
 
-    result = oracle.solve_oracle(
-        flags.env_config(args), walk_decisions=args.walk_decisions, seed=args.seed, use_cache=not args.no_cache
-    )
+    with phase_progress("walking the model") as on_progress:
+        result = oracle.solve_oracle(
+            flags.env_config(args),
+            walk_decisions=args.walk_decisions,
+            seed=args.seed,
+            use_cache=not args.no_cache,
+            on_progress=on_progress,
+        )
     if args.json:
         print(json.dumps(result.to_json(), indent=2))
         return 0

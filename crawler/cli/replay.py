@@ -16,12 +16,16 @@ from crawler.errors import CrawlerError
 
 def add_parser(commands: Any) -> None:
     parser = commands.add_parser("replay", help="replay a learned gait into a rerun recording", description=run.__doc__)
-    parser.add_argument("run_dir", metavar="RUN_DIR", help="a run folder written by crawler train")
-    parser.add_argument("--decisions", type=flags.count(1), default=56, help="greedy decisions to replay (default 56)")
-    parser.add_argument("--output", default=None, help="recording file (default RUN_DIR/replay.rrd)")
+    parser.add_argument("run_dir", metavar="RUN_DIR", type=flags.text, help="a run folder written by crawler train")
+    parser.add_argument(
+        "--decisions", type=flags.decision_count(1), default=56, help="greedy decisions to replay (default 56)"
+    )
+    parser.add_argument("--output", type=flags.text, default=None, help="recording file (default RUN_DIR/replay.rrd)")
     parser.add_argument("--spawn", action="store_true", help="open the native rerun viewer (needs a display)")
     parser.add_argument("--web", action="store_true", help="serve rerun's web viewer on localhost")
-    parser.add_argument("--video", metavar="FILE", default=None, help="also write an .mp4 (or .gif) of the gait")
+    parser.add_argument(
+        "--video", metavar="FILE", type=flags.text, default=None, help="also write an .mp4 (or .gif) of the gait"
+    )
     parser.set_defaults(handler=run)
 
 
@@ -34,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
         raise CrawlerError("choose one of --spawn and --web")
     if args.spawn and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise CrawlerError("--spawn needs a display; use --web, or open the file on a machine with one")
-    folder = RunFolder.open(Path(args.run_dir))
+    folder = RunFolder.open(Path(args.run_dir), write=False)
     output = Path(args.output) if args.output else None
     result = replay(folder, args.decisions, output, Path(args.video) if args.video else None)
     print(

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from crawler.cli import flags
-from crawler.cli.console import EXIT_SIGINT, EXIT_SIGTERM, TrainingProgress, installed_command
+from crawler.cli.console import EXIT_SIGINT, EXIT_SIGTERM, TrainingProgress, installed_command, phase_progress
 from crawler.errors import CrawlerError
 
 
@@ -23,11 +23,16 @@ def add_parser(commands: Any) -> None:
     files = parser.add_argument_group("files")
     files.add_argument(
         "--run-dir",
+        type=flags.text,
         default=None,
         help="run folder (default logs/<agent>-seed<seed>-<time>/); must not exist or be empty",
     )
     files.add_argument(
-        "--resume", metavar="RUN_DIR", default=None, help="continue the run in RUN_DIR from its checkpoint, exactly"
+        "--resume",
+        metavar="RUN_DIR",
+        type=flags.text,
+        default=None,
+        help="continue the run in RUN_DIR from its checkpoint, exactly",
     )
     files.add_argument("--no-record", action="store_true", help="do not write a rerun recording")
     files.add_argument(
@@ -76,7 +81,8 @@ def run(args: argparse.Namespace) -> int:
 def _yardstick(config: Any) -> float:
     from crawler.oracle import solve_oracle
 
-    oracle = solve_oracle(config.env)
+    with phase_progress("solving the optimal gait (the yardstick for regret)") as on_progress:
+        oracle = solve_oracle(config.env, on_progress=on_progress)
     origin = "cached" if oracle.from_cache else f"solved in {oracle.solve_seconds:.0f} s, now cached"
     print(f"optimal gait (for regret): {oracle.yardstick * 1000:.2f} mm per decision ({origin})")
     return oracle.yardstick

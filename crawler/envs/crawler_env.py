@@ -16,11 +16,14 @@ import numpy as np
 from gymnasium import spaces
 
 from crawler.envs.actions import ACTION_MOVES, N_ACTIONS
-from crawler.envs.physics import CrawlerPhysics, default_xml_file
+from crawler.envs.physics import CrawlerPhysics, default_xml_file, mujoco_warnings
 from crawler.errors import CrawlerError
+from crawler.limits import MAX_BUCKETS
 
 # After the minimum `control_period`, a decision checks for rest this often (simulated seconds).
 SETTLE_CHUNK_SECONDS = 0.05
+# A model that diverges this many decisions in a row cannot be simulated: recovery only repeats the failure.
+MAX_DIVERGENCES_IN_A_ROW = 20
 
 
 class CrawlerEnv(gym.Env):
@@ -102,6 +105,7 @@ class CrawlerEnv(gym.Env):
     | `settled`       | the robot came to rest before `settle_limit`                     |        |
     | `decision_seconds` | simulated time this decision took                             | s      |
     | `divergences`   | divergences so far in this environment's life                    |        |
+    | `mujoco_warnings` | warnings MuJoCo gave so far in this process (counted, not printed) |      |
 
     ## Arguments
 
@@ -149,8 +153,8 @@ class CrawlerEnv(gym.Env):
         height: int = 240,
     ) -> None:
         for name, count in (("arm_buckets", arm_buckets), ("hand_buckets", hand_buckets)):
-            if not isinstance(count, (int, np.integer)) or isinstance(count, bool) or count < 2:
-                raise CrawlerError(f"{name} must be an integer ≥ 2, got {count!r}")
+            if not isinstance(count, (int, np.integer)) or isinstance(count, bool) or not 2 <= count <= MAX_BUCKETS:
+                raise CrawlerError(f"{name} must be an integer in [2, {MAX_BUCKETS}], got {count!r}")
         for name, value in (
             ("control_period", control_period),
             ("settle_limit", settle_limit),
@@ -196,6 +200,7 @@ class CrawlerEnv(gym.Env):
         self.render_mode = render_mode
         self.width, self.height = int(width), int(height)
         self.divergences = 0
+        self._divergences_in_a_row = 0
         self.unsettled_decisions = 0
         self.arm_bucket, self.hand_bucket = self.arm_buckets // 2, self.hand_buckets // 2
         self._settled_state: np.ndarray | None = None
@@ -273,6 +278,11 @@ class CrawlerEnv(gym.Env):
         # Drop onto the floor and come to rest: one second, then until still.
         settle_steps = round(1.0 / physics.timestep)
         physics.move(settle_steps, self._chunk_steps, settle_steps + self._max_steps, self.rest_speed)
+        if not physics.is_finite():
+            raise CrawlerError(
+                f"the physics diverged while the robot settled at reset: the model {physics.xml_file} is unstable "
+                "(check its servo gains, gravity, masses and timestep)"
+            )
         self._settled_state = physics.get_state()
 
     def step(self, action: int) -> tuple[int, float, bool, bool, dict]:
@@ -289,9 +299,16 @@ class CrawlerEnv(gym.Env):
         seconds = result.steps * physics.timestep
         if result.diverged:
             self.divergences += 1
+            self._divergences_in_a_row += 1
+            if self._divergences_in_a_row >= MAX_DIVERGENCES_IN_A_ROW:
+                raise CrawlerError(
+                    f"the physics diverged in {self._divergences_in_a_row} decisions in a row: the model "
+                    f"{physics.xml_file} is unstable (check its servo gains, gravity, masses and timestep)"
+                )
             self._recover()
             reward = 0.0
         else:
+            self._divergences_in_a_row = 0
             reward = physics.torso_x() - x_before
             self._settled_state = physics.get_state()
             if not result.settled:
@@ -323,6 +340,7 @@ class CrawlerEnv(gym.Env):
             "settled": settled,
             "decision_seconds": seconds,
             "divergences": self.divergences,
+            "mujoco_warnings": mujoco_warnings()[0],
         }
 
     # --- what recordings and replays read ---

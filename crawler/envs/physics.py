@@ -7,6 +7,7 @@ the arm and hand to target angles, reports where the torso is, and renders frame
 from __future__ import annotations
 
 import logging
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -41,12 +42,70 @@ def default_xml_file() -> Path:
         return Path(__file__).resolve().parents[2] / "models" / "crawler.xml"
 
 
+# An MJCF file larger than this, or with more bodies, is not a crawler; compiling a huge one would not end.
+MAX_MJCF_BYTES = 10 << 20
+MAX_BODIES = 1000
+
+# MuJoCo's warnings of this process: how many, and the latest (a diverging model can warn every step).
+_warnings: dict[str, int | str] = {"count": 0, "last": ""}
+
+
+def mujoco_warnings() -> tuple[int, str]:
+    """How many warnings MuJoCo gave in this process, and the latest of them."""
+    return int(_warnings["count"]), str(_warnings["last"])
+
+
 def _route_mujoco_warning(message: str) -> None:
-    # Without a user handler MuJoCo prints and writes MUJOCO_LOG.TXT into the working directory.
-    log.warning("MuJoCo: %s", message.strip())
+    # Without a user handler MuJoCo prints and writes MUJOCO_LOG.TXT into the working directory. Counted and
+    # logged at debug level: a diverging model warns on every step, and the user gets one summary line.
+    _warnings["count"] = int(_warnings["count"]) + 1
+    _warnings["last"] = message.strip()
+    log.debug("MuJoCo: %s", message.strip())
 
 
 mujoco.set_mju_user_warning(_route_mujoco_warning)
+
+
+def _check_size(path: Path) -> None:
+    """Refuse a file too large to be a crawler before MuJoCo spends unbounded time compiling it."""
+    try:
+        size = path.stat().st_size
+        text = path.read_bytes() if size <= MAX_MJCF_BYTES else b""
+    except OSError as exc:
+        raise CrawlerError(f"cannot read the MJCF file {path}: {exc.strerror or exc}") from None
+    bodies = text.count(b"<body")
+    if size > MAX_MJCF_BYTES or bodies > MAX_BODIES:
+        raise CrawlerError(
+            f"MJCF file {path} is too large for a crawler ({size:,} bytes, {bodies:,} bodies; the limits are "
+            f"{MAX_MJCF_BYTES:,} bytes and {MAX_BODIES:,} bodies)"
+        )
+
+
+def _check_model(model: mujoco.MjModel, path: Path) -> None:
+    """A compiled model the simulator can step: a positive finite timestep, finite numbers, few bodies."""
+    timestep = float(model.opt.timestep)
+    if not math.isfinite(timestep) or timestep <= 0 or timestep > 0.05:
+        raise CrawlerError(f"MJCF file {path}: the timestep must be in (0, 0.05] seconds, got {timestep}")
+    if model.nbody > MAX_BODIES:
+        raise CrawlerError(f"MJCF file {path} has {model.nbody:,} bodies, more than the limit {MAX_BODIES:,}")
+    for name in (
+        "body_pos",
+        "body_quat",
+        "body_mass",
+        "body_inertia",
+        "geom_size",
+        "geom_pos",
+        "geom_friction",
+        "jnt_range",
+        "actuator_gainprm",
+        "actuator_biasprm",
+        "actuator_forcerange",
+        "qpos0",
+    ):
+        if not np.isfinite(getattr(model, name)).all():
+            raise CrawlerError(f"MJCF file {path}: {name} holds NaN or inf")
+    if not np.isfinite(model.opt.gravity).all():
+        raise CrawlerError(f"MJCF file {path}: gravity holds NaN or inf")
 
 
 @dataclass(frozen=True)
@@ -70,13 +129,15 @@ class CrawlerPhysics:
 
     def __init__(self, xml_file: str | Path, friction_scale: float = 1.0, mass_scale: float = 1.0) -> None:
         path = Path(xml_file)
-        if not path.is_file():
-            raise CrawlerError(f"MJCF file not found: {path}")
+        if not str(xml_file) or not path.is_file():
+            raise CrawlerError(f"MJCF file not found: {str(xml_file) or '(an empty path)'}")
+        _check_size(path)
         try:
             self.model = mujoco.MjModel.from_xml_path(str(path))
         except ValueError as exc:  # MuJoCo's parse/compile errors
             detail = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip()) or "unknown error"
             raise CrawlerError(f"malformed MJCF file {path}: {detail}") from None
+        _check_model(self.model, path)
         missing = []
         for kind, count, required in (
             (mujoco.mjtObj.mjOBJ_JOINT, self.model.njnt, REQUIRED_JOINTS),

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from crawler.stopping import raise_if_stopped
+
 
 @dataclass(frozen=True)
 class Rollout:
@@ -47,6 +49,7 @@ def rollout(
     for i in range(warmup + decisions):
         states[i] = state
         state, reward, _, _, _ = env.step(int(choose(state, i)))
+        raise_if_stopped()  # a long evaluation or replay still stops within one decision
         if i >= warmup:
             rewards[i - warmup] = reward
     return Rollout(rewards, states)

@@ -4,11 +4,23 @@ walk (`WalkModel`), and its reduction to one outcome per pair (`DeterministicMod
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from crawler.envs import N_ACTIONS, CrawlerEnv
+from crawler.limits import check_allocation
+from crawler.stopping import raise_if_stopped
+
+# Bytes per (state, state) entry the oracle holds: walk transition counts for 4 actions (int64), and the
+# graph's weights and edge actions (float64, int64), plus Karp's two (n + 1) x n tables (float64, int64).
+ORACLE_BYTES_PER_STATE_PAIR = 4 * 8 + 8 + 8 + 2 * 8
+
+
+def check_model_size(n_states: int) -> None:
+    """Refuse a discretisation whose dense model would not fit in memory, before walking it."""
+    check_allocation(f"the oracle's model of {n_states:,} states", float(n_states) ** 2 * ORACLE_BYTES_PER_STATE_PAIR)
 
 
 @dataclass
@@ -71,18 +83,24 @@ class WalkModel:
         return np.where(self.visits > 0, self.next_counts.argmax(axis=2), -1)
 
 
-def walk_model(env: CrawlerEnv, decisions: int, seed: int) -> WalkModel:
+def walk_model(
+    env: CrawlerEnv, decisions: int, seed: int, on_progress: Callable[[int, int], None] | None = None
+) -> WalkModel:
     """Random walk over legal actions for `decisions` steps from the middle state, as one continuous motion.
 
     Pairs the walk has not tried by the end are then tried from a settled reset into their state, so the
-    model covers every legal pair.
+    model covers every legal pair. `on_progress(done, total)` is called every 100 decisions.
     """
+    check_model_size(env.n_states)
     rng = np.random.default_rng(seed)
     model = WalkModel.empty(env.n_states, N_ACTIONS, env.action_masks)
     state, info = env.reset(seed=seed)
-    for _ in range(decisions):
+    for done in range(decisions):
+        if on_progress is not None and done % 100 == 0:
+            on_progress(done, decisions)
         action = int(rng.choice(np.flatnonzero(info["action_mask"])))
         next_state, reward, _, _, info = env.step(action)
+        raise_if_stopped()
         if info["diverged"]:
             model.divergences += 1
         else:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from crawler import schema
 from crawler.atomic import write_text_atomically
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
@@ -45,7 +46,7 @@ class OracleResult:
     executed_speed: float  # of the optimal cycle
     runners_up: list[dict[str, Any]]
     discounted: dict[str, dict[str, Any]]
-    markov: dict[str, float]
+    markov: dict[str, int | float]
     walk_decisions: int
     seed: int
     env: dict[str, Any]
@@ -60,14 +61,9 @@ class OracleResult:
         return data
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> OracleResult:
-        try:
-            names = {f.name for f in dataclasses.fields(cls)} - {"from_cache"}
-            result = cls(**{k: v for k, v in data.items() if k in names})
-        except TypeError as exc:
-            raise CrawlerError(f"not an oracle result: {exc}") from None
-        result.cycle_start = (int(result.cycle_start[0]), int(result.cycle_start[1]))
-        return result
+    def from_json(cls, data: Any, where: str = "oracle result") -> OracleResult:
+        """From `to_json` output, every field type-checked (`crawler.schema`); else a `CrawlerError`."""
+        return schema.load(cls, data, where)
 
 
 def default_cache_dir() -> Path:
@@ -124,8 +120,8 @@ def cache_file(key: str, cache_dir: Path | None = None) -> Path:
 def read_cache(path: Path, key: str) -> OracleResult | None:
     """The cached result at `path` if it is intact and has `key`, else None (solve again)."""
     try:
-        result = OracleResult.from_json(json.loads(path.read_text()))
-    except (OSError, ValueError):  # missing, unreadable or corrupt: solve again
+        result = OracleResult.from_json(json.loads(path.read_text()), str(path))
+    except (OSError, ValueError, RecursionError, MemoryError):  # missing, unreadable or damaged: solve again
         return None
     if result.cache_key != key or result.oracle_version != ORACLE_VERSION:
         return None
@@ -135,6 +131,6 @@ def read_cache(path: Path, key: str) -> OracleResult | None:
 
 def write_cache(path: Path, result: OracleResult) -> None:
     """Write atomically; a cache we cannot write is skipped, never fatal."""
-    with contextlib.suppress(OSError):
+    with contextlib.suppress(OSError, CrawlerError):
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomically(path, json.dumps(result.to_json(), indent=1))

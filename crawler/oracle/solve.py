@@ -10,6 +10,7 @@ import json
 import math
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,7 @@ def solve_oracle(
     runners_up: int = 5,
     use_cache: bool = True,
     cache_dir: Path | None = None,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> OracleResult:
     """Measure the model, find the best gait and its runners-up, execute them; cached on disk by `oracle_cache_key`.
 
@@ -53,6 +55,7 @@ def solve_oracle(
         gammas: discounts whose greedy policies are compared with the optimum.
         runners_up: how many next-best distinct cycles to execute besides the optimal one.
         use_cache: read and write the cache (`cache_dir`, default `default_cache_dir()`).
+        on_progress: called with (decisions walked, walk length) as the model is measured.
     """
     if not isinstance(walk_decisions, int) or walk_decisions < 0:
         raise CrawlerError(f"walk_decisions must be a non-negative integer, got {walk_decisions!r}")
@@ -71,7 +74,7 @@ def solve_oracle(
     started = time.perf_counter()
     env = env_config.make()
     try:
-        result = _solve(env, env_config, walk_decisions, seed, gammas, runners_up, key)
+        result = _solve(env, env_config, walk_decisions, seed, gammas, runners_up, key, on_progress)
     finally:
         env.close()
     result.solve_seconds = time.perf_counter() - started
@@ -90,8 +93,9 @@ def _solve(
     gammas: tuple[float, ...],
     runners_up: int,
     key: str,
+    on_progress: Callable[[int, int], None] | None,
 ) -> OracleResult:
-    walk = walk_model(env, walk_decisions, seed)
+    walk = walk_model(env, walk_decisions, seed, on_progress)
     model = DeterministicModel.from_walk(walk)
     weights, edge_action = model.edge_weights()
 

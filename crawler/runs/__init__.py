@@ -1,27 +1,36 @@
 """Training runs: their configuration and its one check (`config`), the one training loop (`loop`),
 checkpoint files, run folders, sessions with signals and recordings (`session`), learning-curve measures
 (`curves`) and replays of a learned gait (`replay`).
+
+Names load on first use, so that reading a configuration does not import rerun (0.5 s of every command).
 """
 
-from crawler.runs.config import RunConfig, agent_for, prepare
-from crawler.runs.curves import decisions_to_forward, decisions_to_stable
-from crawler.runs.folder import RunFolder, load_run
-from crawler.runs.loop import METRIC_COLUMNS, EvaluationRow, TrainingRun, one_blas_thread
-from crawler.runs.session import SessionResult, resume_session, start_session
+from __future__ import annotations
 
-__all__ = [
-    "METRIC_COLUMNS",
-    "EvaluationRow",
-    "RunConfig",
-    "RunFolder",
-    "SessionResult",
-    "TrainingRun",
-    "agent_for",
-    "decisions_to_forward",
-    "decisions_to_stable",
-    "load_run",
-    "one_blas_thread",
-    "prepare",
-    "resume_session",
-    "start_session",
-]
+import importlib
+from typing import Any
+
+_FACE = {
+    "RunConfig": "config",
+    "agent_for": "config",
+    "prepare": "config",
+    "decisions_to_forward": "curves",
+    "decisions_to_stable": "curves",
+    "RunFolder": "folder",
+    "load_run": "folder",
+    "METRIC_COLUMNS": "loop",
+    "EvaluationRow": "loop",
+    "TrainingRun": "loop",
+    "one_blas_thread": "loop",
+    "SessionResult": "session",
+    "resume_session": "session",
+    "start_session": "session",
+}
+
+__all__ = sorted(_FACE)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _FACE:
+        return getattr(importlib.import_module(f"crawler.runs.{_FACE[name]}"), name)
+    raise AttributeError(f"module 'crawler.runs' has no attribute {name!r}")

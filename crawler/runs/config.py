@@ -9,8 +9,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import learners
+from crawler import schema
 from crawler.envs import N_ACTIONS, CrawlerEnv, EnvConfig
 from crawler.errors import CrawlerError
+from crawler.limits import check_decisions
 
 # Hyperparameters whose default the crawler derives from the environment rather than the learner's own.
 DERIVED_DEFAULTS = {"reward_bound": "from the robot: how far one bucket move can carry the body (max_step_reward)"}
@@ -20,19 +22,24 @@ DERIVED_DEFAULTS = {"reward_bound": "from the robot: how far one bucket move can
 class RunConfig:
     """Everything that defines a training run; it feeds the CLI, config.json and the study tables.
 
-    A field's metadata holds its help text and, for counts, the smallest allowed value (`min`), which both
-    `check` and the CLI's flag parsing read.
+    A field's metadata holds its help text and, for counts, the smallest allowed value (`min`) and whether
+    it counts decisions (bounded by `crawler.limits.MAX_DECISIONS`), which both `check` and the CLI's flag
+    parsing read.
     """
 
     agent: str = field(default="rmax", metadata={"help": f"learner: one of {', '.join(learners.AGENTS)}"})
     decisions: int = field(
-        default=2000, metadata={"help": "decisions to train for (with --resume, the new total)", "min": 1}
+        default=2000,
+        metadata={"help": "decisions to train for (with --resume, the new total)", "min": 1, "decisions": True},
     )
     seed: int = field(default=0, metadata={"help": "seed of the agent's random generator", "min": 0})
     eval_interval: int = field(default=100, metadata={"help": "evaluate the greedy policy every N decisions", "min": 1})
-    eval_decisions: int = field(default=56, metadata={"help": "decisions measured per evaluation", "min": 1})
+    eval_decisions: int = field(
+        default=56, metadata={"help": "decisions measured per evaluation", "min": 1, "decisions": True}
+    )
     eval_warmup: int = field(
-        default=14, metadata={"help": "greedy decisions run before measuring an evaluation", "min": 0}
+        default=14,
+        metadata={"help": "greedy decisions run before measuring an evaluation", "min": 0, "decisions": True},
     )
     hyperparameters: dict[str, Any] = field(default_factory=dict, metadata={"help": "agent hyperparameters"})
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -46,6 +53,8 @@ class RunConfig:
         for item in dataclasses.fields(self):
             if "min" in item.metadata:
                 check_count(item.name, getattr(self, item.name), item.metadata["min"])
+            if item.metadata.get("decisions"):
+                check_decisions(item.name, getattr(self, item.name))
         if self.agent not in learners.AGENTS:
             raise CrawlerError(f"unknown agent {self.agent!r}; choose one of {', '.join(learners.AGENTS)}")
         if not isinstance(self.hyperparameters, dict):
@@ -65,16 +74,14 @@ class RunConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_json(cls, data: Any) -> RunConfig:
-        """From `to_json` output; a document that is not one is a `CrawlerError`."""
-        if not isinstance(data, dict) or not isinstance(data.get("env", {}), dict):
-            raise CrawlerError("config does not describe a training run: expected an object with an env object")
+    def from_json(cls, data: Any, where: str = "config", field: str = "") -> RunConfig:
+        """From `to_json` output, every field type-checked and bounded; else a `CrawlerError` naming `where`."""
+        config = schema.load(cls, data, where, field)
         try:
-            env = EnvConfig.from_json(data.get("env", {}))
-            names = {f.name for f in dataclasses.fields(cls)} - {"env"}
-            return cls(**{k: v for k, v in data.items() if k in names}, env=env)
-        except TypeError as exc:
-            raise CrawlerError(f"config does not describe a training run: {exc}") from None
+            config.check()
+        except CrawlerError as exc:
+            raise CrawlerError(f"{where}: {exc}") from None
+        return config
 
     def identity(self) -> dict[str, Any]:
         """What a resumed run must share with its checkpoint: everything but the decision total."""

@@ -5,10 +5,13 @@ Folders are never silently overwritten: a new run needs a folder that does not e
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
+import os
 import platform
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -19,12 +22,56 @@ from crawler.errors import CrawlerError
 from crawler.runs.config import RunConfig
 from crawler.runs.loop import TrainingRun
 
+MAX_CONFIG_BYTES = 1 << 20  # config.json holds a few settings; anything larger is not one
+LOCK_NAME = ".lock"
+
+
+class FolderLock:
+    """An exclusive `flock` on `RUN_DIR/.lock`, holding the owner's pid: one writer per run folder.
+
+    Taking it also removes the temporary files a killed writer left (`.NAME.PID.tmp`): with the lock held,
+    nobody else is writing here.
+    """
+
+    def __init__(self, path: Path, descriptor: int) -> None:
+        self.path, self._descriptor = path, descriptor
+
+    @classmethod
+    def take(cls, folder: Path) -> FolderLock:
+        path = folder / LOCK_NAME
+        try:
+            descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise CrawlerError(f"cannot write the run folder {folder}: {exc.strerror or exc}") from None
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(descriptor, 32, 0).decode(errors="replace").strip() or "unknown"
+            os.close(descriptor)
+            raise CrawlerError(f"run folder {folder} is in use by another crawler (pid {holder})") from None
+        try:
+            os.ftruncate(descriptor, 0)
+            os.pwrite(descriptor, f"{os.getpid()}\n".encode(), 0)
+        except OSError as exc:
+            os.close(descriptor)
+            raise CrawlerError(f"cannot write the run folder {folder}: {exc.strerror or exc}") from None
+        for orphan in folder.glob(".*.tmp"):
+            with contextlib.suppress(OSError):
+                orphan.unlink()
+        return cls(path, descriptor)
+
+    def release(self) -> None:
+        if self._descriptor >= 0:
+            os.close(self._descriptor)  # closing drops the flock
+            self._descriptor = -1
+
 
 @dataclass(frozen=True)
 class RunFolder:
     """The files of one run in `path`; `create` makes a new folder, `open` finds an existing one."""
 
     path: Path
+    lock: FolderLock | None = field(default=None, compare=False, repr=False)
 
     @property
     def config_file(self) -> Path:
@@ -50,28 +97,40 @@ class RunFolder:
         return logs / f"{agent}-seed{seed}-{time.strftime('%Y%m%d-%H%M%S')}"
 
     @classmethod
-    def create(cls, path: Path) -> RunFolder:
-        """Make a new, empty run folder, or fail with a clear message (exists, not writable)."""
-        if path.exists() and (not path.is_dir() or any(path.iterdir())):
-            raise CrawlerError(f"run folder {path} already exists and is not empty; pick another or use --resume")
+    def create(cls, path: Path, hint: str = "pick another or use --resume") -> RunFolder:
+        """Make a new, empty run folder and hold its lock, or fail with one clear line (exists, in use, not
+        writable); `hint` says what to do instead when it already has files."""
+        if path.exists() and not path.is_dir():
+            raise CrawlerError(f"run folder {path} is a file, not a folder; {hint}")
         try:
             path.mkdir(parents=True, exist_ok=True)
-            probe = path / ".write-test"
-            probe.write_bytes(b"")
-            probe.unlink()
         except OSError as exc:
             raise CrawlerError(f"cannot write the run folder {path}: {exc.strerror or exc}") from None
-        return cls(path)
+
+        def has_files() -> bool:
+            return any(item.name != LOCK_NAME for item in path.iterdir())
+
+        if has_files():  # checked before the lock too, so a lock file never lands in somebody's folder
+            raise CrawlerError(f"run folder {path} already exists and is not empty; {hint}")
+        folder = cls(path, FolderLock.take(path))
+        if has_files():  # another writer got here first and finished
+            folder.release()
+            raise CrawlerError(f"run folder {path} already exists and is not empty; {hint}")
+        return folder
 
     @classmethod
-    def open(cls, path: Path) -> RunFolder:
-        """An existing run folder, for --resume and replay."""
-        folder = cls(path)
+    def open(cls, path: Path, write: bool = True) -> RunFolder:
+        """An existing run folder: locked for --resume (`write`), only read by replay."""
         if not path.is_dir():
             raise CrawlerError(f"no run folder at {path}")
-        if not folder.config_file.is_file():
+        if not (path / "config.json").is_file():
             raise CrawlerError(f"{path} is not a run folder: it has no config.json")
-        return folder
+        return cls(path, FolderLock.take(path) if write else None)
+
+    def release(self) -> None:
+        """Let another writer have the folder (the lock also goes when the process ends)."""
+        if self.lock is not None:
+            self.lock.release()
 
     def write_config(self, config: RunConfig, extra: dict[str, Any] | None = None) -> None:
         document = {"run": config.to_json(), "versions": software_versions(), **(extra or {})}
@@ -79,16 +138,29 @@ class RunFolder:
 
     def update_config(self, config: RunConfig) -> None:
         """Rewrite the run part of config.json (a resumed run's new total), keeping everything else."""
-        document = json.loads(self.config_file.read_text())
+        document = self.read_document()
         document["run"] = config.to_json()
         write_text_atomically(self.config_file, json.dumps(document, indent=2) + "\n")
 
-    def read_config(self) -> RunConfig:
+    def read_document(self) -> dict[str, Any]:
+        """config.json as a JSON object (`run`, `versions`, `recording_id`), or a `CrawlerError`."""
         try:
+            if self.config_file.stat().st_size > MAX_CONFIG_BYTES:
+                raise CrawlerError(f"{self.config_file} is larger than {MAX_CONFIG_BYTES:,} bytes: not a run config")
             document = json.loads(self.config_file.read_text())
-            return RunConfig.from_json(document["run"])
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except (OSError, ValueError, MemoryError, RecursionError) as exc:
             raise CrawlerError(f"{self.config_file} is not a valid run configuration ({exc})") from None
+        if not isinstance(document, dict):
+            raise CrawlerError(f"{self.config_file}: the document must be a JSON object")
+        if not isinstance(document.get("recording_id", ""), str):
+            raise CrawlerError(f"{self.config_file}: recording_id must be a string")
+        return document
+
+    def read_config(self) -> RunConfig:
+        document = self.read_document()
+        if "run" not in document:
+            raise CrawlerError(f"{self.config_file} lacks its run configuration (the field 'run')")
+        return RunConfig.from_json(document["run"], str(self.config_file), "run")
 
     def load_run(self) -> TrainingRun:
         """The run as its checkpoint left it: config, agent, environment state, history (close it when done)."""
@@ -97,7 +169,7 @@ class RunFolder:
 
 def load_run(path: str | Path) -> TrainingRun:
     """The finished (or stopped) run in the run folder `path`, e.g. `load_run(p).greedy_policy()`."""
-    return RunFolder.open(Path(path)).load_run()
+    return RunFolder.open(Path(path), write=False).load_run()
 
 
 def software_versions() -> dict[str, str]:

@@ -17,11 +17,14 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 import learners
+from crawler import schema
 from crawler.envs import CrawlerEnv, EnvConfig
 from crawler.envs.rollout import policy_rollout
 from crawler.errors import CrawlerError
+from crawler.limits import check_decisions
 from crawler.runs.checkpoint import read_checkpoint, write_checkpoint
-from crawler.runs.config import RunConfig, prepare
+from crawler.runs.config import RunConfig, check_count, prepare
+from crawler.stopping import Stopped
 
 
 @dataclass
@@ -38,6 +41,18 @@ class EvaluationRow:
 
 
 METRIC_COLUMNS = [f.name for f in dataclasses.fields(EvaluationRow)]
+
+
+@dataclass
+class CheckpointMeta:
+    """The JSON part of a checkpoint; its type hints are the schema a checkpoint is checked against."""
+
+    format: int
+    config: dict[str, Any]
+    decision: int
+    optimal_speed: float | None
+    agent: dict[str, Any]
+    pending_evaluation: bool = False  # stopped during the evaluation due at `decision`: resume runs it first
 
 
 def one_blas_thread() -> Any:
@@ -74,6 +89,7 @@ class TrainingRun:
         self.poses = np.zeros((config.decisions, self.env.pose_size))
         self.evaluations: list[EvaluationRow] = []
         self.last_policy: np.ndarray | None = None  # the greedy policy of the last evaluation
+        self.pending_evaluation = False  # a stop cut the evaluation due at `decision` short
         # The last evaluation's rollout: (visited states, actions taken there, speed). The physics is
         # deterministic, so a policy that agrees on those states repeats the rollout exactly.
         self._last_rollout: tuple[np.ndarray, np.ndarray, float] | None = None
@@ -138,6 +154,12 @@ class TrainingRun:
         env, agent, interval = self.env, self.agent, self.config.eval_interval
         state, mask = self.state, self.mask
         rewards, poses = self.rewards, self.poses
+        if self.pending_evaluation:  # resumed after a stop inside an evaluation: finish it first
+            row = self._evaluate_or_defer()
+            if row is None:
+                return False
+            if on_evaluation is not None:
+                on_evaluation(row)
         try:
             while self.decision < until:
                 action = agent.act(state, mask)
@@ -151,7 +173,9 @@ class TrainingRun:
                 self.decision += 1
                 if self.decision % interval == 0:
                     self.state, self.mask = state, mask
-                    row = self.evaluate()
+                    row = self._evaluate_or_defer()
+                    if row is None:
+                        break
                     if on_evaluation is not None:
                         on_evaluation(row)
                 if on_checkpoint is not None and checkpoint_interval and self.decision % checkpoint_interval == 0:
@@ -187,6 +211,16 @@ class TrainingRun:
         self._last_rollout = (visited, policy[visited], rollout.speed)
         return rollout.speed
 
+    def _evaluate_or_defer(self) -> EvaluationRow | None:
+        """The evaluation due now, or None if a stop signal cut it short (it then runs first on resume)."""
+        try:
+            row = self.evaluate()
+        except Stopped:
+            self.pending_evaluation = True
+            return None
+        self.pending_evaluation = False
+        return row
+
     def regret(self) -> float:
         """Cumulative regret so far (metres): decisions × yardstick − distance travelled; NaN without one."""
         if self.optimal_speed is None:
@@ -217,6 +251,7 @@ class TrainingRun:
             "decision": self.decision,
             "optimal_speed": self.optimal_speed,
             "agent": {k: v for k, v in agent_state.items() if k != "arrays"},
+            "pending_evaluation": self.pending_evaluation,
         }
         arrays = {f"agent.{k}": v for k, v in agent_state["arrays"].items()}
         arrays.update({f"env.{k}": v for k, v in self.env.get_state().items()})
@@ -230,36 +265,55 @@ class TrainingRun:
     @classmethod
     def from_checkpoint(cls, path: Path, config: RunConfig | None = None) -> TrainingRun:
         """Rebuild a run from `save_checkpoint`'s file; `config` may raise the decision total."""
-        arrays, meta = read_checkpoint(path)
-        saved = RunConfig.from_json(meta.get("config"))
+        arrays, raw = read_checkpoint(path)
+        where = f"checkpoint {path}"
+        meta = schema.load(CheckpointMeta, raw, where)
+        saved = RunConfig.from_json(meta.config, where, "config")
+        check_decisions(f"{where}: decision", check_count(f"{where}: decision", meta.decision, 0))
+        if meta.optimal_speed is not None:
+            schema.finite(meta.optimal_speed, where, "optimal_speed", positive=True)
         if config is None:
             config = saved
         elif config.identity() != saved.identity():
             raise CrawlerError(f"checkpoint {path} was made by a different run configuration: {saved.identity()}")
-        run = cls.from_config(config, optimal_speed=meta.get("optimal_speed"))
+        config.check()
+        run = cls.from_config(config, optimal_speed=meta.optimal_speed)
         try:
-            run._restore(path, arrays, meta)
+            run._restore(where, arrays, meta)
         except BaseException:
             run.close()
             raise
         return run
 
-    def _restore(self, path: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-        agent_state = dict(meta["agent"])
-        agent_state["arrays"] = {k[6:]: v for k, v in arrays.items() if k.startswith("agent.")}
-        try:
-            self.agent.load_state_dict(agent_state)
-        except learners.LearnerConfigError as exc:
-            raise CrawlerError(f"checkpoint {path} does not fit this agent: {exc}") from None
-        self.env.set_state({k[4:]: v for k, v in arrays.items() if k.startswith("env.")})
-        self.decision = int(meta["decision"])
+    def _restore(self, where: str, arrays: dict[str, np.ndarray], meta: CheckpointMeta) -> None:
+        decision = meta.decision
         try:
             rewards, poses = arrays["history.rewards"], arrays["history.qpos"]
             evaluations = arrays["history.evaluations"]
         except KeyError as exc:
-            raise CrawlerError(f"checkpoint {path} lacks its history ({exc})") from None
-        if len(rewards) != self.decision or poses.shape != (self.decision, self.poses.shape[1]):
-            raise CrawlerError(f"checkpoint {path} history does not match its decision count")
+            raise CrawlerError(f"{where} lacks its history ({exc})") from None
+        expected = {
+            "history.rewards": ((decision,), "f"),
+            "history.qpos": ((decision, self.env.pose_size), "f"),
+            "history.evaluations": ((len(evaluations), len(METRIC_COLUMNS)), "f"),
+        }
+        for name, (shape, kind) in expected.items():
+            array = arrays[name]
+            if array.shape != shape or array.dtype.kind != kind:
+                raise CrawlerError(f"{where}: {name} has shape {array.shape} ({array.dtype}), expected {shape} floats")
+        if len(evaluations) > decision // self.config.eval_interval:
+            raise CrawlerError(f"{where}: {len(evaluations)} evaluations for decision {decision} do not fit its run")
+        if not (np.isfinite(rewards).all() and np.isfinite(poses).all()):
+            raise CrawlerError(f"{where}: the history holds NaN or inf")
+        agent_state = dict(meta.agent)
+        agent_state["arrays"] = {k[6:]: v for k, v in arrays.items() if k.startswith("agent.")}
+        try:
+            self.agent.load_state_dict(agent_state)
+        except (learners.LearnerConfigError, TypeError, ValueError, KeyError) as exc:
+            raise CrawlerError(f"{where} does not fit this agent: {exc}") from None
+        self.env.set_state({k[4:]: v for k, v in arrays.items() if k.startswith("env.")})
+        self.decision = decision
+        self.pending_evaluation = meta.pending_evaluation
         self._grow(max(self.config.decisions, self.decision))
         self.rewards[: self.decision] = rewards
         self.poses[: self.decision] = poses

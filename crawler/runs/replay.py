@@ -55,6 +55,7 @@ def _replay(
     env: CrawlerEnv, policy: np.ndarray, decisions: int, output: Path, video: Path | None, recording_id: str
 ) -> ReplayResult:
     writer = _video_writer(video, VIDEO_FPS) if video else None
+    video_frames = [0]
     frame_interval = 1.0 / VIDEO_FPS
     times: list[float] = []
     poses: list[np.ndarray] = []
@@ -71,6 +72,7 @@ def _replay(
         x_velocity.append(env.physics.torso_x_velocity())
         if writer is not None and now >= next_frame_time - 1e-9:
             writer.append_data(env.render())
+            video_frames[0] += 1
             next_frame_time += frame_interval
 
     start: list[float] = []
@@ -84,10 +86,14 @@ def _replay(
 
     try:
         rewards = rollout(env, lambda state, _: policy[state], decisions, on_reset=begin).rewards
+    except (OSError, RuntimeError) as exc:  # the video encoder died: a full disk, a closed pipe
+        raise CrawlerError(f"cannot write the video {video}: {_first_line(exc)}") from None
     finally:
         env.frame_callback = None
         if writer is not None:
-            writer.close()
+            _close_video(writer, video)  # type: ignore[arg-type]
+    if video is not None:
+        _check_video(video, video_frames[0])
     x_start, t_start = start
     distance = float(np.sum(rewards))
     seconds = env.sim_time() - t_start
@@ -100,6 +106,31 @@ def _replay(
     return ReplayResult(decisions, len(times), distance / decisions, distance / seconds, output, video)
 
 
+def _close_video(writer: Any, path: Path) -> None:
+    try:
+        writer.close()
+    except (OSError, RuntimeError, ValueError) as exc:
+        raise CrawlerError(f"cannot write the video {path}: {_first_line(exc)}") from None
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = [line for line in str(exc).splitlines() if line.strip()]
+    return lines[0][:200] if lines else type(exc).__name__
+
+
+def _check_video(path: Path, frames: int) -> None:
+    """Read the video back: a full disk can leave a file that looks written but holds fewer frames."""
+    import imageio.v2 as imageio
+
+    try:
+        with imageio.get_reader(str(path)) as reader:
+            found = reader.count_frames() if path.suffix.lower() == ".mp4" else len(reader)
+    except (OSError, RuntimeError, ValueError, IndexError):
+        raise CrawlerError(f"the video {path} is unreadable after writing; is the disk full?") from None
+    if found != frames:
+        raise CrawlerError(f"the video {path} holds {found} of its {frames} frames; is the disk full?")
+
+
 def _video_writer(path: Path, fps: int) -> Any:
     try:
         import imageio.v2 as imageio
@@ -108,6 +139,6 @@ def _video_writer(path: Path, fps: int) -> Any:
     if path.suffix.lower() not in (".mp4", ".gif"):
         raise CrawlerError(f"--video must name an .mp4 or .gif file, got {path}")
     try:
-        return imageio.get_writer(str(path), fps=fps, macro_block_size=1)
+        return imageio.get_writer(str(path), fps=fps, macro_block_size=1, ffmpeg_log_level="quiet")
     except (OSError, ValueError, RuntimeError) as exc:
         raise CrawlerError(f"cannot write the video {path}: {exc}") from None

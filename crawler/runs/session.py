@@ -7,17 +7,15 @@ recording, and leave a resumable folder.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import json
-import signal
 import time
 import uuid
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
 
+from crawler import stopping
 from crawler.atomic import write_text_atomically
 from crawler.errors import CrawlerError
 from crawler.record import Recording, training_blueprint
@@ -38,30 +36,6 @@ class SessionResult:
     decisions_this_session: int
     seconds: float
     recordings: list[Path]
-
-
-class _StopRequest:
-    """Remembers the first SIGINT/SIGTERM; the loop polls it between decisions."""
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-
-    def __call__(self) -> bool:
-        return self.signal is not None
-
-    def handle(self, signum: int, frame: FrameType | None) -> None:
-        if self.signal is None:
-            self.signal = signum
-
-
-@contextmanager
-def _catch_stop_signals(stop: _StopRequest) -> Iterator[None]:
-    previous = {s: signal.signal(s, stop.handle) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
 
 
 class _RecordingSink:
@@ -129,6 +103,7 @@ def start_session(
     regret, which may take seconds to solve) is asked.
     """
     run = TrainingRun.from_config(config)
+    folder = None
     try:
         folder = RunFolder.create(folder_path)
         run.optimal_speed = optimal_speed_for(config) if optimal_speed_for is not None else None
@@ -136,6 +111,8 @@ def start_session(
         run.save_checkpoint(folder.checkpoint_file)
     except BaseException:
         run.close()
+        if folder is not None:
+            folder.release()
         raise
     return _train(run, folder, record, checkpoint_interval, on_progress)
 
@@ -153,17 +130,23 @@ def resume_session(
     A resumed run keeps the yardstick of its checkpoint.
     """
     folder = RunFolder.open(folder_path)
-    config = folder.read_config()
-    if decisions is not None:
-        config = dataclasses.replace(config, decisions=decisions)
-    run = TrainingRun.from_checkpoint(folder.checkpoint_file, config)
-    if run.decision >= config.decisions:
-        run.close()
-        raise CrawlerError(
-            f"the run is already at decision {run.decision} of {config.decisions}; "
-            "pass --decisions above that to continue it"
-        )
-    folder.update_config(config)  # the new total, so a later plain --resume continues to it
+    run = None
+    try:
+        config = folder.read_config()
+        if decisions is not None:
+            config = dataclasses.replace(config, decisions=decisions)
+        run = TrainingRun.from_checkpoint(folder.checkpoint_file, config)
+        if run.decision >= config.decisions and not run.pending_evaluation:
+            raise CrawlerError(
+                f"the run is already at decision {run.decision} of {config.decisions}; "
+                "pass --decisions above that to continue it"
+            )
+        folder.update_config(config)  # the new total, so a later plain --resume continues to it
+    except BaseException:
+        if run is not None:
+            run.close()
+        folder.release()
+        raise
     return _train(run, folder, record, checkpoint_interval, on_progress)
 
 
@@ -176,12 +159,13 @@ def _train(
 ) -> SessionResult:
     sink = None
     if record:
-        recording_id = json.loads(folder.config_file.read_text()).get("recording_id", str(uuid.uuid4()))
+        recording_id = folder.read_document().get("recording_id", str(uuid.uuid4()))
         try:
             path = folder.recording_file(run.decision)
             recording = Recording(path, run.env.physics.model, recording_id, training_blueprint)
         except BaseException:
             run.close()
+            folder.release()
             raise
         sink = _RecordingSink(recording, run)
 
@@ -197,30 +181,32 @@ def _train(
         if on_progress is not None:
             on_progress(run, row)
 
-    stop = _StopRequest()
     start_decision = run.decision
     began = time.perf_counter()
-    # The handlers stay in place through the final save, so a second Ctrl-C cannot cut it short.
-    with _catch_stop_signals(stop):
+    # Deferred through the final save, so a second Ctrl-C cannot cut it short.
+    with stopping.stops_deferred():
         try:
             completed = run.run(
-                should_stop=stop,
+                should_stop=lambda: stopping.stop_requested() is not None,
                 on_evaluation=on_evaluation,
                 on_checkpoint=save,
                 checkpoint_interval=checkpoint_interval,
             )
         finally:
-            # Whatever ended the loop (done, a signal, an error), keep what was learnt.
-            save()
-            if sink is not None:
-                sink.close()
-            run.close()
+            # Whatever ended the loop (done, a signal, an error), keep what was learnt, then let go of it all.
+            with contextlib.ExitStack() as cleanup:
+                cleanup.callback(folder.release)
+                cleanup.callback(run.close)
+                if sink is not None:
+                    cleanup.callback(sink.close)
+                save()
+        stop_signal = stopping.stop_requested()
     seconds = time.perf_counter() - began
     return SessionResult(
         run,
         folder,
         completed,
-        stop.signal,
+        stop_signal,
         run.decision - start_decision,
         seconds,
         folder.recordings() if record else [],

@@ -71,8 +71,9 @@ def run_cell(config: RunConfig, yardstick: float, threshold: float = 0.9) -> See
 
 
 def _start_worker() -> None:
-    # Ctrl-C is the parent's to handle (it cancels the queue and stops the workers), not each worker's.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Stop signals are the parent's to handle (it cancels the queue and kills the workers), not each worker's.
+    for stop_signal in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(stop_signal, signal.SIG_IGN)
 
 
 def run_cells(
@@ -108,7 +109,7 @@ def run_cells(
             # A failed cell or Ctrl-C: do not train the cells still queued, nor finish the running ones.
             workers = list((getattr(pool, "_processes", None) or {}).values())  # no public way to stop them
             for worker in workers:
-                worker.terminate()
+                worker.kill()
             pool.shutdown(wait=True, cancel_futures=True)
             raise
     return results  # type: ignore[return-value]

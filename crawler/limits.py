@@ -1,0 +1,50 @@
+"""Sizes the project refuses before allocating or running: one place, derived from this machine's memory.
+
+A run keeps its whole history in memory (reward and pose of every decision, 48 bytes), so the decision
+limit is what fits in a quarter of physical memory, capped at 10⁹ (about a week of training at 1,500
+decisions per second). Tables and models are refused when they would need more than a quarter of memory.
+"""
+
+from __future__ import annotations
+
+import os
+
+from crawler.errors import CrawlerError
+
+HISTORY_BYTES_PER_DECISION = 48  # one float64 reward and five float64 joint positions
+MAX_BUCKETS = 1000  # per joint: finer than a tenth of a degree over the arm's range is not a crawler
+
+
+def physical_memory() -> int:
+    """Bytes of physical memory (8 GiB if the system does not say)."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 8 << 30
+
+
+def memory_budget() -> int:
+    """Bytes one process may plan to allocate: a quarter of physical memory."""
+    return physical_memory() // 4
+
+
+MAX_DECISIONS = min(10**9, memory_budget() // HISTORY_BYTES_PER_DECISION)
+
+
+def check_decisions(name: str, value: int) -> int:
+    """`value` if it is at most `MAX_DECISIONS`, else a `CrawlerError` that says why."""
+    if value > MAX_DECISIONS:
+        raise CrawlerError(
+            f"{name} = {value:,} is above the limit of {MAX_DECISIONS:,} decisions "
+            f"({HISTORY_BYTES_PER_DECISION} bytes of history each must fit in a quarter of this machine's memory)"
+        )
+    return value
+
+
+def check_allocation(what: str, nbytes: float) -> None:
+    """Refuse an allocation of `nbytes` above the memory budget, saying how much it would need."""
+    if nbytes > memory_budget():
+        raise CrawlerError(
+            f"{what} would need {nbytes / 2**30:,.1f} GiB, more than the {memory_budget() / 2**30:,.1f} GiB "
+            "allowed (a quarter of this machine's memory); use fewer buckets"
+        )
