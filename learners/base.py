@@ -79,6 +79,10 @@ Checker = Callable[[str, Any], Any]
 # values, and since 1 / (1 - gamma) <= 1e16 for a float gamma < 1, their products stay below 1e28, nowhere
 # near float overflow, so no table can ever hold inf.
 VALUE_LIMIT = 1e12
+# What a loaded table may hold: values up to VALUE_LIMIT / (1 - gamma) (< 1e28) with room to spare, and
+# counts far below int64 overflow.
+MAX_TABLE_VALUE = 1e30
+MAX_COUNT = 2**62
 POSITIVE: Checker = partial(check_real, low=0.0, low_open=True)
 DISCOUNT: Checker = partial(check_real, low=0.0, high=1.0, high_open=True)
 SCALE: Checker = partial(check_real, low=0.0, high=VALUE_LIMIT, low_open=True)
@@ -322,11 +326,12 @@ class Agent(ABC):
                 raise LearnerConfigError(f"checkpoint array {key!r} has dtype {array.dtype}, expected {current.dtype}")
             if array.dtype.kind == "f" and not np.isfinite(array).all():
                 raise LearnerConfigError(f"checkpoint array {key!r} holds NaN or inf")
+            self._check_array_values(key, array)
             restored[key] = array.astype(current.dtype, copy=True)
         rng = np.random.default_rng()
         try:
             rng.bit_generator.state = state["rng"]
-        except (TypeError, ValueError, KeyError) as error:
+        except (TypeError, ValueError, KeyError, OverflowError) as error:
             raise LearnerConfigError(f"checkpoint rng state is not a PCG64 state: {error}") from error
         valid = set(self.hyperparameters())
         if set(config) != valid:
@@ -340,6 +345,25 @@ class Agent(ABC):
             setattr(self, key, state[key])
         self.rng = rng
         self._after_load()
+
+    def _check_array_values(self, key: str, array: np.ndarray) -> None:
+        """Values a table of this agent can hold: counts non-negative and far from int64 overflow, masks 0/1
+        with a legal action per state, policies valid actions, values within `MAX_TABLE_VALUE`."""
+        if array.size == 0:
+            return
+        if key.endswith("policy"):
+            if array.min() < 0 or array.max() >= self.n_actions:
+                raise LearnerConfigError(f"checkpoint array {key!r} holds actions outside [0, {self.n_actions})")
+        elif key in ("legal_masks", "seen_states"):
+            if not np.isin(array, (0, 1)).all():
+                raise LearnerConfigError(f"checkpoint array {key!r} must hold only 0 and 1")
+            if key == "legal_masks" and not array.any(axis=-1).all():
+                raise LearnerConfigError("checkpoint array 'legal_masks' has a state with no legal action")
+        elif array.dtype.kind in "iu":
+            if array.min() < 0 or array.max() > MAX_COUNT:
+                raise LearnerConfigError(f"checkpoint array {key!r} holds counts outside [0, {MAX_COUNT:.0e}]")
+        elif array.dtype.kind == "f" and np.abs(array).max() > MAX_TABLE_VALUE:
+            raise LearnerConfigError(f"checkpoint array {key!r} holds values beyond ±{MAX_TABLE_VALUE:g}")
 
     def _after_load(self) -> None:  # noqa: B027 - optional hook, deliberately empty here
         """Hook to rebuild derived (not checkpointed) data after ``load_state_dict``."""

@@ -35,7 +35,7 @@ class ExplorationQAgent(TDAgent):
             ``reward_bound / (4 * (1 - gamma))``, a quarter of the largest possible Q-value: on the
             scale of Q-values, so the agent leaves the first positive loop it finds, yet small enough to
             stop exploring once it has a good policy. The resolved value is stored.
-        reward_bound: an upper bound on |reward| of one step, > 0; only used for the default of ``k``.
+        reward_bound: an upper bound on |reward| of one step, > 0 (explore uses it only for the default ``k``).
             Default 1.0, right for 0/1-reward tasks only; set it from the task (e.g. the furthest one
             bucket move can carry the body).
     """

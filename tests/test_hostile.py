@@ -5,18 +5,24 @@ with a timeout, and expects exit code 2 (130 / 143 when it was sent SIGINT / SIG
 at most 3 non-empty lines on stderr, never a "Traceback", and a run folder's previous checkpoint byte-identical.
 One small base run is trained per module; a case that changes a run folder works on a copy of it.
 
-The 107 cases (section: what is hostile):
+The 134 cases (section: what is hostile):
 
-- A (24) checkpoint metadata and arrays that lie: 12 rewritten checkpoints × (`train --resume`, `replay`).
+- A (38) checkpoint metadata and arrays that lie: 19 rewritten checkpoints × (`train --resume`, `replay`), 7 of
+  them values that pass the schema (NaN counters, 1e308 values, negative or overflowing counts, no legal action,
+  a 1e100 RNG state, 100k-deep JSON).
 - B (19) config.json that lies: 11 documents under `train --resume`, 8 of them also under `replay`.
-- C (8) sizes that cannot be allocated or run: decisions, eval warm-up / decisions, walk length, bucket counts.
+- C (10) sizes that cannot be allocated or run: decisions, eval warm-up / decisions, walk length, bucket counts,
+  a 2.5e11-step decision, 1e12 demo cycles.
 - D (4) hyperparameters whose products overflow float64.
 - E (4) SIGINT / SIGTERM while the process is deep in one long call (an evaluation, the oracle's walk, workers).
-- F (22) broken or stiff MJCF models (11 files) × (`train`, `bench`).
-- G (10) a read-only run folder, a file-size limit (a full disk) on checkpoint / recording / video writes, a
-  damaged oracle cache (5 kinds, must re-solve: exit 0), an orphan temporary checkpoint (exit 0, removed).
+- F (26) broken or stiff MJCF models (13 files, a 1e-9 s timestep and a 200,000-fold replicate among them) ×
+  (`train`, `bench`).
+- G (12) a read-only run folder, a file-size limit (a full disk) on checkpoint / recording / video writes, a
+  damaged oracle cache (7 kinds, must re-solve: exit 0), an orphan temporary checkpoint (exit 0, removed).
 - H (8) two writers on one run folder: 5 races of two new runs, 3 races of two resumes; one wins, one exits 2.
 - I (8) empty strings for names and paths, and an existing system folder as an output folder.
+- review (5) found by a reviewer: a planted `.lock` symlink, replay bounds and output folder, `--jobs 100000`,
+  a config that disagrees with its checkpoint, SIGTERM to a serial compare.
 """
 
 from __future__ import annotations
@@ -241,6 +247,24 @@ def _complex_q(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
     arrays["agent.q"] = arrays["agent.q"].astype(np.complex128)
 
 
+def _set_array(
+    name: str, value: Any, row: int | None = None
+) -> Callable[[dict[str, np.ndarray], dict[str, Any]], None]:
+    def change(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+        array = arrays[name].copy()
+        if row is None:
+            array[...] = value
+        else:
+            array[row, 0] = value
+        arrays[name] = array
+
+    return change
+
+
+def _huge_rng_state(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+    meta["agent"]["rng"]["state"]["state"] = 10**100
+
+
 CHECKPOINT_DAMAGE: dict[str, Callable[[Path], None]] = {
     "meta=format-only": lambda p: _rewrite_checkpoint(p, _only_format),
     "meta-without-agent": lambda p: _rewrite_checkpoint(p, _delete_meta("agent")),
@@ -254,6 +278,14 @@ CHECKPOINT_DAMAGE: dict[str, Callable[[Path], None]] = {
     "meta-json-list": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: json.dumps([1, 2, 3])),
     "agent.q-complex128": lambda p: _rewrite_checkpoint(p, _complex_q),
     "npy-header-shape=1e11x5": lambda p: _replace_zip_member(p, "history.rewards.npy", _lying_npy_header()),
+    # Values that pass the schema and used to fail later, inside training (found by review).
+    "evaluations-decision=nan": lambda p: _rewrite_checkpoint(p, _set_array("history.evaluations", np.nan, row=0)),
+    "agent.q=1e308": lambda p: _rewrite_checkpoint(p, _set_array("agent.q", 1e308)),
+    "agent.counts=-1": lambda p: _rewrite_checkpoint(p, _set_array("agent.counts", -1)),
+    "agent.counts=int64-max": lambda p: _rewrite_checkpoint(p, _set_array("agent.counts", np.iinfo(np.int64).max)),
+    "agent.legal_masks=0": lambda p: _rewrite_checkpoint(p, _set_array("agent.legal_masks", 0)),
+    "rng-state=1e100": lambda p: _rewrite_checkpoint(p, _huge_rng_state),
+    "meta-nested-100k-deep": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: "[" * 100_000 + "]" * 100_000),
 }
 
 RUN_COMMANDS: dict[str, Callable[[Path], list[object]]] = {
@@ -364,7 +396,12 @@ SIZE_CASES: dict[str, list[object]] = {
     "compare-decisions=1e12": ["compare", "--decisions", "1000000000000", "--seeds", "1", "--agents", "rmax", *SMALL],
     "optimal-arm-buckets=10000": ["optimal", "--arm-buckets", "10000", "--hand-buckets", "13"],
     "optimal-walk-decisions=1e12": ["optimal", "--walk-decisions", "1000000000000", *SMALL],
-}
+    # A decision that would take 2.5e11 physics steps, and a demo of 1e12 gait cycles (found by review).
+    "train-control-period=1e9": [
+        "train", "--decisions", "100", "--control-period", "1e9", "--settle-limit", "1e9", *TRAIN_QUIET,
+    ],
+    "demo-cycles=1e12": ["demo", "--cycles", "1000000000000", *SMALL],
+}  # fmt: skip
 
 
 @pytest.mark.parametrize("case", list(SIZE_CASES), ids=[f"{case}-exit2" for case in SIZE_CASES])
@@ -543,6 +580,13 @@ def models(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
         "bodies=20000-chain": _variant(text, "  </worldbody>", chain + "</body>" * 20000 + "\n  </worldbody>"),
         "bodies=20000-flat": _variant(text, "  </worldbody>", flat + "\n  </worldbody>"),
         "empty-file": "",
+        "timestep=1e-9": _variant(text, 'timestep="0.004"', 'timestep="1e-9"'),
+        "replicate-200000": _variant(
+            text,
+            "  </worldbody>",
+            '<replicate count="200000" offset="0.01 0 0"><body name="r" pos="0 3 0.01">'
+            '<geom type="sphere" size="0.001"/></body></replicate>\n  </worldbody>',
+        ),
     }
     paths = {}
     for name, content in variants.items():
@@ -565,6 +609,8 @@ MODEL_CASES = [
     "bodies=20000-chain",
     "bodies=20000-flat",
     "empty-file",
+    "timestep=1e-9",
+    "replicate-200000",
     "directory",
     "xml=empty-string",
 ]
@@ -664,7 +710,18 @@ def _yardstick_string(text: str) -> str:
     return json.dumps(document)
 
 
+def _yardstick_value(value: float) -> Callable[[str], str]:
+    def change(text: str) -> str:
+        document = json.loads(text)
+        document["yardstick"] = value  # the right key and type, an impossible value
+        return json.dumps(document)
+
+    return change
+
+
 CACHE_DAMAGE: dict[str, Callable[[str], str]] = {
+    "yardstick=nan": _yardstick_value(float("nan")),
+    "yardstick=1e308": _yardstick_value(1e308),
     "[]": lambda text: "[]",
     "{}": lambda text: "{}",
     "yardstick=x-only": lambda text: json.dumps({"yardstick": "x"}),
@@ -783,3 +840,60 @@ def test_i_empty_names_and_paths_are_refused(tmp_path: Path, case: str) -> None:
     _assert_empty_or_absent(cwd / "out")
     if case == "compare-output-dir=/etc":
         assert "--resume" not in line, f"compare has no --resume: {line!r}"
+
+
+# --- found by review: more ways in ---
+
+
+def test_review_a_planted_lock_symlink_is_not_followed_exit2(run_copy: Path, tmp_path: Path) -> None:
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious data")
+    (run_copy / ".lock").unlink(missing_ok=True)
+    (run_copy / ".lock").symlink_to(victim)
+    result = crawler("train", "--resume", run_copy, "--decisions", "300", "--quiet", "--no-record", cwd=tmp_path)
+    assert_one_line_error(result, 2)
+    assert victim.read_text() == "precious data"
+
+
+def test_review_replay_bounds_and_its_output_folder_are_checked_first_exit2(run_copy: Path, tmp_path: Path) -> None:
+    huge = crawler("replay", run_copy, "--decisions", "100000000", cwd=tmp_path, timeout=QUICK)
+    assert_one_line_error(huge, 2)
+    nowhere = crawler("replay", run_copy, "--output", tmp_path / "no" / "such" / "x.rrd", cwd=tmp_path, timeout=QUICK)
+    assert "folder" in assert_one_line_error(nowhere, 2)
+
+
+def test_review_compare_jobs_beyond_reason_exit2(tmp_path: Path) -> None:
+    result = crawler(
+        "compare", "--jobs", "100000", "--seeds", "8", "--agents", "rmax", "--decisions", "100", *SMALL,
+        "--output-dir", tmp_path / "out", cwd=tmp_path, timeout=QUICK,
+    )  # fmt: skip
+    assert "--jobs" in assert_one_line_error(result, 2)
+    _assert_empty_or_absent(tmp_path / "out")
+
+
+def test_review_a_config_that_disagrees_with_its_checkpoint_names_the_field_exit2(
+    run_copy: Path, tmp_path: Path
+) -> None:
+    config = run_copy / "config.json"
+    document = json.loads(config.read_text())
+    document["run"]["env"]["arm_buckets"] = 6
+    config.write_text(json.dumps(document))
+    result = crawler("train", "--resume", run_copy, "--decisions", "400", "--quiet", cwd=tmp_path)
+    assert "env.arm_buckets" in assert_one_line_error(result, 2)
+
+
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, 143)], ids=["sigterm-exit143"])
+def test_review_a_signal_stops_a_serial_compare(tmp_path: Path, signum: int, code: int) -> None:
+    output = tmp_path / "cmp"
+    process = _start(
+        "compare", "--agents", "qlearning", "--seeds", "200", "--decisions", "300", "--jobs", "1", *SMALL,
+        "--output-dir", output, cwd=tmp_path,
+    )  # fmt: skip
+    try:
+        _wait_for(lambda: output.is_dir(), 60, process, "the compare output folder")
+        time.sleep(4.0)  # the oracle, then a few seeds
+        result = _stop(process, signum, 10, "compare --jobs 1")
+    finally:
+        _kill_group(process)
+    assert result.returncode == code, f"expected exit {code}: {_why(result)}"
+    _assert_no_traceback(result)

@@ -38,7 +38,7 @@ ALLOWED = {
         "crawler.limits",
         "crawler.schema",
     },
-    "studies": {"crawler.errors", "crawler.envs", "crawler.runs", "learners"},
+    "studies": {"crawler.errors", "crawler.envs", "crawler.runs", "learners", "crawler.stopping", "crawler.limits"},
 }
 
 

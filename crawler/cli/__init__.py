@@ -38,7 +38,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     warnings_before = mujoco_warnings()[0]
     code = _run(handler, args)
-    _summarise_mujoco_warnings(args.command, warnings_before)
+    if code != EXIT_USAGE:  # an error line already says what went wrong; one line is the promise
+        _summarise_mujoco_warnings(args.command, warnings_before)
     return code
 
 

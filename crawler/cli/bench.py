@@ -27,7 +27,7 @@ def add_parser(commands: Any) -> None:
     parser.add_argument(
         "--blas",
         action="store_true",
-        help="also measure rmax alone with BLAS on one thread vs its default, with every core kept busy",
+        help="also measure rmax alone with BLAS on one thread vs its default, with two busy processes",
     )
     flags.add_env_flags(parser)
     parser.set_defaults(handler=run)
@@ -56,8 +56,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {agent:<10}: {speed:8.0f} decisions/s")
     if args.recording:
         for agent in ("qlearning", "rmax"):
-            cost = measure_recording_overhead(args.decisions, agent, **env)
-            print(f"training {cost.decisions} decisions ({agent}), best of 3 rounds each:")
+            cost = measure_recording_overhead(args.decisions, agent, rounds=args.rounds, **env)
+            print(f"training {cost.decisions} decisions ({agent}), best of {args.rounds} rounds each:")
             print(f"  without recording: {cost.seconds_without:6.2f} s")
             print(f"  with recording   : {cost.seconds_with:6.2f} s")
             print(f"  overhead         : {cost.overhead:6.1%}  (target ≤ 10 %)")

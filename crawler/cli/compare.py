@@ -13,10 +13,15 @@ from crawler.cli import flags
 from crawler.cli.console import phase_progress
 from crawler.errors import CrawlerError
 
+MAX_JOBS_PER_CPU = 4  # each worker is a MuJoCo process; more than this only contends for the cores
+
 
 def add_parser(commands: Any) -> None:
     parser = commands.add_parser(
-        "compare", help="agents x seeds with confidence intervals, CSV and PNG", description=run.__doc__
+        "compare",
+        help="agents x seeds with confidence intervals, CSV and PNG",
+        description=run.__doc__,
+        epilog="hyperparameters for --set AGENT.NAME=VALUE: " + flags.hyperparameter_summary(),
     )
     every = ",".join(reversed(list(learners.AGENTS)))
     parser.add_argument("--agents", type=flags.text, default=every, help=f"comma-separated agents (default {every})")
@@ -89,6 +94,8 @@ def run(args: argparse.Namespace) -> int:
     settings = agent_settings(args.set or [], agents)
     env = flags.env_config(args)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    if args.jobs > MAX_JOBS_PER_CPU * (os.cpu_count() or 1):
+        raise CrawlerError(f"--jobs {args.jobs} is more than {MAX_JOBS_PER_CPU} worker processes per CPU")
     validate_comparison(agents, seeds, args.decisions, settings, args.eval_interval, args.threshold, args.jobs, env=env)
     output = Path(args.output_dir) if args.output_dir else Path("logs") / f"compare-{time.strftime('%Y%m%d-%H%M%S')}"
     RunFolder.create(output, hint="pick another --output-dir")

@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from crawler.cli import flags
+from crawler.limits import check_decisions
 
 
 def add_parser(commands: Any) -> None:
@@ -23,6 +24,7 @@ def run(args: argparse.Namespace) -> int:
     env = flags.env_config(args).make()
     try:
         start, actions = handwritten_gait(env)
+        check_decisions("--cycles × the gait's moves", args.cycles * len(actions))
         forward = gait_speed(env, start, actions, cycles=args.cycles)
         backward = gait_speed(env, *reverse_gait(start, actions), cycles=args.cycles)
     finally:

@@ -85,7 +85,7 @@ def _parser_type(annotation: str) -> tuple[Callable[[str], Any], str | None]:
     """argparse type and metavar for a field or parameter annotation (a string under postponed annotations)."""
     base = annotation.replace(" | None", "").strip()
     if base.startswith("tuple["):
-        return number_pair, "LOW,HIGH"
+        return number_pair, "LOW,HIGH"  # a negative LOW is written --name=LOW,HIGH (argparse reads -150 as a flag)
     return {"int": int, "float": float, "str": text}.get(base, text), None
 
 
@@ -103,6 +103,8 @@ def add_dataclass_flags(group: Any, cls: type, names: list[str] | None = None) -
         # A short name (`--xml`) comes first, so usage lines show it; the generated one stays accepted.
         flags = [*([item.metadata["flag"]] if "flag" in item.metadata else []), flag_name(item.name)]
         text = item.metadata.get("help", "")
+        if metavar == "LOW,HIGH":
+            text += f"; write {flag_name(item.name)}=LOW,HIGH when LOW is negative"
         group.add_argument(
             *flags,
             dest=item.name,
@@ -176,6 +178,11 @@ def add_hyperparameter_flags(parser: argparse.ArgumentParser) -> None:
             default=None,
             help=f"{entry['help'].replace('``', '').rstrip('.')} ({_defaults_text(name, entry['defaults'])})",
         )
+
+
+def hyperparameter_summary() -> str:
+    """Every hyperparameter with its defaults, in one paragraph (for `compare --set`'s help)."""
+    return "; ".join(f"{name} ({_defaults_text(name, entry['defaults'])})" for name, entry in hyperparameters().items())
 
 
 def given_hyperparameters(args: argparse.Namespace) -> dict[str, Any]:

@@ -13,6 +13,7 @@ import numpy as np
 from crawler.cli import flags
 from crawler.cli.console import EXIT_SIGINT, EXIT_SIGTERM, TrainingProgress, installed_command, phase_progress
 from crawler.errors import CrawlerError
+from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL
 
 
 def add_parser(commands: Any) -> None:
@@ -38,8 +39,8 @@ def add_parser(commands: Any) -> None:
     files.add_argument(
         "--checkpoint-interval",
         type=flags.count(1),
-        default=1000,
-        help="write the checkpoint every N decisions (default 1000; always at the end)",
+        default=DEFAULT_CHECKPOINT_INTERVAL,
+        help=f"write the checkpoint every N decisions (default {DEFAULT_CHECKPOINT_INTERVAL}; always at the end)",
     )
     files.add_argument("--quiet", action="store_true", help="no progress bar")
     files.add_argument(

@@ -62,11 +62,6 @@ class EnvConfig:
             **{name: getattr(env, name) for name in _ENV_ATTRIBUTES},
         )
 
-    @classmethod
-    def from_json(cls, data: dict[str, Any]) -> EnvConfig:
-        """From `dataclasses.asdict` output (JSON turns the ranges into lists); unknown keys are an error."""
-        return cls(**data)
-
 
 def signature_mismatches() -> list[str]:
     """Where `EnvConfig` and `CrawlerEnv.__init__` disagree (names or defaults); empty when they match."""

@@ -24,6 +24,9 @@ from crawler.limits import MAX_BUCKETS
 SETTLE_CHUNK_SECONDS = 0.05
 # A model that diverges this many decisions in a row cannot be simulated: recovery only repeats the failure.
 MAX_DIVERGENCES_IN_A_ROW = 20
+# Physics steps one decision may take (100 s of simulated time at 4 ms, about 0.2 s of computing): a stop
+# signal is honoured between decisions, so a decision must stay short.
+MAX_STEPS_PER_DECISION = 25_000
 
 
 class CrawlerEnv(gym.Env):
@@ -187,6 +190,11 @@ class CrawlerEnv(gym.Env):
         self._min_steps = max(1, round(control_period / dt))
         self._chunk_steps = max(1, round(SETTLE_CHUNK_SECONDS / dt))
         self._max_steps = max(self._min_steps, round(settle_limit / dt))
+        if self._max_steps > MAX_STEPS_PER_DECISION:
+            raise CrawlerError(
+                f"settle_limit {settle_limit} s is {self._max_steps:,} physics steps of {dt} s per decision, more "
+                f"than the limit {MAX_STEPS_PER_DECISION:,}; use a shorter settle_limit or control_period"
+            )
 
         self.n_states = self.arm_buckets * self.hand_buckets
         self.observation_space = spaces.Discrete(self.n_states)

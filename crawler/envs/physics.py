@@ -45,6 +45,11 @@ def default_xml_file() -> Path:
 # An MJCF file larger than this, or with more bodies, is not a crawler; compiling a huge one would not end.
 MAX_MJCF_BYTES = 10 << 20
 MAX_BODIES = 1000
+# Timesteps a crawler can be simulated with: shorter ones make one settle take millions of steps, longer ones
+# are unstable for its servos.
+MIN_TIMESTEP, MAX_TIMESTEP = 1e-5, 0.05
+# Elements that multiply bodies at compile time: a few lines can stand for millions of bodies.
+GENERATORS = (b"<replicate", b"<composite", b"<flexcomp")
 
 # MuJoCo's warnings of this process: how many, and the latest (a diverging model can warn every step).
 _warnings: dict[str, int | str] = {"count": 0, "last": ""}
@@ -74,6 +79,9 @@ def _check_size(path: Path) -> None:
     except OSError as exc:
         raise CrawlerError(f"cannot read the MJCF file {path}: {exc.strerror or exc}") from None
     bodies = text.count(b"<body")
+    generators = [g.decode()[1:] for g in GENERATORS if g in text]
+    if generators:
+        raise CrawlerError(f"MJCF file {path} uses {', '.join(generators)}, which a crawler model does not need")
     if size > MAX_MJCF_BYTES or bodies > MAX_BODIES:
         raise CrawlerError(
             f"MJCF file {path} is too large for a crawler ({size:,} bytes, {bodies:,} bodies; the limits are "
@@ -84,8 +92,10 @@ def _check_size(path: Path) -> None:
 def _check_model(model: mujoco.MjModel, path: Path) -> None:
     """A compiled model the simulator can step: a positive finite timestep, finite numbers, few bodies."""
     timestep = float(model.opt.timestep)
-    if not math.isfinite(timestep) or timestep <= 0 or timestep > 0.05:
-        raise CrawlerError(f"MJCF file {path}: the timestep must be in (0, 0.05] seconds, got {timestep}")
+    if not math.isfinite(timestep) or not MIN_TIMESTEP <= timestep <= MAX_TIMESTEP:
+        raise CrawlerError(
+            f"MJCF file {path}: the timestep must be in [{MIN_TIMESTEP:g}, {MAX_TIMESTEP:g}] seconds, got {timestep}"
+        )
     if model.nbody > MAX_BODIES:
         raise CrawlerError(f"MJCF file {path} has {model.nbody:,} bodies, more than the limit {MAX_BODIES:,}")
     for name in (

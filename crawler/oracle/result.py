@@ -6,6 +6,7 @@ import contextlib
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import re
 from dataclasses import dataclass, field
@@ -20,6 +21,7 @@ from crawler.errors import CrawlerError
 # Bump when a change here (or in the env's physics) changes what a solve returns: old cache files stop matching.
 ORACLE_VERSION = 2
 DEFAULT_GAMMAS = (0.8, 0.9, 0.95, 0.99)
+MAX_CACHE_BYTES = 10 << 20  # a result is a few kilobytes
 
 
 @dataclass
@@ -120,8 +122,12 @@ def cache_file(key: str, cache_dir: Path | None = None) -> Path:
 def read_cache(path: Path, key: str) -> OracleResult | None:
     """The cached result at `path` if it is intact and has `key`, else None (solve again)."""
     try:
+        if not path.is_file() or path.stat().st_size > MAX_CACHE_BYTES:
+            return None
         result = OracleResult.from_json(json.loads(path.read_text()), str(path))
     except (OSError, ValueError, RecursionError, MemoryError):  # missing, unreadable or damaged: solve again
+        return None
+    if not (math.isfinite(result.yardstick) and abs(result.yardstick) <= 1.0):  # metres per decision
         return None
     if result.cache_key != key or result.oracle_version != ORACLE_VERSION:
         return None

@@ -43,7 +43,7 @@ def read_checkpoint(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         meta = json.loads(str(arrays.pop("meta")))
     except CrawlerError:
         raise
-    except (OSError, ValueError, KeyError, EOFError, MemoryError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, KeyError, EOFError, MemoryError, RecursionError, zipfile.BadZipFile) as exc:
         raise CrawlerError(f"checkpoint {path} is corrupt or not a crawler checkpoint ({exc})") from None
     if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
         raise CrawlerError(f"checkpoint {path} has an unknown format; it was not written by this crawler")

@@ -14,6 +14,8 @@ from crawler.envs import N_ACTIONS, CrawlerEnv, EnvConfig
 from crawler.errors import CrawlerError
 from crawler.limits import check_decisions
 
+DEFAULT_CHECKPOINT_INTERVAL = 1000  # decisions between a session's checkpoints (and one at the end)
+
 # Hyperparameters whose default the crawler derives from the environment rather than the learner's own.
 DERIVED_DEFAULTS = {"reward_bound": "from the robot: how far one bucket move can carry the body (max_step_reward)"}
 

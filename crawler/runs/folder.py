@@ -40,7 +40,8 @@ class FolderLock:
     def take(cls, folder: Path) -> FolderLock:
         path = folder / LOCK_NAME
         try:
-            descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            # O_NOFOLLOW: a planted symlink must not make us write our pid into somebody's file.
+            descriptor = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
         except OSError as exc:
             raise CrawlerError(f"cannot write the run folder {folder}: {exc.strerror or exc}") from None
         try:

@@ -90,6 +90,7 @@ class TrainingRun:
         self.evaluations: list[EvaluationRow] = []
         self.last_policy: np.ndarray | None = None  # the greedy policy of the last evaluation
         self.pending_evaluation = False  # a stop cut the evaluation due at `decision` short
+        self.stop_signal: int | None = None  # the signal that cut an evaluation short
         # The last evaluation's rollout: (visited states, actions taken there, speed). The physics is
         # deterministic, so a policy that agrees on those states repeats the rollout exactly.
         self._last_rollout: tuple[np.ndarray, np.ndarray, float] | None = None
@@ -215,8 +216,9 @@ class TrainingRun:
         """The evaluation due now, or None if a stop signal cut it short (it then runs first on resume)."""
         try:
             row = self.evaluate()
-        except Stopped:
+        except Stopped as stop:
             self.pending_evaluation = True
+            self.stop_signal = stop.signal
             return None
         self.pending_evaluation = False
         return row
@@ -271,11 +273,14 @@ class TrainingRun:
         saved = RunConfig.from_json(meta.config, where, "config")
         check_decisions(f"{where}: decision", check_count(f"{where}: decision", meta.decision, 0))
         if meta.optimal_speed is not None:
-            schema.finite(meta.optimal_speed, where, "optimal_speed", positive=True)
+            schema.finite(meta.optimal_speed, where, "optimal_speed")
         if config is None:
             config = saved
         elif config.identity() != saved.identity():
-            raise CrawlerError(f"checkpoint {path} was made by a different run configuration: {saved.identity()}")
+            differences = _differences(config.identity(), saved.identity())
+            raise CrawlerError(
+                f"checkpoint {path} was made by a different run configuration: {'; '.join(differences[:3])}"
+            )
         config.check()
         run = cls.from_config(config, optimal_speed=meta.optimal_speed)
         try:
@@ -305,12 +310,19 @@ class TrainingRun:
             raise CrawlerError(f"{where}: {len(evaluations)} evaluations for decision {decision} do not fit its run")
         if not (np.isfinite(rewards).all() and np.isfinite(poses).all()):
             raise CrawlerError(f"{where}: the history holds NaN or inf")
+        counters = evaluations[:, [METRIC_COLUMNS.index("decision"), METRIC_COLUMNS.index("divergences")]]
+        if not (np.isfinite(counters).all() and (counters >= 0).all() and (counters == np.round(counters)).all()):
+            raise CrawlerError(f"{where}: history.evaluations holds decisions or divergences that are not counts")
+        if len(evaluations) and evaluations[:, 0].max() > decision:
+            raise CrawlerError(f"{where}: history.evaluations has an evaluation after decision {decision}")
         agent_state = dict(meta.agent)
         agent_state["arrays"] = {k[6:]: v for k, v in arrays.items() if k.startswith("agent.")}
         try:
             self.agent.load_state_dict(agent_state)
-        except (learners.LearnerConfigError, TypeError, ValueError, KeyError) as exc:
+        except (learners.LearnerConfigError, TypeError, ValueError, KeyError, OverflowError, ArithmeticError) as exc:
             raise CrawlerError(f"{where} does not fit this agent: {exc}") from None
+        except np.linalg.LinAlgError as exc:  # a model whose counts do not add up cannot be planned on
+            raise CrawlerError(f"{where} holds an inconsistent model: {exc}") from None
         self.env.set_state({k[4:]: v for k, v in arrays.items() if k.startswith("env.")})
         self.decision = decision
         self.pending_evaluation = meta.pending_evaluation
@@ -329,6 +341,18 @@ class TrainingRun:
     def close(self) -> None:
         self.env.close()
         self.eval_env.close()
+
+
+def _differences(given: dict[str, Any], saved: dict[str, Any], prefix: str = "") -> list[str]:
+    """The fields where two configurations differ, as "name: given vs saved in the checkpoint"."""
+    found = []
+    for key in sorted(set(given) | set(saved)):
+        mine, theirs = given.get(key), saved.get(key)
+        if isinstance(mine, dict) and isinstance(theirs, dict):
+            found += _differences(mine, theirs, f"{prefix}{key}.")
+        elif mine != theirs:
+            found.append(f"{prefix}{key} is {mine!r} here, {theirs!r} in the checkpoint")
+    return found
 
 
 def _row(values: np.ndarray) -> EvaluationRow:

@@ -13,10 +13,14 @@ import numpy as np
 from crawler.envs import CrawlerEnv
 from crawler.envs.rollout import rollout
 from crawler.errors import CrawlerError
+from crawler.limits import check_allocation
 from crawler.record import Recording, replay_blueprint
 from crawler.runs.folder import RunFolder
 
 VIDEO_FPS = 50  # video frames per simulated second (the recording itself has every physics step)
+# Memory per replayed decision: ~90 physics steps, each a pose, two speeds and their rerun encoding (measured
+# ~27 kB; rounded up).
+REPLAY_BYTES_PER_DECISION = 32_000
 
 
 @dataclass(frozen=True)
@@ -39,11 +43,19 @@ def replay(
     width: int = 480,
     height: int = 360,
 ) -> ReplayResult:
-    """Run the checkpoint's greedy policy for `decisions` from the settled middle state and record it."""
+    """Run the checkpoint's greedy policy for `decisions` from the settled middle state and record it.
+
+    A replay keeps every physics step in memory until it writes them (about `REPLAY_BYTES_PER_DECISION`), so
+    its length is bounded by the memory budget; the output folder is checked before any simulating.
+    """
+    check_allocation(f"a replay of {decisions:,} decisions", decisions * REPLAY_BYTES_PER_DECISION)
+    output = output or folder.path / "replay.rrd"
+    for path in (output, video):
+        if path is not None and not path.parent.is_dir():
+            raise CrawlerError(f"cannot write {path}: its folder {path.parent} does not exist")
     run = folder.load_run()
     policy = run.greedy_policy()
     run.close()
-    output = output or folder.path / "replay.rrd"
     env = run.config.env.make(render_mode="rgb_array" if video else None, width=width, height=height)
     try:
         return _replay(env, policy, decisions, output, video, f"replay-{folder.path.name}")

@@ -19,7 +19,7 @@ from crawler import stopping
 from crawler.atomic import write_text_atomically
 from crawler.errors import CrawlerError
 from crawler.record import Recording, training_blueprint
-from crawler.runs.config import RunConfig
+from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL, RunConfig
 from crawler.runs.folder import RunFolder
 from crawler.runs.loop import EvaluationRow, TrainingRun
 
@@ -93,7 +93,7 @@ def start_session(
     folder_path: Path,
     *,
     record: bool = True,
-    checkpoint_interval: int = 1000,
+    checkpoint_interval: int = DEFAULT_CHECKPOINT_INTERVAL,
     optimal_speed_for: Callable[[RunConfig], float | None] | None = None,
     on_progress: ProgressCallback | None = None,
 ) -> SessionResult:
@@ -122,7 +122,7 @@ def resume_session(
     *,
     decisions: int | None = None,
     record: bool = True,
-    checkpoint_interval: int = 1000,
+    checkpoint_interval: int = DEFAULT_CHECKPOINT_INTERVAL,
     on_progress: ProgressCallback | None = None,
 ) -> SessionResult:
     """Continue the run in `folder_path` from its checkpoint, to `decisions` in all (default: its own total).

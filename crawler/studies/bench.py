@@ -20,6 +20,7 @@ import numpy as np
 
 from crawler.envs import N_ACTIONS, CrawlerEnv, EnvConfig
 from crawler.runs import RunConfig, agent_for, one_blas_thread, start_session
+from crawler.stopping import Stopped
 
 
 @dataclass(frozen=True)
@@ -95,6 +96,8 @@ def measure_recording_overhead(
         for round_ in range(rounds):
             for record in (False, True):
                 result = start_session(config, Path(folder) / f"{round_}-{record}", record=record)
+                if result.stop_signal is not None:  # the session saved and returned; the benchmark stops
+                    raise Stopped(result.stop_signal)
                 best[record] = min(best[record], result.seconds)
     return RecordingOverhead(decisions, best[False], best[True])
 

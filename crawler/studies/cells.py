@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from crawler.runs import RunConfig, TrainingRun, decisions_to_forward, decisions_to_stable
+from crawler.stopping import Stopped
 
 
 @dataclass
@@ -41,10 +42,12 @@ def run_cell(config: RunConfig, yardstick: float, threshold: float = 0.9) -> See
     run = TrainingRun.from_config(config, optimal_speed=yardstick)
     try:
         start = time.perf_counter()
-        run.run()
+        completed = run.run()
         seconds = time.perf_counter() - start
     finally:
         run.close()
+    if not completed:  # a stop signal cut an evaluation short: the cell has no result, and the study stops
+        raise Stopped(run.stop_signal or signal.SIGINT)
     rows = run.evaluations
     curve_decisions = np.array([row.decision for row in rows], dtype=int)
     curve_speeds = np.array([row.greedy_speed for row in rows], dtype=float)
