@@ -5,12 +5,12 @@ with a timeout, and expects exit code 2 (130 / 143 when it was sent SIGINT / SIG
 at most 3 non-empty lines on stderr, never a "Traceback", and a run folder's previous checkpoint byte-identical.
 One small base run is trained per module; a case that changes a run folder works on a copy of it.
 
-The 134 cases (section: what is hostile):
+The 137 cases (section: what is hostile):
 
-- A (38) checkpoint metadata and arrays that lie: 19 rewritten checkpoints × (`train --resume`, `replay`), 7 of
+- A (40) checkpoint metadata and arrays that lie: 20 rewritten checkpoints × (`train --resume`, `replay`), 7 of
   them values that pass the schema (NaN counters, 1e308 values, negative or overflowing counts, no legal action,
   a 1e100 RNG state, 100k-deep JSON).
-- B (19) config.json that lies: 11 documents under `train --resume`, 8 of them also under `replay`.
+- B (20) config.json that lies: 12 documents under `train --resume`, 8 of them also under `replay`.
 - C (10) sizes that cannot be allocated or run: decisions, eval warm-up / decisions, walk length, bucket counts,
   a 2.5e11-step decision, 1e12 demo cycles.
 - D (4) hyperparameters whose products overflow float64.
@@ -286,6 +286,7 @@ CHECKPOINT_DAMAGE: dict[str, Callable[[Path], None]] = {
     "agent.legal_masks=0": lambda p: _rewrite_checkpoint(p, _set_array("agent.legal_masks", 0)),
     "rng-state=1e100": lambda p: _rewrite_checkpoint(p, _huge_rng_state),
     "meta-nested-100k-deep": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: "[" * 100_000 + "]" * 100_000),
+    "stray-array": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: arrays.update(junk=np.zeros(3))),
 }
 
 RUN_COMMANDS: dict[str, Callable[[Path], list[object]]] = {
@@ -348,6 +349,7 @@ CONFIG_DAMAGE: dict[str, Callable[[Any], Any]] = {
     "agent=empty": _set_run(agent=""),
     "not-json": lambda document: "{not json",
     "json-list": lambda document: [document],
+    "recording_id=empty": _set_document("recording_id", ""),
 }
 REPLAYED_CONFIG_DAMAGE = [
     "run=[]",

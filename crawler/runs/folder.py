@@ -153,8 +153,11 @@ class RunFolder:
             raise CrawlerError(f"{self.config_file} is not a valid run configuration ({exc})") from None
         if not isinstance(document, dict):
             raise CrawlerError(f"{self.config_file}: the document must be a JSON object")
-        if not isinstance(document.get("recording_id", ""), str):
-            raise CrawlerError(f"{self.config_file}: recording_id must be a string")
+        recording_id = document.get("recording_id", "unset")
+        if not isinstance(recording_id, str) or not 0 < len(recording_id) <= 200:
+            raise CrawlerError(f"{self.config_file}: recording_id must be a string of 1 to 200 characters")
+        if not isinstance(document.get("versions", {}), dict):
+            raise CrawlerError(f"{self.config_file}: versions must be a JSON object")
         return document
 
     def read_config(self) -> RunConfig:

@@ -292,6 +292,9 @@ class TrainingRun:
 
     def _restore(self, where: str, arrays: dict[str, np.ndarray], meta: CheckpointMeta) -> None:
         decision = meta.decision
+        strays = sorted(k for k in arrays if not k.startswith(("agent.", "env.", "history.")))
+        if strays:
+            raise CrawlerError(f"{where} holds arrays no crawler checkpoint has: {', '.join(strays[:5])}")
         try:
             rewards, poses = arrays["history.rewards"], arrays["history.qpos"]
             evaluations = arrays["history.evaluations"]
