@@ -89,10 +89,10 @@ def check(value: Any, hint: Any, where: str, field: str) -> Any:
     raise TypeError(f"schema: no rule for {hint!r}")  # a programming error, not a user's
 
 
-def finite(value: float, where: str, field: str, positive: bool = False) -> float:
-    """`value` if it is finite (and > 0 with `positive`), else a `CrawlerError`."""
-    if not math.isfinite(value) or (positive and value <= 0):
-        raise CrawlerError(f"{where}: {field} must be a finite{' positive' if positive else ''} number, got {value}")
+def finite(value: float, where: str, field: str) -> float:
+    """`value` if it is finite, else a `CrawlerError`."""
+    if not math.isfinite(value):
+        raise CrawlerError(f"{where}: {field} must be a finite number, got {value}")
     return value
 
 

@@ -16,7 +16,8 @@ from typing import Any
 import learners
 from crawler.cli.console import EXIT_USAGE
 from crawler.envs import EnvConfig
-from crawler.limits import MAX_DECISIONS
+from crawler.errors import CrawlerError
+from crawler.limits import check_decisions
 from crawler.runs.config import DERIVED_DEFAULTS, RunConfig
 
 
@@ -53,10 +54,10 @@ def decision_count(low: int) -> Callable[[str], int]:
     parse_count = count(low)
 
     def parse(text: str) -> int:
-        value = parse_count(text)
-        if value > MAX_DECISIONS:
-            raise argparse.ArgumentTypeError(f"{value:,} is above the limit of {MAX_DECISIONS:,} decisions")
-        return value
+        try:
+            return check_decisions("the number", parse_count(text))  # the limit's one check, said at parse time
+        except CrawlerError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
 
     parse.__name__ = "integer"
     return parse

@@ -281,8 +281,7 @@ class TrainingRun:
             raise CrawlerError(
                 f"checkpoint {path} was made by a different run configuration: {'; '.join(differences[:3])}"
             )
-        config.check()
-        run = cls.from_config(config, optimal_speed=meta.optimal_speed)
+        run = cls.from_config(config, optimal_speed=meta.optimal_speed)  # checks `config` in full
         try:
             run._restore(where, arrays, meta)
         except BaseException:
