@@ -1,4 +1,6 @@
-"""Hand-written gaits for any crawler discretisation (run them with `crawler.envs.rollout.gait_speed`).
+"""Gaits: closed walks on the bucket lattice (`Gait`), the gait a policy settles into (`policy_gait`), the two
+measuring windows every gait is judged by (`screen_speed`, `steady_speed`), and hand-written gaits for any
+crawler discretisation.
 
 The forward gait reaches forward with the arm raised, plants the hand, and drags the body while the hand
 folds; `reverse_gait` plays the same bucket cycle backwards.
@@ -6,10 +8,144 @@ folds; `reverse_gait` plays the same bucket cycle backwards.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
 
-from crawler.envs.actions import ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP, INVERSE_ACTION
+import numpy as np
+
+from crawler.envs.actions import ACTION_MOVES, ACTION_NAMES, ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP, INVERSE_ACTION
 from crawler.envs.crawler_env import CrawlerEnv
+from crawler.envs.rollout import gait_speed
+from crawler.errors import CrawlerError
+
+# The two windows a gait is measured over, after one unmeasured warm-up cycle from a settled start: at least
+# this many decisions and whole cycles. Most gaits repeat exactly from their second cycle on, so two cycles
+# rank candidates (screening, the search's cost); the steady window is what a gait's speed is reported as
+# (the yardstick, and learned gaits compared with it), for the gaits that take longer to settle.
+SCREEN_DECISIONS, SCREEN_CYCLES = 24, 2
+STEADY_DECISIONS, STEADY_CYCLES = 300, 10
+# Speeds (m/decision) closer than this are one speed: one cycle run from two of its states differs by
+# rounding only (5e-17 m seen), and a gait "faster" than the yardstick by that is the yardstick's own.
+SPEED_RESOLUTION = 1e-9
+
+
+@dataclass(frozen=True)
+class Gait:
+    """A cycle of moves from a start: the buckets it visits return to `start` and none is visited twice, so a
+    stationary policy on the bucket state can run it (a policy's loop is always such a cycle).
+
+    Attributes:
+        start: (arm bucket, hand bucket) the cycle is run from.
+        actions: one cycle of actions (0 arm up, 1 arm down, 2 hand up, 3 hand down).
+    """
+
+    start: tuple[int, int]
+    actions: tuple[int, ...]
+
+    def buckets(self) -> list[tuple[int, int]]:
+        """The buckets each action is taken in, `start` first."""
+        arm, hand = self.start
+        visited = []
+        for action in self.actions:
+            visited.append((arm, hand))
+            arm, hand = arm + int(ACTION_MOVES[action][0]), hand + int(ACTION_MOVES[action][1])
+        return visited
+
+    def fits(self, arm_buckets: int, hand_buckets: int) -> bool:
+        """True if the cycle closes, stays inside the grid and visits no bucket twice."""
+        if not self.actions:
+            return False
+        visited = self.buckets()
+        moves = ACTION_MOVES[list(self.actions)].sum(axis=0)
+        inside = all(0 <= a < arm_buckets and 0 <= h < hand_buckets for a, h in visited)
+        return inside and not moves.any() and len(set(visited)) == len(visited)
+
+    def canonical(self, hand_buckets: int) -> Gait:
+        """The same cycle started at its bucket of lowest state index, so equal cycles read (and run) the same."""
+        visited = self.buckets()
+        first = min(range(len(visited)), key=lambda i: visited[i][0] * hand_buckets + visited[i][1])
+        return Gait(visited[first], self.actions[first:] + self.actions[:first])
+
+    @property
+    def moves(self) -> list[str]:
+        return [ACTION_NAMES[a] for a in self.actions]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"start": list(self.start), "moves": self.moves}
+
+    @classmethod
+    def from_json(cls, data: Any, where: str = "gait") -> Gait:
+        """From `to_json` output; a `CrawlerError` naming `where` if it is not one."""
+        if not isinstance(data, dict) or set(data) != {"start", "moves"}:
+            raise CrawlerError(f"{where}: a gait is an object with exactly 'start' and 'moves'")
+        start, moves = data["start"], data["moves"]
+        if not (isinstance(start, list) and len(start) == 2 and all(type(b) is int and 0 <= b < 10_000 for b in start)):
+            raise CrawlerError(f"{where}: 'start' must be two bucket numbers, got {start!r}")
+        if not isinstance(moves, list) or not 0 < len(moves) <= 100_000 or not all(m in ACTION_NAMES for m in moves):
+            raise CrawlerError(f"{where}: 'moves' must be a non-empty list of {', '.join(ACTION_NAMES)}")
+        return cls((start[0], start[1]), tuple(ACTION_NAMES.index(m) for m in moves))
+
+
+def policy_loop(env: CrawlerEnv, policy: np.ndarray, start: tuple[int, int] | None = None) -> tuple[int, Gait]:
+    """(decisions before the loop, the loop as a gait) that a state -> action `policy` settles into from
+    `start` (default: the middle state, where greedy evaluations start). Bucket moves are deterministic, so
+    no simulation is needed."""
+    arm, hand = start if start is not None else (env.arm_buckets // 2, env.hand_buckets // 2)
+    position: dict[tuple[int, int], int] = {}
+    path: list[tuple[int, int]] = []
+    taken: list[int] = []
+    while (arm, hand) not in position:
+        position[(arm, hand)] = len(path)
+        path.append((arm, hand))
+        taken.append(int(policy[env.state_index(arm, hand)]))
+        arm, hand = env.next_buckets(arm, hand, taken[-1])
+    first = position[(arm, hand)]
+    # An illegal action loops in place: a one-move "cycle" that does not close on the lattice; it is still
+    # the policy's (standing) gait, measured like any other.
+    return first, Gait(path[first], tuple(taken[first:]))
+
+
+def policy_gait(env: CrawlerEnv, policy: np.ndarray, start: tuple[int, int] | None = None) -> Gait:
+    """The loop `policy` settles into from `start` (default: the middle state), in canonical rotation, so it
+    runs exactly like the same cycle found by the oracle."""
+    return policy_loop(env, policy, start)[1].canonical(env.hand_buckets)
+
+
+def whole_cycle_window(env: CrawlerEnv, policy: np.ndarray, decisions: int, warmup: int) -> tuple[int, int]:
+    """(warm-up, measured) decisions for running `policy` from the middle state such that the warm-up reaches
+    its loop and the measured window holds whole loops, at least `warmup` and `decisions` of them.
+
+    A gait's rewards repeat with its loop; a window that cuts a loop counts some of its moves once more than
+    others, which misstates the speed by up to a loop's swing divided by the window (17 % on a 16-move loop
+    over 56 decisions).
+    """
+    transient, gait = policy_loop(env, policy)
+    length = len(gait.actions)
+    return max(warmup, transient), length * math.ceil(decisions / length)
+
+
+def measured_cycles(length: int, decisions: int, cycles: int) -> int:
+    """Whole cycles of `length` moves that cover at least `decisions` decisions and `cycles` cycles."""
+    return max(cycles, math.ceil(decisions / length))
+
+
+def measure_gait(env: CrawlerEnv, gait: Gait, decisions: int, cycles: int) -> float:
+    """Speed (m/decision) of `gait` from its settled start: one warm-up cycle, then at least `decisions`
+    decisions and `cycles` whole cycles."""
+    measured = measured_cycles(len(gait.actions), decisions, cycles)
+    return gait_speed(env, gait.start, list(gait.actions), cycles=measured, warmup_cycles=1)
+
+
+def screen_speed(env: CrawlerEnv, gait: Gait) -> float:
+    """The cheap window that ranks candidate gaits."""
+    return measure_gait(env, gait, SCREEN_DECISIONS, SCREEN_CYCLES)
+
+
+def steady_speed(env: CrawlerEnv, gait: Gait) -> float:
+    """The window a gait's speed is reported over (the yardstick, and learned gaits compared with it)."""
+    return measure_gait(env, gait, STEADY_DECISIONS, STEADY_CYCLES)
 
 
 def handwritten_gait(env: CrawlerEnv) -> tuple[tuple[int, int], list[int]]:

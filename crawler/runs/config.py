@@ -37,11 +37,20 @@ class RunConfig:
     seed: int = field(default=0, metadata={"help": "seed of the agent's random generator", "min": 0})
     eval_interval: int = field(default=100, metadata={"help": "evaluate the greedy policy every N decisions", "min": 1})
     eval_decisions: int = field(
-        default=56, metadata={"help": "decisions measured per evaluation", "min": 1, "decisions": True}
+        default=56,
+        metadata={
+            "help": "decisions measured per evaluation, at least (rounded up to whole loops of the gait)",
+            "min": 1,
+            "decisions": True,
+        },
     )
     eval_warmup: int = field(
         default=14,
-        metadata={"help": "greedy decisions run before measuring an evaluation", "min": 0, "decisions": True},
+        metadata={
+            "help": "greedy decisions run before measuring an evaluation, at least (until the gait's loop)",
+            "min": 0,
+            "decisions": True,
+        },
     )
     hyperparameters: dict[str, Any] = field(default_factory=dict, metadata={"help": "agent hyperparameters"})
     env: EnvConfig = field(default_factory=EnvConfig)

@@ -19,6 +19,7 @@ from threadpoolctl import threadpool_limits
 import learners
 from crawler import schema
 from crawler.envs import CrawlerEnv, EnvConfig
+from crawler.envs.gaits import whole_cycle_window
 from crawler.envs.rollout import policy_rollout
 from crawler.errors import CrawlerError
 from crawler.limits import check_decisions
@@ -207,7 +208,10 @@ class TrainingRun:
             visited, actions, speed = self._last_rollout
             if np.array_equal(policy[visited], actions):
                 return speed
-        rollout = policy_rollout(self.eval_env, policy, self.config.eval_decisions, self.config.eval_warmup)
+        warmup, decisions = whole_cycle_window(
+            self.eval_env, policy, self.config.eval_decisions, self.config.eval_warmup
+        )
+        rollout = policy_rollout(self.eval_env, policy, decisions, warmup)
         visited = np.unique(rollout.states)
         self._last_rollout = (visited, policy[visited], rollout.speed)
         return rollout.speed
