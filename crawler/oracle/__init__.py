@@ -1,11 +1,20 @@
 """The optimal-gait oracle, the yardstick of every learning figure: the discretised crawler's model measured
 from continuous motion (`model`), solved exactly (`solvers`), its candidate gaits executed in the simulator
-(`solve`), and the result with its disk cache (`result`). `solve_oracle` is its face.
+(`solve`), improved by local search (`search`), and the result with its disk cache (`result`).
+`solve_oracle` is its face.
 """
 
 from crawler.oracle.model import DeterministicModel, WalkModel, walk_model
-from crawler.oracle.result import DEFAULT_GAMMAS, ORACLE_VERSION, OracleResult, default_cache_dir, oracle_cache_key
-from crawler.oracle.solve import cycle_speed, solve_oracle
+from crawler.oracle.result import (
+    DEFAULT_GAMMAS,
+    ORACLE_VERSION,
+    OracleMethod,
+    OracleResult,
+    default_cache_dir,
+    oracle_cache_key,
+)
+from crawler.oracle.search import GaitJudge, local_search, neighbours
+from crawler.oracle.solve import default_walk_decisions, solve_oracle
 from crawler.oracle.solvers import (
     RviResult,
     best_cycles,
@@ -19,15 +28,19 @@ __all__ = [
     "DEFAULT_GAMMAS",
     "ORACLE_VERSION",
     "DeterministicModel",
+    "GaitJudge",
+    "OracleMethod",
     "OracleResult",
     "RviResult",
     "WalkModel",
     "best_cycles",
-    "cycle_speed",
     "default_cache_dir",
+    "default_walk_decisions",
     "discounted_policy",
     "follow_policy",
+    "local_search",
     "max_mean_cycle",
+    "neighbours",
     "oracle_cache_key",
     "relative_value_iteration",
     "solve_oracle",

@@ -32,6 +32,8 @@ class WalkModel:
         reward_sum, reward_sq_sum: (S, A) sums of reward and squared reward (metres, metres²).
         next_counts: (S, A, S) how often each pair led to each next state.
         legal: (S, A) int8 action masks of the environment.
+        history_visits, history_reward_sum: (A, S, A) the same, split by the move that led into the state
+            (the previous action): what the bucket state hides, since a pair's reward depends on it.
         reset_fills: pairs the walk missed that were then tried once from a settled reset.
         divergences: decisions dropped from the statistics because the physics diverged.
     """
@@ -41,6 +43,8 @@ class WalkModel:
     reward_sq_sum: np.ndarray
     next_counts: np.ndarray
     legal: np.ndarray
+    history_visits: np.ndarray
+    history_reward_sum: np.ndarray
     reset_fills: int = 0
     divergences: int = 0
 
@@ -52,9 +56,14 @@ class WalkModel:
             reward_sq_sum=np.zeros((n_states, n_actions)),
             next_counts=np.zeros((n_states, n_actions, n_states), dtype=np.int64),
             legal=legal.copy(),
+            history_visits=np.zeros((n_actions, n_states, n_actions), dtype=np.int64),
+            history_reward_sum=np.zeros((n_actions, n_states, n_actions)),
         )
 
-    def add(self, state: int, action: int, reward: float, next_state: int) -> None:
+    def add(self, state: int, action: int, reward: float, next_state: int, previous: int | None = None) -> None:
+        if previous is not None:
+            self.history_visits[previous, state, action] += 1
+            self.history_reward_sum[previous, state, action] += reward
         self.visits[state, action] += 1
         self.reward_sum[state, action] += reward
         self.reward_sq_sum[state, action] += reward * reward
@@ -95,6 +104,7 @@ def walk_model(
     rng = np.random.default_rng(seed)
     model = WalkModel.empty(env.n_states, N_ACTIONS, env.action_masks)
     state, info = env.reset(seed=seed)
+    previous: int | None = None  # the move that led into `state` (none at the start or after a divergence)
     for done in range(decisions):
         if on_progress is not None and done % 100 == 0:
             on_progress(done, decisions)
@@ -103,8 +113,10 @@ def walk_model(
         raise_if_stopped()
         if info["diverged"]:
             model.divergences += 1
+            previous = None
         else:
-            model.add(state, action, reward, next_state)
+            model.add(state, action, reward, next_state, previous)
+            previous = action
         state = next_state
     for state, action in np.argwhere((model.visits == 0) & (env.action_masks == 1)):
         arm_bucket, hand_bucket = env.buckets(state)
@@ -153,3 +165,30 @@ class DeterministicModel:
                 weights[state, target] = self.reward[state, action]
                 edge_action[state, target] = action
         return weights, edge_action
+
+
+# The history model has one state per (previous move, state): 4 x the states, and its dense graph for Karp
+# needs (4S)^2 entries several times over; beyond this many states the history method is skipped.
+HISTORY_MAX_STATES = 2000
+
+
+def history_model(walk: WalkModel, model: DeterministicModel) -> DeterministicModel | None:
+    """The walk's model with the previous move in the state, or None above `HISTORY_MAX_STATES`.
+
+    State `p · S + s` is bucket state s entered by move p. Action a leads to state `a · S + s'` (s' the next
+    bucket state) and earns the mean reward of a in s right after p, or of a in s over all visits where the
+    walk never took a right after p. Its best cycles are gaits whose every step is priced in the context the
+    gait gives it; a cycle's bucket state is its state modulo S.
+    """
+    n_actions, n_states = walk.history_visits.shape[:2]
+    if n_actions * n_states > HISTORY_MAX_STATES:
+        return None
+    known = np.isfinite(model.reward)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        in_context = walk.history_reward_sum / walk.history_visits
+    mean = np.where(walk.history_visits > 0, in_context, model.reward[None, :, :])
+    reward = np.where(known[None, :, :], mean, -np.inf).reshape(n_actions * n_states, n_actions)
+    next_state = np.arange(n_actions)[None, None, :] * n_states + model.next_state[None, :, :]
+    self_loops = np.arange(n_actions * n_states).reshape(n_actions, n_states, 1)
+    next_state = np.where(known[None, :, :], next_state, self_loops).reshape(n_actions * n_states, n_actions)
+    return DeterministicModel(reward=reward, next_state=next_state)

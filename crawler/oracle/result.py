@@ -16,41 +16,94 @@ from typing import Any
 from crawler import schema
 from crawler.atomic import write_text_atomically
 from crawler.envs import EnvConfig
+from crawler.envs.gaits import Gait
 from crawler.errors import CrawlerError
 
 # Bump when a change here (or in the env's physics) changes what a solve returns: old cache files stop matching.
-ORACLE_VERSION = 2
+ORACLE_VERSION = 5
 DEFAULT_GAMMAS = (0.8, 0.9, 0.95, 0.99)
-MAX_CACHE_BYTES = 10 << 20  # a result is a few kilobytes
+MAX_CACHE_BYTES = 10 << 20  # a result is a few tens of kilobytes
+
+
+@dataclass(frozen=True)
+class OracleMethod:
+    """How the oracle solves an environment; every field is part of the cache key.
+
+    Attributes:
+        walk_decisions: length of the random walk that measures the model; None scales it with the grid
+            (`default_walk_decisions`).
+        seed: seed of the walk and of the local search's neighbour order.
+        gammas: discounts whose greedy policies propose gaits and fill the γ table.
+        runners_up: how many next-best cycles of the averaged model to execute besides its best one.
+        history_cycles: how many best cycles of the history model (previous move in the state) to execute,
+            besides the loops of its discounted greedy policies; 0 turns the history model off.
+        refit_rounds: at most this many rounds of the in-gait model (re-priced by executed gaits, solved again).
+        search_evaluations: gaits the local search may screen in all.
+        finalists: how many of the best screened candidates are measured over the steady window.
+    """
+
+    walk_decisions: int | None = None
+    seed: int = 0
+    gammas: tuple[float, ...] = DEFAULT_GAMMAS
+    runners_up: int = 5
+    history_cycles: int = 4
+    refit_rounds: int = 10
+    search_evaluations: int = 150
+    finalists: int = 6
+
+    def check(self) -> None:
+        """A `CrawlerError` naming the first field out of range."""
+        counts = {
+            "seed": 0,
+            "runners_up": 0,
+            "history_cycles": 0,
+            "refit_rounds": 0,
+            "search_evaluations": 0,
+            "finalists": 1,
+        }
+        if self.walk_decisions is not None:
+            counts["walk_decisions"] = 0
+        for name, smallest in counts.items():
+            value = getattr(self, name)
+            if type(value) is not int or not smallest <= value <= 10_000_000:
+                raise CrawlerError(f"{name} must be an integer in [{smallest}, 10000000], got {value!r}")
+        if not self.gammas or not all(isinstance(g, float) and 0.0 < g < 1.0 for g in self.gammas):
+            raise CrawlerError(f"every discount must be a number in (0, 1), got {self.gammas!r}")
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
 
 
 @dataclass
 class OracleResult:
-    """The best gait of one environment configuration, from its model and checked in the simulator.
+    """The best gait of one environment configuration, found by executing candidates in the simulator.
 
-    Speeds are metres per decision. `yardstick` is the best executed speed among the optimal cycle and its
-    runners-up: the v* that regret and "fraction of optimal" are measured against. `discounted` is keyed by
-    the discount written as a string ("0.8"), since JSON keys are strings. `markov` fractions are relative
-    to the yardstick. `solve_seconds` is the time of the solve that made the result; a result read from the
-    cache keeps it and has `from_cache` set.
+    Speeds are metres per decision. `yardstick` is the steady-window speed (`crawler.envs.gaits`) of `gait`,
+    the fastest gait any method found: the v* that regret and "fraction of optimal" are measured against.
+    `found_by` names the method that proposed it. The certificate: `methods` (per method, the candidates
+    it proposed and its best screened and steady speeds), the averaged model's best cycle with its model
+    speed and executed speed (`optimal_model_speed`, `model_cycle_executed`), `markov` (reward spread
+    across visits of a pair, relative to the yardstick), and `search` (walk length, seconds, decisions
+    executed). `discounted` is keyed by the discount written as a string ("0.8"), since JSON keys are
+    strings. `fed` lists gaits given from outside with their steady speeds. A result read from the cache
+    keeps its `solve_seconds` and has `from_cache` set.
     """
 
     yardstick: float
-    optimal_model_speed: float  # Karp's maximum cycle mean on the model
+    gait: dict[str, Any]
+    found_by: str
+    optimal_model_speed: float  # Karp's maximum cycle mean on the averaged model
+    model_cycle_executed: float  # that cycle, executed over the steady window
     rvi_gain: float  # relative value iteration's gain on the same model
     rvi_iterations: int
     rvi_converged: bool
-    cycle_states: list[int]
-    cycle_buckets: list[list[int]]
-    cycle_actions: list[int]
-    cycle_moves: list[str]
-    cycle_start: tuple[int, int]
-    executed_speed: float  # of the optimal cycle
-    runners_up: list[dict[str, Any]]
+    model_cycles: list[dict[str, Any]]
+    methods: dict[str, dict[str, Any]]
     discounted: dict[str, dict[str, Any]]
     markov: dict[str, int | float]
-    walk_decisions: int
-    seed: int
+    search: dict[str, int | float]
+    fed: list[dict[str, Any]]
+    method: dict[str, Any]
     env: dict[str, Any]
     solve_seconds: float
     oracle_version: int = ORACLE_VERSION
@@ -66,6 +119,10 @@ class OracleResult:
     def from_json(cls, data: Any, where: str = "oracle result") -> OracleResult:
         """From `to_json` output, every field type-checked (`crawler.schema`); else a `CrawlerError`."""
         return schema.load(cls, data, where)
+
+    @property
+    def best_gait(self) -> Gait:
+        return Gait.from_json(self.gait, "the oracle's gait")
 
 
 def default_cache_dir() -> Path:
@@ -87,14 +144,8 @@ def _model_file_digest(xml_file: Path) -> str:
     return digest.hexdigest()
 
 
-def oracle_cache_key(
-    env_config: EnvConfig,
-    walk_decisions: int,
-    seed: int,
-    gammas: tuple[float, ...] = DEFAULT_GAMMAS,
-    runners_up: int = 5,
-) -> str:
-    """Hash of everything a solve depends on: the MJCF bytes, every EnvConfig field, the solve's arguments."""
+def oracle_cache_key(env_config: EnvConfig, method: OracleMethod | None = None) -> str:
+    """Hash of everything a solve depends on: the MJCF bytes, every EnvConfig field, every method field."""
     import mujoco
 
     env = env_config.make()  # also checks the settings and finds the model file
@@ -104,10 +155,7 @@ def oracle_cache_key(
             "mjcf_sha256": _model_file_digest(Path(env.physics.xml_file)),
             "env_config": dataclasses.asdict(env_config),  # every CrawlerEnv argument, defaults included
             "mujoco": mujoco.__version__,
-            "walk_decisions": walk_decisions,
-            "seed": seed,
-            "gammas": [float(g) for g in gammas],
-            "runners_up": runners_up,
+            "method": (method or OracleMethod()).to_json(),
         }
     finally:
         env.close()

@@ -1,83 +1,90 @@
-"""`solve_oracle`: measure the model, solve it, execute the candidate gaits in the simulator, report the
-yardstick (the best executed speed) with the discounted gaits and the Markov figures; cached on disk.
+"""`solve_oracle`: measure the model, propose candidate gaits from it, execute them, improve the best by
+local search, and report the yardstick (the best executed speed) with its certificate; cached on disk.
+
+Candidates come from several methods, each recorded in the result:
+- "model cycle": the k best cycles of the model averaged over the walk (Karp and its k-best search);
+- "history model": the best cycle, and the discounted policies' loops, of a model whose state includes the
+  previous move (what the buckets hide);
+- "discounted γ=…": the loops the greedy policies of discounted value iteration settle into, from every state;
+- "in-gait model": the averaged model with every pair re-priced by what it earned inside the gaits executed,
+  solved again, round after round;
+- "hand-written": the forward gait of `crawler.envs.gaits`, scaled to the grid;
+- "local search": best first from the fastest gaits, cycles changed in shape (shifted, a stroke lengthened or
+  shortened by 1, 2, 4, ... buckets, two moves swapped) or by one pair of opposite moves;
+- "fed: …": gaits given by the caller, such as a learned gait that beat an earlier yardstick.
+Every candidate is screened over a short window; the best, and the best of every method, are measured again
+over the steady window, and the yardstick is the best steady speed.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import json
 import math
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from crawler.envs import ACTION_NAMES, CrawlerEnv, EnvConfig
-from crawler.envs.rollout import gait_speed, policy_rollout
+from crawler.envs import CrawlerEnv, EnvConfig
+from crawler.envs.gaits import Gait, handwritten_gait
 from crawler.errors import CrawlerError
-from crawler.oracle.model import DeterministicModel, WalkModel, walk_model
-from crawler.oracle.result import (
-    DEFAULT_GAMMAS,
-    OracleResult,
-    cache_file,
-    oracle_cache_key,
-    read_cache,
-    write_cache,
+from crawler.oracle.model import DeterministicModel, WalkModel, history_model, walk_model
+from crawler.oracle.proposals import (
+    discounted_table,
+    propose_history_gaits,
+    propose_model_cycles,
+    propose_policy_loops,
+    propose_refits,
 )
-from crawler.oracle.solvers import best_cycles, discounted_policy, follow_policy, relative_value_iteration
+from crawler.oracle.result import OracleMethod, OracleResult, cache_file, oracle_cache_key, read_cache, write_cache
+from crawler.oracle.search import Candidate, GaitJudge, local_search
+from crawler.oracle.solvers import discounted_policy, relative_value_iteration
 
-# An executed cycle is measured over at least this many cycles and this many decisions, after one warm-up cycle.
-MEASURE_CYCLES = 5
-MEASURE_DECISIONS = 60
+ProgressCallback = Callable[[int, int], None]
 
 
 def solve_oracle(
     env_config: EnvConfig,
+    method: OracleMethod | None = None,
     *,
-    walk_decisions: int = 6000,
-    seed: int = 0,
-    gammas: tuple[float, ...] = DEFAULT_GAMMAS,
-    runners_up: int = 5,
+    fed_gaits: Sequence[tuple[str, Gait]] = (),
     use_cache: bool = True,
     cache_dir: Path | None = None,
-    on_progress: Callable[[int, int], None] | None = None,
+    on_progress: ProgressCallback | None = None,
 ) -> OracleResult:
-    """Measure the model, find the best gait and its runners-up, execute them; cached on disk by `oracle_cache_key`.
+    """The yardstick of `env_config`, solved by `method` (default `OracleMethod()`); cached by `oracle_cache_key`.
 
     Args:
         env_config: the environment to solve.
-        walk_decisions: length of the random walk that measures the model.
-        seed: the walk's random seed.
-        gammas: discounts whose greedy policies are compared with the optimum.
-        runners_up: how many next-best distinct cycles to execute besides the optimal one.
+        method: how to solve it (walk length, discounts, how many candidates, the search budget).
+        fed_gaits: (source, gait) pairs to try as candidates besides the oracle's own, such as the gait of a
+            run that ended above the yardstick. The cached result is the starting point; if a fed gait (or
+            the local search from it) is faster, the result says so and replaces the cache entry.
         use_cache: read and write the cache (`cache_dir`, default `default_cache_dir()`).
-        on_progress: called with (decisions walked, walk length) as the model is measured.
+        on_progress: called with (done, total) as the model is walked, then as candidates are screened.
     """
-    if not isinstance(walk_decisions, int) or walk_decisions < 0:
-        raise CrawlerError(f"walk_decisions must be a non-negative integer, got {walk_decisions!r}")
-    gammas = tuple(float(g) for g in gammas)
-    if not all(0.0 < g < 1.0 for g in gammas):
-        raise CrawlerError(f"every discount must be in (0, 1), got {gammas}")
-    if not isinstance(runners_up, int) or runners_up < 0:
-        raise CrawlerError(f"runners_up must be a non-negative integer, got {runners_up!r}")
-    key = oracle_cache_key(env_config, walk_decisions, seed, gammas, runners_up)
+    method = OracleMethod() if method is None else method
+    method.check()
+    key = oracle_cache_key(env_config, method)
     path = cache_file(key, cache_dir)
-    if use_cache:
-        cached = read_cache(path, key)
-        if cached is not None:
-            return cached
+    result = read_cache(path, key) if use_cache else None
+    if result is not None and not fed_gaits:
+        return result
 
     started = time.perf_counter()
     env = env_config.make()
     try:
-        result = _solve(env, env_config, walk_decisions, seed, gammas, runners_up, key, on_progress)
+        if result is None:
+            result = _solve(env, env_config, method, key, on_progress)
+            result.solve_seconds = time.perf_counter() - started
+        if fed_gaits:
+            result = _try_fed_gaits(env, result, method, fed_gaits)
     finally:
         env.close()
-    result.solve_seconds = time.perf_counter() - started
     # Normalise through JSON so a fresh result and one read back from the cache compare equal.
     result = OracleResult.from_json(json.loads(json.dumps(result.to_json())))
     if use_cache:
@@ -85,72 +92,167 @@ def solve_oracle(
     return result
 
 
+def default_walk_decisions(env: CrawlerEnv) -> int:
+    """Walk length when the method leaves it open: enough for about 12 visits of every legal pair (the
+    history model splits them by previous move), and never under 6000."""
+    return max(6000, 12 * int(env.action_masks.sum()))
+
+
 def _solve(
-    env: CrawlerEnv,
-    env_config: EnvConfig,
-    walk_decisions: int,
-    seed: int,
-    gammas: tuple[float, ...],
-    runners_up: int,
-    key: str,
-    on_progress: Callable[[int, int], None] | None,
+    env: CrawlerEnv, env_config: EnvConfig, method: OracleMethod, key: str, on_progress: ProgressCallback | None
 ) -> OracleResult:
-    walk = walk_model(env, walk_decisions, seed, on_progress)
+    walk_started = time.perf_counter()
+    walk_decisions = method.walk_decisions if method.walk_decisions is not None else default_walk_decisions(env)
+    walk = walk_model(env, walk_decisions, method.seed, on_progress)
+    walk_seconds = time.perf_counter() - walk_started
     model = DeterministicModel.from_walk(walk)
-    weights, edge_action = model.edge_weights()
+    judge = GaitJudge(env)
+    search_started = time.perf_counter()
 
-    cycles = [_cycle_record(env, mean, cycle, edge_action) for mean, cycle in best_cycles(weights, 1 + runners_up)]
-    optimal = cycles[0]
-    yardstick = max(c["executed_speed"] for c in cycles)
+    model_cycles = propose_model_cycles(judge, model, 1 + method.runners_up)
+    start, actions = handwritten_gait(env)
+    judge.propose(Gait(start, tuple(actions)), "hand-written")
+    history = history_model(walk, model) if method.history_cycles else None
+    if history is not None:
+        propose_history_gaits(judge, history, method.history_cycles, method.gammas)
+    policies = {gamma: discounted_policy(model, gamma) for gamma in method.gammas}
+    for gamma, policy in policies.items():
+        propose_policy_loops(judge, model, policy, f"discounted γ={gamma!r}")
+
+    candidates = list(judge.candidates.values())
+    for done, candidate in enumerate(candidates):
+        if on_progress is not None:
+            on_progress(done, len(candidates))
+        judge.screen(candidate)
+    propose_refits(judge, model, method.refit_rounds)
+    local_search_screenings = _search(judge, method)
+
+    discounted = discounted_table(judge, model, policies)
+    best_model_cycle = model_cycles[0] if model_cycles else None
+    for candidate in [*_finalists(judge, method.finalists), *model_cycles[:1]]:
+        judge.steady(candidate)
+    # The fastest over the steady window of every gait run over it: finalists, the γ table's, the model's best.
+    best = max((c for c in judge.candidates.values() if c.steady is not None), key=lambda c: c.steady)  # type: ignore[arg-type, return-value]
+    yardstick = float(best.steady)  # type: ignore[arg-type]
+    for row in discounted.values():
+        row["fraction_of_yardstick"] = row["executed_speed"] / yardstick if yardstick > 0 else float("nan")
     rvi = relative_value_iteration(model)
-
-    middle = env.state_index(env.arm_buckets // 2, env.hand_buckets // 2)
-    discounted: dict[str, dict[str, Any]] = {}
-    for gamma in gammas:
-        policy = discounted_policy(model, gamma)
-        transient, loop = follow_policy(model, policy, middle)
-        loop_actions = [int(policy[s]) for s in loop]
-        model_speed = float(np.mean([model.reward[s, policy[s]] for s in loop]))
-        # Reach the loop, run it once to settle into its rhythm, then measure whole loops.
-        executed = policy_rollout(env, policy, _measure_cycles(len(loop)) * len(loop), len(transient) + len(loop)).speed
-        discounted[repr(gamma)] = {
-            "model_speed": model_speed,
-            "executed_speed": float(executed),
-            "fraction_of_yardstick": float(executed / yardstick) if yardstick > 0 else float("nan"),
-            "cycle_buckets": [list(env.buckets(s)) for s in loop],
-            "cycle_moves": [ACTION_NAMES[a] for a in loop_actions],
-        }
-
-    markov = _markov_report(walk, optimal, yardstick)
     return OracleResult(
-        yardstick=float(yardstick),
-        optimal_model_speed=optimal["model_speed"],
+        yardstick=yardstick,
+        gait=best.gait.to_json(),
+        found_by=best.methods[0],
+        optimal_model_speed=float(best_model_cycle.model_speed) if best_model_cycle else float("nan"),
+        model_cycle_executed=float(best_model_cycle.steady) if best_model_cycle else float("nan"),
         rvi_gain=rvi.gain,
         rvi_iterations=rvi.iterations,
         rvi_converged=rvi.converged,
-        cycle_states=optimal["states"],
-        cycle_buckets=optimal["buckets"],
-        cycle_actions=optimal["actions"],
-        cycle_moves=optimal["moves"],
-        cycle_start=env.buckets(optimal["states"][0]),
-        executed_speed=optimal["executed_speed"],
-        runners_up=cycles[1:],
+        model_cycles=[_record(c) for c in model_cycles],
+        methods=_method_table(judge),
         discounted=discounted,
-        markov=markov,
-        walk_decisions=walk_decisions,
-        seed=seed,
+        markov=_markov_report(walk, best.gait, env, yardstick),
+        search={
+            "walk_decisions": walk_decisions,
+            "walk_seconds": walk_seconds,
+            "search_seconds": time.perf_counter() - search_started,
+            "decisions_executed": judge.decisions,
+            "candidates": len(candidates),
+            "screenings": judge.screenings,
+            "local_search_screenings": local_search_screenings,
+            "periodic_screenings": judge.periodic,
+            "steady_measurements": judge.steady_measurements,
+        },
+        fed=[],
+        method=method.to_json(),
         env=dataclasses.asdict(env_config),
         solve_seconds=0.0,
         cache_key=key,
     )
 
 
-def _markov_report(walk: WalkModel, optimal: dict[str, Any], yardstick: float) -> dict[str, float]:
+def _search(judge: GaitJudge, method: OracleMethod) -> int:
+    """The local search within its budget; the screenings it spent."""
+    before = judge.screenings
+    if method.search_evaluations and judge.by_screen():
+        local_search(judge, method.search_evaluations, np.random.default_rng(method.seed))
+    return judge.screenings - before
+
+
+def _finalists(judge: GaitJudge, count: int) -> list[Candidate]:
+    """The `count` best screened candidates and the best screened one of every method."""
+    ranked = judge.by_screen()
+    chosen = ranked[:count]
+    for label in {m for c in ranked for m in c.methods}:
+        best_of_method = next(c for c in ranked if label in c.methods)
+        if best_of_method not in chosen:
+            chosen.append(best_of_method)
+    return chosen
+
+
+def _method_table(judge: GaitJudge) -> dict[str, dict[str, Any]]:
+    """Per method: how many candidates it proposed, its best screened and steady speeds and that gait."""
+    table: dict[str, dict[str, Any]] = {}
+    for candidate in judge.by_screen():
+        for label in candidate.methods:
+            row = table.setdefault(
+                label, {"candidates": 0, "best_screen_speed": candidate.screen, "best_steady_speed": None, "best": None}
+            )
+            row["candidates"] += 1
+            if candidate.steady is not None and (row["best"] is None or candidate.steady > row["best_steady_speed"]):
+                row["best"] = candidate.gait.to_json()
+                row["best_steady_speed"] = candidate.steady
+    return table
+
+
+def _record(candidate: Candidate) -> dict[str, Any]:
+    return {
+        "gait": candidate.gait.to_json(),
+        "model_speed": candidate.model_speed,
+        "screen_speed": candidate.screen,
+        "steady_speed": candidate.steady,
+    }
+
+
+def _try_fed_gaits(
+    env: CrawlerEnv, result: OracleResult, method: OracleMethod, fed_gaits: Sequence[tuple[str, Gait]]
+) -> OracleResult:
+    """Screen the fed gaits, search from the best of them, and take the best steady speed if it beats the
+    yardstick. Every fed gait is recorded with its steady speed."""
+    judge = GaitJudge(env)
+    known = judge.propose(Gait.from_json(result.gait), "yardstick")
+    assert known is not None
+    known.steady = result.yardstick  # measured already, on the same window
+    fed: list[tuple[str, Candidate]] = []
+    for source, gait in fed_gaits:
+        candidate = judge.propose(gait, f"fed: {source}")
+        if candidate is None:
+            raise CrawlerError(f"{source}: its gait {gait.moves} from {gait.start} is not a closed cycle on this grid")
+        judge.screen(candidate)
+        fed.append((source, candidate))
+    # The search expands the fastest gaits first: the fed ones, unless the known yardstick is faster.
+    known.screen = known.steady
+    _search(judge, method)
+    for candidate in [*(c for _, c in fed), *judge.by_screen()[: method.finalists]]:
+        judge.steady(candidate)
+    result.fed = result.fed + [
+        {"source": source, "gait": c.gait.to_json(), "steady_speed": c.steady} for source, c in fed
+    ]
+    best = max(judge.candidates.values(), key=lambda c: -math.inf if c.steady is None else c.steady)
+    if best is not known and best.steady is not None and best.steady > result.yardstick:
+        result.yardstick = float(best.steady)
+        result.gait = best.gait.to_json()
+        result.found_by = best.methods[0]
+        for row in result.discounted.values():
+            row["fraction_of_yardstick"] = row["executed_speed"] / result.yardstick
+    result.search["decisions_executed"] += judge.decisions
+    return result
+
+
+def _markov_report(walk: WalkModel, gait: Gait, env: CrawlerEnv, yardstick: float) -> dict[str, float]:
     """How close the bucket state is to Markov: reward spread across visits of a pair, next-state purity."""
     legal = walk.legal == 1
     spread = walk.reward_spread()[legal]
     purity = walk.next_state_purity()[legal]
-    cycle_pairs = (np.array(optimal["states"]), np.array(optimal["actions"]))
+    gait_pairs = (np.array([env.state_index(*b) for b in gait.buckets()]), np.array(gait.actions))
     scale = yardstick if yardstick > 0 else float("nan")  # a config that cannot crawl has no relative spread
     with warnings.catch_warnings():  # a walk too short for 3 visits per pair leaves NaN figures, not warnings
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -159,7 +261,7 @@ def _markov_report(walk: WalkModel, optimal: dict[str, Any], yardstick: float) -
             "spread_p90_mm": float(np.nanpercentile(spread, 90) * 1000),
             "spread_median_fraction": float(np.nanmedian(spread) / scale),
             "spread_p90_fraction": float(np.nanpercentile(spread, 90) / scale),
-            "cycle_spread_median_mm": float(np.nanmedian(walk.reward_spread()[cycle_pairs]) * 1000),
+            "gait_spread_median_mm": float(np.nanmedian(walk.reward_spread()[gait_pairs]) * 1000),
             "purity_min": float(np.nanmin(purity)),
             "purity_mean": float(np.nanmean(purity)),
             "legal_pairs": int(legal.sum()),
@@ -168,34 +270,3 @@ def _markov_report(walk: WalkModel, optimal: dict[str, Any], yardstick: float) -
             "reset_fills": walk.reset_fills,
             "divergences": walk.divergences,
         }
-
-
-# ----- executing in the simulator -----------------------------------------------------------------
-
-
-def _measure_cycles(cycle_length: int) -> int:
-    return max(MEASURE_CYCLES, math.ceil(MEASURE_DECISIONS / cycle_length))
-
-
-def cycle_speed(env: CrawlerEnv, states: list[int], actions: list[int]) -> float:
-    """Executed speed (m/decision) of a cycle: settled at its first state, one warm-up cycle, then measured."""
-    return gait_speed(env, env.buckets(states[0]), actions, cycles=_measure_cycles(len(actions)), warmup_cycles=1)
-
-
-def _cycle_record(env: CrawlerEnv, mean: float, closed_cycle: list[int], edge_action: np.ndarray) -> dict[str, Any]:
-    states = _canonical_rotation(closed_cycle[:-1])
-    actions = [int(edge_action[u, v]) for u, v in itertools.pairwise([*states, states[0]])]
-    return {
-        "states": states,
-        "buckets": [list(env.buckets(s)) for s in states],
-        "actions": actions,
-        "moves": [ACTION_NAMES[a] for a in actions],
-        "model_speed": float(mean),
-        "executed_speed": cycle_speed(env, states, actions),
-    }
-
-
-def _canonical_rotation(states: list[int]) -> list[int]:
-    # A cycle has no first state; start at its lowest index so equal cycles always read (and run) the same.
-    first = states.index(min(states))
-    return [int(s) for s in states[first:] + states[:first]]

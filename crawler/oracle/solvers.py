@@ -75,31 +75,32 @@ def best_cycles(weights: np.ndarray, count: int, max_expansions: int = 400) -> l
     cycle. Every cycle of a node's graph other than the node's own cycle misses one of that cycle's edges,
     so the children (one per edge, removed) cover all of them; children never beat their parent, so cycles
     leave the queue in order of mean. Subgraphs overlap, so a cycle can come out again: it is skipped, but
-    its node is still expanded to keep the cover complete. `max_expansions` bounds the work.
+    its node is still expanded to keep the cover complete. A child waits in the queue at its parent's mean
+    and runs Karp only when it reaches the front, so branches that never get near the top cost nothing.
+    `max_expansions` bounds the work.
     """
     found: list[tuple[float, list[int]]] = []
     seen_cycles: set[frozenset[tuple[int, int]]] = set()
     seen_removals: set[frozenset[tuple[int, int]]] = set()
     tie_breaker = itertools.count()
-    queue: list[tuple[float, int, frozenset[tuple[int, int]], list[int]]] = []
-
-    def push(removed: frozenset[tuple[int, int]]) -> None:
-        if removed in seen_removals:
-            return
-        seen_removals.add(removed)
-        subgraph = weights.copy()
-        for u, v in removed:
-            subgraph[u, v] = -np.inf
-        try:
-            mean, cycle = max_mean_cycle(subgraph)
-        except ValueError:
-            return
-        heapq.heappush(queue, (-mean, next(tie_breaker), removed, cycle))
-
-    push(frozenset())
+    # (-mean or -bound, tie, removed edges, its Karp cycle or None while only bounded by its parent)
+    queue: list[tuple[float, int, frozenset[tuple[int, int]], list[int] | None]] = [
+        (-math.inf, next(tie_breaker), frozenset(), None)
+    ]
+    seen_removals.add(frozenset())
     expansions = 0
     while queue and len(found) < count and expansions < max_expansions:
         negative_mean, _, removed, cycle = heapq.heappop(queue)
+        if cycle is None:
+            subgraph = weights.copy()
+            for u, v in removed:
+                subgraph[u, v] = -np.inf
+            try:
+                mean, cycle = max_mean_cycle(subgraph)
+            except ValueError:
+                continue
+            heapq.heappush(queue, (-mean, next(tie_breaker), removed, cycle))
+            continue
         expansions += 1
         edges = list(itertools.pairwise(cycle))
         key = frozenset(edges)
@@ -107,7 +108,10 @@ def best_cycles(weights: np.ndarray, count: int, max_expansions: int = 400) -> l
             seen_cycles.add(key)
             found.append((-negative_mean, cycle))
         for edge in edges:
-            push(removed | {edge})
+            child = removed | {edge}
+            if child not in seen_removals:
+                seen_removals.add(child)
+                heapq.heappush(queue, (negative_mean, next(tie_breaker), child, None))
     return found
 
 
