@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import pytest
@@ -24,20 +25,45 @@ def _usage_error(args: list[str], capsys: pytest.CaptureFixture) -> str:
     return lines[0]
 
 
-def test_optimal_prints_the_yardstick_cycle_gamma_table_and_markov_figures(capsys: pytest.CaptureFixture) -> None:
+def test_optimal_prints_the_yardstick_certificate_gamma_table_and_markov_figures(
+    capsys: pytest.CaptureFixture,
+) -> None:
     assert main(["optimal", *SMALL]) == 0
     out = capsys.readouterr().out
     for expected in (
-        "optimal speed (model",
-        "relative value iteration",
-        "executed in the simulator",
-        "yardstick (best executed)",
+        "yardstick (best executed gait)",
+        "certificate, per method",
+        "model cycle",
+        "history model",
+        "in-gait model",
+        "local search",
+        "the averaged model's best cycle",
+        "RVI gain",
         "0.8 ",
         "0.99",
         "reward spread",
         "next-state purity",
+        "search cost: walk of 6000 decisions",
     ):
         assert expected in out, expected
+
+
+def test_optimal_takes_a_run_folder_and_a_gaits_file_as_candidates(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    run = tmp_path / "run"
+    assert main(["train", *SMALL, "--decisions", "300", "--no-record", "--quiet", "--run-dir", str(run)]) == 0
+    gaits = tmp_path / "gaits.json"
+    gaits.write_text(
+        json.dumps([{"agent": "x", "gait": {"start": [1, 0], "moves": ["arm up", "hand up", "arm down", "hand down"]}}])
+    )
+    capsys.readouterr()
+    assert main(["optimal", *SMALL, "--candidate", str(run), "--candidate", str(gaits)]) == 0
+    out = capsys.readouterr().out
+    assert f"fed gait {run}:" in out and f"fed gait {gaits}:" in out
+    # A run of another robot is refused with one line.
+    line = _usage_error(["optimal", "--candidate", str(run)], capsys)
+    assert "another robot or grid" in line
 
 
 def test_compare_writes_csv_png_and_summary(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
@@ -103,3 +129,23 @@ def test_demo_and_bench_run(capsys: pytest.CaptureFixture) -> None:
     assert float(forward.split(":")[1].split()[0]) > 5 and float(backward.split(":")[1].split()[0]) < -5
     assert main(["bench", *SMALL, "--decisions", "100", "--rounds", "1"]) == 0
     assert "ratio" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("content", "expected"),
+    [
+        ("not json", "not a JSON file of gaits"),
+        ("[]", "holds no gait"),
+        ('[{"gait": {"start": [1, 0], "moves": ["jump"]}}]', "'moves' must be"),
+        ('{"start": [1, 0], "moves": ["arm up", "arm up"]}', "not a closed cycle"),
+        ('{"start": [99, 0], "moves": ["arm up", "arm down"]}', "not a closed cycle"),
+    ],
+    ids=["not-json", "empty", "bad-move", "open-cycle", "off-grid"],
+)
+def test_a_bad_candidate_file_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture, content: str, expected: str
+) -> None:
+    gaits = tmp_path / "gaits.json"
+    gaits.write_text(content)
+    line = _usage_error(["optimal", *SMALL, "--candidate", str(gaits)], capsys)
+    assert expected in line, line

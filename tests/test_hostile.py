@@ -693,7 +693,8 @@ def test_g_full_disk_cuts_the_replay_video_exit2(run_copy: Path, tmp_path: Path)
     assert _checkpoint(run_copy).read_bytes() == before
 
 
-ORACLE_ARGS = ["optimal", *SMALL, "--walk-decisions", "600"]  # a short walk: each solve takes ~2 s
+# A short walk and a short search: each solve takes ~2 s.
+ORACLE_ARGS = ["optimal", *SMALL, "--walk-decisions", "600", "--search-evaluations", "10"]
 
 
 @pytest.fixture(scope="module")
@@ -741,7 +742,7 @@ def test_g_damaged_oracle_cache_is_solved_again(oracle_cache: Path, tmp_path: Pa
     result = crawler(*ORACLE_ARGS, cwd=tmp_path, env_extra={"CRAWLER_CACHE_DIR": str(cache)})
     assert result.returncode == 0, f"expected exit 0: {_why(result)}"
     _assert_no_traceback(result)
-    assert "yardstick (best executed)" in result.stdout
+    assert "yardstick (best executed gait)" in result.stdout
     assert "read from cache" not in result.stdout, "a damaged cache entry was used"
 
 

@@ -38,7 +38,16 @@ ALLOWED = {
         "crawler.limits",
         "crawler.schema",
     },
-    "studies": {"crawler.errors", "crawler.envs", "crawler.runs", "learners", "crawler.stopping", "crawler.limits"},
+    "studies": {
+        "crawler.errors",
+        "crawler.atomic",
+        "crawler.envs",
+        "crawler.oracle",
+        "crawler.runs",
+        "learners",
+        "crawler.stopping",
+        "crawler.limits",
+    },
 }
 
 

@@ -9,6 +9,7 @@ from typing import Any
 
 import learners
 from crawler.cli import flags
+from crawler.errors import CrawlerError
 
 
 def add_parser(commands: Any) -> None:
@@ -29,6 +30,19 @@ def add_parser(commands: Any) -> None:
         action="store_true",
         help="also measure rmax alone with BLAS on one thread vs its default, with two busy processes",
     )
+    parser.add_argument(
+        "--yardstick",
+        action="store_true",
+        help="instead, check the yardstick on every grid and robot variant against trained agents (slow)",
+    )
+    parser.add_argument(
+        "--variants",
+        type=flags.text,
+        default="all",
+        help="with --yardstick: variant ids, comma-separated (default all)",
+    )
+    parser.add_argument("--seeds", type=flags.count(1), default=5, help="with --yardstick: seeds per agent (default 5)")
+    parser.add_argument("--jobs", type=flags.count(1), default=1, help="with --yardstick: worker processes (default 1)")
     flags.add_env_flags(parser)
     parser.set_defaults(handler=run)
 
@@ -42,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
         measure_throughput,
     )
 
+    if args.yardstick:
+        return yardstick_table(args)
     env = dataclasses.asdict(flags.env_config(args))
     result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **env)
     steps = result.physics_steps / result.decisions
@@ -67,4 +83,26 @@ def run(args: argparse.Namespace) -> int:
         print(f"  BLAS on one thread (the training loop): {load.one_thread:8.0f} decisions/s")
         print(f"  BLAS at its default threads           : {load.default_threads:8.0f} decisions/s")
         print(f"  one thread is {load.speedup:.1f}x faster")
+    return 0
+
+
+def yardstick_table(args: argparse.Namespace) -> int:
+    """The yardstick against the best final greedy gaits of each agent, on every grid and robot variant."""
+    from crawler.studies.yardstick import VARIANTS, measure_variant, table_markdown
+
+    chosen = list(VARIANTS) if args.variants == "all" else [v.strip() for v in args.variants.split(",")]
+    unknown = [v for v in chosen if v not in VARIANTS]
+    if unknown:
+        raise CrawlerError(f"unknown variant(s) {', '.join(unknown)}; choose from {', '.join(VARIANTS)}")
+    rows = []
+    for variant in chosen:
+        label, env, decisions = VARIANTS[variant]
+        row = measure_variant(label, env, decisions, list(range(100, 100 + args.seeds)), jobs=args.jobs)
+        rows.append(row)
+        print(table_markdown([row])[-1], flush=True)
+        for result in row.above:
+            print(f"  above the yardstick: {result.agent} seed {result.seed}: {result.final_gait}", flush=True)
+    print()
+    for line in table_markdown(rows):
+        print(line)
     return 0

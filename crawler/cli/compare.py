@@ -88,7 +88,14 @@ def run(args: argparse.Namespace) -> int:
     from crawler.oracle import solve_oracle
     from crawler.runs import RunFolder
     from crawler.studies import compare, validate_comparison
-    from crawler.studies.reports import plot_curves, summary_markdown, summary_table, write_csv
+    from crawler.studies.reports import (
+        above_yardstick_line,
+        plot_curves,
+        summary_markdown,
+        summary_table,
+        write_above_yardstick,
+        write_csv,
+    )
 
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
     settings = agent_settings(args.set or [], agents)
@@ -134,4 +141,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"per-seed results: {output / 'results.csv'}")
     print(f"learning curves : {output / 'curves.png'}")
     print(f"summary table   : {output / 'summary.md'}")
+    if write_above_yardstick(comparison, output / "above_yardstick.json"):
+        print(above_yardstick_line(comparison).replace("**", ""))
+        print(f"their gaits     : {output / 'above_yardstick.json'}")
     return 0

@@ -1,27 +1,47 @@
-"""`crawler optimal`: the discretised crawler's optimal gait (the yardstick), its executed speed, the γ table
-and the Markov figures."""
+"""`crawler optimal`: the discretised crawler's best gait (the yardstick), found by executing candidates from
+several methods and improving them by local search, with its certificate, the γ table and the Markov figures;
+`--candidate` feeds learned gaits back to it."""
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any
 
 from crawler.cli import flags
 from crawler.cli.console import phase_progress
+from crawler.errors import CrawlerError
+
+# A gaits file (compare's `above_yardstick.json`) is small; a bigger one is not one of ours.
+MAX_GAITS_FILE_BYTES = 10 << 20
 
 
 def add_parser(commands: Any) -> None:
     parser = commands.add_parser(
-        "optimal", help="the optimal gait (the yardstick), its real speed, γ table", description=run.__doc__
+        "optimal", help="the best gait (the yardstick), its certificate, γ table", description=run.__doc__
     )
     parser.add_argument(
         "--walk-decisions",
         type=flags.decision_count(1),
-        default=6000,
-        help="length of the exploratory walk that measures the model (default 6000)",
+        default=None,
+        help="length of the exploratory walk that measures the model (default: 12 per legal pair, at least 6000)",
     )
-    parser.add_argument("--seed", type=flags.count(0), default=0, help="seed of the walk (default 0)")
+    parser.add_argument("--seed", type=flags.count(0), default=0, help="seed of the walk and the search (default 0)")
+    parser.add_argument(
+        "--search-evaluations",
+        type=flags.count(0),
+        default=None,
+        help="gaits the local search may execute (default 150)",
+    )
+    parser.add_argument(
+        "--candidate",
+        action="append",
+        default=[],
+        metavar="PATH",
+        help="also try this gait: a run folder (its greedy gait) or a JSON file of gaits such as compare's "
+        "above_yardstick.json; repeatable. A faster gait becomes the cached yardstick",
+    )
     parser.add_argument("--no-cache", action="store_true", help="solve again even if a cached result exists")
     parser.add_argument("--json", action="store_true", help="print the whole result as JSON")
     flags.add_env_flags(parser)
@@ -29,17 +49,17 @@ def add_parser(commands: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Compute the discretised crawler's optimal gait, check it in the simulator, and report how Markov it is."""
+    """Find the crawler's best gait by executing candidates in the simulator, and report how it was found."""
     from crawler import oracle
 
-    with phase_progress("walking the model") as on_progress:
-        result = oracle.solve_oracle(
-            flags.env_config(args),
-            walk_decisions=args.walk_decisions,
-            seed=args.seed,
-            use_cache=not args.no_cache,
-            on_progress=on_progress,
-        )
+    env = flags.env_config(args)
+    settings: dict[str, Any] = {"walk_decisions": args.walk_decisions, "seed": args.seed}
+    if args.search_evaluations is not None:
+        settings["search_evaluations"] = args.search_evaluations
+    method = oracle.OracleMethod(**settings)
+    fed = [gait for path in args.candidate for gait in candidate_gaits(Path(path), env)]
+    with phase_progress("solving the best gait") as on_progress:
+        result = oracle.solve_oracle(env, method, fed_gaits=fed, use_cache=not args.no_cache, on_progress=on_progress)
     if args.json:
         print(json.dumps(result.to_json(), indent=2))
         return 0
@@ -48,25 +68,64 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def candidate_gaits(path: Path, env: Any) -> list[tuple[str, Any]]:
+    """(source, gait) pairs from a run folder (its greedy gait) or a JSON file of gaits."""
+    from crawler.envs.gaits import Gait, policy_gait
+    from crawler.runs import load_run
+
+    if path.is_dir():
+        run = load_run(path)
+        try:
+            if run.config.env != env:
+                raise CrawlerError(
+                    f"{path}: the run was trained on another robot or grid; give `crawler optimal` the same "
+                    "environment flags as the run (see its config.json)"
+                )
+            return [(str(path), policy_gait(run.eval_env, run.greedy_policy()))]
+        finally:
+            run.close()
+    try:
+        if path.stat().st_size > MAX_GAITS_FILE_BYTES:
+            raise CrawlerError(f"{path}: over {MAX_GAITS_FILE_BYTES >> 20} MB, not a gaits file")
+        data = json.loads(path.read_text())
+    except OSError as error:
+        raise CrawlerError(f"{path}: cannot read it ({error.strerror or error})") from None
+    except (ValueError, RecursionError):
+        raise CrawlerError(f"{path}: not a JSON file of gaits") from None
+    entries = data if isinstance(data, list) else [data]
+    gaits = []
+    for index, entry in enumerate(entries):
+        where = f"{path} entry {index}"
+        gait_data = entry.get("gait", entry) if isinstance(entry, dict) else entry
+        source = f"{path}#{index}" if len(entries) > 1 else str(path)
+        gaits.append((source, Gait.from_json(gait_data, where)))
+    if not gaits:
+        raise CrawlerError(f"{path}: holds no gait")
+    return gaits
+
+
 def report_lines(result: Any) -> list[str]:
     """The oracle's result as a person reads it (mm per decision)."""
     mm = 1000.0
+    gait = result.best_gait
+    search = result.search
     lines = [
-        f"optimal speed (model, Karp's max-mean cycle): {result.optimal_model_speed * mm:.3f} mm per decision",
-        f"  cross-check, relative value iteration gain : {result.rvi_gain * mm:.3f} mm per decision",
-        f"optimal cycle, {len(result.cycle_actions)} moves from buckets {result.cycle_start}:",
-        f"  {', '.join(result.cycle_moves)}",
-        f"  executed in the simulator: {result.executed_speed * mm:.3f} mm per decision "
-        f"({result.executed_speed / result.optimal_model_speed:.1%} of its model speed)",
-        "runners-up (model -> executed, mm per decision):",
+        f"yardstick (best executed gait): {result.yardstick * mm:.3f} mm per decision, found by {result.found_by}",
+        f"  {len(gait.actions)} moves from buckets {tuple(gait.start)}: {', '.join(gait.moves)}",
+        "certificate, per method (mm per decision, executed):",
+        "  method                 candidates   best screened   best steady",
     ]
-    for rank, runner in enumerate(result.runners_up, start=2):
-        lines.append(
-            f"  #{rank}: {runner['model_speed'] * mm:.3f} -> {runner['executed_speed'] * mm:.3f}, "
-            f"{len(runner['actions'])} moves"
-        )
+    for label, row in result.methods.items():
+        steady = "" if row["best_steady_speed"] is None else f"{row['best_steady_speed'] * mm:11.3f}"
+        lines.append(f"  {label:<22} {row['candidates']:>10}   {row['best_screen_speed'] * mm:13.3f}   {steady}")
+    gap = result.model_cycle_executed / result.optimal_model_speed if result.optimal_model_speed else float("nan")
     lines += [
-        f"yardstick (best executed): {result.yardstick * mm:.3f} mm per decision",
+        f"  the averaged model's best cycle: {result.optimal_model_speed * mm:.3f} in the model, "
+        f"{result.model_cycle_executed * mm:.3f} executed ({gap:.1%}); RVI gain {result.rvi_gain * mm:.3f}",
+    ]
+    for row in result.fed:
+        lines.append(f"  fed gait {row['source']}: {row['steady_speed'] * mm:.3f}")
+    lines += [
         "gait chosen by γ-discounted optimisation (mm per decision):",
         "  γ       model    executed   of yardstick",
     ]
@@ -82,9 +141,13 @@ def report_lines(result: Any) -> list[str]:
         f"  reward spread of a (state, action): median {markov['spread_median_mm']:.3f} mm "
         f"({markov['spread_median_fraction']:.1%} of the yardstick), 90th percentile "
         f"{markov['spread_p90_mm']:.3f} mm ({markov['spread_p90_fraction']:.1%}); "
-        f"on the optimal cycle's pairs: median {markov['cycle_spread_median_mm']:.3f} mm",
+        f"on the best gait's pairs: median {markov['gait_spread_median_mm']:.3f} mm",
         f"  next-state purity: min {markov['purity_min']:.3f}, mean {markov['purity_mean']:.3f} "
         f"({markov['legal_pairs']} legal pairs, each visited ≥ {markov['visits_min']} times)",
-        f"({origin}; walk of {result.walk_decisions} decisions, seed {result.seed})",
+        f"search cost: walk of {search['walk_decisions']} decisions ({search['walk_seconds']:.1f} s), then "
+        f"{search['decisions_executed']} decisions executing {search['screenings']} gaits "
+        f"({search['search_seconds']:.1f} s; {search['periodic_screenings']} repeated exactly from their second "
+        f"cycle, {search['steady_measurements']} more run over the steady window)",
+        f"({origin}; seed {result.method['seed']})",
     ]
     return lines

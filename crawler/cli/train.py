@@ -91,6 +91,7 @@ def _yardstick(config: Any) -> float:
 
 def summary_lines(result: Any) -> list[str]:
     """What a finished or stopped session tells the user: speed, first gait, regret, files, what to do next."""
+    from crawler.envs.gaits import SPEED_RESOLUTION
     from crawler.runs import decisions_to_forward
 
     run, folder = result.run, result.folder
@@ -103,6 +104,13 @@ def summary_lines(result: Any) -> list[str]:
         lines.append(f"stopped at decision {run.decision} of {run.config.decisions}; checkpoint written")
     if last is not None:
         lines.append(f"  greedy speed: {last.greedy_speed * 1000:+.2f} mm per decision")
+        yardstick = run.optimal_speed
+        if yardstick is not None and np.isfinite(yardstick) and last.greedy_speed > yardstick + SPEED_RESOLUTION:
+            lines.append(
+                f"  that is above the yardstick ({yardstick * 1000:.3f} mm): the oracle missed this gait; feed it "
+                f"back with: {installed_command('crawler')} optimal --candidate {folder.path} (and the run's "
+                "environment flags)"
+            )
     first = decisions_to_forward(
         np.array([row.decision for row in run.evaluations]), np.array([row.greedy_speed for row in run.evaluations])
     )

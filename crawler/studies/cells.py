@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from crawler.envs.gaits import policy_gait, steady_speed
 from crawler.runs import RunConfig, TrainingRun, decisions_to_forward, decisions_to_stable
 from crawler.stopping import Stopped
 
@@ -32,6 +33,10 @@ class SeedResult:
     cumulative_regret: float  # metres: decisions · yardstick − Σ rewards
     decisions_per_second: float  # wall clock of the training loop (evaluations included)
     divergences: int
+    # The gait the final greedy policy settles into from the middle state, and its steady-window speed (the
+    # yardstick's window): what is compared with the yardstick, and fed back to the oracle if it is faster.
+    final_gait: dict = field(default_factory=dict)
+    final_gait_speed: float = float("nan")
     curve_decisions: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int), repr=False)
     curve_speeds: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)  # metres per decision
     curve_regret: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)  # metres
@@ -44,10 +49,16 @@ def run_cell(config: RunConfig, yardstick: float, threshold: float = 0.9) -> See
         start = time.perf_counter()
         completed = run.run()
         seconds = time.perf_counter() - start
+        if not completed:  # a stop signal cut an evaluation short: the cell has no result, and the study stops
+            raise Stopped(run.stop_signal or signal.SIGINT)
+        return _seed_result(run, config, yardstick, threshold, seconds)
     finally:
         run.close()
-    if not completed:  # a stop signal cut an evaluation short: the cell has no result, and the study stops
-        raise Stopped(run.stop_signal or signal.SIGINT)
+
+
+def _seed_result(run: TrainingRun, config: RunConfig, yardstick: float, threshold: float, seconds: float) -> SeedResult:
+    final_gait = policy_gait(run.eval_env, run.greedy_policy())
+    final_gait_speed = steady_speed(run.eval_env, final_gait)
     rows = run.evaluations
     curve_decisions = np.array([row.decision for row in rows], dtype=int)
     curve_speeds = np.array([row.greedy_speed for row in rows], dtype=float)
@@ -67,6 +78,8 @@ def run_cell(config: RunConfig, yardstick: float, threshold: float = 0.9) -> See
         cumulative_regret=run.regret(),
         decisions_per_second=config.decisions / seconds if seconds > 0 else float("inf"),
         divergences=run.env.divergences,
+        final_gait=final_gait.to_json(),
+        final_gait_speed=final_gait_speed,
         curve_decisions=curve_decisions,
         curve_speeds=curve_speeds,
         curve_regret=curve_regret,

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from crawler.envs import EnvConfig
+from crawler.envs.gaits import SPEED_RESOLUTION
 from crawler.errors import CrawlerError
 from crawler.runs import RunConfig, prepare
 from crawler.studies.cells import SeedResult, run_cells
@@ -81,6 +82,12 @@ class Comparison:
     summaries: list[AgentSummary]
     yardstick: float
     threshold: float
+
+    @property
+    def above_yardstick(self) -> list[SeedResult]:
+        """Runs whose final gait, over the yardstick's steady window, is faster than the yardstick: the
+        oracle missed that gait, and `crawler optimal --candidate` can take it."""
+        return [r for r in self.results if r.final_gait_speed > self.yardstick + SPEED_RESOLUTION]
 
 
 def validate_comparison(

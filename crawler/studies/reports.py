@@ -5,6 +5,7 @@ a two-panel learning-curve figure (PNG).
 from __future__ import annotations
 
 import csv
+import json
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -12,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from rich.table import Table
 
+from crawler.atomic import write_text_atomically
 from crawler.studies.compare import Comparison
 from crawler.studies.stats import median_ci
 
@@ -26,6 +28,7 @@ CSV_COLUMNS = [
     "decisions_to_forward",
     "final_speed_m_per_decision",
     "final_fraction_of_optimal",
+    "final_gait_m_per_decision",
     "cumulative_regret_m",
     "decisions_per_second",
     "divergences",
@@ -50,6 +53,7 @@ def write_csv(comparison: Comparison, path: Path | str) -> None:
                     "" if r.decisions_to_forward is None else r.decisions_to_forward,
                     repr(r.final_speed),
                     repr(r.final_fraction),
+                    repr(r.final_gait_speed),
                     repr(r.cumulative_regret),
                     repr(r.decisions_per_second),
                     r.divergences,
@@ -109,7 +113,38 @@ def summary_markdown(comparison: Comparison) -> str:
         "conservative (≥ marks a capped median). Intervals: percentile bootstrap of the median, Wilson for "
         "the fraction reached. Regret = decisions · yardstick − distance travelled.",
     ]
+    lines += ["", above_yardstick_line(comparison)]
     return "\n".join(lines) + "\n"
+
+
+def above_yardstick_line(comparison: Comparison) -> str:
+    """Whether any run's final gait beat the yardstick, measured over the yardstick's own window."""
+    above = comparison.above_yardstick
+    if not above:
+        return (
+            f"No run ended above the yardstick: every final greedy gait, run over the yardstick's steady window, "
+            f"is at most {1000 * comparison.yardstick:.3f} mm/decision."
+        )
+    best = max(above, key=lambda r: r.final_gait_speed)
+    runs = ", ".join(f"{r.agent} seed {r.seed}" for r in above)
+    return (
+        f"**{len(above)} run(s) ended above the yardstick** ({runs}; best {1000 * best.final_gait_speed:.3f} "
+        f"against {1000 * comparison.yardstick:.3f} mm/decision): the oracle missed their gaits, so the "
+        "percentages above are too high. Feed them back with `crawler optimal --candidate above_yardstick.json`."
+    )
+
+
+def write_above_yardstick(comparison: Comparison, path: Path | str) -> bool:
+    """Write the gaits of the runs above the yardstick as JSON (for `crawler optimal --candidate`); False
+    and no file when there are none."""
+    above = comparison.above_yardstick
+    if not above:
+        return False
+    entries = [
+        {"agent": r.agent, "seed": r.seed, "steady_speed": r.final_gait_speed, "gait": r.final_gait} for r in above
+    ]
+    write_text_atomically(Path(path), json.dumps(entries, indent=1))
+    return True
 
 
 def plot_curves(comparison: Comparison, path: Path | str) -> None:
