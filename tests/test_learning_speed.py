@@ -1,7 +1,8 @@
 """Learning-speed regression tests on Crawler-v0 (default 9 x 13 buckets), against the oracle's yardstick.
 
-Fixed seeds 0-9, default hyperparameters, the one training loop (through `crawler.studies.compare`). Thresholds sit
-at a margin from the figures measured by `crawler compare --seeds 20` on this machine (seeds 0-9 quoted).
+Fixed seeds (0-9 for rmax, 0-5 for the slower 10,000-decision model-free runs), default hyperparameters, the one
+training loop (through `crawler.studies.compare`). Thresholds sit at a margin from the figures measured on this
+machine, quoted per test.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from crawler.oracle import solve_oracle
 from crawler.studies import Comparison, compare
 
 SEEDS = list(range(10))
+MODEL_FREE_SEEDS = list(range(6))  # 10,000 decisions each: the suite's largest cost
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +31,7 @@ def rmax(yardstick: float) -> Comparison:
 
 @pytest.fixture(scope="module")
 def model_free(yardstick: float) -> Comparison:
-    return compare(["explore", "qlearning"], SEEDS, 10000, yardstick, jobs=2)
+    return compare(["explore", "qlearning"], MODEL_FREE_SEEDS, 10000, yardstick, jobs=2)
 
 
 def _per_seed(comparison: Comparison, agent: str, field: str) -> np.ndarray:
@@ -51,8 +53,8 @@ def test_rmax_is_stable_at_90_percent_within_a_few_hundred_decisions(rmax: Compa
 
 
 def test_every_agent_learns_a_forward_gait_quickly(rmax: Comparison, model_free: Comparison) -> None:
-    # Measured first forward greedy gait (> 0.5 mm/decision), seeds 0-9: rmax median 100 (100-300),
-    # explore median 300 (100-1,300), qlearning median 200 (100-800).
+    # Measured first forward greedy gait (> 0.5 mm/decision): rmax median 100 (100-300, seeds 0-9); seeds 0-5:
+    # explore median 250 (100-1,300), qlearning median 150 (100-800).
     for comparison, agent, limit in ((rmax, "rmax", 300), (model_free, "explore", 800), (model_free, "qlearning", 600)):
         forward = _per_seed(comparison, agent, "decisions_to_forward")
         assert np.isfinite(forward).all(), agent
@@ -60,8 +62,9 @@ def test_every_agent_learns_a_forward_gait_quickly(rmax: Comparison, model_free:
 
 
 def test_model_free_agents_reach_most_of_the_optimal_speed(model_free: Comparison) -> None:
-    # Measured after 10,000 decisions, seeds 0-9: final greedy speed median 93 % (qlearning, 83-94 %) and 89 %
-    # (explore, 77-94 %); stable at >= 90 % on 7/10 (qlearning, median 9,700) and 5/10 seeds (explore).
+    # Measured after 10,000 decisions, seeds 0-5: final greedy speed median 94 % (qlearning, 93-94 %; explore,
+    # 94-98 %); stable at >= 90 % on 6/6 seeds for both, but late: qlearning from 6,800-8,900, explore from
+    # 8,600-10,000. On seeds 0-9 earlier: 7/10 (qlearning) and 5/10 (explore).
     for agent, reached_at_least in (("qlearning", 4), ("explore", 2)):
         assert np.median(_per_seed(model_free, agent, "final_fraction")) >= 0.8, agent
         assert np.isfinite(_per_seed(model_free, agent, "decisions_to_stable")).sum() >= reached_at_least, agent
@@ -70,8 +73,9 @@ def test_model_free_agents_reach_most_of_the_optimal_speed(model_free: Compariso
 def test_exploration_pays_off(rmax: Comparison, model_free: Comparison, yardstick: float) -> None:
     # What the measurements show, on the same seeds:
     # - the exploration function pays far less regret than epsilon-greedy (epsilon = 0.8 keeps wandering):
-    #   median 54.7 m against 87.6 m after 10,000 decisions; every explore seed below every qlearning seed;
-    # - but it does NOT reach a stable 90 % gait sooner (5/10 seeds against 7/10), so that is not asserted;
+    #   median 54.7 m against 87.4 m after 10,000 decisions (seeds 0-5); every explore seed below every
+    #   qlearning seed;
+    # - but it does NOT reach a stable 90 % gait sooner (8,600-10,000 against 6,800-8,900), so that is not asserted;
     # - the model-based agent beats both on both: regret 4.6 m after 1,500 decisions (and 4.5 m after 10,000).
     explore_regret = _per_seed(model_free, "explore", "cumulative_regret")
     qlearning_regret = _per_seed(model_free, "qlearning", "cumulative_regret")

@@ -20,12 +20,13 @@ from crawler.studies import run_cells
 SEEDS = [0, 1, 2, 3]
 
 # variant: (environment, rmax's training decisions, the lowest median final fraction seen less a margin)
-# Measured, final gaits over the steady window (mm/decision):
-# - mass × 2, 3000 decisions: yardstick 7.961 (the model's best 12-move cycle); rmax seeds 0-2 end at 7.509,
-#   7.943, 7.961 (94-100 %).
+# Measured, final gaits over the steady window (mm/decision), seeds 0-3:
+# - mass × 2, 3000 decisions: yardstick 7.961 (the model's best 12-move cycle); rmax ends at 7.509, 7.943,
+#   7.961, 7.480 (median 97 %).
 # - 17 × 25, 6000 decisions: yardstick 4.757 (a 20-move 3 × 7 stroke found by the local search; the best
-#   model gait, 4.684, is a 2 × 6 one); rmax seeds 0-2 end at 4.427, 4.414, 4.274 (90-93 %), run from
+#   model gait, 4.684, is a 2 × 6 one); rmax ends at 4.427, 4.414, 4.274, 4.302 (median 92 %), run from
 #   their loops' entry states. On seeds 100-104 with 12,000 decisions two rmax runs reach 4.757 itself.
+# Cost on a slow day of this 2-core machine: mass × 2 57 s of oracle + 65 s of training, 17 × 25 235 s + 187 s.
 VARIANTS = {
     "mass2": (EnvConfig(mass_scale=2.0), 3000, 0.85),
     "17x25": (EnvConfig(arm_buckets=17, hand_buckets=25), 6000, 0.8),
