@@ -1,5 +1,6 @@
-"""Tabular learners for the crawler and any Gymnasium task with Discrete spaces (numpy only):
-epsilon-greedy Q-learning, exploration-function Q-learning and an optimistic model-based agent.
+"""Learners for the crawler and any Gymnasium task with Discrete spaces (numpy only): tabular epsilon-greedy
+Q-learning, exploration-function Q-learning and an optimistic model-based agent; linear approximate
+Q-learning, least-squares policy iteration and hill-climbing policy search over a feature matrix the task gives.
 
 Why the defaults are what they are, with the measurements behind them: ``docs/learners.md``.
 
@@ -14,13 +15,22 @@ import inspect
 import re
 from typing import Any
 
+import numpy as np
+
 from learners.base import Agent, InvalidMaskError, LearnerConfigError, NonFiniteRewardError
 from learners.exploration import ExplorationQAgent
+from learners.features import check_features, onehot_features
+from learners.linear import ApproxQAgent, FeatureAgent
+from learners.lspi import LSPIAgent
 from learners.model_based import OptimisticModelAgent
+from learners.policy_search import PolicySearchAgent
 from learners.qlearning import QLearningAgent
 from learners.td import TDAgent
 
-AGENTS: dict[str, type[Agent]] = {cls.name: cls for cls in (QLearningAgent, ExplorationQAgent, OptimisticModelAgent)}
+AGENTS: dict[str, type[Agent]] = {
+    cls.name: cls
+    for cls in (QLearningAgent, ExplorationQAgent, OptimisticModelAgent, ApproxQAgent, LSPIAgent, PolicySearchAgent)
+}
 
 
 def hyperparameter_names(agent_class: type[Agent]) -> list[str]:
@@ -33,8 +43,13 @@ def hyperparameter_names(agent_class: type[Agent]) -> list[str]:
     return [p.name for p in parameters if p.kind is inspect.Parameter.KEYWORD_ONLY]
 
 
-def make_agent(name: str, n_states: int, n_actions: int, **hyperparameters: Any) -> Agent:
+def make_agent(
+    name: str, n_states: int, n_actions: int, features: np.ndarray | None = None, **hyperparameters: Any
+) -> Agent:
     """Build the agent registered as ``name`` in ``AGENTS`` with ``hyperparameters`` (see ``hyperparameter_names``).
+
+    ``features`` is the (n_states, n_actions, n_features) matrix of a feature agent (``FeatureAgent``:
+    approx, lspi); None gives them one-hot features. The tabular agents take none.
 
     ``reward_bound`` (explore, rmax) must come from the task: an upper bound on the reward of one
     step. Its default, 1.0, only suits tasks whose rewards are 0 or 1; on any other scale the agents
@@ -53,6 +68,10 @@ def make_agent(name: str, n_states: int, n_actions: int, **hyperparameters: Any)
         raise LearnerConfigError(
             f"unknown hyperparameter(s) {', '.join(unknown)} for agent {name!r}; valid: {', '.join(valid)}"
         )
+    if issubclass(agent_class, FeatureAgent):
+        return agent_class(n_states, n_actions, features, **hyperparameters)
+    if features is not None:
+        raise LearnerConfigError(f"agent {name!r} is tabular and takes no feature matrix")
     return agent_class(n_states, n_actions, **hyperparameters)
 
 
@@ -118,14 +137,20 @@ def hyperparameter_docs(agent_class: type[Agent], *, full: bool = False) -> dict
 __all__ = [
     "AGENTS",
     "Agent",
+    "ApproxQAgent",
     "ExplorationQAgent",
+    "FeatureAgent",
     "InvalidMaskError",
+    "LSPIAgent",
     "LearnerConfigError",
     "NonFiniteRewardError",
     "OptimisticModelAgent",
+    "PolicySearchAgent",
     "QLearningAgent",
     "TDAgent",
+    "check_features",
     "hyperparameter_docs",
     "hyperparameter_names",
     "make_agent",
+    "onehot_features",
 ]

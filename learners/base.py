@@ -379,11 +379,16 @@ class Agent(ABC):
             target = found[state["agent"]]
         config = dict(state.get("config", {}))
         try:
-            agent = target(config.pop("n_states"), config.pop("n_actions"), **config)
+            agent = target._build_from_checkpoint(config, state)
         except (KeyError, TypeError) as error:
             raise LearnerConfigError(f"checkpoint config does not fit {target.__name__}: {error}") from error
         agent.load_state_dict(state)
         return agent
+
+    @classmethod
+    def _build_from_checkpoint(cls, config: dict[str, Any], state: dict[str, Any]) -> Agent:
+        """A fresh agent of this class for a checkpoint's ``config`` (sizes and hyperparameters), to load into."""
+        return cls(config.pop("n_states"), config.pop("n_actions"), **config)
 
     def __repr__(self) -> str:
         settings = ", ".join(f"{key}={value!r}" for key, value in self.hyperparameters().items())

@@ -17,6 +17,18 @@ def check_bonus_scale(name: str, value: Any) -> float | None:
     return None if value is None else BONUS(name, value)
 
 
+def resolve_bonus_scale(checked: dict[str, Any], fraction: int) -> dict[str, Any]:
+    """Set a default ``k`` (None) to ``reward_bound / (fraction * (1 - gamma))``: 1/fraction of the largest Q."""
+    if checked["k"] is None:
+        default_k = checked["reward_bound"] / (fraction * (1.0 - checked["gamma"]))
+        if not default_k < 1e300:  # the bonus must stay finite when added to Q
+            raise LearnerConfigError(
+                f"reward_bound / ({fraction} (1 - gamma)) overflows; use a smaller reward_bound or set k"
+            )
+        checked["k"] = default_k
+    return checked
+
+
 class ExplorationQAgent(TDAgent):
     """Count-based optimistic Q-learning.
 
@@ -60,14 +72,7 @@ class ExplorationQAgent(TDAgent):
         super().__init__(n_states, n_actions, locals(), seed=seed, **td_settings)
 
     def _resolve_hyperparameters(self, checked: dict[str, Any]) -> dict[str, Any]:
-        if checked["k"] is None:
-            default_k = checked["reward_bound"] / (4.0 * (1.0 - checked["gamma"]))
-            if not default_k < 1e300:  # the bonus must stay finite when added to Q
-                raise LearnerConfigError(
-                    "reward_bound / (4 (1 - gamma)) overflows; use a smaller reward_bound or set k"
-                )
-            checked["k"] = default_k
-        return checked
+        return resolve_bonus_scale(checked, 4)
 
     def _bootstrap_values(self, state: int) -> np.ndarray:
         """``f(state, .) = Q + k / (N + 1)``: what the TD target maxes over, and what ``act`` maximises."""

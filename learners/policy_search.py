@@ -1,0 +1,144 @@
+"""Hill-climbing policy search over the weights of a linear Q-function: a short approximate Q-learning phase,
+then perturb a few weights, run the greedy policy they give, keep the change if it earned more and revert it
+if not. Every decision spent evaluating is a decision of the agent, so its cost compares with any learner's.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import ClassVar
+
+import numpy as np
+
+from learners.base import Checker, check_int, check_real
+from learners.linear import ApproxQAgent, FeatureAgent
+
+
+class PolicySearchAgent(ApproxQAgent):
+    """Approximate Q-learning for ``learn_decisions``, then hill climbing on its weights by executed reward.
+
+    After the learning phase the agent acts greedily on candidate weights for windows of ``settle_decisions``
+    + ``evaluation_decisions`` decisions and scores a window by its mean reward after the settling part (a
+    continuing task: each window starts where the last one left the robot, so the policy first settles into
+    its loop). The first window scores the learnt weights. Each later window scores the best weights so far
+    with ``weights_per_step`` of them perturbed by Gaussian noise of ``perturbation`` times the mean
+    magnitude of the nonzero weights; the candidate is kept if it scored more than the best, else dropped.
+    The best weights are re-scored every ``rescore_every`` windows and the score kept is the mean, so one
+    lucky window cannot lock the search. Greedy actions use the best weights.
+
+    The policy is what is optimised, not a fit to values: a gait a Q-function ranks wrongly can still be
+    found, and nothing stops the search from beating a yardstick taken from a model.
+
+    Arguments (``features`` positional, the rest keyword-only; ``seed`` as for ``Agent``; ``feature_set``,
+    ``alpha``, ``gamma``, ``k``, ``reward_bound``, ``epsilon`` as for ``ApproxQAgent``, used in the learning
+    phase):
+        learn_decisions: decisions of approximate Q-learning before the search, >= 0. Default 1000: on the
+            crawler approx has a forward gait well below the optimum by then (about 70-80 %), which leaves the
+            search a gap to close.
+        settle_decisions: decisions at the start of each window that are not scored, >= 0. Default 10: a
+            crawler gait of up to 10 moves reaches its loop by then.
+        evaluation_decisions: scored decisions per window, >= 1. Default 30: two or more loops of a crawler
+            gait, so the score is the gait's speed rather than a part of it.
+        weights_per_step: weights perturbed per candidate, >= 1. Default 4: a few, as in the lecture's hill
+            climbing on feature weights.
+        perturbation: noise scale relative to the mean nonzero weight magnitude, > 0. Default 0.5.
+        rescore_every: windows between re-scorings of the best weights, >= 1. Default 5.
+    """
+
+    name: ClassVar[str] = "search"
+    _array_names: ClassVar[tuple[str, ...]] = (*ApproxQAgent._array_names, "best_weights", "search_scores")
+    _scalar_names: ClassVar[tuple[str, ...]] = (*ApproxQAgent._scalar_names, "window_decisions", "windows")
+    _hyperparameter_checks: ClassVar[dict[str, Checker]] = {
+        **ApproxQAgent._hyperparameter_checks,
+        "learn_decisions": partial(check_int, low=0),
+        "settle_decisions": partial(check_int, low=0),
+        "evaluation_decisions": partial(check_int, low=1),
+        "weights_per_step": partial(check_int, low=1),
+        "perturbation": partial(check_real, low=0.0, high=1e6, low_open=True),
+        "rescore_every": partial(check_int, low=1),
+    }
+
+    def __init__(
+        self,
+        n_states: int,
+        n_actions: int,
+        features: np.ndarray | None = None,
+        /,
+        *,
+        seed: int | None = None,
+        feature_set: str = "onehot",
+        alpha: float = 0.5,
+        gamma: float = 0.9,
+        k: float | None = None,
+        reward_bound: float = 1.0,
+        epsilon: float = 0.0,
+        learn_decisions: int = 1000,
+        settle_decisions: int = 10,
+        evaluation_decisions: int = 30,
+        weights_per_step: int = 4,
+        perturbation: float = 0.5,
+        rescore_every: int = 5,
+    ) -> None:
+        FeatureAgent.__init__(self, n_states, n_actions, features, locals(), seed=seed)
+        self._best_weights = self._weights.copy()
+        # [best score, its number of scorings (0: none yet), reward summed in the current window]
+        self._search_scores = np.zeros(3)
+        self.window_decisions = 0
+        self.windows = 0
+
+    @property
+    def searching(self) -> bool:
+        return self.decisions >= self.learn_decisions
+
+    def _choose(self, state: int, legal: np.ndarray) -> int:
+        if not self.searching:
+            return super()._choose(state, legal)
+        return self._argmax(self._values(state), legal)
+
+    def _greedy_table(self) -> np.ndarray:
+        if not self.searching:
+            return super()._greedy_table()
+        return self._features @ self._best_weights
+
+    def _learn(
+        self, state: int, action: int, reward: float, next_state: int, next_legal: np.ndarray | None, terminated: bool
+    ) -> None:
+        if not self.searching:
+            super()._learn(state, action, reward, next_state, next_legal, terminated)
+            self._best_weights = self._weights.copy()
+            return
+        self._counts[state, action] += 1
+        if self.window_decisions >= self.settle_decisions:
+            self._search_scores[2] += reward
+        self.window_decisions += 1
+        if self.window_decisions == self.settle_decisions + self.evaluation_decisions:
+            self._end_window()
+
+    def _end_window(self) -> None:
+        best, scorings, total = self._search_scores
+        score = total / self.evaluation_decisions
+        rescoring = self.windows == 0 or np.array_equal(self._weights, self._best_weights)
+        if rescoring:  # the best weights themselves: average their scores
+            best = score if scorings == 0 else (best * scorings + score) / (scorings + 1)
+            scorings += 1
+        elif scorings == 0 or score > best:
+            self._best_weights, best, scorings = self._weights.copy(), score, 1.0
+        self.windows += 1
+        self.window_decisions = 0
+        self._search_scores[:] = (best, scorings, 0.0)
+        self._weights = self._best_weights.copy()
+        if self.windows % self.rescore_every != 0:
+            self._perturb()
+        self._q_stale = True
+
+    def _perturb(self) -> None:
+        nonzero = np.abs(self._weights[self._weights != 0])
+        scale = self.perturbation * (float(nonzero.mean()) if nonzero.size else 1e-3)
+        chosen = self.rng.choice(self._weights.size, size=min(self.weights_per_step, self._weights.size), replace=False)
+        self._weights[chosen] += self.rng.normal(0.0, scale, size=chosen.size)
+
+    def exploration_level(self) -> float:
+        """The learning phase's mean bonus, then the best window's score (mean reward per decision)."""
+        if not self.searching:
+            return super().exploration_level()
+        return float(self._search_scores[0]) if self._search_scores[1] > 0 else 0.0
