@@ -43,8 +43,16 @@ def _heatmap(name: str, origin: str) -> rrb.TensorView:
     return rrb.TensorView(name=name, origin=origin, scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"))
 
 
-def training_blueprint(focus: Sequence[float]) -> rrb.Blueprint:
-    """3-D view of the robot (looking at `focus`) beside the learning curves, with the tables underneath."""
+def training_blueprint(focus: Sequence[float], feature_weights: bool = False) -> rrb.Blueprint:
+    """3-D view of the robot (looking at `focus`) beside the learning curves, with the tables underneath and,
+    for a feature agent (`feature_weights`), a bar chart of its weights."""
+    tables = [
+        _heatmap("max Q (arm x hand)", "/tables/max_q"),
+        _heatmap("visits (arm x hand)", "/tables/visits"),
+        _heatmap("greedy action: 0 arm up, 1 arm down, 2 hand up, 3 hand down", "/tables/greedy_action"),
+    ]
+    if feature_weights:
+        tables.append(rrb.BarChartView(name="feature weights w", origin="/tables/feature_weights"))
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
@@ -56,11 +64,7 @@ def training_blueprint(focus: Sequence[float]) -> rrb.Blueprint:
                     rrb.TimeSeriesView(name="cumulative regret (m)", origin="/metrics/cumulative_regret"),
                 ),
             ),
-            rrb.Horizontal(
-                _heatmap("max Q (arm x hand)", "/tables/max_q"),
-                _heatmap("visits (arm x hand)", "/tables/visits"),
-                _heatmap("greedy action: 0 arm up, 1 arm down, 2 hand up, 3 hand down", "/tables/greedy_action"),
-            ),
+            rrb.Horizontal(*tables),
             row_shares=[3, 2],
         ),
         # Open at the end of training (the learnt gait, whole curves); scrub back to watch it learn.
@@ -113,7 +117,7 @@ class Recording:
         self._torso = model.body("torso").id
         # Training recordings open at their last decision, so the camera goes where the robot ended up.
         self._focus_follows = timeline == "decision"
-        self._tables: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._tables: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]] = []
         self._scratch = mujoco.MjData(model)
         self._mjcf = MJCFLogger(model)
         self.stream.set_log_time_enabled(False)  # our own timelines say when; wall-clock time is noise here
@@ -176,17 +180,25 @@ class Recording:
                 self.send_scalars(f"metrics/{name}", index, array)
 
     def log_tables(
-        self, decision: int, q_values: np.ndarray, visits: np.ndarray, policy: np.ndarray, shape: tuple[int, int]
+        self,
+        decision: int,
+        q_values: np.ndarray,
+        visits: np.ndarray,
+        policy: np.ndarray,
+        shape: tuple[int, int],
+        weights: np.ndarray | None = None,
     ) -> None:
-        """Queue the Q-table (max over actions), visit counts and greedy action as arm x hand grids."""
-        self._tables.append(
-            (decision, q_values.max(axis=1).reshape(shape), visits.sum(axis=1).reshape(shape), policy.reshape(shape))
-        )
+        """Queue the Q-table (max over actions), visit counts and greedy action as arm x hand grids, and a
+        feature agent's weights."""
+        grids = (q_values.max(axis=1).reshape(shape), visits.sum(axis=1).reshape(shape), policy.reshape(shape))
+        self._tables.append((decision, *grids, None if weights is None else np.array(weights)))
 
     def flush_tables(self) -> None:
         """Log the queued table snapshots (every fifth evaluation and the last: a few per run, never per decision)."""
-        for decision, max_q, visits, policy in self._tables:
+        for decision, max_q, visits, policy, weights in self._tables:
             self.stream.set_time("decision", sequence=decision)
+            if weights is not None:
+                rr.log("tables/feature_weights", rr.BarChart(weights), recording=self.stream)
             for entity, grid, value_range in (
                 ("tables/max_q", max_q, (float(max_q.min()), float(max_q.max()))),
                 ("tables/visits", visits, (0.0, float(visits.max()))),

@@ -36,7 +36,7 @@ def _assert_same_run(first: Path, second: Path) -> None:
     assert (first / "metrics.csv").read_text() == (second / "metrics.csv").read_text()
 
 
-@pytest.mark.parametrize("agent", ["qlearning", "explore", "rmax"])
+@pytest.mark.parametrize("agent", ["qlearning", "explore", "rmax", "approx", "lspi"])
 def test_resumed_run_is_bit_identical_to_an_uninterrupted_one(tmp_path: Path, agent: str) -> None:
     straight = start_session(_config(agent, 400), tmp_path / "straight", record=False)
     assert straight.completed and straight.run.decision == 400

@@ -23,8 +23,15 @@ def add_parser(commands: Any) -> None:
         description=run.__doc__,
         epilog="hyperparameters for --set AGENT.NAME=VALUE: " + flags.hyperparameter_summary(),
     )
-    every = ",".join(reversed(list(learners.AGENTS)))
-    parser.add_argument("--agents", type=flags.text, default=every, help=f"comma-separated agents (default {every})")
+    tabular = ",".join(
+        name for name in reversed(list(learners.AGENTS)) if not issubclass(learners.AGENTS[name], learners.FeatureAgent)
+    )
+    parser.add_argument(
+        "--agents",
+        type=flags.text,
+        default=tabular,
+        help=f"comma-separated agents, from {', '.join(learners.AGENTS)} (default {tabular}, the tabular ones)",
+    )
     parser.add_argument("--seeds", type=flags.count(1), default=20, help="seeds per agent (default 20)")
     parser.add_argument(
         "--first-seed", type=flags.count(0), default=0, help="seeds are first-seed, first-seed+1, … (default 0)"

@@ -214,6 +214,22 @@ class CrawlerPhysics:
         hand_geom = self.model.geom("hand")
         return arm_len, float(2 * hand_geom.size[1] + hand_geom.size[0])
 
+    def hand_tip_positions(self, arm: np.ndarray, hand: np.ndarray) -> np.ndarray:
+        """(len(arm), 2) hand-tip (x, z) relative to the torso's origin, for joint angles (radians) with the
+        torso as the MJCF places it: forward kinematics on a scratch MjData, no physics stepped."""
+        scratch = mujoco.MjData(self.model)
+        geom, hand_body, torso = self.model.geom("hand").id, self.model.body("hand").id, self.model.body("torso").id
+        positions = np.empty((len(arm), 2))
+        for i, (arm_angle, hand_angle) in enumerate(zip(arm, hand, strict=True)):
+            scratch.qpos[self._arm], scratch.qpos[self._hand] = arm_angle, hand_angle
+            mujoco.mj_kinematics(self.model, scratch)
+            # The tip: the end of the hand geom's axis farther from the hand's hinge (any geom type has a z axis).
+            axis = scratch.geom_xmat[geom].reshape(3, 3)[:, 2] * self.model.geom_size[geom, 1]
+            ends = scratch.geom_xpos[geom] + np.array([axis, -axis])
+            tip = ends[np.argmax(np.linalg.norm(ends - scratch.xpos[hand_body], axis=1))]
+            positions[i] = (tip - scratch.xpos[torso])[[0, 2]]
+        return positions
+
     def is_finite(self) -> bool:
         d = self.data
         # Finite and not absurd: MuJoCo flags |qacc| > 1e10; a 1e3 m/s body is already lost.

@@ -11,13 +11,20 @@ from typing import Any
 import learners
 from crawler import schema
 from crawler.envs import N_ACTIONS, CrawlerEnv, EnvConfig
+from crawler.envs.features import FEATURE_SETS, feature_matrix
 from crawler.errors import CrawlerError
 from crawler.limits import check_decisions
 
+# The feature agents' features on the crawler (see crawler.envs.features), each the best of those measured for it
+# on seeds 100-101 (README, "Feature agents").
+DEFAULT_FEATURE_SETS = {"approx": "tiles+kinematic", "lspi": "fine_tiles+kinematic", "search": "tiles+kinematic"}
 DEFAULT_CHECKPOINT_INTERVAL = 1000  # decisions between a session's checkpoints (and one at the end)
 
 # Hyperparameters whose default the crawler derives from the environment rather than the learner's own.
-DERIVED_DEFAULTS = {"reward_bound": "from the robot: how far one bucket move can carry the body (max_step_reward)"}
+DERIVED_DEFAULTS = {
+    "reward_bound": "from the robot: how far one bucket move can carry the body (max_step_reward)",
+    "feature_set": f"{DEFAULT_FEATURE_SETS} on the crawler; any of {', '.join(FEATURE_SETS)}, joined by '+'",
+}
 
 
 @dataclass
@@ -110,14 +117,20 @@ def check_count(name: str, value: Any, low: int) -> int:
 
 def agent_for(env: CrawlerEnv, agent: str, seed: int | None = None, **hyperparameters: Any) -> learners.Agent:
     """The learner `agent` sized for `env`, with its optimism bound (`reward_bound`, for the agents that
-    take one) defaulting to `env.max_step_reward`: how far one bucket move can carry the body.
+    take one) defaulting to `env.max_step_reward`: how far one bucket move can carry the body, and a feature
+    agent's feature matrix built from `env` by its `feature_set` (default DEFAULT_FEATURE_SETS).
     """
     if agent not in learners.AGENTS:
         raise CrawlerError(f"unknown agent {agent!r}; choose one of {', '.join(learners.AGENTS)}")
-    if "reward_bound" in learners.hyperparameter_names(learners.AGENTS[agent]):  # see DERIVED_DEFAULTS
+    agent_class = learners.AGENTS[agent]
+    if "reward_bound" in learners.hyperparameter_names(agent_class):  # see DERIVED_DEFAULTS
         hyperparameters.setdefault("reward_bound", env.max_step_reward)
+    features = None
+    if issubclass(agent_class, learners.FeatureAgent):
+        hyperparameters.setdefault("feature_set", DEFAULT_FEATURE_SETS.get(agent, "tiles"))
+        features = feature_matrix(env, hyperparameters["feature_set"])
     try:
-        return learners.make_agent(agent, env.n_states, N_ACTIONS, seed=seed, **hyperparameters)
+        return learners.make_agent(agent, env.n_states, N_ACTIONS, features, seed=seed, **hyperparameters)
     except learners.LearnerConfigError as exc:
         raise CrawlerError(str(exc)) from None
 

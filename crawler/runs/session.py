@@ -13,8 +13,10 @@ import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
+import learners
 from crawler import stopping
 from crawler.atomic import write_text_atomically
 from crawler.errors import CrawlerError
@@ -74,7 +76,8 @@ class _RecordingSink:
         run, env = self.run, self.run.env
         policy = run.last_policy if run.last_policy is not None else run.greedy_policy()
         shape = (env.arm_buckets, env.hand_buckets)
-        self.recording.log_tables(run.decision, run.agent.q_values(), run.agent.visit_counts(), policy, shape)
+        weights = run.agent.weights() if isinstance(run.agent, learners.FeatureAgent) else None
+        self.recording.log_tables(run.decision, run.agent.q_values(), run.agent.visit_counts(), policy, shape, weights)
         self.tables_at = run.decision
 
     def close(self) -> None:
@@ -162,7 +165,8 @@ def _train(
         recording_id = folder.read_document().get("recording_id", str(uuid.uuid4()))
         try:
             path = folder.recording_file(run.decision)
-            recording = Recording(path, run.env.physics.model, recording_id, training_blueprint)
+            blueprint = partial(training_blueprint, feature_weights=isinstance(run.agent, learners.FeatureAgent))
+            recording = Recording(path, run.env.physics.model, recording_id, blueprint)
         except BaseException:
             run.close()
             folder.release()

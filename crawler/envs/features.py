@@ -1,0 +1,103 @@
+"""Feature matrices φ(s, a) of a crawler, for the linear learners: one-hot, tile coding over the (arm angle, hand
+angle) plane (coarse and fine), and kinematic features from the MJCF's forward kinematics. `feature_matrix`
+builds a named set; "tiles+kinematic" concatenates sets.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import learners
+from crawler.envs.actions import N_ACTIONS
+from crawler.envs.crawler_env import CrawlerEnv
+from crawler.errors import CrawlerError
+
+# Tile coding: TILINGS offset grids of TILES x TILES over the arm x hand angle ranges, one set per action;
+# "fine_tiles" has FINE_TILES x FINE_TILES.
+TILINGS = 8
+TILES = 4
+FINE_TILES = 8
+# The hand tip counts as planted below this height over the floor (torso level), in metres: the tip capsule's
+# radius is 12 mm, and the torso pitches a little when the hand pushes.
+PLANTED_HEIGHT = 0.02
+
+
+def tile_features(env: CrawlerEnv, tilings: int = TILINGS, tiles: int = TILES) -> np.ndarray:
+    """(n_states, 4, 4 · tilings · (tiles + 1)²) binary tile codes of each state's angles, per action.
+
+    The angles are scaled to [0, 1] over the bucket ranges, so the tiles are the same whatever the bucket
+    count: a finer grid puts more states in each tile, and what is learnt about one spreads to its neighbours.
+    Tiling t is shifted by (1, 3) · t / tilings of a tile (Sutton and Barto's asymmetric offsets).
+    """
+    arm = (env.arm_angles - env.arm_angles[0]) / (env.arm_angles[-1] - env.arm_angles[0])
+    hand = (env.hand_angles - env.hand_angles[0]) / (env.hand_angles[-1] - env.hand_angles[0])
+    per_tiling = (tiles + 1) ** 2
+    per_action = tilings * per_tiling
+    features = np.zeros((env.n_states, N_ACTIONS, N_ACTIONS * per_action))
+    for state in range(env.n_states):
+        arm_bucket, hand_bucket = env.buckets(state)
+        for tiling in range(tilings):
+            column = int(arm[arm_bucket] * tiles + tiling / tilings)
+            row = int(hand[hand_bucket] * tiles + (3 * tiling % tilings) / tilings)
+            index = tiling * per_tiling + column * (tiles + 1) + row
+            for action in range(N_ACTIONS):
+                features[state, action, action * per_action + index] = 1.0
+    return features
+
+
+def kinematic_features(env: CrawlerEnv) -> np.ndarray:
+    """(n_states, 4, 8) features with physical meaning, from forward kinematics at the bucket angles.
+
+    For a move from s to s' (the buckets after the action; an illegal one stays): a bias; the hand tip's height
+    over the floor before and after; whether it is planted before and after; its horizontal motion relative
+    to the torso; that motion while planted at both ends (a pull moves the body by about minus it); and the
+    change of height. Each is scaled by its largest magnitude over all pairs, to a common [-1, 1].
+    """
+    arm_buckets, hand_buckets = np.divmod(np.arange(env.n_states), env.hand_buckets)
+    tips = env.physics.hand_tip_positions(env.arm_angles[arm_buckets], env.hand_angles[hand_buckets])
+    floor = float(env.physics.model.body("torso").pos[2])  # the MJCF sets the torso on the floor
+    height = tips[:, 1] + floor
+    planted = (height < PLANTED_HEIGHT).astype(float)
+    columns = []
+    for action in range(N_ACTIONS):
+        after = np.array(
+            [env.state_index(*env.next_buckets(a, h, action)) for a, h in zip(arm_buckets, hand_buckets, strict=True)]
+        )
+        motion = tips[after, 0] - tips[:, 0]
+        columns.append(
+            [
+                np.ones(env.n_states),
+                height,
+                height[after],
+                planted,
+                planted[after],
+                motion,
+                motion * planted * planted[after],
+                height[after] - height,
+            ]
+        )
+    features = np.transpose(np.array(columns), (2, 0, 1))  # (state, action, feature)
+    scale = np.abs(features).reshape(-1, features.shape[2]).max(axis=0)
+    return features / np.where(scale > 0, scale, 1.0)
+
+
+FEATURE_SETS = {
+    "onehot": lambda env: learners.onehot_features(env.n_states, N_ACTIONS),
+    "tiles": tile_features,
+    "fine_tiles": lambda env: tile_features(env, tiles=FINE_TILES),
+    "kinematic": kinematic_features,
+}
+
+
+def feature_matrix(env: CrawlerEnv, feature_set: str) -> np.ndarray:
+    """The features named by `feature_set`: one of FEATURE_SETS, or several joined by "+" (concatenated)."""
+    names = feature_set.split("+") if isinstance(feature_set, str) else []
+    unknown = [name for name in names if name not in FEATURE_SETS]
+    if not names or unknown:
+        raise CrawlerError(
+            f"unknown feature set {feature_set!r}; choose from {', '.join(FEATURE_SETS)}, or join them with '+'"
+        )
+    try:
+        return np.concatenate([FEATURE_SETS[name](env) for name in names], axis=2)
+    except learners.LearnerConfigError as exc:
+        raise CrawlerError(str(exc)) from None
