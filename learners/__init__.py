@@ -49,7 +49,7 @@ def make_agent(
     """Build the agent registered as ``name`` in ``AGENTS`` with ``hyperparameters`` (see ``hyperparameter_names``).
 
     ``features`` is the (n_states, n_actions, n_features) matrix of a feature agent (``FeatureAgent``:
-    approx, lspi); None gives them one-hot features. The tabular agents take none.
+    approx, lspi, search); None gives them one-hot features. The tabular agents take none.
 
     ``reward_bound`` (explore, rmax) must come from the task: an upper bound on the reward of one
     step. Its default, 1.0, only suits tasks whose rewards are 0 or 1; on any other scale the agents
