@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from crawler.envs import EnvConfig
-from crawler.envs.features import TILINGS, feature_matrix, kinematic_features, tile_features
 from crawler.errors import CrawlerError
 from crawler.runs.config import agent_for
+from crawler.runs.features import TILINGS, feature_matrix, kinematic_features, tile_features
 
 
 @pytest.fixture(scope="module")

@@ -11,11 +11,11 @@ from typing import Any
 import learners
 from crawler import schema
 from crawler.envs import N_ACTIONS, CrawlerEnv, EnvConfig
-from crawler.envs.features import FEATURE_SETS, feature_matrix
 from crawler.errors import CrawlerError
 from crawler.limits import check_decisions
+from crawler.runs.features import FEATURE_SETS, feature_matrix
 
-# The feature agents' features on the crawler (see crawler.envs.features), each the best of those measured for it
+# The feature agents' features on the crawler (see crawler.runs.features), each the best of those measured for it
 # on seeds 100-101 (README, "Feature agents").
 DEFAULT_FEATURE_SETS = {"approx": "tiles+kinematic", "lspi": "fine_tiles+kinematic", "search": "tiles+kinematic"}
 DEFAULT_CHECKPOINT_INTERVAL = 1000  # decisions between a session's checkpoints (and one at the end)

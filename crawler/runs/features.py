@@ -1,6 +1,6 @@
-"""Feature matrices φ(s, a) of a crawler, for the linear learners: one-hot, tile coding over the (arm angle, hand
-angle) plane (coarse and fine), and kinematic features from the MJCF's forward kinematics. `feature_matrix`
-builds a named set; "tiles+kinematic" concatenates sets.
+"""Feature matrices φ(s, a) that a crawler robot gives the linear learners: one-hot, tile coding over the
+(arm angle, hand angle) plane (coarse and fine), and kinematic features from the MJCF's forward kinematics.
+`feature_matrix` builds a named set; "tiles+kinematic" concatenates sets.
 """
 
 from __future__ import annotations
@@ -8,8 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 import learners
-from crawler.envs.actions import N_ACTIONS
-from crawler.envs.crawler_env import CrawlerEnv
+from crawler.envs import N_ACTIONS, CrawlerEnv
 from crawler.errors import CrawlerError
 
 # Tile coding: TILINGS offset grids of TILES x TILES over the arm x hand angle ranges, one set per action;
