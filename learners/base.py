@@ -365,6 +365,19 @@ class Agent(ABC):
         elif array.dtype.kind == "f" and np.abs(array).max() > MAX_TABLE_VALUE:
             raise LearnerConfigError(f"checkpoint array {key!r} holds values beyond ±{MAX_TABLE_VALUE:g}")
 
+    @staticmethod
+    def _check_transition_counts(state: Any, exact: bool) -> None:
+        """A model-keeping agent's checkpoint: N(s,a) equals (``exact``) or is at least the sum over s' of
+        N(s,a,s'); run before anything is loaded."""
+        arrays = state.get("arrays") if isinstance(state, dict) else None
+        if isinstance(arrays, dict) and {"counts", "transition_counts"} <= set(arrays):
+            counts, transitions = np.asarray(arrays["counts"]), np.asarray(arrays["transition_counts"])
+            if transitions.ndim != 3 or transitions.shape[:2] != counts.shape:
+                raise LearnerConfigError("checkpoint counts and transition counts do not add up")
+            sums = transitions.sum(axis=2)
+            if (sums != counts).any() if exact else (sums > counts).any():
+                raise LearnerConfigError("checkpoint counts and transition counts do not add up")
+
     def _after_load(self) -> None:  # noqa: B027 - optional hook, deliberately empty here
         """Hook to rebuild derived (not checkpointed) data after ``load_state_dict``."""
 

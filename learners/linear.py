@@ -97,7 +97,7 @@ class FeatureAgent(Agent):
     def _values(self, state: int) -> np.ndarray:
         return self._features[state] @ self._weights
 
-    def _bonus(self, state: int) -> np.ndarray:
+    def _bonus(self, state: int | np.ndarray) -> np.ndarray:
         return self.k * (self._bonus_weights[state] @ (1.0 / (self._feature_counts + 1.0)))
 
     def _optimistic(self, state: int) -> np.ndarray:
@@ -137,8 +137,7 @@ class FeatureAgent(Agent):
         seen = np.flatnonzero(self._seen_states)
         if seen.size == 0:
             return float(self.k)
-        bonus = self.k * (self._bonus_weights[seen] @ (1.0 / (self._feature_counts + 1.0)))
-        return float(bonus[self._legal_masks[seen] != 0].mean())
+        return float(self._bonus(seen)[self._legal_masks[seen] != 0].mean())
 
 
 class ApproxQAgent(FeatureAgent):

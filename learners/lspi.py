@@ -109,15 +109,7 @@ class LSPIAgent(FeatureAgent):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """As `FeatureAgent.load_state_dict`, and N(s,a) must be at least the sum over s' of N(s,a,s') (terminated
         transitions have no next state)."""
-        arrays = state.get("arrays") if isinstance(state, dict) else None
-        if isinstance(arrays, dict) and {"counts", "transition_counts"} <= set(arrays):
-            counts, transitions = np.asarray(arrays["counts"]), np.asarray(arrays["transition_counts"])
-            if (
-                transitions.ndim != 3
-                or transitions.shape[:2] != counts.shape
-                or (transitions.sum(axis=2) > counts).any()
-            ):
-                raise LearnerConfigError("checkpoint counts and transition counts do not add up")
+        self._check_transition_counts(state, exact=False)
         super().load_state_dict(state)
 
     def lstd_system(self, policy: np.ndarray, prior: float | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -125,18 +117,22 @@ class LSPIAgent(FeatureAgent):
 
         ``prior`` weighs the virtual samples of never-tried pairs (default: the ``prior`` hyperparameter).
         """
-        prior = self.prior if prior is None else prior
+        weight, targets = self._sample_weights(prior)
         n_features = self._features.shape[2]
         phi = self._features.reshape(-1, n_features)
-        counts = self._counts.reshape(-1).astype(np.float64)
         # φ'_π of each pair, summed over its observed next states: N(s,a,s') @ φ(s', π(s')).
         next_phi = self._transition_counts.reshape(-1, self.n_states) @ self._features[np.arange(self.n_states), policy]
-        unseen = (self._counts.reshape(-1) == 0) & (self._legal_masks.reshape(-1) != 0)
-        virtual = prior * unseen
-        a_matrix = phi.T @ ((counts + (1.0 - self.gamma) * virtual)[:, None] * phi - self.gamma * next_phi)
+        a_matrix = phi.T @ (weight[:, None] * phi - self.gamma * next_phi)
         a_matrix[np.diag_indices(n_features)] += self.ridge
-        b_vector = phi.T @ (self._reward_sums.reshape(-1) + virtual * self.reward_bound)
-        return a_matrix, b_vector
+        return a_matrix, phi.T @ targets
+
+    def _sample_weights(self, prior: float | None) -> tuple[np.ndarray, np.ndarray]:
+        """Per flat pair: the weight of its φφᵀ term (visits, plus (1 - γ) · prior for a never-tried legal pair)
+        and its target sum (reward sum, plus prior · R_max for that virtual sample)."""
+        prior = self.prior if prior is None else prior
+        counts = self._counts.reshape(-1).astype(np.float64)
+        virtual = prior * ((counts == 0) & (self._legal_masks.reshape(-1) != 0))
+        return counts + (1.0 - self.gamma) * virtual, self._reward_sums.reshape(-1) + virtual * self.reward_bound
 
     def _greedy_in(self, q: np.ndarray) -> np.ndarray:
         masked = np.where(self._legal_masks != 0, q, -np.inf)
@@ -149,10 +145,7 @@ class LSPIAgent(FeatureAgent):
         gives w = Φᵀ (C Φᵀ + λI)⁻¹ r̃: a system over the (state, action) pairs with a sample or a virtual
         one, through the kernel K = Φ Φᵀ, whatever the number of features. Pairs with neither have x = 0.
         """
-        prior = self.prior if prior is None else prior
-        counts = self._counts.reshape(-1).astype(np.float64)
-        virtual = prior * ((counts == 0) & (self._legal_masks.reshape(-1) != 0))
-        weight = counts + (1.0 - self.gamma) * virtual
+        weight, targets = self._sample_weights(prior)
         active = np.flatnonzero(weight > 0)
         n_features = self._features.shape[2]
         if active.size == 0:
@@ -162,11 +155,10 @@ class LSPIAgent(FeatureAgent):
         system = weight[active, None] * self._kernel[np.ix_(active, active)]
         system -= self.gamma * (transitions @ self._kernel[np.ix_(next_pairs, active)])
         system[np.diag_indices(active.size)] += self.ridge
-        targets = self._reward_sums.reshape(-1)[active] + virtual[active] * self.reward_bound
         try:
-            dual = np.linalg.solve(system, targets)
+            dual = np.linalg.solve(system, targets[active])
         except np.linalg.LinAlgError:
-            dual = np.linalg.lstsq(system, targets, rcond=None)[0]
+            dual = np.linalg.lstsq(system, targets[active], rcond=None)[0]
         return self._features.reshape(-1, n_features)[active].T @ dual
 
     def _after_load(self) -> None:

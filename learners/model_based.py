@@ -128,15 +128,7 @@ class OptimisticModelAgent(Agent):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """As `Agent.load_state_dict`, and the model's counts must add up: N(s,a) = sum over s' of N(s,a,s')."""
-        arrays = state.get("arrays") if isinstance(state, dict) else None
-        if isinstance(arrays, dict) and {"counts", "transition_counts"} <= set(arrays):
-            counts, transitions = np.asarray(arrays["counts"]), np.asarray(arrays["transition_counts"])
-            if (
-                transitions.ndim != 3
-                or transitions.shape[:2] != counts.shape
-                or (transitions.sum(axis=2) != counts).any()
-            ):
-                raise LearnerConfigError("checkpoint counts and transition counts do not add up")
+        self._check_transition_counts(state, exact=True)
         super().load_state_dict(state)
 
     def _after_load(self) -> None:

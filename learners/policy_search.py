@@ -105,7 +105,8 @@ class PolicySearchAgent(ApproxQAgent):
     ) -> None:
         if not self.searching:
             super()._learn(state, action, reward, next_state, next_legal, terminated)
-            self._best_weights = self._weights.copy()
+            if self.decisions + 1 == self.learn_decisions:  # the learnt weights start the search
+                self._best_weights = self._weights.copy()
             return
         self._counts[state, action] += 1
         if self.window_decisions >= self.settle_decisions:
