@@ -348,7 +348,8 @@ class Agent(ABC):
 
     def _check_array_values(self, key: str, array: np.ndarray) -> None:
         """Values a table of this agent can hold: counts non-negative and far from int64 overflow, masks 0/1
-        with a legal action per state, policies valid actions, values within `MAX_TABLE_VALUE`."""
+        with a legal action per state, policies valid actions, state records valid states or -1, values
+        within `MAX_TABLE_VALUE`."""
         if array.size == 0:
             return
         if key.endswith("policy"):
@@ -359,6 +360,9 @@ class Agent(ABC):
                 raise LearnerConfigError(f"checkpoint array {key!r} must hold only 0 and 1")
             if key == "legal_masks" and not array.any(axis=-1).all():
                 raise LearnerConfigError("checkpoint array 'legal_masks' has a state with no legal action")
+        elif key.endswith("states"):  # a record of states visited, -1 where there is none yet
+            if array.min() < -1 or array.max() >= self.n_states:
+                raise LearnerConfigError(f"checkpoint array {key!r} holds states outside [-1, {self.n_states})")
         elif array.dtype.kind in "iu":
             if array.min() < 0 or array.max() > MAX_COUNT:
                 raise LearnerConfigError(f"checkpoint array {key!r} holds counts outside [0, {MAX_COUNT:.0e}]")

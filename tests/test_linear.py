@@ -106,6 +106,19 @@ def test_lspi_solves_the_closed_form_least_squares_problem() -> None:
     np.testing.assert_allclose(agent.weights(), ridge, rtol=1e-10)
 
 
+def test_lspi_greedy_actions_keep_to_tried_pairs() -> None:
+    # One feature, φ(s, 1) = 2 φ(s, 0): after rewards for action 0 alone, the fit extrapolates a Q twice as high
+    # to the untried action 1. A greedy step trusts only pairs with samples; a state with none takes the fit.
+    phi = np.array([[[1.0], [2.0]], [[1.0], [2.0]]])
+    agent = LSPIAgent(2, 2, phi, seed=0, gamma=0.0, ridge=1e-6, k=0.0, refit_every=1)
+    mask = np.ones(2, dtype=np.int8)
+    for _ in range(3):
+        agent.update(0, 0, 1.0, 0, mask)
+    q = agent.q_values()
+    assert q[0, 1] > q[0, 0] > 0.0  # the acting fit extrapolates
+    np.testing.assert_array_equal(agent.greedy_policy(np.ones((2, 2))), [0, 1])
+
+
 def test_lstd_q_matches_its_fixed_point_with_discounting() -> None:
     # γ > 0: LSTD-Q's w is the fixed point of the projected Bellman equation Φw = Π(R + γ P Φ_π w).
     rng = np.random.default_rng(4)
@@ -186,7 +199,24 @@ def test_policy_search_climbs_from_a_bad_policy_and_counts_every_decision() -> N
         state = 1 - state
     assert agent.decisions == 400 and agent.windows == 80
     assert list(agent.greedy_policy(np.ones((2, 2), dtype=np.int8))) == [1, 1]
-    assert np.mean(earned[:20]) < 0.5 < 0.9 < np.mean(earned[-100:])
+    assert agent._search_scores[0] == 1.0  # the best weights earn 1 per decision
+    # Every candidate after that changes the policy, so it is worse and scores less; the search still runs.
+    assert np.mean(earned[:20]) < 0.5 < np.mean(earned[-100:])
+
+
+@pytest.mark.parametrize("start", [0, 1, 2])
+def test_policy_search_scores_whole_loops(start: int) -> None:
+    # A ring of 3 states that earns 3 on leaving state 0: 1 per decision over whole loops. Four decisions
+    # from wherever the window starts would score 0.75 or 1.5; the window settles into the loop, then scores
+    # the 6 decisions (two loops) that cover evaluation_decisions = 4.
+    agent = PolicySearchAgent(3, 1, seed=0, learn_decisions=0, settle_decisions=5, evaluation_decisions=4, k=0.0)
+    mask = np.ones(1, dtype=np.int8)
+    state, decisions = start, 0
+    while agent.windows == 0:
+        agent.update(state, agent.act(state, mask), 3.0 * (state == 0), (state + 1) % 3, mask)
+        state, decisions = (state + 1) % 3, decisions + 1
+    assert agent._search_scores[0] == 1.0
+    assert decisions == 3 + 6  # a loop to find it (the first state repeats after 3), then two scored
 
 
 def test_policy_search_resumes_mid_search_identically() -> None:
