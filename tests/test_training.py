@@ -63,7 +63,9 @@ def test_signal_mid_run_saves_and_resume_matches_a_straight_run(tmp_path: Path, 
     run_dir = tmp_path / "interrupted"
     process = _crawler("train", *flags, "--decisions", "100000", "--run-dir", str(run_dir), cwd=tmp_path)
     deadline = time.time() + 60
-    while not (run_dir / "checkpoint.npz").exists() and time.time() < deadline:
+    # The recording is opened after the first checkpoint, just before the first decision: on a loaded machine
+    # that takes seconds, so wait for it rather than for the checkpoint.
+    while not (run_dir / "recording.rrd").exists() and time.time() < deadline:
         time.sleep(0.1)
     time.sleep(1.5)  # well into training
     process.send_signal(signum)

@@ -160,35 +160,36 @@ def _train(
     checkpoint_interval: int,
     on_progress: ProgressCallback | None,
 ) -> SessionResult:
-    sink = None
-    if record:
-        recording_id = folder.read_document().get("recording_id", str(uuid.uuid4()))
-        try:
-            path = folder.recording_file(run.decision)
-            blueprint = partial(training_blueprint, feature_weights=isinstance(run.agent, learners.FeatureAgent))
-            recording = Recording(path, run.env.physics.model, recording_id, blueprint)
-        except BaseException:
-            run.close()
-            folder.release()
-            raise
-        sink = _RecordingSink(recording, run)
-
-    def save() -> None:
-        if sink is not None:
-            sink.recording.flush_tables()
-        run.save_checkpoint(folder.checkpoint_file)
-        write_text_atomically(folder.metrics_file, run.metrics_csv())
-
-    def on_evaluation(row: EvaluationRow) -> None:
-        if sink is not None:
-            sink.on_evaluation(row)
-        if on_progress is not None:
-            on_progress(run, row)
-
-    start_decision = run.decision
-    began = time.perf_counter()
-    # Deferred through the final save, so a second Ctrl-C cannot cut it short.
+    # Deferred from before the recording opens through the final save: a signal while the recording opens
+    # stops the run at its first decision with the resume line, and a second Ctrl-C cannot cut the save short.
     with stopping.stops_deferred():
+        sink = None
+        if record:
+            recording_id = folder.read_document().get("recording_id", str(uuid.uuid4()))
+            try:
+                path = folder.recording_file(run.decision)
+                blueprint = partial(training_blueprint, feature_weights=isinstance(run.agent, learners.FeatureAgent))
+                recording = Recording(path, run.env.physics.model, recording_id, blueprint)
+            except BaseException:
+                run.close()
+                folder.release()
+                raise
+            sink = _RecordingSink(recording, run)
+
+        def save() -> None:
+            if sink is not None:
+                sink.recording.flush_tables()
+            run.save_checkpoint(folder.checkpoint_file)
+            write_text_atomically(folder.metrics_file, run.metrics_csv())
+
+        def on_evaluation(row: EvaluationRow) -> None:
+            if sink is not None:
+                sink.on_evaluation(row)
+            if on_progress is not None:
+                on_progress(run, row)
+
+        start_decision = run.decision
+        began = time.perf_counter()
         try:
             completed = run.run(
                 should_stop=lambda: stopping.stop_requested() is not None,
