@@ -41,3 +41,5 @@ def __getattr__(name: str) -> Any:
 
 if "Crawler-v0" not in registry:
     register(id="Crawler-v0", entry_point="crawler.envs.crawler_env:CrawlerEnv", max_episode_steps=1000)
+if "CrawlerClassic-v0" not in registry:
+    register(id="CrawlerClassic-v0", entry_point="crawler.envs.classic:ClassicCrawlerEnv", max_episode_steps=1000)

@@ -1,9 +1,11 @@
 """Crawler robots as Gymnasium environments: the MuJoCo simulator (`physics`), the bucket MDP on top of it
-(`crawler_env`), their settings (`config`), the four actions, hand-written gaits, and the one rollout that
-runs a fixed policy or gait and measures it.
+(`crawler_env`), the CS188 kinematic crawler (`classic`), the bucket grid both share (`grid`), their
+settings (`config`), the four actions, hand-written gaits, and the one rollout that runs a fixed policy or
+gait and measures it.
 """
 
 from crawler.envs.actions import ACTION_MOVES, ACTION_NAMES, ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP, N_ACTIONS
+from crawler.envs.classic import ClassicCrawlerEnv
 from crawler.envs.config import EnvConfig
 from crawler.envs.crawler_env import CrawlerEnv
 from crawler.envs.physics import CrawlerPhysics, default_xml_file
@@ -16,6 +18,7 @@ __all__ = [
     "HAND_DOWN",
     "HAND_UP",
     "N_ACTIONS",
+    "ClassicCrawlerEnv",
     "CrawlerEnv",
     "CrawlerPhysics",
     "EnvConfig",

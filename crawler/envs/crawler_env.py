@@ -15,10 +15,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from crawler.envs.actions import ACTION_MOVES, N_ACTIONS
+from crawler.envs.actions import N_ACTIONS
+from crawler.envs.grid import BucketGrid, check_bucket_count
 from crawler.envs.physics import CrawlerPhysics, default_xml_file, mujoco_warnings
 from crawler.errors import CrawlerError
-from crawler.limits import MAX_BUCKETS
 
 # After the minimum `control_period`, a decision checks for rest this often (simulated seconds).
 SETTLE_CHUNK_SECONDS = 0.05
@@ -29,7 +29,7 @@ MAX_DIVERGENCES_IN_A_ROW = 20
 MAX_STEPS_PER_DECISION = 25_000
 
 
-class CrawlerEnv(gym.Env):
+class CrawlerEnv(BucketGrid, gym.Env):
     r"""## Description
 
     A planar two-link crawler, after the Berkeley CS188 crawler, simulated in MuJoCo. A box torso lies on the
@@ -155,9 +155,8 @@ class CrawlerEnv(gym.Env):
         width: int = 320,
         height: int = 240,
     ) -> None:
-        for name, count in (("arm_buckets", arm_buckets), ("hand_buckets", hand_buckets)):
-            if not isinstance(count, (int, np.integer)) or isinstance(count, bool) or not 2 <= count <= MAX_BUCKETS:
-                raise CrawlerError(f"{name} must be an integer in [2, {MAX_BUCKETS}], got {count!r}")
+        arm_buckets = check_bucket_count("arm_buckets", arm_buckets)
+        hand_buckets = check_bucket_count("hand_buckets", hand_buckets)
         for name, value in (
             ("control_period", control_period),
             ("settle_limit", settle_limit),
@@ -196,10 +195,9 @@ class CrawlerEnv(gym.Env):
                 f"than the limit {MAX_STEPS_PER_DECISION:,}; use a shorter settle_limit or control_period"
             )
 
-        self.n_states = self.arm_buckets * self.hand_buckets
+        self._init_grid()
         self.observation_space = spaces.Discrete(self.n_states)
         self.action_space = spaces.Discrete(N_ACTIONS)
-        self.action_masks = self._all_action_masks()
 
         arm_len, hand_len = self.physics.limb_lengths()
         largest_step = max(np.diff(self.arm_angles).max(), np.diff(self.hand_angles).max())
@@ -231,52 +229,10 @@ class CrawlerEnv(gym.Env):
             )
         return np.radians(np.linspace(lo, hi, count))
 
-    def state_index(self, arm_bucket: int, hand_bucket: int) -> int:
-        """Observation index of (arm_bucket, hand_bucket)."""
-        return int(arm_bucket) * self.hand_buckets + int(hand_bucket)
-
-    def buckets(self, state: int) -> tuple[int, int]:
-        """(arm_bucket, hand_bucket) of an observation index."""
-        arm_bucket, hand_bucket = divmod(int(state), self.hand_buckets)
-        return arm_bucket, hand_bucket
-
-    def next_buckets(self, arm_bucket: int, hand_bucket: int, action: int) -> tuple[int, int]:
-        """Buckets after `action`; an illegal action leaves them unchanged."""
-        da, dh = ACTION_MOVES[action]
-        arm, hand = arm_bucket + da, hand_bucket + dh
-        if 0 <= arm < self.arm_buckets and 0 <= hand < self.hand_buckets:
-            return int(arm), int(hand)
-        return arm_bucket, hand_bucket
-
-    def _all_action_masks(self) -> np.ndarray:
-        masks = np.zeros((self.n_states, N_ACTIONS), dtype=np.int8)
-        for s in range(self.n_states):
-            a, h = self.buckets(s)
-            masks[s] = [a < self.arm_buckets - 1, a > 0, h < self.hand_buckets - 1, h > 0]
-        return masks
-
-    def action_mask(self, state: int | None = None) -> np.ndarray:
-        """Legal actions (np.int8, shape (4,)) in `state` (default: the current state)."""
-        if state is None:
-            state = self.state_index(self.arm_bucket, self.hand_bucket)
-        return self.action_masks[state].copy()
-
     # --- Gymnasium API ---
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]:
         super().reset(seed=seed)
-        options = options or {}
-        unknown = set(options) - {"arm_bucket", "hand_bucket"}
-        if unknown:
-            raise CrawlerError(f"unknown reset option(s) {sorted(unknown)}; use arm_bucket and hand_bucket")
-        arm_bucket = options.get("arm_bucket", self.arm_buckets // 2)
-        hand_bucket = options.get("hand_bucket", self.hand_buckets // 2)
-        for name, value, count in (
-            ("arm_bucket", arm_bucket, self.arm_buckets),
-            ("hand_bucket", hand_bucket, self.hand_buckets),
-        ):
-            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or not 0 <= value < count:
-                raise CrawlerError(f"reset option {name} must be an integer in [0, {count - 1}], got {value!r}")
-        self.arm_bucket, self.hand_bucket = int(arm_bucket), int(hand_bucket)
+        self.arm_bucket, self.hand_bucket = self._start_buckets(options)
         self._place_settled()
         return self.state_index(self.arm_bucket, self.hand_bucket), self._info(0.0, 0.0, False, True)
 
@@ -379,17 +335,12 @@ class CrawlerEnv(gym.Env):
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         """Restore a `get_state()` snapshot of an environment with the same model and discretisation."""
+        arm_bucket, hand_bucket = self._saved_buckets(state)
         try:
-            arm_bucket, hand_bucket = (int(b) for b in state["buckets"])
             divergences, unsettled = (int(c) for c in state["counters"])
             physics_state, settled = np.asarray(state["physics"]), np.asarray(state["settled_physics"])
         except (KeyError, TypeError, ValueError) as exc:
             raise CrawlerError(f"environment state is incomplete or malformed ({exc})") from None
-        if not (0 <= arm_bucket < self.arm_buckets and 0 <= hand_bucket < self.hand_buckets):
-            raise CrawlerError(
-                f"environment state has buckets ({arm_bucket}, {hand_bucket}), outside this "
-                f"{self.arm_buckets} × {self.hand_buckets} discretisation"
-            )
         self.physics.check_state(settled)
         self.physics.set_state(physics_state)
         self._settled_state = settled.copy()

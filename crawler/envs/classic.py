@@ -1,0 +1,330 @@
+"""`ClassicCrawlerEnv`: the Berkeley CS188 kinematic crawler, pure geometry in pixels, beside the physics one.
+
+Registered as `CrawlerClassic-v0`. The bucket grid, actions, masks and reset options are the physics
+robot's (`crawler.envs.grid`); only the reward differs: a closed-form displacement instead of MuJoCo.
+Re-implemented from the geometry of CS188's public `crawler.py` (`CrawlingRobot`), not from its code.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from crawler.envs.actions import N_ACTIONS
+from crawler.envs.grid import BucketGrid, check_bucket_count
+from crawler.errors import CrawlerError
+
+# The CS188 robot, in pixels: a body of BODY_WIDTH x BODY_HEIGHT resting on its rear lower corner, an arm
+# hinged at the body's top front corner, a hand at the arm's tip.
+BODY_WIDTH, BODY_HEIGHT = 80.0, 40.0
+ARM_LENGTH, HAND_LENGTH = 60.0, 40.0
+# Angle ranges the geometry accepts (degrees); the defaults are CS188's own limits.
+ARM_LIMITS, HAND_LIMITS = (-90.0, 90.0), (-180.0, 180.0)
+
+
+def hand_tip(arm_angle: np.ndarray | float, hand_angle: np.ndarray | float) -> tuple[Any, Any]:
+    """(x, y) of the hand tip from the body's rear lower corner, body level, y up; radians.
+
+    The hand angle is absolute (from the horizontal, as the arm's), not relative to the arm.
+    """
+    x = BODY_WIDTH + ARM_LENGTH * np.cos(arm_angle) + HAND_LENGTH * np.cos(hand_angle)
+    y = BODY_HEIGHT + ARM_LENGTH * np.sin(arm_angle) + HAND_LENGTH * np.sin(hand_angle)
+    return x, y
+
+
+def displacement(before: tuple[float, float], after: tuple[float, float]) -> float:
+    """How far the body moves forward (px) when the hand tip moves from `before` to `after` (`hand_tip`).
+
+    A tip below the floor line (y < 0) is planted: it stays put and the body, pivoting on its rear corner,
+    keeps that corner at the tip's distance d, so a shorter d pulls the body forward by the difference. A
+    tip in the air moves nothing. Where the tip crosses the floor, contact is where the straight chord
+    between the two tips meets y = 0.
+    """
+    (x0, y0), (x1, y1) = before, after
+    d0, d1 = math.hypot(x0, y0), math.hypot(x1, y1)
+    if y1 < 0:
+        if y0 <= 0:
+            return d0 - d1
+        return x0 + (x1 - x0) * y0 / (y0 - y1) - d1  # touches down on the way
+    if y0 >= 0:
+        return 0.0
+    return d0 - (x1 + (x0 - x1) * y1 / (y1 - y0))  # lifts off on the way
+
+
+class ClassicCrawlerEnv(BucketGrid, gym.Env):
+    r"""## Description
+
+    The kinematic crawler of Berkeley's CS188 course: a box body with a two-link arm whose tip, when it is
+    below the floor line, pulls the body along. There is no time, mass or friction: the reward of a move is
+    geometry (`displacement`), and it depends only on the (state, action) pair, so the bucket state is
+    exactly Markov and the optimal gait is an exact max-mean cycle of the bucket graph (3.466 px per
+    decision at 9 x 13, a 12-move cycle). A step costs a table lookup, so long runs are cheap.
+
+    ## Action Space
+
+    `Discrete(4)`, as `Crawler-v0`: 0 arm up, 1 arm down, 2 hand up, 3 hand down, one bucket each; an
+    action that would leave the range is illegal (`info["action_mask"]`) and, taken anyway, a no-op with
+    reward 0.
+
+    ## Observation Space
+
+    `Discrete(arm_buckets * hand_buckets)`, index `arm_bucket * hand_buckets + hand_bucket`, as
+    `Crawler-v0`. The arm angle is from the horizontal, raised positive; the hand angle is absolute (from
+    the horizontal too, not relative to the arm), folded down negative.
+
+    ## Rewards
+
+    The forward displacement of the body in the move, in **pixels**. `max_step_reward` is the largest
+    |reward| of any legal move (exact).
+
+    ## Starting State
+
+    The middle bucket state `(arm_buckets // 2, hand_buckets // 2)` — (4, 6) at 9 x 13 — or
+    `reset(options={"arm_bucket": i, "hand_bucket": j})`; the body at x = 0.
+
+    ## Episode End
+
+    Never terminates (continuing). `CrawlerClassic-v0` is registered with `max_episode_steps=1000`.
+
+    ## Info
+
+    | Key                | Meaning                                                   | Unit    |
+    |--------------------|-----------------------------------------------------------|---------|
+    | `x_position`       | body x (its rear corner) after the move                   | px      |
+    | `x_velocity`       | the move's displacement per decision (there is no time)   | px/decision |
+    | `arm_angle`, `hand_angle` | bucket angles after the move                       | degree  |
+    | `arm_bucket`, `hand_bucket` | bucket indices                                   |         |
+    | `action_mask`      | legal actions in the new state, `np.int8` shape (4,)      |         |
+    | `diverged`         | always False (no physics)                                 |         |
+    | `settled`          | always True                                               |         |
+    | `decision_seconds` | always 0.0 (no simulated time)                            | s       |
+    | `divergences`, `mujoco_warnings` | always 0                                    |         |
+
+    ## Arguments
+
+    ```python
+    import gymnasium, crawler
+    env = gymnasium.make("CrawlerClassic-v0", arm_buckets=17, hand_buckets=25)
+    ```
+
+    | Parameter         | Type           | Default     | Description                                           |
+    |-------------------|----------------|-------------|-------------------------------------------------------|
+    | `arm_buckets`     | int            | 9           | number of arm angle buckets (≥ 2)                     |
+    | `hand_buckets`    | int            | 13          | number of hand angle buckets (≥ 2)                    |
+    | `arm_range`       | (float, float) | (−30, 30)   | arm angles of the first and last bucket (°, within ±90) |
+    | `hand_range`      | (float, float) | (−150, 0)   | hand angles of the first and last bucket (°, within ±180) |
+    | `render_mode`     | str or None    | None        | `"rgb_array"` for a 2-D drawing that follows the body |
+    | `width`, `height` | int            | 320, 240    | frame size in pixels                                  |
+
+    ## Version History
+
+    * v0: first version.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        arm_buckets: int = 9,
+        hand_buckets: int = 13,
+        arm_range: tuple[float, float] = (-30.0, 30.0),
+        hand_range: tuple[float, float] = (-150.0, 0.0),
+        render_mode: str | None = None,
+        width: int = 320,
+        height: int = 240,
+    ) -> None:
+        self.arm_buckets = check_bucket_count("arm_buckets", arm_buckets)
+        self.hand_buckets = check_bucket_count("hand_buckets", hand_buckets)
+        self.arm_range = _check_range("arm_range", arm_range, ARM_LIMITS)
+        self.hand_range = _check_range("hand_range", hand_range, HAND_LIMITS)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise CrawlerError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        for name, size in (("width", width), ("height", height)):
+            if not isinstance(size, (int, np.integer)) or isinstance(size, bool) or not 16 <= size <= 4096:
+                raise CrawlerError(f"{name} must be an integer in [16, 4096] pixels, got {size!r}")
+        self.arm_angles = np.radians(np.linspace(*self.arm_range, self.arm_buckets))
+        self.hand_angles = np.radians(np.linspace(*self.hand_range, self.hand_buckets))
+        self._init_grid()
+        self.observation_space = spaces.Discrete(self.n_states)
+        self.action_space = spaces.Discrete(N_ACTIONS)
+        self.next_states, self.rewards = self._move_table()
+        self.max_step_reward = float(np.abs(self.rewards).max())
+        self.render_mode = render_mode
+        self.width, self.height = int(width), int(height)
+        # What the training loop and tools read on any crawler robot; nothing here can diverge or fail to settle.
+        self.divergences = 0
+        self.unsettled_decisions = 0
+        self.frame_callback = None
+        self.arm_bucket, self.hand_bucket = self.arm_buckets // 2, self.hand_buckets // 2
+        self.x_position = 0.0
+        self.decisions = 0
+        self._reset_done = False
+
+    def _move_table(self) -> tuple[np.ndarray, np.ndarray]:
+        """(next state, reward) of every (state, action); an illegal action stays, with reward 0."""
+        next_states = np.zeros((self.n_states, N_ACTIONS), dtype=np.int64)
+        rewards = np.zeros((self.n_states, N_ACTIONS))
+        for state in range(self.n_states):
+            arm, hand = self.buckets(state)
+            before = hand_tip(self.arm_angles[arm], self.hand_angles[hand])
+            for action in range(N_ACTIONS):
+                next_arm, next_hand = self.next_buckets(arm, hand, action)
+                next_states[state, action] = self.state_index(next_arm, next_hand)
+                if self.action_masks[state, action]:
+                    after = hand_tip(self.arm_angles[next_arm], self.hand_angles[next_hand])
+                    rewards[state, action] = displacement(before, after)
+        return next_states, rewards
+
+    def exact_model(self) -> tuple[np.ndarray, np.ndarray]:
+        """(S, A) next states and rewards (px), -inf reward on illegal pairs: the robot's model, exactly."""
+        return self.next_states.copy(), np.where(self.action_masks != 0, self.rewards, -np.inf)
+
+    # --- Gymnasium API ---
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]:
+        super().reset(seed=seed)
+        self.arm_bucket, self.hand_bucket = self._start_buckets(options)
+        self.x_position = 0.0
+        self.decisions = 0
+        self._reset_done = True
+        return self.state_index(self.arm_bucket, self.hand_bucket), self._info(0.0)
+
+    def step(self, action: int) -> tuple[int, float, bool, bool, dict]:
+        if not self._reset_done:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        action = int(action)
+        if not 0 <= action < N_ACTIONS:
+            raise CrawlerError(f"action must be 0..3 (arm up, arm down, hand up, hand down), got {action}")
+        state = self.state_index(self.arm_bucket, self.hand_bucket)
+        reward = float(self.rewards[state, action])
+        state = int(self.next_states[state, action])
+        self.arm_bucket, self.hand_bucket = self.buckets(state)
+        self.x_position += reward
+        self.decisions += 1
+        return state, reward, False, False, self._info(reward)
+
+    def _info(self, reward: float) -> dict[str, Any]:
+        return {
+            "x_position": self.x_position,
+            "x_velocity": reward,
+            "arm_angle": math.degrees(self.arm_angles[self.arm_bucket]),
+            "hand_angle": math.degrees(self.hand_angles[self.hand_bucket]),
+            "arm_bucket": self.arm_bucket,
+            "hand_bucket": self.hand_bucket,
+            "action_mask": self.action_mask(),
+            "diverged": False,
+            "settled": True,
+            "decision_seconds": 0.0,
+            "divergences": 0,
+            "mujoco_warnings": 0,
+        }
+
+    # --- what recordings and replays read ---
+    @property
+    def pose_size(self) -> int:
+        """Length of `pose()`: body x (px), body tilt, arm angle, hand angle (radians)."""
+        return 4
+
+    def pose(self) -> np.ndarray:
+        arm, hand = self.arm_angles[self.arm_bucket], self.hand_angles[self.hand_bucket]
+        return np.array([self.x_position, body_tilt(arm, hand), arm, hand])
+
+    def sim_time(self) -> float:
+        """Decisions since the last reset: the classic robot has no time, one move is one tick."""
+        return float(self.decisions)
+
+    # --- exact state, for checkpoints ---
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Everything needed to continue exactly (numpy arrays only)."""
+        if not self._reset_done:
+            raise gym.error.ResetNeeded("call reset() before get_state()")
+        return {
+            "buckets": np.array([self.arm_bucket, self.hand_bucket], dtype=np.int64),
+            "position": np.array([self.x_position]),
+            "counters": np.array([self.decisions], dtype=np.int64),
+        }
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore a `get_state()` snapshot of an environment with the same discretisation."""
+        arm_bucket, hand_bucket = self._saved_buckets(state)
+        try:
+            (x_position,) = (float(x) for x in state["position"])
+            (decisions,) = (int(c) for c in state["counters"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CrawlerError(f"environment state is incomplete or malformed ({exc})") from None
+        if not math.isfinite(x_position) or decisions < 0:
+            raise CrawlerError(f"environment state has position {x_position} and {decisions} decisions")
+        self.arm_bucket, self.hand_bucket = arm_bucket, hand_bucket
+        self.x_position, self.decisions = x_position, decisions
+        self._reset_done = True
+
+    # --- rendering ---
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        return draw(self.pose(), self.width, self.height)
+
+    def close(self) -> None:
+        pass
+
+
+def _check_range(name: str, angle_range: Any, limits: tuple[float, float]) -> tuple[float, float]:
+    try:
+        low, high = (float(a) for a in angle_range)
+    except (TypeError, ValueError):
+        raise CrawlerError(f"{name} must be two numbers (degrees), got {angle_range!r}") from None
+    if not (math.isfinite(low) and math.isfinite(high)) or low >= high:
+        raise CrawlerError(f"{name} must be (low, high) degrees with low < high, got {angle_range!r}")
+    if low < limits[0] or high > limits[1]:
+        raise CrawlerError(f"{name} {angle_range!r} leaves [{limits[0]:g}, {limits[1]:g}] degrees")
+    return low, high
+
+
+def body_tilt(arm_angle: float, hand_angle: float) -> float:
+    """The body's tilt (radians, front up) while the hand tip is planted: the body pivots on its rear
+    corner until the tip is on the floor. Drawing only; the reward does not depend on it."""
+    x, y = hand_tip(arm_angle, hand_angle)
+    return math.atan2(-y, x) if y < 0 else 0.0
+
+
+def draw(pose: np.ndarray, width: int, height: int) -> np.ndarray:
+    """An (height, width, 3) uint8 drawing of the robot at `pose`, the view centred on the body."""
+    x, tilt, arm, hand = (float(v) for v in pose)
+    scale = width / 320.0
+    corner = np.array([width * 0.3, height * 0.75])  # the body's rear corner on screen; the floor passes here
+    rotation = np.array([[math.cos(tilt), -math.sin(tilt)], [math.sin(tilt), math.cos(tilt)]])
+
+    def screen(points: np.ndarray) -> np.ndarray:  # robot frame (px, y up) -> image (column, row)
+        turned = points @ rotation.T * scale
+        return np.column_stack([corner[0] + turned[:, 0], corner[1] - turned[:, 1]])
+
+    image = np.full((height, width, 3), 235, dtype=np.uint8)
+    image[int(corner[1]) :, :] = (120, 160, 90)  # the floor
+    stripe = round(-x * scale) % 40  # floor marks that move back as the body moves forward
+    for column in range(stripe, width, 40):
+        image[int(corner[1]) :, column : column + 2] = (90, 120, 70)
+    body = screen(np.array([[0, 0], [BODY_WIDTH, 0], [BODY_WIDTH, BODY_HEIGHT], [0, BODY_HEIGHT], [0, 0]]))
+    elbow = (BODY_WIDTH + ARM_LENGTH * math.cos(arm), BODY_HEIGHT + ARM_LENGTH * math.sin(arm))
+    tip = (elbow[0] + HAND_LENGTH * math.cos(hand), elbow[1] + HAND_LENGTH * math.sin(hand))
+    limbs = screen(np.array([[BODY_WIDTH, BODY_HEIGHT], elbow, tip]))
+    for start, end in itertools.pairwise(body):
+        _line(image, start, end, 2.0 * scale, (60, 60, 140))
+    _line(image, limbs[0], limbs[1], 4.0 * scale, (200, 90, 40))
+    _line(image, limbs[1], limbs[2], 3.0 * scale, (220, 150, 40))
+    return image
+
+
+def _line(image: np.ndarray, start: np.ndarray, end: np.ndarray, radius: float, colour: tuple[int, int, int]) -> None:
+    """Stamp discs of `radius` along the segment start-end (image columns, rows)."""
+    samples = max(2, int(np.hypot(*(end - start))) * 2)
+    height, width = image.shape[:2]
+    r = max(1, math.ceil(radius))
+    offsets = np.array([(dx, dy) for dx in range(-r, r + 1) for dy in range(-r, r + 1) if dx * dx + dy * dy <= r * r])
+    centres = np.linspace(start, end, samples).round().astype(int)
+    points = (centres[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
+    inside = (points[:, 0] >= 0) & (points[:, 0] < width) & (points[:, 1] >= 0) & (points[:, 1] < height)
+    image[points[inside, 1], points[inside, 0]] = colour

@@ -1,0 +1,95 @@
+"""The bucket grid every crawler robot shares: arm x hand buckets as one Discrete state, the four one-bucket
+moves and their legality, and the reset options that pick a start state."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from crawler.envs.actions import ACTION_MOVES, N_ACTIONS
+from crawler.errors import CrawlerError
+from crawler.limits import MAX_BUCKETS
+
+
+def check_bucket_count(name: str, count: Any) -> int:
+    """`count` as an int bucket count in [2, MAX_BUCKETS], or a CrawlerError naming `name`."""
+    if not isinstance(count, (int, np.integer)) or isinstance(count, bool) or not 2 <= count <= MAX_BUCKETS:
+        raise CrawlerError(f"{name} must be an integer in [2, {MAX_BUCKETS}], got {count!r}")
+    return int(count)
+
+
+class BucketGrid:
+    """State indexing, moves and action masks of an `arm_buckets` x `hand_buckets` grid.
+
+    A robot sets `arm_buckets`, `hand_buckets` and its current `arm_bucket`, `hand_bucket`, then calls
+    `_init_grid()`; the index of (arm, hand) is `arm * hand_buckets + hand`.
+    """
+
+    arm_buckets: int
+    hand_buckets: int
+    arm_bucket: int
+    hand_bucket: int
+
+    def _init_grid(self) -> None:
+        self.n_states = self.arm_buckets * self.hand_buckets
+        self.action_masks = self._all_action_masks()
+
+    def state_index(self, arm_bucket: int, hand_bucket: int) -> int:
+        """Observation index of (arm_bucket, hand_bucket)."""
+        return int(arm_bucket) * self.hand_buckets + int(hand_bucket)
+
+    def buckets(self, state: int) -> tuple[int, int]:
+        """(arm_bucket, hand_bucket) of an observation index."""
+        arm_bucket, hand_bucket = divmod(int(state), self.hand_buckets)
+        return arm_bucket, hand_bucket
+
+    def next_buckets(self, arm_bucket: int, hand_bucket: int, action: int) -> tuple[int, int]:
+        """Buckets after `action`; an illegal action leaves them unchanged."""
+        da, dh = ACTION_MOVES[action]
+        arm, hand = arm_bucket + da, hand_bucket + dh
+        if 0 <= arm < self.arm_buckets and 0 <= hand < self.hand_buckets:
+            return int(arm), int(hand)
+        return arm_bucket, hand_bucket
+
+    def _all_action_masks(self) -> np.ndarray:
+        masks = np.zeros((self.arm_buckets * self.hand_buckets, N_ACTIONS), dtype=np.int8)
+        for s in range(len(masks)):
+            a, h = self.buckets(s)
+            masks[s] = [a < self.arm_buckets - 1, a > 0, h < self.hand_buckets - 1, h > 0]
+        return masks
+
+    def action_mask(self, state: int | None = None) -> np.ndarray:
+        """Legal actions (np.int8, shape (4,)) in `state` (default: the current state)."""
+        if state is None:
+            state = self.state_index(self.arm_bucket, self.hand_bucket)
+        return self.action_masks[state].copy()
+
+    def _start_buckets(self, options: dict[str, Any] | None) -> tuple[int, int]:
+        """The start (arm, hand) buckets that reset `options` ask for: the middle state by default."""
+        options = options or {}
+        unknown = set(options) - {"arm_bucket", "hand_bucket"}
+        if unknown:
+            raise CrawlerError(f"unknown reset option(s) {sorted(unknown)}; use arm_bucket and hand_bucket")
+        arm_bucket = options.get("arm_bucket", self.arm_buckets // 2)
+        hand_bucket = options.get("hand_bucket", self.hand_buckets // 2)
+        for name, value, count in (
+            ("arm_bucket", arm_bucket, self.arm_buckets),
+            ("hand_bucket", hand_bucket, self.hand_buckets),
+        ):
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or not 0 <= value < count:
+                raise CrawlerError(f"reset option {name} must be an integer in [0, {count - 1}], got {value!r}")
+        return int(arm_bucket), int(hand_bucket)
+
+    def _saved_buckets(self, state: dict[str, np.ndarray]) -> tuple[int, int]:
+        """The (arm, hand) buckets of a robot's `get_state()` snapshot, checked against this grid."""
+        try:
+            arm_bucket, hand_bucket = (int(b) for b in state["buckets"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CrawlerError(f"environment state is incomplete or malformed ({exc})") from None
+        if not (0 <= arm_bucket < self.arm_buckets and 0 <= hand_bucket < self.hand_buckets):
+            raise CrawlerError(
+                f"environment state has buckets ({arm_bucket}, {hand_bucket}), outside this "
+                f"{self.arm_buckets} × {self.hand_buckets} discretisation"
+            )
+        return arm_bucket, hand_bucket
