@@ -1,7 +1,7 @@
 """The abstract tabular agent every learner builds on: argument checks, legal-action masks,
 reproducible tie-breaking, counters, and checkpoints that survive JSON + ``np.savez``.
-Over 350 lines because loading a checkpoint checks every part of it before touching the agent; that code
-belongs beside the tables it checks.
+Over 400 lines because loading a checkpoint checks every part of it (tables, counters, state records, rng,
+hyperparameters) before touching the agent; that code belongs beside the tables it checks.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ import numpy as np
 from gymnasium import spaces
 
 from crawler.envs.actions import N_ACTIONS
-from crawler.envs.grid import BucketGrid, check_bucket_count
+from crawler.envs.grid import BucketGrid, check_bucket_count, check_frame_settings
 from crawler.errors import CrawlerError
 
 # The CS188 robot, in pixels: a body of BODY_WIDTH x BODY_HEIGHT resting on its rear lower corner, an arm
@@ -142,11 +142,7 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
         self.hand_buckets = check_bucket_count("hand_buckets", hand_buckets)
         self.arm_range = _check_range("arm_range", arm_range, ARM_LIMITS)
         self.hand_range = _check_range("hand_range", hand_range, HAND_LIMITS)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise CrawlerError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        for name, size in (("width", width), ("height", height)):
-            if not isinstance(size, (int, np.integer)) or isinstance(size, bool) or not 16 <= size <= 4096:
-                raise CrawlerError(f"{name} must be an integer in [16, 4096] pixels, got {size!r}")
+        check_frame_settings(render_mode, self.metadata["render_modes"], width, height)
         self.arm_angles = np.radians(np.linspace(*self.arm_range, self.arm_buckets))
         self.hand_angles = np.radians(np.linspace(*self.hand_range, self.hand_buckets))
         self._init_grid()

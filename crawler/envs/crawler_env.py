@@ -16,7 +16,7 @@ import numpy as np
 from gymnasium import spaces
 
 from crawler.envs.actions import N_ACTIONS
-from crawler.envs.grid import BucketGrid, check_bucket_count
+from crawler.envs.grid import BucketGrid, check_bucket_count, check_frame_settings
 from crawler.envs.physics import CrawlerPhysics, default_xml_file, mujoco_warnings
 from crawler.errors import CrawlerError
 
@@ -170,11 +170,7 @@ class CrawlerEnv(BucketGrid, gym.Env):
             raise CrawlerError(
                 f"settle_limit ({settle_limit}) must be ≥ control_period ({control_period}): it caps the decision"
             )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise CrawlerError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        for name, size in (("width", width), ("height", height)):
-            if not isinstance(size, (int, np.integer)) or isinstance(size, bool) or not 16 <= size <= 4096:
-                raise CrawlerError(f"{name} must be an integer in [16, 4096] pixels, got {size!r}")
+        check_frame_settings(render_mode, self.metadata["render_modes"], width, height)
 
         self.physics = CrawlerPhysics(default_xml_file() if xml_file is None else xml_file, friction_scale, mass_scale)
         self.arm_angles = self._bucket_angles("arm", arm_range, int(arm_buckets))

@@ -1,5 +1,6 @@
 """The bucket grid every crawler robot shares: arm x hand buckets as one Discrete state, the four one-bucket
-moves and their legality, and the reset options that pick a start state."""
+moves and their legality, and the reset options that pick a start state; and the checks of the bucket
+counts and frame settings every robot takes."""
 
 from __future__ import annotations
 
@@ -17,6 +18,15 @@ def check_bucket_count(name: str, count: Any) -> int:
     if not isinstance(count, (int, np.integer)) or isinstance(count, bool) or not 2 <= count <= MAX_BUCKETS:
         raise CrawlerError(f"{name} must be an integer in [2, {MAX_BUCKETS}], got {count!r}")
     return int(count)
+
+
+def check_frame_settings(render_mode: Any, render_modes: list[str], width: Any, height: Any) -> None:
+    """A CrawlerError unless `render_mode` is None or one of `render_modes` and the frame size is sane."""
+    if render_mode is not None and render_mode not in render_modes:
+        raise CrawlerError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+    for name, size in (("width", width), ("height", height)):
+        if not isinstance(size, (int, np.integer)) or isinstance(size, bool) or not 16 <= size <= 4096:
+            raise CrawlerError(f"{name} must be an integer in [16, 4096] pixels, got {size!r}")
 
 
 class BucketGrid:
