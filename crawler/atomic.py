@@ -1,4 +1,5 @@
-"""Atomic file writes: a temporary sibling, fsync, then a rename, so a reader never sees half a file."""
+"""Atomic file writes: a temporary sibling, fsync, then a rename, so a reader never sees half a file; and
+fsynced appends, for files that can be rewritten whole from a checkpoint."""
 
 from __future__ import annotations
 
@@ -36,3 +37,17 @@ def write_atomically(path: Path, write: Callable[[Any], None]) -> None:
 
 def write_text_atomically(path: Path, text: str) -> None:
     write_atomically(path, lambda handle: handle.write(text.encode()))
+
+
+def append_text(path: Path, text: str) -> None:
+    """Append `text` to `path` and fsync. Not atomic: a crash can leave a partial last line, so whoever
+    appends must be able to rewrite the file whole from elsewhere (metrics.csv: from the checkpoint)."""
+    if not text:
+        return
+    try:
+        with open(path, "ab") as handle:
+            handle.write(text.encode())
+            handle.flush()
+            os.fsync(handle.fileno())
+    except OSError as exc:
+        raise CrawlerError(f"cannot write {path}: {exc.strerror or exc}") from None

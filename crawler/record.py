@@ -24,6 +24,15 @@ from rerun_loader_mjcf import MJCFLogger
 from crawler.errors import CrawlerError
 
 APPLICATION_ID = "crawler"
+# A training recording holds the pose of every decision of the first POSES_IN_FULL, then of the last
+# POSE_WINDOW of every POSE_PERIOD decisions (the gait as it was then): a long run's file grows by 10 %
+# of the poses, and rewards are kept for every decision.
+POSES_IN_FULL, POSE_PERIOD, POSE_WINDOW = 10_000, 10_000, 1_000
+
+
+def recorded_poses(decisions: np.ndarray) -> np.ndarray:
+    """Which of the (1-based) `decisions` a training recording keeps the pose of."""
+    return (decisions <= POSES_IN_FULL) | ((decisions - 1) % POSE_PERIOD >= POSE_PERIOD - POSE_WINDOW)
 
 
 def _robot_view(focus: Sequence[float]) -> rrb.Spatial3DView:
@@ -43,9 +52,9 @@ def _heatmap(name: str, origin: str) -> rrb.TensorView:
     return rrb.TensorView(name=name, origin=origin, scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"))
 
 
-def training_blueprint(focus: Sequence[float], feature_weights: bool = False) -> rrb.Blueprint:
+def training_blueprint(focus: Sequence[float], feature_weights: bool = False, unit: str = "m") -> rrb.Blueprint:
     """3-D view of the robot (looking at `focus`) beside the learning curves, with the tables underneath and,
-    for a feature agent (`feature_weights`), a bar chart of its weights."""
+    for a feature agent (`feature_weights`), a bar chart of its weights; distances are in `unit` (m or px)."""
     tables = [
         _heatmap("max Q (arm x hand)", "/tables/max_q"),
         _heatmap("visits (arm x hand)", "/tables/visits"),
@@ -58,10 +67,10 @@ def training_blueprint(focus: Sequence[float], feature_weights: bool = False) ->
             rrb.Horizontal(
                 _robot_view(focus),
                 rrb.Vertical(
-                    rrb.TimeSeriesView(name="reward (m per decision)", origin="/metrics/reward"),
-                    rrb.TimeSeriesView(name="greedy speed (m per decision)", origin="/metrics/greedy_speed"),
+                    rrb.TimeSeriesView(name=f"reward ({unit} per decision)", origin="/metrics/reward"),
+                    rrb.TimeSeriesView(name=f"greedy speed ({unit} per decision)", origin="/metrics/greedy_speed"),
                     rrb.TimeSeriesView(name="exploration", origin="/metrics/exploration"),
-                    rrb.TimeSeriesView(name="cumulative regret (m)", origin="/metrics/cumulative_regret"),
+                    rrb.TimeSeriesView(name=f"cumulative regret ({unit})", origin="/metrics/cumulative_regret"),
                 ),
             ),
             rrb.Horizontal(*tables),
@@ -73,11 +82,13 @@ def training_blueprint(focus: Sequence[float], feature_weights: bool = False) ->
     )
 
 
-def replay_blueprint(focus: Sequence[float]) -> rrb.Blueprint:
+def replay_blueprint(focus: Sequence[float], unit: str = "m") -> rrb.Blueprint:
+    """3-D view of the robot beside its speed; the classic robot (`unit` px) has ticks, not seconds."""
+    speed = "speed (m/s)" if unit == "m" else f"speed ({unit} per tick)"
     return rrb.Blueprint(
         rrb.Horizontal(
             _robot_view(focus),
-            rrb.TimeSeriesView(name="speed (m/s)", origin="/replay"),
+            rrb.TimeSeriesView(name=speed, origin="/replay"),
             column_shares=[3, 2],
         ),
         rrb.TimePanel(timeline="time", play_state="playing"),
@@ -162,12 +173,15 @@ class Recording:
 
     # --- training ---
     def log_decisions(self, first_decision: int, rewards: np.ndarray, qpos: np.ndarray) -> None:
-        """Rewards and poses of decisions first_decision+1 … first_decision+len(rewards), in one batch."""
+        """Rewards of decisions first_decision+1 … first_decision+len(rewards), and the poses `recorded_poses`
+        keeps, in one batch each."""
         if len(rewards) == 0:
             return
-        index = rr.TimeColumn("decision", sequence=np.arange(first_decision + 1, first_decision + 1 + len(rewards)))
-        self.send_scalars("metrics/reward", index, rewards)
-        self.send_poses(index, qpos)
+        decisions = np.arange(first_decision + 1, first_decision + 1 + len(rewards))
+        self.send_scalars("metrics/reward", rr.TimeColumn("decision", sequence=decisions), rewards)
+        kept = recorded_poses(decisions)
+        if kept.any():
+            self.send_poses(rr.TimeColumn("decision", sequence=decisions[kept]), qpos[kept])
 
     def log_evaluations(self, decisions: Sequence[int], series: dict[str, Sequence[float]]) -> None:
         """Evaluation-point series (greedy speed, exploration, cumulative reward and regret), in one batch."""

@@ -154,6 +154,8 @@ class Agent(ABC):
 
     # ----- masks and choices -----------------------------------------------------------------
     def _check_state(self, name: str, state: Any) -> int:
+        if type(state) is int and 0 <= state < self.n_states:  # the common case, without the slow ABC check
+            return state
         if isinstance(state, bool) or not isinstance(state, Integral) or not 0 <= state < self.n_states:
             raise ValueError(f"{name} must be an integer in [0, {self.n_states}), got {state!r}")
         return int(state)
@@ -221,12 +223,16 @@ class Agent(ABC):
         """
         state = self._check_state("state", state)
         next_state = self._check_state("next_state", next_state)
-        if isinstance(action, bool) or not isinstance(action, Integral) or not 0 <= action < self.n_actions:
+        if type(action) is not int and (isinstance(action, bool) or not isinstance(action, Integral)):
+            raise ValueError(f"action must be an integer in [0, {self.n_actions}), got {action!r}")
+        if not 0 <= action < self.n_actions:
             raise ValueError(f"action must be an integer in [0, {self.n_actions}), got {action!r}")
         action = int(action)
         if not self._legal_masks[state, action]:
             raise InvalidMaskError(f"action {action} is illegal in state {state} under its last mask")
-        if isinstance(reward, bool) or not isinstance(reward, Real) or not math.isfinite(float(reward)):
+        if type(reward) is not float and (isinstance(reward, bool) or not isinstance(reward, Real)):
+            raise NonFiniteRewardError(f"reward must be a finite number, got {reward!r}")
+        if not math.isfinite(reward):
             raise NonFiniteRewardError(f"reward must be a finite number, got {reward!r}")
         terminated = bool(terminated)
         # A terminal next state needs no legal action (nothing is bootstrapped from it).

@@ -300,6 +300,7 @@ def test_every_config_field_method_field_and_the_model_bytes_change_the_key(tmp_
         "rest_speed": 0.03,
         "friction_scale": 0.9,
         "mass_scale": 1.1,
+        "robot": "classic",
     }
     copy = tmp_path / "crawler.xml"
     shutil.copy(default_xml_file(), copy)

@@ -4,7 +4,6 @@ and what the recording costs."""
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from typing import Any
 
 import learners
@@ -53,32 +52,38 @@ def run(args: argparse.Namespace) -> int:
         measure_agent_throughput,
         measure_blas_under_load,
         measure_recording_overhead,
+        measure_step_rate,
         measure_throughput,
     )
 
     if args.yardstick:
         return yardstick_table(args)
-    env = dataclasses.asdict(flags.env_config(args))
-    result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **env)
-    steps = result.physics_steps / result.decisions
-    print(f"{result.decisions} decisions, {steps:.1f} physics steps per decision (best of {args.rounds} rounds)")
-    print(f"  env.step         : {result.env_decisions_per_second:8.0f} decisions/s")
-    print(f"  bare mj_step loop: {result.raw_decisions_per_second:8.0f} decisions/s")
-    print(f"  ratio            : {result.ratio:8.3f}  (target ≥ 0.85)")
+    env = flags.env_config(args)
+    if env.check_robot() == "physics":
+        result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **env.arguments())
+        steps = result.physics_steps / result.decisions
+        print(f"{result.decisions} decisions, {steps:.1f} physics steps per decision (best of {args.rounds} rounds)")
+        print(f"  env.step         : {result.env_decisions_per_second:8.0f} decisions/s")
+        print(f"  bare mj_step loop: {result.raw_decisions_per_second:8.0f} decisions/s")
+        print(f"  ratio            : {result.ratio:8.3f}  (target ≥ 0.85)")
+    else:
+        rate = measure_step_rate(env, args.decisions, args.seed, args.rounds)
+        print(f"{args.decisions} decisions on the {env.robot} robot (best of {args.rounds} rounds)")
+        print(f"  env.step         : {rate:8.0f} decisions/s  (no physics: a table lookup per move)")
     if args.agents:
         print(f"agents alone (act + update, no physics), {args.decisions} decisions on the bucket graph:")
         for agent in learners.AGENTS:
-            speed = measure_agent_throughput(agent, args.decisions, args.seed, **env)
+            speed = measure_agent_throughput(agent, args.decisions, args.seed, env_config=env)
             print(f"  {agent:<10}: {speed:8.0f} decisions/s")
     if args.recording:
         for agent in ("qlearning", "rmax"):
-            cost = measure_recording_overhead(args.decisions, agent, rounds=args.rounds, **env)
+            cost = measure_recording_overhead(args.decisions, agent, rounds=args.rounds, env=env)
             print(f"training {cost.decisions} decisions ({agent}), best of {args.rounds} rounds each:")
             print(f"  without recording: {cost.seconds_without:6.2f} s")
             print(f"  with recording   : {cost.seconds_with:6.2f} s")
             print(f"  overhead         : {cost.overhead:6.1%}  (target ≤ 10 %)")
     if args.blas:
-        load = measure_blas_under_load("rmax", args.decisions, seed=args.seed, **env)
+        load = measure_blas_under_load("rmax", args.decisions, seed=args.seed, env=env)
         print(f"rmax alone, {load.busy_processes} busy processes on the cores:")
         print(f"  BLAS on one thread (the training loop): {load.one_thread:8.0f} decisions/s")
         print(f"  BLAS at its default threads           : {load.default_threads:8.0f} decisions/s")

@@ -116,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
     with phase_progress("solving the optimal gait (the yardstick)") as on_progress:
         oracle = solve_oracle(env, on_progress=on_progress)
     console = Console(stderr=True)
-    console.print(f"yardstick (optimal gait, executed): {oracle.yardstick * 1000:.3f} mm per decision")
+    unit, scale = env.shown_unit
+    console.print(f"yardstick (optimal gait, executed): {oracle.yardstick * scale:.3f} {unit} per decision")
     total = len(agents) * args.seeds
     done = 0
 

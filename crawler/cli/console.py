@@ -69,7 +69,8 @@ class TrainingProgress:
             self._progress.__enter__()
         if self._task is None:
             self._task = self._progress.add_task(run.config.agent, total=run.config.decisions, speed="-")
-        speed = f"{row.greedy_speed * 1000:+.2f} mm/decision" if row is not None else "-"
+        unit, scale = run.config.env.shown_unit
+        speed = f"{row.greedy_speed * scale:+.2f} {unit}/decision" if row is not None else "-"
         self._progress.update(self._task, completed=run.decision, speed=speed)
 
     def __exit__(self, *exc: object) -> None:

@@ -21,7 +21,9 @@ def run(args: argparse.Namespace) -> int:
     from crawler.envs.gaits import handwritten_gait, reverse_gait
     from crawler.envs.rollout import gait_speed
 
-    env = flags.env_config(args).make()
+    config = flags.env_config(args)
+    unit, scale = config.shown_unit
+    env = config.make()
     try:
         start, actions = handwritten_gait(env)
         check_decisions("--cycles × the gait's moves", args.cycles * len(actions))
@@ -30,6 +32,6 @@ def run(args: argparse.Namespace) -> int:
     finally:
         env.close()
     print(f"hand-written gait: {len(actions)} moves per cycle from buckets {start}")
-    print(f"  forward : {forward * 1000:+.2f} mm per decision")
-    print(f"  reversed: {backward * 1000:+.2f} mm per decision")
+    print(f"  forward : {forward * scale:+.2f} {unit} per decision")
+    print(f"  reversed: {backward * scale:+.2f} {unit} per decision")
     return 0

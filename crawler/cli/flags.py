@@ -106,11 +106,13 @@ def add_dataclass_flags(group: Any, cls: type, names: list[str] | None = None) -
         text = item.metadata.get("help", "")
         if metavar == "LOW,HIGH":
             text += f"; write {flag_name(item.name)}=LOW,HIGH when LOW is negative"
+        choices = item.metadata.get("choices")
         group.add_argument(
             *flags,
             dest=item.name,
             type=kind,
-            metavar=metavar or item.name.upper(),
+            choices=choices,
+            metavar=metavar or ("{" + ",".join(choices) + "}" if choices else item.name.upper()),
             default=None,
             help=f"{text} (default {shown})" if shown is not None else text,
         )

@@ -105,14 +105,15 @@ def candidate_gaits(path: Path, env: Any) -> list[tuple[str, Any]]:
 
 
 def report_lines(result: Any) -> list[str]:
-    """The oracle's result as a person reads it (mm per decision)."""
-    mm = 1000.0
+    """The oracle's result as a person reads it (mm per decision on the physics robot, px on the classic)."""
+    classic = result.env.get("robot") == "classic"
+    unit, mm = ("px", 1.0) if classic else ("mm", 1000.0)
     gait = result.best_gait
     search = result.search
     lines = [
-        f"yardstick (best executed gait): {result.yardstick * mm:.3f} mm per decision, found by {result.found_by}",
+        f"yardstick (best executed gait): {result.yardstick * mm:.3f} {unit} per decision, found by {result.found_by}",
         f"  {len(gait.actions)} moves from buckets {tuple(gait.start)}: {', '.join(gait.moves)}",
-        "certificate, per method (mm per decision, executed):",
+        f"certificate, per method ({unit} per decision, executed):",
         "  method                 candidates   best screened   best steady",
     ]
     for label, row in result.methods.items():
@@ -126,7 +127,7 @@ def report_lines(result: Any) -> list[str]:
     for row in result.fed:
         lines.append(f"  fed gait {row['source']}: {row['steady_speed'] * mm:.3f}")
     lines += [
-        "gait chosen by γ-discounted optimisation (mm per decision):",
+        f"gait chosen by γ-discounted optimisation ({unit} per decision):",
         "  γ       model    executed   of yardstick",
     ]
     for gamma, row in result.discounted.items():
@@ -136,14 +137,21 @@ def report_lines(result: Any) -> list[str]:
         )
     markov = result.markov
     origin = "read from cache" if result.from_cache else f"solved in {result.solve_seconds:.1f} s and cached"
+    if classic:
+        pairs = markov["legal_pairs"]
+        markov_lines = [f"Markov: exact (a deterministic robot, whose model is known: {pairs} legal pairs)"]
+    else:
+        markov_lines = [
+            "Markov check over the model walk:",
+            f"  reward spread of a (state, action): median {markov['spread_median_mm']:.3f} mm "
+            f"({markov['spread_median_fraction']:.1%} of the yardstick), 90th percentile "
+            f"{markov['spread_p90_mm']:.3f} mm ({markov['spread_p90_fraction']:.1%}); "
+            f"on the best gait's pairs: median {markov['gait_spread_median_mm']:.3f} mm",
+            f"  next-state purity: min {markov['purity_min']:.3f}, mean {markov['purity_mean']:.3f} "
+            f"({markov['legal_pairs']} legal pairs, each visited ≥ {markov['visits_min']} times)",
+        ]
     lines += [
-        "Markov check over the model walk:",
-        f"  reward spread of a (state, action): median {markov['spread_median_mm']:.3f} mm "
-        f"({markov['spread_median_fraction']:.1%} of the yardstick), 90th percentile "
-        f"{markov['spread_p90_mm']:.3f} mm ({markov['spread_p90_fraction']:.1%}); "
-        f"on the best gait's pairs: median {markov['gait_spread_median_mm']:.3f} mm",
-        f"  next-state purity: min {markov['purity_min']:.3f}, mean {markov['purity_mean']:.3f} "
-        f"({markov['legal_pairs']} legal pairs, each visited ≥ {markov['visits_min']} times)",
+        *markov_lines,
         f"search cost: walk of {search['walk_decisions']} decisions ({search['walk_seconds']:.1f} s), then "
         f"{search['decisions_executed']} decisions executing {search['screenings']} gaits "
         f"({search['search_seconds']:.1f} s; {search['periodic_screenings']} repeated exactly from their second "

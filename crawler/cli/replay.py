@@ -41,10 +41,11 @@ def run(args: argparse.Namespace) -> int:
     folder = RunFolder.open(Path(args.run_dir), write=False)
     output = Path(args.output) if args.output else None
     result = replay(folder, args.decisions, output, Path(args.video) if args.video else None)
-    print(
-        f"replayed {result.decisions} greedy decisions ({result.frames} frames): "
-        f"{result.speed * 1000:+.2f} mm per decision, {result.speed_per_second * 1000:+.2f} mm/s"
-    )
+    unit, scale = result.env.shown_unit
+    speed = f"{result.speed * scale:+.2f} {unit} per decision"
+    if result.env.robot == "physics":  # the classic robot has no time
+        speed += f", {result.speed_per_second * scale:+.2f} mm/s"
+    print(f"replayed {result.decisions} greedy decisions ({result.frames} frames): {speed}")
     print(f"  recording: {result.recording}")
     if result.video:
         print(f"  video: {result.video}")

@@ -85,7 +85,8 @@ def _yardstick(config: Any) -> float:
     with phase_progress("solving the optimal gait (the yardstick for regret)") as on_progress:
         oracle = solve_oracle(config.env, on_progress=on_progress)
     origin = "cached" if oracle.from_cache else f"solved in {oracle.solve_seconds:.0f} s, now cached"
-    print(f"optimal gait (for regret): {oracle.yardstick * 1000:.2f} mm per decision ({origin})")
+    unit, scale = config.env.shown_unit
+    print(f"optimal gait (for regret): {oracle.yardstick * scale:.2f} {unit} per decision ({origin})")
     return oracle.yardstick
 
 
@@ -103,11 +104,12 @@ def summary_lines(result: Any) -> list[str]:
     else:
         lines.append(f"stopped at decision {run.decision} of {run.config.decisions}; checkpoint written")
     if last is not None:
-        lines.append(f"  greedy speed: {last.greedy_speed * 1000:+.2f} mm per decision")
+        unit, scale = run.config.env.shown_unit
+        lines.append(f"  greedy speed: {last.greedy_speed * scale:+.2f} {unit} per decision")
         yardstick = run.optimal_speed
         if yardstick is not None and np.isfinite(yardstick) and last.greedy_speed > yardstick + SPEED_RESOLUTION:
             lines.append(
-                f"  that is above the yardstick ({yardstick * 1000:.3f} mm): the oracle missed this gait; feed it "
+                f"  that is above the yardstick ({yardstick * scale:.3f} {unit}): the oracle missed this gait; feed it "
                 f"back with: {installed_command('crawler')} optimal --candidate {folder.path} (and the run's "
                 "environment flags)"
             )
@@ -116,7 +118,7 @@ def summary_lines(result: Any) -> list[str]:
     )
     lines.append(f"  first forward gait at decision {first}" if first else "  no forward gait yet")
     if last is not None and np.isfinite(last.cumulative_regret):
-        lines.append(f"  cumulative regret: {last.cumulative_regret:.3f} m")
+        lines.append(f"  cumulative regret: {last.cumulative_regret:.3f} {run.config.env.unit}")
     if run.env.divergences:
         lines.append(f"  physics divergences recovered: {run.env.divergences}")
     lines.append(f"  run folder: {folder.path}")

@@ -6,7 +6,7 @@ gait and measures it.
 
 from crawler.envs.actions import ACTION_MOVES, ACTION_NAMES, ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP, N_ACTIONS
 from crawler.envs.classic import ClassicCrawlerEnv
-from crawler.envs.config import EnvConfig
+from crawler.envs.config import ROBOTS, CrawlerRobot, EnvConfig
 from crawler.envs.crawler_env import CrawlerEnv
 from crawler.envs.physics import CrawlerPhysics, default_xml_file
 
@@ -18,9 +18,11 @@ __all__ = [
     "HAND_DOWN",
     "HAND_UP",
     "N_ACTIONS",
+    "ROBOTS",
     "ClassicCrawlerEnv",
     "CrawlerEnv",
     "CrawlerPhysics",
+    "CrawlerRobot",
     "EnvConfig",
     "default_xml_file",
 ]

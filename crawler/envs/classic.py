@@ -25,6 +25,42 @@ BODY_WIDTH, BODY_HEIGHT = 80.0, 40.0
 ARM_LENGTH, HAND_LENGTH = 60.0, 40.0
 # Angle ranges the geometry accepts (degrees); the defaults are CS188's own limits.
 ARM_LIMITS, HAND_LIMITS = (-90.0, 90.0), (-180.0, 180.0)
+# Recordings draw the robot with MuJoCo geometry (`visual_model`) at this many metres per pixel, about the
+# physics robot's size; and replays show each move as this many frames, the joints turning linearly.
+METRES_PER_PIXEL = 0.003
+FRAMES_PER_MOVE = 10
+
+
+def visual_mjcf() -> str:
+    """An MJCF of the classic robot for drawing only (no physics is stepped): joints root_x (slide), root_pitch
+    at the body's rear corner, arm and hand (hinges, hand relative to arm), all turning up for positive angles."""
+    w, h = BODY_WIDTH * METRES_PER_PIXEL, BODY_HEIGHT * METRES_PER_PIXEL
+    arm, hand = ARM_LENGTH * METRES_PER_PIXEL, HAND_LENGTH * METRES_PER_PIXEL
+    return f"""<mujoco model="classic crawler">
+  <compiler angle="radian"/>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.42 0.58 0.32" rgb2="0.5 0.66 0.4" width="64" height="64"/>
+    <material name="grid" texture="grid" texrepeat="200 2" reflectance="0"/>
+  </asset>
+  <worldbody>
+    <light pos="0 -1 2" dir="0 0.5 -1"/>
+    <geom name="floor" type="plane" size="50 0.5 0.1" material="grid"/>
+    <body name="torso">
+      <joint name="root_x" type="slide" axis="1 0 0"/>
+      <joint name="root_pitch" type="hinge" axis="0 -1 0"/>
+      <geom name="torso" type="box" pos="{w / 2} 0 {h / 2}" size="{w / 2} 0.04 {h / 2}" rgba="0.35 0.35 0.7 1"/>
+      <body name="arm" pos="{w} 0 {h}">
+        <joint name="arm" type="hinge" axis="0 -1 0"/>
+        <geom name="arm" type="capsule" fromto="0 0 0 {arm} 0 0" size="0.01" rgba="0.8 0.35 0.15 1"/>
+        <body name="hand" pos="{arm} 0 0">
+          <joint name="hand" type="hinge" axis="0 -1 0"/>
+          <geom name="hand" type="capsule" fromto="0 0 0 {hand} 0 0" size="0.008" rgba="0.86 0.6 0.15 1"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
 
 
 def hand_tip(arm_angle: np.ndarray | float, hand_angle: np.ndarray | float) -> tuple[Any, Any]:
@@ -150,6 +186,13 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
         self.action_space = spaces.Discrete(N_ACTIONS)
         self.next_states, self.rewards = self._move_table()
         self.max_step_reward = float(np.abs(self.rewards).max())
+        # Per state, what a step reports, so a step is lookups: (tilt, arm, hand relative to arm) for `pose`,
+        # and the bucket angles in degrees for `info`.
+        arm_of, hand_of = np.divmod(np.arange(self.n_states), self.hand_buckets)
+        arms, hands = self.arm_angles[arm_of], self.hand_angles[hand_of]
+        tilts = [body_tilt(a, h) for a, h in zip(arms, hands, strict=True)]
+        self._pose_rows = np.column_stack([tilts, arms, hands - arms])
+        self._degrees = [(math.degrees(a), math.degrees(h)) for a, h in zip(arms, hands, strict=True)]
         self.render_mode = render_mode
         self.width, self.height = int(width), int(height)
         # What the training loop and tools read on any crawler robot; nothing here can diverge or fail to settle.
@@ -160,6 +203,10 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
         self.x_position = 0.0
         self.decisions = 0
         self._reset_done = False
+        self._visual_model: Any = None
+        # While a move is shown frame by frame: (x px, arm, hand radians, ticks), else None (the settled pose).
+        self._frame: tuple[float, float, float, float] | None = None
+        self._frame_velocity = 0.0
 
     def _move_table(self) -> tuple[np.ndarray, np.ndarray]:
         """(next state, reward) of every (state, action); an illegal action stays, with reward 0."""
@@ -195,23 +242,45 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
         action = int(action)
         if not 0 <= action < N_ACTIONS:
             raise CrawlerError(f"action must be 0..3 (arm up, arm down, hand up, hand down), got {action}")
-        state = self.state_index(self.arm_bucket, self.hand_bucket)
+        state = self.arm_bucket * self.hand_buckets + self.hand_bucket
         reward = float(self.rewards[state, action])
-        state = int(self.next_states[state, action])
-        self.arm_bucket, self.hand_bucket = self.buckets(state)
+        next_state = int(self.next_states[state, action])
+        if self.frame_callback is not None:
+            self._show_move(next_state, reward)
+        self.arm_bucket, self.hand_bucket = divmod(next_state, self.hand_buckets)
         self.x_position += reward
         self.decisions += 1
-        return state, reward, False, False, self._info(reward)
+        return next_state, reward, False, False, self._info(reward)
+
+    def _show_move(self, next_state: int, reward: float) -> None:
+        """Call `frame_callback` at FRAMES_PER_MOVE poses along the move: the joints turn linearly and the body
+        follows the tip's displacement so far, ending exactly where the move does."""
+        arm0, hand0 = self.arm_angles[self.arm_bucket], self.hand_angles[self.hand_bucket]
+        arm_bucket, hand_bucket = self.buckets(next_state)
+        arm1, hand1 = self.arm_angles[arm_bucket], self.hand_angles[hand_bucket]
+        before = hand_tip(arm0, hand0)
+        self._frame_velocity = reward
+        try:
+            for k in range(1, FRAMES_PER_MOVE + 1):
+                f = k / FRAMES_PER_MOVE
+                arm, hand = arm0 + (arm1 - arm0) * f, hand0 + (hand1 - hand0) * f
+                moved = reward if k == FRAMES_PER_MOVE else displacement(before, hand_tip(arm, hand))
+                self._frame = (self.x_position + moved, arm, hand, self.decisions + f)
+                self.frame_callback(None)  # type: ignore[misc]
+        finally:
+            self._frame = None
 
     def _info(self, reward: float) -> dict[str, Any]:
+        state = self.arm_bucket * self.hand_buckets + self.hand_bucket
+        arm_angle, hand_angle = self._degrees[state]
         return {
             "x_position": self.x_position,
             "x_velocity": reward,
-            "arm_angle": math.degrees(self.arm_angles[self.arm_bucket]),
-            "hand_angle": math.degrees(self.hand_angles[self.hand_bucket]),
+            "arm_angle": arm_angle,
+            "hand_angle": hand_angle,
             "arm_bucket": self.arm_bucket,
             "hand_bucket": self.hand_bucket,
-            "action_mask": self.action_mask(),
+            "action_mask": self.action_masks[state].copy(),
             "diverged": False,
             "settled": True,
             "decision_seconds": 0.0,
@@ -222,16 +291,53 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
     # --- what recordings and replays read ---
     @property
     def pose_size(self) -> int:
-        """Length of `pose()`: body x (px), body tilt, arm angle, hand angle (radians)."""
+        """Length of `pose()`: the qpos of `visual_model()`."""
         return 4
 
-    def pose(self) -> np.ndarray:
+    def _shown(self) -> tuple[float, float, float, float]:
+        """(x px, arm, hand radians, ticks) of what is shown now: a frame of a move, or the settled robot."""
+        if self._frame is not None:
+            return self._frame
         arm, hand = self.arm_angles[self.arm_bucket], self.hand_angles[self.hand_bucket]
-        return np.array([self.x_position, body_tilt(arm, hand), arm, hand])
+        return self.x_position, float(arm), float(hand), float(self.decisions)
+
+    def pose(self) -> np.ndarray:
+        """The qpos of `visual_model()`: body x (m, at METRES_PER_PIXEL), body tilt, arm angle, hand angle
+        relative to the arm (radians)."""
+        if self._frame is None:  # at rest: a lookup (the training loop records every decision's pose)
+            pose = np.empty(4)
+            pose[0] = self.x_position * METRES_PER_PIXEL
+            pose[1:] = self._pose_rows[self.arm_bucket * self.hand_buckets + self.hand_bucket]
+            return pose
+        x, arm, hand, _ = self._frame
+        return np.array([x * METRES_PER_PIXEL, body_tilt(arm, hand), arm, hand - arm])
 
     def sim_time(self) -> float:
-        """Decisions since the last reset: the classic robot has no time, one move is one tick."""
-        return float(self.decisions)
+        """Ticks since the last reset: the classic robot has no time, so one move is one tick."""
+        return self._shown()[3]
+
+    def body_x(self) -> float:
+        """The body's x (px), at any frame of a move."""
+        return self._shown()[0]
+
+    def body_x_velocity(self) -> float:
+        """The body's speed (px per tick) during the move being shown; 0 at rest."""
+        return self._frame_velocity if self._frame is not None else 0.0
+
+    def visual_model(self) -> Any:
+        """A MuJoCo model of the robot's shape, for recordings; its qpos is `pose()`. Built on first use."""
+        if self._visual_model is None:
+            import mujoco
+
+            self._visual_model = mujoco.MjModel.from_xml_string(visual_mjcf())
+        return self._visual_model
+
+    def hand_tips(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per state, at its bucket angles with the body level: the hand tip's distance ahead of the body's rear
+        corner and its height over the floor (px), and whether it is planted (below the floor line)."""
+        arm_buckets, hand_buckets = np.divmod(np.arange(self.n_states), self.hand_buckets)
+        x, y = hand_tip(self.arm_angles[arm_buckets], self.hand_angles[hand_buckets])
+        return x, y, y < 0
 
     # --- exact state, for checkpoints ---
     def get_state(self) -> dict[str, np.ndarray]:
@@ -289,7 +395,8 @@ def body_tilt(arm_angle: float, hand_angle: float) -> float:
 
 def draw(pose: np.ndarray, width: int, height: int) -> np.ndarray:
     """An (height, width, 3) uint8 drawing of the robot at `pose`, the view centred on the body."""
-    x, tilt, arm, hand = (float(v) for v in pose)
+    x_metres, tilt, arm, hand_relative = (float(v) for v in pose)
+    x, hand = x_metres / METRES_PER_PIXEL, arm + hand_relative
     scale = width / 320.0
     corner = np.array([width * 0.3, height * 0.75])  # the body's rear corner on screen; the floor passes here
     rotation = np.array([[math.cos(tilt), -math.sin(tilt)], [math.sin(tilt), math.cos(tilt)]])

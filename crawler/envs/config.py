@@ -1,5 +1,6 @@
-"""`EnvConfig`: a crawler environment's settings as a JSON-able dataclass, the same fields as `CrawlerEnv`'s
-arguments (minus rendering), with the help text and defaults the CLI shows.
+"""`EnvConfig`: a crawler environment's settings as a JSON-able dataclass: which robot (`robot`), and the same
+fields as `CrawlerEnv`'s arguments (minus rendering), with the help text and defaults the CLI shows. The
+classic robot (`ClassicCrawlerEnv`) takes the bucket fields only.
 """
 
 from __future__ import annotations
@@ -10,8 +11,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from crawler.envs.classic import ClassicCrawlerEnv
 from crawler.envs.crawler_env import CrawlerEnv
 from crawler.envs.physics import default_xml_file
+from crawler.errors import CrawlerError
+
+# Either crawler robot: the same grid, actions, info keys and checkpoint state; units differ (m or px).
+CrawlerRobot = CrawlerEnv | ClassicCrawlerEnv
+ROBOTS = {"physics": CrawlerEnv, "classic": ClassicCrawlerEnv}
 
 # CrawlerEnv arguments that say how to draw, not what the robot is: not part of a run's identity.
 RENDER_ARGUMENTS = ("render_mode", "width", "height")
@@ -19,8 +26,15 @@ RENDER_ARGUMENTS = ("render_mode", "width", "height")
 
 @dataclass
 class EnvConfig:
-    """The environment a run uses; `make()` builds it (and `CrawlerEnv` checks every value)."""
+    """The environment a run uses; `make()` builds it (and the robot's class checks every value)."""
 
+    robot: str = field(
+        default="physics",
+        metadata={
+            "help": "physics: the MuJoCo crawler (metres); classic: the CS188 kinematic crawler (pixels)",
+            "choices": tuple(ROBOTS),
+        },
+    )
     xml_file: str | None = field(
         default=None, metadata={"help": "MJCF model file (default: the packaged crawler)", "flag": "--xml"}
     )
@@ -45,17 +59,54 @@ class EnvConfig:
             if isinstance(value, list):
                 setattr(self, name, tuple(value))
 
-    def make(self, **render: Any) -> CrawlerEnv:
-        """A new `CrawlerEnv` with these settings; `render` takes render_mode, width and height."""
-        return CrawlerEnv(**self.arguments(), **render)
+    def make(self, **render: Any) -> CrawlerRobot:
+        """A new robot with these settings; `render` takes render_mode, width and height."""
+        return ROBOTS[self.check_robot()](**self.arguments(), **render)
+
+    def check_robot(self) -> str:
+        """The robot's name, or a `CrawlerError` if it is unknown or a field it does not take is set."""
+        if self.robot not in ROBOTS:
+            raise CrawlerError(f"robot must be one of {', '.join(ROBOTS)}, got {self.robot!r}")
+        if self.robot != "physics":
+            defaults = EnvConfig()
+            foreign = [name for name in PHYSICS_FIELDS if getattr(self, name) != getattr(defaults, name)]
+            if foreign:
+                flags = ", ".join("--" + name.replace("_", "-") for name in foreign)
+                raise CrawlerError(f"{flags} does not apply to the {self.robot} robot (it has no physics)")
+        return self.robot
 
     def arguments(self) -> dict[str, Any]:
-        """The settings as `CrawlerEnv` keyword arguments."""
-        return dataclasses.asdict(self)
+        """The settings as keyword arguments of the robot's class."""
+        data = dataclasses.asdict(self)
+        del data["robot"]
+        if self.robot != "physics":
+            for name in PHYSICS_FIELDS:
+                del data[name]
+        return data
+
+    def identity(self) -> dict[str, Any]:
+        """The fields as a dict, for cache keys: a physics config leaves `robot` out, so the keys of results
+        solved before the classic robot existed still match."""
+        data = dataclasses.asdict(self)
+        if self.robot == "physics":
+            del data["robot"]
+        return data
+
+    @property
+    def unit(self) -> str:
+        """The robot's unit of distance: rewards are in it, speeds in it per decision."""
+        return "m" if self.robot == "physics" else "px"
+
+    @property
+    def shown_unit(self) -> tuple[str, float]:
+        """The unit speeds are printed in and its factor from `unit`: mm for the physics robot, px for classic."""
+        return ("mm", 1000.0) if self.robot == "physics" else ("px", 1.0)
 
     @classmethod
-    def of(cls, env: CrawlerEnv) -> EnvConfig:
+    def of(cls, env: CrawlerRobot) -> EnvConfig:
         """The settings `env` was made with (the packaged model stays `None`, so the config stays portable)."""
+        if isinstance(env, ClassicCrawlerEnv):
+            return cls(robot="classic", **{name: getattr(env, name) for name in CLASSIC_FIELDS})
         xml_file = Path(env.physics.xml_file).resolve()
         return cls(
             xml_file=None if xml_file == default_xml_file().resolve() else str(xml_file),
@@ -64,22 +115,31 @@ class EnvConfig:
 
 
 def signature_mismatches() -> list[str]:
-    """Where `EnvConfig` and `CrawlerEnv.__init__` disagree (names or defaults); empty when they match."""
+    """Where `EnvConfig` and the robots' `__init__` disagree (names or defaults); empty when they match."""
+    problems = _mismatches(CrawlerEnv, [f.name for f in dataclasses.fields(EnvConfig) if f.name != "robot"])
+    return problems + _mismatches(ClassicCrawlerEnv, list(CLASSIC_FIELDS))
+
+
+def _mismatches(robot: type, names: list[str]) -> list[str]:
     parameters = {
         name: parameter.default
-        for name, parameter in inspect.signature(CrawlerEnv.__init__).parameters.items()
+        for name, parameter in inspect.signature(robot.__init__).parameters.items()
         if name != "self" and name not in RENDER_ARGUMENTS
     }
-    fields = {f.name: f.default for f in dataclasses.fields(EnvConfig)}
-    problems = [f"CrawlerEnv argument {name} has no EnvConfig field" for name in parameters.keys() - fields.keys()]
-    problems += [f"EnvConfig field {name} is no CrawlerEnv argument" for name in fields.keys() - parameters.keys()]
+    fields = {f.name: f.default for f in dataclasses.fields(EnvConfig) if f.name in names}
+    robot_name = robot.__name__
+    problems = [f"{robot_name} argument {name} has no EnvConfig field" for name in parameters.keys() - fields.keys()]
+    problems += [f"EnvConfig field {name} is no {robot_name} argument" for name in fields.keys() - parameters.keys()]
     problems += [
-        f"{name}: EnvConfig default {fields[name]!r} != CrawlerEnv default {parameters[name]!r}"
+        f"{name}: EnvConfig default {fields[name]!r} != {robot_name} default {parameters[name]!r}"
         for name in parameters.keys() & fields.keys()
         if fields[name] != parameters[name]
     ]
     return problems
 
 
-# Every field but the model file is kept by CrawlerEnv under its own name.
-_ENV_ATTRIBUTES = tuple(f.name for f in dataclasses.fields(EnvConfig) if f.name != "xml_file")
+# The fields only the physics robot takes; the classic robot takes the rest (its bucket grid).
+PHYSICS_FIELDS = ("xml_file", "control_period", "settle_limit", "rest_speed", "friction_scale", "mass_scale")
+CLASSIC_FIELDS = tuple(f.name for f in dataclasses.fields(EnvConfig) if f.name not in (*PHYSICS_FIELDS, "robot"))
+# Every field but the robot and the model file is kept by CrawlerEnv under its own name.
+_ENV_ATTRIBUTES = tuple(f.name for f in dataclasses.fields(EnvConfig) if f.name not in ("xml_file", "robot"))

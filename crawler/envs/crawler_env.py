@@ -27,6 +27,9 @@ MAX_DIVERGENCES_IN_A_ROW = 20
 # Physics steps one decision may take (100 s of simulated time at 4 ms, about 0.2 s of computing): a stop
 # signal is honoured between decisions, so a decision must stay short.
 MAX_STEPS_PER_DECISION = 25_000
+# The hand tip counts as planted below this height over the floor (torso level), in metres: the tip capsule's
+# radius is 12 mm, and the torso pitches a little when the hand pushes.
+PLANTED_HEIGHT = 0.02
 
 
 class CrawlerEnv(BucketGrid, gym.Env):
@@ -316,6 +319,26 @@ class CrawlerEnv(BucketGrid, gym.Env):
     def sim_time(self) -> float:
         """Simulated seconds since the last reset."""
         return float(self.physics.data.time)
+
+    def hand_tips(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per state, at its bucket angles with the torso level on the floor (forward kinematics, no stepping):
+        the hand tip's distance ahead of the torso and its height over the floor (m), and whether it is planted."""
+        arm_buckets, hand_buckets = np.divmod(np.arange(self.n_states), self.hand_buckets)
+        tips = self.physics.hand_tip_positions(self.arm_angles[arm_buckets], self.hand_angles[hand_buckets])
+        height = tips[:, 1] + float(self.physics.model.body("torso").pos[2])  # the MJCF sets the torso on the floor
+        return tips[:, 0], height, height < PLANTED_HEIGHT
+
+    def body_x(self) -> float:
+        """The torso's x (m), at any moment of a decision (replays read it from `frame_callback`)."""
+        return self.physics.torso_x()
+
+    def body_x_velocity(self) -> float:
+        """The torso's forward velocity (m/s) right now."""
+        return self.physics.torso_x_velocity()
+
+    def visual_model(self) -> Any:
+        """The MuJoCo model recordings draw, whose qpos is `pose()`: the simulated one."""
+        return self.physics.model
 
     # --- exact state, for checkpoints ---
     def get_state(self) -> dict[str, np.ndarray]:

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from crawler.envs.actions import ACTION_MOVES, ACTION_NAMES, ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP, INVERSE_ACTION
-from crawler.envs.crawler_env import CrawlerEnv
+from crawler.envs.config import CrawlerRobot
 from crawler.envs.rollout import gait_speed
 from crawler.errors import CrawlerError
 
@@ -88,7 +88,7 @@ class Gait:
         return cls((start[0], start[1]), tuple(ACTION_NAMES.index(m) for m in moves))
 
 
-def policy_loop(env: CrawlerEnv, policy: np.ndarray, start: tuple[int, int] | None = None) -> tuple[int, Gait]:
+def policy_loop(env: CrawlerRobot, policy: np.ndarray, start: tuple[int, int] | None = None) -> tuple[int, Gait]:
     """(decisions before the loop, the loop as a gait) that a state -> action `policy` settles into from
     `start` (default: the middle state, where greedy evaluations start). Bucket moves are deterministic, so
     no simulation is needed."""
@@ -107,13 +107,13 @@ def policy_loop(env: CrawlerEnv, policy: np.ndarray, start: tuple[int, int] | No
     return first, Gait(path[first], tuple(taken[first:]))
 
 
-def policy_gait(env: CrawlerEnv, policy: np.ndarray, start: tuple[int, int] | None = None) -> Gait:
+def policy_gait(env: CrawlerRobot, policy: np.ndarray, start: tuple[int, int] | None = None) -> Gait:
     """The loop `policy` settles into from `start` (default: the middle state), in canonical rotation, so it
     runs exactly like the same cycle found by the oracle."""
     return policy_loop(env, policy, start)[1].canonical(env.hand_buckets)
 
 
-def whole_cycle_window(env: CrawlerEnv, policy: np.ndarray, decisions: int, warmup: int) -> tuple[int, int]:
+def whole_cycle_window(env: CrawlerRobot, policy: np.ndarray, decisions: int, warmup: int) -> tuple[int, int]:
     """(warm-up, measured) decisions for running `policy` from the middle state such that the warm-up reaches
     its loop and the measured window holds whole loops, at least `warmup` and `decisions` of them.
 
@@ -131,24 +131,24 @@ def measured_cycles(length: int, decisions: int, cycles: int) -> int:
     return max(cycles, math.ceil(decisions / length))
 
 
-def measure_gait(env: CrawlerEnv, gait: Gait, decisions: int, cycles: int) -> float:
+def measure_gait(env: CrawlerRobot, gait: Gait, decisions: int, cycles: int) -> float:
     """Speed (m/decision) of `gait` from its settled start: one warm-up cycle, then at least `decisions`
     decisions and `cycles` whole cycles."""
     measured = measured_cycles(len(gait.actions), decisions, cycles)
     return gait_speed(env, gait.start, list(gait.actions), cycles=measured, warmup_cycles=1)
 
 
-def screen_speed(env: CrawlerEnv, gait: Gait) -> float:
+def screen_speed(env: CrawlerRobot, gait: Gait) -> float:
     """The cheap window that ranks candidate gaits."""
     return measure_gait(env, gait, SCREEN_DECISIONS, SCREEN_CYCLES)
 
 
-def steady_speed(env: CrawlerEnv, gait: Gait) -> float:
+def steady_speed(env: CrawlerRobot, gait: Gait) -> float:
     """The window a gait's speed is reported over (the yardstick, and learned gaits compared with it)."""
     return measure_gait(env, gait, STEADY_DECISIONS, STEADY_CYCLES)
 
 
-def handwritten_gait(env: CrawlerEnv) -> tuple[tuple[int, int], list[int]]:
+def handwritten_gait(env: CrawlerRobot) -> tuple[tuple[int, int], list[int]]:
     """A forward gait for `env`'s discretisation: (start buckets, one cycle of actions).
 
     Hand low, raise the arm two buckets (about 15° on the default 9 buckets), unfold the hand ~60°, lower the

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from crawler.envs import N_ACTIONS, CrawlerEnv
+from crawler.envs import N_ACTIONS, CrawlerRobot
 from crawler.limits import check_allocation
 from crawler.stopping import raise_if_stopped
 
@@ -93,7 +93,7 @@ class WalkModel:
 
 
 def walk_model(
-    env: CrawlerEnv, decisions: int, seed: int, on_progress: Callable[[int, int], None] | None = None
+    env: CrawlerRobot, decisions: int, seed: int, on_progress: Callable[[int, int], None] | None = None
 ) -> WalkModel:
     """Random walk over legal actions for `decisions` steps from the middle state, as one continuous motion.
 

@@ -23,6 +23,8 @@ from crawler.errors import CrawlerError
 ORACLE_VERSION = 5
 DEFAULT_GAMMAS = (0.8, 0.9, 0.95, 0.99)
 MAX_CACHE_BYTES = 10 << 20  # a result is a few tens of kilobytes
+# A cached yardstick beyond these is damage, not speed: metres (physics) or pixels (classic) per decision.
+MAX_YARDSTICK = {"physics": 1.0, "classic": 1000.0}
 
 
 @dataclass(frozen=True)
@@ -152,8 +154,9 @@ def oracle_cache_key(env_config: EnvConfig, method: OracleMethod | None = None) 
     try:
         identity = {
             "oracle_version": ORACLE_VERSION,
-            "mjcf_sha256": _model_file_digest(Path(env.physics.xml_file)),
-            "env_config": dataclasses.asdict(env_config),  # every CrawlerEnv argument, defaults included
+            # The classic robot is geometry in code, which ORACLE_VERSION covers.
+            "mjcf_sha256": _model_file_digest(Path(env.physics.xml_file)) if hasattr(env, "physics") else None,
+            "env_config": env_config.identity(),  # every field, defaults included
             "mujoco": mujoco.__version__,
             "method": (method or OracleMethod()).to_json(),
         }
@@ -175,7 +178,8 @@ def read_cache(path: Path, key: str) -> OracleResult | None:
         result = OracleResult.from_json(json.loads(path.read_text()), str(path))
     except (OSError, ValueError, RecursionError, MemoryError):  # missing, unreadable or damaged: solve again
         return None
-    if not (math.isfinite(result.yardstick) and abs(result.yardstick) <= 1.0):  # metres per decision
+    bound = MAX_YARDSTICK.get(str(result.env.get("robot", "physics")), 0.0)
+    if not (math.isfinite(result.yardstick) and abs(result.yardstick) <= bound):
         return None
     if result.cache_key != key or result.oracle_version != ORACLE_VERSION:
         return None

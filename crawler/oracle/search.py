@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from crawler.envs import CrawlerEnv
+from crawler.envs import CrawlerRobot
 from crawler.envs.actions import ACTION_MOVES, INVERSE_ACTION, N_ACTIONS
 from crawler.envs.gaits import (
     SCREEN_CYCLES,
@@ -51,7 +51,7 @@ class GaitJudge:
         env: the environment the gaits run on (reset for every measurement).
     """
 
-    def __init__(self, env: CrawlerEnv) -> None:
+    def __init__(self, env: CrawlerRobot) -> None:
         self.env = env
         self.candidates: dict[Gait, Candidate] = {}
         self.decisions = 0  # decisions executed, warm-ups included

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from crawler.envs import CrawlerEnv, EnvConfig
+from crawler.envs import CrawlerRobot, EnvConfig
 from crawler.envs.gaits import Gait, handwritten_gait
 from crawler.errors import CrawlerError
 from crawler.oracle.model import DeterministicModel, WalkModel, history_model, walk_model
@@ -92,27 +92,32 @@ def solve_oracle(
     return result
 
 
-def default_walk_decisions(env: CrawlerEnv) -> int:
+def default_walk_decisions(env: CrawlerRobot) -> int:
     """Walk length when the method leaves it open: enough for about 12 visits of every legal pair (the
     history model splits them by previous move), and never under 6000."""
     return max(6000, 12 * int(env.action_masks.sum()))
 
 
 def _solve(
-    env: CrawlerEnv, env_config: EnvConfig, method: OracleMethod, key: str, on_progress: ProgressCallback | None
+    env: CrawlerRobot, env_config: EnvConfig, method: OracleMethod, key: str, on_progress: ProgressCallback | None
 ) -> OracleResult:
     walk_started = time.perf_counter()
-    walk_decisions = method.walk_decisions if method.walk_decisions is not None else default_walk_decisions(env)
-    walk = walk_model(env, walk_decisions, method.seed, on_progress)
+    walk: WalkModel | None = None
+    if hasattr(env, "exact_model"):  # the classic robot is deterministic: its model is known, not walked
+        walk_decisions = 0
+        model = DeterministicModel(*reversed(env.exact_model()))
+    else:
+        walk_decisions = method.walk_decisions if method.walk_decisions is not None else default_walk_decisions(env)
+        walk = walk_model(env, walk_decisions, method.seed, on_progress)
+        model = DeterministicModel.from_walk(walk)
     walk_seconds = time.perf_counter() - walk_started
-    model = DeterministicModel.from_walk(walk)
     judge = GaitJudge(env)
     search_started = time.perf_counter()
 
     model_cycles = propose_model_cycles(judge, model, 1 + method.runners_up)
     start, actions = handwritten_gait(env)
     judge.propose(Gait(start, tuple(actions)), "hand-written")
-    history = history_model(walk, model) if method.history_cycles else None
+    history = history_model(walk, model) if method.history_cycles and walk is not None else None
     if history is not None:
         propose_history_gaits(judge, history, method.history_cycles, method.gammas)
     policies = {gamma: discounted_policy(model, gamma) for gamma in method.gammas}
@@ -149,7 +154,7 @@ def _solve(
         model_cycles=[_record(c) for c in model_cycles],
         methods=_method_table(judge),
         discounted=discounted,
-        markov=_markov_report(walk, best.gait, env, yardstick),
+        markov=_markov_report(walk, best.gait, env, yardstick) if walk is not None else _exact_markov_report(env),
         search={
             "walk_decisions": walk_decisions,
             "walk_seconds": walk_seconds,
@@ -213,7 +218,7 @@ def _record(candidate: Candidate) -> dict[str, Any]:
 
 
 def _try_fed_gaits(
-    env: CrawlerEnv, result: OracleResult, method: OracleMethod, fed_gaits: Sequence[tuple[str, Gait]]
+    env: CrawlerRobot, result: OracleResult, method: OracleMethod, fed_gaits: Sequence[tuple[str, Gait]]
 ) -> OracleResult:
     """Screen the fed gaits, search from the best of them, and take the best steady speed if it beats the
     yardstick. Every fed gait is recorded with its steady speed."""
@@ -247,7 +252,25 @@ def _try_fed_gaits(
     return result
 
 
-def _markov_report(walk: WalkModel, gait: Gait, env: CrawlerEnv, yardstick: float) -> dict[str, float]:
+def _exact_markov_report(env: CrawlerRobot) -> dict[str, float]:
+    """The Markov report of a robot whose model is exact: no spread, every pair leads to one state."""
+    return {
+        "spread_median_mm": 0.0,
+        "spread_p90_mm": 0.0,
+        "spread_median_fraction": 0.0,
+        "spread_p90_fraction": 0.0,
+        "gait_spread_median_mm": 0.0,
+        "purity_min": 1.0,
+        "purity_mean": 1.0,
+        "legal_pairs": int(env.action_masks.sum()),
+        "visits_min": 0,
+        "visits_mean": 0.0,
+        "reset_fills": 0,
+        "divergences": 0,
+    }
+
+
+def _markov_report(walk: WalkModel, gait: Gait, env: CrawlerRobot, yardstick: float) -> dict[str, float]:
     """How close the bucket state is to Markov: reward spread across visits of a pair, next-state purity."""
     legal = walk.legal == 1
     spread = walk.reward_spread()[legal]

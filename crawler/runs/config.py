@@ -10,7 +10,7 @@ from typing import Any
 
 import learners
 from crawler import schema
-from crawler.envs import N_ACTIONS, CrawlerEnv, EnvConfig
+from crawler.envs import N_ACTIONS, CrawlerRobot, EnvConfig
 from crawler.errors import CrawlerError
 from crawler.limits import check_decisions
 from crawler.runs.features import FEATURE_SETS, feature_matrix
@@ -115,7 +115,7 @@ def check_count(name: str, value: Any, low: int) -> int:
     return value
 
 
-def agent_for(env: CrawlerEnv, agent: str, seed: int | None = None, **hyperparameters: Any) -> learners.Agent:
+def agent_for(env: CrawlerRobot, agent: str, seed: int | None = None, **hyperparameters: Any) -> learners.Agent:
     """The learner `agent` sized for `env`, with its optimism bound (`reward_bound`, for the agents that
     take one) defaulting to `env.max_step_reward`: how far one bucket move can carry the body, and a feature
     agent's feature matrix built from `env` by its `feature_set` (default DEFAULT_FEATURE_SETS).
@@ -135,7 +135,7 @@ def agent_for(env: CrawlerEnv, agent: str, seed: int | None = None, **hyperparam
         raise CrawlerError(str(exc)) from None
 
 
-def prepare(config: RunConfig) -> tuple[CrawlerEnv, learners.Agent]:
+def prepare(config: RunConfig) -> tuple[CrawlerRobot, learners.Agent]:
     """Check `config` in full and build what it describes: its environment and its agent.
 
     Every error a user can make in a configuration (a field, the agent, a hyperparameter's name or value, an

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 import learners
-from crawler.envs import N_ACTIONS, CrawlerEnv
+from crawler.envs import N_ACTIONS, CrawlerRobot
 from crawler.errors import CrawlerError
 
 # Tile coding: TILINGS offset grids of TILES x TILES over the arm x hand angle ranges, one set per action;
@@ -16,12 +16,9 @@ from crawler.errors import CrawlerError
 TILINGS = 8
 TILES = 4
 FINE_TILES = 8
-# The hand tip counts as planted below this height over the floor (torso level), in metres: the tip capsule's
-# radius is 12 mm, and the torso pitches a little when the hand pushes.
-PLANTED_HEIGHT = 0.02
 
 
-def tile_features(env: CrawlerEnv, tilings: int = TILINGS, tiles: int = TILES) -> np.ndarray:
+def tile_features(env: CrawlerRobot, tilings: int = TILINGS, tiles: int = TILES) -> np.ndarray:
     """(n_states, 4, 4 · tilings · (tiles + 1)²) binary tile codes of each state's angles, per action.
 
     The angles are scaled to [0, 1] over the bucket ranges, so the tiles are the same whatever the bucket
@@ -44,7 +41,7 @@ def tile_features(env: CrawlerEnv, tilings: int = TILINGS, tiles: int = TILES) -
     return features
 
 
-def kinematic_features(env: CrawlerEnv) -> np.ndarray:
+def kinematic_features(env: CrawlerRobot) -> np.ndarray:
     """(n_states, 4, 8) features with physical meaning, from forward kinematics at the bucket angles.
 
     For a move from s to s' (the buckets after the action; an illegal one stays): a bias; the hand tip's height
@@ -53,16 +50,14 @@ def kinematic_features(env: CrawlerEnv) -> np.ndarray:
     change of height. Each is scaled by its largest magnitude over all pairs, to a common [-1, 1].
     """
     arm_buckets, hand_buckets = np.divmod(np.arange(env.n_states), env.hand_buckets)
-    tips = env.physics.hand_tip_positions(env.arm_angles[arm_buckets], env.hand_angles[hand_buckets])
-    floor = float(env.physics.model.body("torso").pos[2])  # the MJCF sets the torso on the floor
-    height = tips[:, 1] + floor
-    planted = (height < PLANTED_HEIGHT).astype(float)
+    forward, height, planted_mask = env.hand_tips()
+    planted = planted_mask.astype(float)
     columns = []
     for action in range(N_ACTIONS):
         after = np.array(
             [env.state_index(*env.next_buckets(a, h, action)) for a, h in zip(arm_buckets, hand_buckets, strict=True)]
         )
-        motion = tips[after, 0] - tips[:, 0]
+        motion = forward[after] - forward
         columns.append(
             [
                 np.ones(env.n_states),
@@ -88,7 +83,7 @@ FEATURE_SETS = {
 }
 
 
-def feature_matrix(env: CrawlerEnv, feature_set: str) -> np.ndarray:
+def feature_matrix(env: CrawlerRobot, feature_set: str) -> np.ndarray:
     """The features named by `feature_set`: one of FEATURE_SETS, or several joined by "+" (concatenated)."""
     names = feature_set.split("+") if isinstance(feature_set, str) else []
     unknown = [name for name in names if name not in FEATURE_SETS]

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from crawler.atomic import write_text_atomically
+from crawler.atomic import write_atomically, write_text_atomically
 from crawler.errors import CrawlerError
 from crawler.runs.config import RunConfig
 from crawler.runs.loop import TrainingRun
@@ -85,6 +85,40 @@ class RunFolder:
     @property
     def metrics_file(self) -> Path:
         return self.path / "metrics.csv"
+
+    def history_file(self, first_decision: int) -> Path:
+        """The completed history chunk (rewards, poses) that starts at `first_decision`."""
+        return self.path / "history" / f"decisions-{first_decision:09d}.npz"
+
+    def write_history_chunk(self, first_decision: int, rewards: np.ndarray, poses: np.ndarray) -> None:
+        """Write one completed chunk, once and atomically (a resumed run rewrites one a crash left behind)."""
+        path = self.history_file(first_decision)
+        try:
+            path.parent.mkdir(exist_ok=True)
+        except OSError as exc:
+            raise CrawlerError(f"cannot write the run's history in {path.parent}: {exc.strerror or exc}") from None
+        write_atomically(path, lambda handle: np.savez(handle, rewards=rewards, poses=poses))
+
+    def read_history(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every decision's reward and pose so far: the chunk files, then the checkpoint's current chunk."""
+        run = self.load_run()
+        try:
+            rewards, poses = [], []
+            for first in range(0, run.history_start, len(run.rewards)):
+                path = self.history_file(first)
+                try:
+                    with np.load(path, allow_pickle=False) as chunk:
+                        rewards.append(chunk["rewards"])
+                        poses.append(chunk["poses"])
+                except (OSError, ValueError, KeyError) as exc:
+                    raise CrawlerError(f"the run's history chunk {path} is missing or corrupt ({exc})") from None
+                if rewards[-1].shape != (len(run.rewards),) or poses[-1].shape != run.poses.shape:
+                    raise CrawlerError(f"the run's history chunk {path} does not fit this run")
+            rewards.append(run.recent_rewards().copy())
+            poses.append(run.recent_poses().copy())
+        finally:
+            run.close()
+        return np.concatenate(rewards), np.concatenate(poses)
 
     def recording_file(self, from_decision: int = 0) -> Path:
         """The recording of the segment that started at `from_decision` (resumed runs add segments)."""

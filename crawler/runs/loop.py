@@ -3,6 +3,11 @@
 `TrainingRun` is used by `crawler train`, the studies (`crawler compare`), the Python API and the tests; they
 differ only in what they do with its history. Its state (agent, environment, history) round-trips through a
 checkpoint, so a resumed run is bit-identical to one that was never interrupted.
+
+The per-decision history (rewards, poses) is kept in chunks of HISTORY_CHUNK decisions: the run holds the
+current chunk and the sum of the completed ones, hands each completed chunk to `on_chunk` (a session writes
+it to the run folder, once), and a checkpoint holds only the current chunk. So a decision costs the same at
+the millionth as at the first, memory stays bounded, and a checkpoint's size does not grow with the run.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ from threadpoolctl import threadpool_limits
 
 import learners
 from crawler import schema
-from crawler.envs import CrawlerEnv, EnvConfig
+from crawler.envs import ClassicCrawlerEnv, CrawlerEnv, CrawlerRobot, EnvConfig
 from crawler.envs.gaits import whole_cycle_window
 from crawler.envs.rollout import policy_rollout
 from crawler.errors import CrawlerError
@@ -26,6 +31,10 @@ from crawler.limits import check_decisions
 from crawler.runs.checkpoint import read_checkpoint, write_checkpoint
 from crawler.runs.config import RunConfig, check_count, prepare
 from crawler.stopping import Stopped
+
+# Decisions per history chunk: a checkpoint holds at most this many rows of rewards and poses.
+HISTORY_CHUNK = 10_000
+ChunkCallback = Callable[[int, np.ndarray, np.ndarray], None]
 
 
 @dataclass
@@ -54,6 +63,8 @@ class CheckpointMeta:
     optimal_speed: float | None
     agent: dict[str, Any]
     pending_evaluation: bool = False  # stopped during the evaluation due at `decision`: resume runs it first
+    history_start: int = 0  # the first decision of the current chunk (the arrays hold it on)
+    earlier_reward: float = 0.0  # the sum of the rewards of the completed chunks, chunk by chunk
 
 
 def one_blas_thread() -> Any:
@@ -76,7 +87,7 @@ class TrainingRun:
     """
 
     def __init__(
-        self, config: RunConfig, env: CrawlerEnv, agent: learners.Agent, optimal_speed: float | None = None
+        self, config: RunConfig, env: CrawlerRobot, agent: learners.Agent, optimal_speed: float | None = None
     ) -> None:
         self.config = config
         self.optimal_speed = optimal_speed
@@ -86,8 +97,11 @@ class TrainingRun:
         self.decision = 0
         self.state, info = self.env.reset(seed=config.seed)
         self.mask = info["action_mask"]
-        self.rewards = np.zeros(config.decisions)
-        self.poses = np.zeros((config.decisions, self.env.pose_size))
+        # The current history chunk: decisions history_start … history_start + HISTORY_CHUNK - 1.
+        self.history_start = 0
+        self.earlier_reward = 0.0  # Σ of the completed chunks' sums, added in chunk order
+        self.rewards = np.zeros(HISTORY_CHUNK)
+        self.poses = np.zeros((HISTORY_CHUNK, self.env.pose_size))
         self.evaluations: list[EvaluationRow] = []
         self.last_policy: np.ndarray | None = None  # the greedy policy of the last evaluation
         self.pending_evaluation = False  # a stop cut the evaluation due at `decision` short
@@ -104,14 +118,14 @@ class TrainingRun:
 
     @classmethod
     def for_agent(
-        cls, env: CrawlerEnv, agent: learners.Agent, decisions: int, optimal_speed: float | None = None, **run: Any
+        cls, env: CrawlerRobot, agent: learners.Agent, decisions: int, optimal_speed: float | None = None, **run: Any
     ) -> TrainingRun:
         """A run of `agent` on `env` for `decisions`; `run` takes the other `RunConfig` fields (eval_interval…).
 
         The agent needs an integer seed, so that the run's configuration repeats it.
         """
         unwrapped = getattr(env, "unwrapped", env)
-        if not isinstance(unwrapped, CrawlerEnv):
+        if not isinstance(unwrapped, CrawlerEnv | ClassicCrawlerEnv):
             raise CrawlerError(f"env must be a crawler environment, got {type(unwrapped).__name__}")
         if not isinstance(agent.seed, int):
             raise CrawlerError("give the agent an integer seed, so that the run can be repeated")
@@ -134,16 +148,18 @@ class TrainingRun:
         on_evaluation: Callable[[EvaluationRow], None] | None = None,
         on_checkpoint: Callable[[], None] | None = None,
         checkpoint_interval: int = 0,
+        on_chunk: ChunkCallback | None = None,
     ) -> bool:
         """Train up to decision `until` (default: the config's total). False if `should_stop()` cut it short.
 
         `should_stop` is checked between decisions, so a stop always leaves a consistent state.
         `on_checkpoint` is called after every `checkpoint_interval`-th decision (0: never).
+        `on_chunk(first_decision, rewards, poses)` gets each completed history chunk, before the evaluation
+        or checkpoint of that decision; the arrays are reused afterwards, so copy or write them there.
         """
         until = self.config.decisions if until is None else until
-        self._grow(until)
         with one_blas_thread():
-            return self._run(until, should_stop, on_evaluation, on_checkpoint, checkpoint_interval)
+            return self._run(until, should_stop, on_evaluation, on_checkpoint, checkpoint_interval, on_chunk)
 
     def _run(
         self,
@@ -152,6 +168,7 @@ class TrainingRun:
         on_evaluation: Callable[[EvaluationRow], None] | None,
         on_checkpoint: Callable[[], None] | None,
         checkpoint_interval: int,
+        on_chunk: ChunkCallback | None,
     ) -> bool:
         env, agent, interval = self.env, self.agent, self.config.eval_interval
         state, mask = self.state, self.mask
@@ -169,10 +186,13 @@ class TrainingRun:
                 mask = info["action_mask"]
                 if not info["diverged"]:  # a restored state says nothing about what the action does
                     agent.update(state, action, reward, next_state, mask)
-                rewards[self.decision] = reward
-                poses[self.decision] = env.pose()
+                row = self.decision - self.history_start
+                rewards[row] = reward
+                poses[row] = env.pose()
                 state = next_state
                 self.decision += 1
+                if row + 1 == HISTORY_CHUNK:
+                    self._complete_chunk(on_chunk)
                 if self.decision % interval == 0:
                     self.state, self.mask = state, mask
                     row = self._evaluate_or_defer()
@@ -189,11 +209,23 @@ class TrainingRun:
             self.state, self.mask = state, mask
         return self.decision >= until
 
-    def _grow(self, until: int) -> None:
-        if until > len(self.rewards):
-            extra = until - len(self.rewards)
-            self.rewards = np.concatenate([self.rewards, np.zeros(extra)])
-            self.poses = np.concatenate([self.poses, np.zeros((extra, self.poses.shape[1]))])
+    def _complete_chunk(self, on_chunk: ChunkCallback | None) -> None:
+        if on_chunk is not None:
+            on_chunk(self.history_start, self.rewards, self.poses)
+        self.earlier_reward += float(self.rewards.sum())
+        self.history_start += HISTORY_CHUNK
+
+    def recent_rewards(self) -> np.ndarray:
+        """The rewards of the current history chunk so far (a view)."""
+        return self.rewards[: self.decision - self.history_start]
+
+    def recent_poses(self) -> np.ndarray:
+        """The poses of the current history chunk so far (a view)."""
+        return self.poses[: self.decision - self.history_start]
+
+    def cumulative_reward(self) -> float:
+        """Σ rewards so far: the completed chunks' sum, then the current chunk's."""
+        return self.earlier_reward + float(self.recent_rewards().sum())
 
     # --- measuring ---
     def greedy_policy(self) -> np.ndarray:
@@ -231,17 +263,21 @@ class TrainingRun:
         """Cumulative regret so far (metres): decisions × yardstick − distance travelled; NaN without one."""
         if self.optimal_speed is None:
             return float("nan")
-        return float(self.decision * self.optimal_speed - self.rewards[: self.decision].sum())
+        return float(self.decision * self.optimal_speed - self.cumulative_reward())
 
     def evaluate(self) -> EvaluationRow:
         t = self.decision
-        window = self.rewards[max(0, t - self.config.eval_interval) : t]
+        cumulative = self.cumulative_reward()
+        # The mean since the previous evaluation (one interval back; less after a stop cut the last one short).
+        previous = self.evaluations[-1] if self.evaluations else None
+        since = previous.decision if previous is not None and previous.decision < t else 0
+        before = previous.cumulative_reward if previous is not None and previous.decision < t else 0.0
         row = EvaluationRow(
             decision=t,
             greedy_speed=self.greedy_speed(),
             exploration=float(self.agent.exploration_level()),
-            mean_reward=float(window.mean()) if len(window) else 0.0,
-            cumulative_reward=float(self.rewards[:t].sum()),
+            mean_reward=(cumulative - before) / (t - since) if t > since else 0.0,
+            cumulative_reward=cumulative,
             cumulative_regret=self.regret(),
             divergences=self.env.divergences,
         )
@@ -258,11 +294,13 @@ class TrainingRun:
             "optimal_speed": self.optimal_speed,
             "agent": {k: v for k, v in agent_state.items() if k != "arrays"},
             "pending_evaluation": self.pending_evaluation,
+            "history_start": self.history_start,
+            "earlier_reward": self.earlier_reward,
         }
         arrays = {f"agent.{k}": v for k, v in agent_state["arrays"].items()}
         arrays.update({f"env.{k}": v for k, v in self.env.get_state().items()})
-        arrays["history.rewards"] = self.rewards[: self.decision]
-        arrays["history.qpos"] = self.poses[: self.decision]
+        arrays["history.rewards"] = self.recent_rewards()
+        arrays["history.qpos"] = self.recent_poses()
         arrays["history.evaluations"] = np.array(
             [dataclasses.astuple(row) for row in self.evaluations], dtype=np.float64
         ).reshape(-1, len(METRIC_COLUMNS))
@@ -276,6 +314,10 @@ class TrainingRun:
         meta = schema.load(CheckpointMeta, raw, where)
         saved = RunConfig.from_json(meta.config, where, "config")
         check_decisions(f"{where}: decision", check_count(f"{where}: decision", meta.decision, 0))
+        start = check_count(f"{where}: history_start", meta.history_start, 0)
+        if start % HISTORY_CHUNK or not 0 <= meta.decision - start < HISTORY_CHUNK:
+            raise CrawlerError(f"{where}: history_start {start} is no history chunk of decision {meta.decision}")
+        schema.finite(meta.earlier_reward, where, "earlier_reward")
         if meta.optimal_speed is not None:
             schema.finite(meta.optimal_speed, where, "optimal_speed")
         if config is None:
@@ -294,7 +336,8 @@ class TrainingRun:
         return run
 
     def _restore(self, where: str, arrays: dict[str, np.ndarray], meta: CheckpointMeta) -> None:
-        decision = meta.decision
+        decision, start = meta.decision, meta.history_start
+        held = decision - start  # the decisions of the current history chunk
         strays = sorted(k for k in arrays if not k.startswith(("agent.", "env.", "history.")))
         if strays:
             raise CrawlerError(f"{where} holds arrays no crawler checkpoint has: {', '.join(strays[:5])}")
@@ -304,8 +347,8 @@ class TrainingRun:
         except KeyError as exc:
             raise CrawlerError(f"{where} lacks its history ({exc})") from None
         expected = {
-            "history.rewards": ((decision,), "f"),
-            "history.qpos": ((decision, self.env.pose_size), "f"),
+            "history.rewards": ((held,), "f"),
+            "history.qpos": ((held, self.env.pose_size), "f"),
             "history.evaluations": ((len(evaluations), len(METRIC_COLUMNS)), "f"),
         }
         for name, (shape, kind) in expected.items():
@@ -332,17 +375,19 @@ class TrainingRun:
         self.env.set_state({k[4:]: v for k, v in arrays.items() if k.startswith("env.")})
         self.decision = decision
         self.pending_evaluation = meta.pending_evaluation
-        self._grow(max(self.config.decisions, self.decision))
-        self.rewards[: self.decision] = rewards
-        self.poses[: self.decision] = poses
+        self.history_start, self.earlier_reward = start, float(meta.earlier_reward)
+        self.rewards[:held] = rewards
+        self.poses[:held] = poses
         self.evaluations = [_row(values) for values in evaluations]
         self.state = self.env.state_index(self.env.arm_bucket, self.env.hand_bucket)
         self.mask = self.env.action_mask()
 
     def metrics_csv(self) -> str:
-        lines = [",".join(METRIC_COLUMNS)]
-        lines += [",".join(repr(v) for v in dataclasses.astuple(row)) for row in self.evaluations]
-        return "\n".join(lines) + "\n"
+        return ",".join(METRIC_COLUMNS) + "\n" + self.metrics_rows(0)
+
+    def metrics_rows(self, first: int) -> str:
+        """metrics.csv's lines of the evaluations from index `first` on (no header)."""
+        return "".join(",".join(repr(v) for v in dataclasses.astuple(row)) + "\n" for row in self.evaluations[first:])
 
     def close(self) -> None:
         self.env.close()

@@ -5,12 +5,13 @@ a video).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from crawler.envs import CrawlerEnv
+from crawler.envs import CrawlerRobot, EnvConfig
 from crawler.envs.rollout import rollout
 from crawler.errors import CrawlerError
 from crawler.limits import check_allocation
@@ -29,10 +30,11 @@ class ReplayResult:
 
     decisions: int
     frames: int
-    speed: float  # metres per decision
-    speed_per_second: float  # metres per second
+    speed: float  # metres (classic: pixels) per decision
+    speed_per_second: float  # metres per second (classic: pixels per tick, the same as per decision)
     recording: Path
     video: Path | None
+    env: EnvConfig  # the robot replayed (its units: metres and seconds, or pixels and ticks)
 
 
 def replay(
@@ -58,13 +60,20 @@ def replay(
     run.close()
     env = run.config.env.make(render_mode="rgb_array" if video else None, width=width, height=height)
     try:
-        return _replay(env, policy, decisions, output, video, f"replay-{folder.path.name}")
+        recording_id = f"replay-{folder.path.name}"
+        return _replay(env, policy, decisions, output, video, recording_id, run.config.env.unit)
     finally:
         env.close()
 
 
 def _replay(
-    env: CrawlerEnv, policy: np.ndarray, decisions: int, output: Path, video: Path | None, recording_id: str
+    env: CrawlerRobot,
+    policy: np.ndarray,
+    decisions: int,
+    output: Path,
+    video: Path | None,
+    recording_id: str,
+    unit: str,
 ) -> ReplayResult:
     writer = _video_writer(video, VIDEO_FPS) if video else None
     video_frames = [0]
@@ -80,8 +89,8 @@ def _replay(
         now = env.sim_time()
         times.append(now)
         poses.append(env.pose())
-        torso_x.append(env.physics.torso_x())
-        x_velocity.append(env.physics.torso_x_velocity())
+        torso_x.append(env.body_x())
+        x_velocity.append(env.body_x_velocity())
         if writer is not None and now >= next_frame_time - 1e-9:
             writer.append_data(env.render())
             video_frames[0] += 1
@@ -92,7 +101,7 @@ def _replay(
     def begin() -> None:  # the robot stands settled: its pose is the first frame
         nonlocal next_frame_time
         next_frame_time = env.sim_time()
-        start.extend([env.physics.torso_x(), env.sim_time()])
+        start.extend([env.body_x(), env.sim_time()])
         on_frame(None)
         env.frame_callback = on_frame
 
@@ -112,10 +121,13 @@ def _replay(
     t = np.asarray(times) - t_start
     with np.errstate(invalid="ignore", divide="ignore"):
         mean_speed = np.where(t > 0, (np.asarray(torso_x) - x_start) / t, 0.0)
-    recording = Recording(output, env.physics.model, recording_id, replay_blueprint, timeline="time")
+    blueprint = partial(replay_blueprint, unit=unit)
+    recording = Recording(output, env.visual_model(), recording_id, blueprint, timeline="time")
     recording.log_replay(t, np.asarray(poses), np.asarray(x_velocity), mean_speed)
     recording.close()
-    return ReplayResult(decisions, len(times), distance / decisions, distance / seconds, output, video)
+    return ReplayResult(
+        decisions, len(times), distance / decisions, distance / seconds, output, video, EnvConfig.of(env)
+    )
 
 
 def _close_video(writer: Any, path: Path) -> None:

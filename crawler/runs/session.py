@@ -16,9 +16,11 @@ from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
+import numpy as np
+
 import learners
 from crawler import stopping
-from crawler.atomic import write_text_atomically
+from crawler.atomic import append_text, write_text_atomically
 from crawler.errors import CrawlerError
 from crawler.record import Recording, training_blueprint
 from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL, RunConfig
@@ -41,7 +43,8 @@ class SessionResult:
 
 
 class _RecordingSink:
-    """Feeds a `Recording` from the run's history in batches, one batch per evaluation.
+    """Feeds a `Recording` from the run's history in batches: one per evaluation, and the rest of a history
+    chunk as it completes.
 
     The tables (Q, visits, greedy action) go in at every `TABLE_EVERY`-th evaluation and at the end: each
     snapshot costs about a millisecond in rerun's tensor encoding, the per-decision data much less.
@@ -55,10 +58,16 @@ class _RecordingSink:
         self.evaluations = 0
         self.tables_at = -1
 
+    def on_chunk(self, first_decision: int, rewards: np.ndarray, poses: np.ndarray) -> None:
+        """Log what is not logged yet of a history chunk starting at `first_decision`."""
+        done = self.logged_decisions - first_decision
+        if done < len(rewards):
+            self.recording.log_decisions(self.logged_decisions, rewards[done:], poses[done:])
+        self.logged_decisions = first_decision + len(rewards)
+
     def on_evaluation(self, row: EvaluationRow) -> None:
-        run, start = self.run, self.logged_decisions
-        self.recording.log_decisions(start, run.rewards[start : run.decision], run.poses[start : run.decision])
-        self.logged_decisions = run.decision
+        run = self.run
+        self.on_chunk(run.history_start, run.recent_rewards(), run.recent_poses())
         self.recording.log_evaluations(
             [row.decision],
             {
@@ -81,8 +90,8 @@ class _RecordingSink:
         self.tables_at = run.decision
 
     def close(self) -> None:
-        run, start = self.run, self.logged_decisions
-        self.recording.log_decisions(start, run.rewards[start : run.decision], run.poses[start : run.decision])
+        run = self.run
+        self.on_chunk(run.history_start, run.recent_rewards(), run.recent_poses())
         if self.tables_at != run.decision:
             self._log_tables()
         self.recording.close()
@@ -168,19 +177,34 @@ def _train(
             recording_id = folder.read_document().get("recording_id", str(uuid.uuid4()))
             try:
                 path = folder.recording_file(run.decision)
-                blueprint = partial(training_blueprint, feature_weights=isinstance(run.agent, learners.FeatureAgent))
-                recording = Recording(path, run.env.physics.model, recording_id, blueprint)
+                blueprint = partial(
+                    training_blueprint,
+                    feature_weights=isinstance(run.agent, learners.FeatureAgent),
+                    unit=run.config.env.unit,
+                )
+                recording = Recording(path, run.env.visual_model(), recording_id, blueprint)
             except BaseException:
                 run.close()
                 folder.release()
                 raise
             sink = _RecordingSink(recording, run)
 
+        # metrics.csv is written whole once (a resumed run's drops rows a crash left after its checkpoint),
+        # then appended to: a save costs the same at the end of a long run as at its start.
+        write_text_atomically(folder.metrics_file, run.metrics_csv())
+        metrics_rows = [len(run.evaluations)]
+
         def save() -> None:
             if sink is not None:
                 sink.recording.flush_tables()
             run.save_checkpoint(folder.checkpoint_file)
-            write_text_atomically(folder.metrics_file, run.metrics_csv())
+            append_text(folder.metrics_file, run.metrics_rows(metrics_rows[0]))
+            metrics_rows[0] = len(run.evaluations)
+
+        def on_chunk(first_decision: int, rewards: np.ndarray, poses: np.ndarray) -> None:
+            folder.write_history_chunk(first_decision, rewards, poses)
+            if sink is not None:
+                sink.on_chunk(first_decision, rewards, poses)
 
         def on_evaluation(row: EvaluationRow) -> None:
             if sink is not None:
@@ -196,6 +220,7 @@ def _train(
                 on_evaluation=on_evaluation,
                 on_checkpoint=save,
                 checkpoint_interval=checkpoint_interval,
+                on_chunk=on_chunk,
             )
         finally:
             # Whatever ended the loop (done, a signal, an error), keep what was learnt, then let go of it all.

@@ -1,4 +1,5 @@
-"""Throughput benchmark: decisions per second of `CrawlerEnv.step` against a bare `mj_step(nstep=...)` loop.
+"""Throughput benchmarks: decisions per second of `CrawlerEnv.step` against a bare `mj_step(nstep=...)` loop,
+of the classic robot's step, of each learner alone, and what the recording costs.
 
 The bare loop replays exactly the physics work the environment did (same targets, same number of steps per
 decision), so the ratio is the cost of everything the environment adds: buckets, settling checks, info.
@@ -35,18 +36,43 @@ class Throughput:
         return self.env_decisions_per_second / self.raw_decisions_per_second
 
 
+def measure_step_rate(env_config: EnvConfig, decisions: int = 2000, seed: int = 0, rounds: int = 3) -> float:
+    """Decisions per second of `decisions` random legal env.steps on any robot (best of `rounds`)."""
+    env = env_config.make()
+    actions = _random_walk(env, decisions, seed)
+    best = np.inf
+    for _ in range(rounds):
+        env.reset(seed=seed)
+        began = time.perf_counter()
+        for action in actions:
+            env.step(action)
+        best = min(best, time.perf_counter() - began)
+    env.close()
+    return decisions / best
+
+
+def _random_walk(env: Any, decisions: int, seed: int) -> list[int]:
+    """`decisions` random legal actions from the middle state, drawn up front so a timed loop holds only steps."""
+    rng = np.random.default_rng(seed)
+    arm, hand = env.arm_buckets // 2, env.hand_buckets // 2
+    actions = []
+    for _ in range(decisions):
+        action = int(rng.choice(np.flatnonzero(env.action_masks[env.state_index(arm, hand)])))
+        arm, hand = env.next_buckets(arm, hand, action)
+        actions.append(action)
+    return actions
+
+
 def measure_throughput(decisions: int = 2000, seed: int = 0, rounds: int = 3, **env_kwargs: Any) -> Throughput:
     """Time `decisions` random legal env.steps, then the bare loop doing the same physics work, `rounds` times."""
     env = CrawlerEnv(**env_kwargs)
-    rng = np.random.default_rng(seed)
     _, info = env.reset(seed=seed)
     start_state = env.physics.get_state()
     # Draw the actions, and the joint targets they set, up front so the timed loop holds only env.step.
-    actions = np.empty(decisions, dtype=np.int64)
+    actions = np.array(_random_walk(env, decisions, seed), dtype=np.int64)
     targets = np.empty((decisions, 2))
     arm, hand = env.arm_bucket, env.hand_bucket
     for i in range(decisions):
-        actions[i] = rng.choice(np.flatnonzero(env.action_masks[env.state_index(arm, hand)]))
         arm, hand = env.next_buckets(arm, hand, int(actions[i]))
         targets[i] = env.arm_angles[arm], env.hand_angles[hand]
     steps = np.empty(decisions, dtype=np.int64)
@@ -87,10 +113,10 @@ class RecordingOverhead:
 
 
 def measure_recording_overhead(
-    decisions: int = 2000, agent: str = "qlearning", rounds: int = 3, **env_kwargs: Any
+    decisions: int = 2000, agent: str = "qlearning", rounds: int = 3, env: EnvConfig | None = None
 ) -> RecordingOverhead:
     """Wall time of the same training run with and without the rerun recording (best of `rounds` each)."""
-    config = RunConfig(agent=agent, decisions=decisions, env=EnvConfig(**env_kwargs))
+    config = RunConfig(agent=agent, decisions=decisions, env=env or EnvConfig())
     best = {True: np.inf, False: np.inf}
     with tempfile.TemporaryDirectory() as folder:
         for round_ in range(rounds):
@@ -103,7 +129,7 @@ def measure_recording_overhead(
 
 
 def measure_agent_throughput(
-    agent: str, decisions: int = 5000, seed: int = 0, one_thread: bool = True, **env_kwargs: Any
+    agent: str, decisions: int = 5000, seed: int = 0, one_thread: bool = True, env_config: EnvConfig | None = None
 ) -> float:
     """Decisions per second of an agent alone (act + update), on the crawler's bucket graph without physics.
 
@@ -111,9 +137,9 @@ def measure_agent_throughput(
     the same kind of work as in training; the physics is left out to show what the learner itself costs.
     `one_thread=False` leaves BLAS at its own thread count, as a hand-written loop would.
     """
-    env = CrawlerEnv(**env_kwargs)
+    env = (env_config or EnvConfig()).make()
     rng = np.random.default_rng(seed)
-    rewards = rng.normal(0.0, 0.01, size=(env.n_states, N_ACTIONS))
+    rewards = rng.normal(0.0, env.max_step_reward / 3, size=(env.n_states, N_ACTIONS))
     next_state = np.array(
         [
             [env.state_index(*env.next_buckets(*env.buckets(s), a)) for a in range(N_ACTIONS)]
@@ -148,7 +174,7 @@ class BlasUnderLoad:
 
 
 def measure_blas_under_load(
-    agent: str = "rmax", decisions: int = 2000, busy_processes: int = 2, seed: int = 0, **env_kwargs: Any
+    agent: str = "rmax", decisions: int = 2000, busy_processes: int = 2, seed: int = 0, env: EnvConfig | None = None
 ) -> BlasUnderLoad:
     """An agent alone with BLAS on one thread and at its default, while `busy_processes` spin on the cores.
 
@@ -158,8 +184,8 @@ def measure_blas_under_load(
     spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(busy_processes)]
     try:
         time.sleep(0.5)  # let the spinners take the cores
-        default = measure_agent_throughput(agent, decisions, seed, one_thread=False, **env_kwargs)
-        pinned = measure_agent_throughput(agent, decisions, seed, one_thread=True, **env_kwargs)
+        default = measure_agent_throughput(agent, decisions, seed, one_thread=False, env_config=env)
+        pinned = measure_agent_throughput(agent, decisions, seed, one_thread=True, env_config=env)
     finally:
         for spinner in spinners:
             spinner.kill()

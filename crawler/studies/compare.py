@@ -82,6 +82,7 @@ class Comparison:
     summaries: list[AgentSummary]
     yardstick: float
     threshold: float
+    env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
 
     @property
     def above_yardstick(self) -> list[SeedResult]:
@@ -114,7 +115,7 @@ def validate_comparison(
     if yardstick is not None and not (
         isinstance(yardstick, int | float) and math.isfinite(yardstick) and yardstick > 0
     ):
-        raise CrawlerError(f"the yardstick (optimal speed) must be a positive number of metres, got {yardstick!r}")
+        raise CrawlerError(f"the yardstick (optimal speed) must be a positive speed, got {yardstick!r}")
     if not 0 < threshold <= 1:
         raise CrawlerError(f"threshold is a fraction of the optimal speed in (0, 1], got {threshold!r}")
     if not isinstance(jobs, int) or jobs < 1:
@@ -172,4 +173,4 @@ def compare(
     ]
     ordered = run_cells(configs, yardstick, threshold, jobs, on_result)
     summaries = [AgentSummary.of(agent, [r for r in ordered if r.agent == agent], threshold) for agent in agents]
-    return Comparison(results=ordered, summaries=summaries, yardstick=yardstick, threshold=threshold)
+    return Comparison(results=ordered, summaries=summaries, yardstick=yardstick, threshold=threshold, env=env)

@@ -90,7 +90,8 @@ def _headers(comparison: Comparison) -> list[str]:
 
 def summary_table(comparison: Comparison) -> Table:
     """The per-agent summary as a rich table."""
-    table = Table(title=f"yardstick {1000 * comparison.yardstick:.2f} mm/decision")
+    unit, scale = comparison.env.shown_unit
+    table = Table(title=f"yardstick {scale * comparison.yardstick:.2f} {unit}/decision")
     for i, header in enumerate(_headers(comparison)):
         table.add_column(header, justify="left" if i == 0 else "right")
     for row in _rows(comparison):
@@ -108,7 +109,7 @@ def summary_markdown(comparison: Comparison) -> str:
     lines += [
         "",
         f'{seeds} seeds per agent; budgets (decisions): {budgets}. "Stable" = the greedy policy stays at or '
-        f"above {100 * comparison.threshold:.0f} % of the yardstick ({1000 * comparison.yardstick:.2f} mm/decision) at "
+        f"above {100 * comparison.threshold:.0f} % of the yardstick ({_speed(comparison, comparison.yardstick, 2)}) at "
         "every later evaluation. Seeds that never get there count as the budget, so the medians are "
         "conservative (≥ marks a capped median). Intervals: percentile bootstrap of the median, Wilson for "
         "the fraction reached. Regret = decisions · yardstick − distance travelled.",
@@ -123,13 +124,13 @@ def above_yardstick_line(comparison: Comparison) -> str:
     if not above:
         return (
             f"No run ended above the yardstick: every final greedy gait, run over the yardstick's steady window, "
-            f"is at most {1000 * comparison.yardstick:.3f} mm/decision."
+            f"is at most {_speed(comparison, comparison.yardstick, 3)}."
         )
     best = max(above, key=lambda r: r.final_gait_speed)
     runs = ", ".join(f"{r.agent} seed {r.seed}" for r in above)
     return (
         f"**{len(above)} run(s) ended above the yardstick** ({runs}; best {1000 * best.final_gait_speed:.3f} "
-        f"against {1000 * comparison.yardstick:.3f} mm/decision): the oracle missed their gaits, so the "
+        f"against {_speed(comparison, comparison.yardstick, 3)}): the oracle missed their gaits, so the "
         "percentages above are too high. Feed them back with `crawler optimal --candidate above_yardstick.json`."
     )
 
@@ -178,12 +179,17 @@ def plot_curves(comparison: Comparison, path: Path | str) -> None:
         label=f"{100 * comparison.threshold:.0f} % threshold",
     )
     speed_axis.set(xlabel="decisions", ylabel="greedy speed / optimal", title="Fraction of optimal speed")
-    regret_axis.set(xlabel="decisions", ylabel="cumulative regret (m)", title="Cumulative regret")
+    regret_axis.set(xlabel="decisions", ylabel=f"cumulative regret ({comparison.env.unit})", title="Cumulative regret")
     for axis in (speed_axis, regret_axis):
         axis.grid(alpha=0.3)
         axis.legend(loc="best", fontsize="small")
     figure.suptitle("median over seeds, band = 95 % bootstrap CI of the median", fontsize="small")
     figure.savefig(path, dpi=110)
+
+
+def _speed(comparison: Comparison, speed: float, digits: int) -> str:
+    unit, scale = comparison.env.shown_unit
+    return f"{scale * speed:.{digits}f} {unit}/decision"
 
 
 def _percent(fraction: float) -> str:
