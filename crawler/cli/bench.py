@@ -30,6 +30,14 @@ def add_parser(commands: Any) -> None:
         help="also measure rmax alone with BLAS on one thread vs its default, with two busy processes",
     )
     parser.add_argument(
+        "--long",
+        type=flags.decision_count(20_000),
+        default=None,
+        metavar="DECISIONS",
+        help="instead, train qlearning this long with checkpoints and the recording on, and compare the time per "
+        "10,000 decisions at the start and at the end, the memory and the files (e.g. 1000000 --robot classic)",
+    )
+    parser.add_argument(
         "--yardstick",
         action="store_true",
         help="instead, check the yardstick on every grid and robot variant against trained agents (slow)",
@@ -58,6 +66,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.yardstick:
         return yardstick_table(args)
+    if args.long is not None:
+        return long_run(args)
     env = flags.env_config(args)
     if env.check_robot() == "physics":
         result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **env.arguments())
@@ -88,6 +98,31 @@ def run(args: argparse.Namespace) -> int:
         print(f"  BLAS on one thread (the training loop): {load.one_thread:8.0f} decisions/s")
         print(f"  BLAS at its default threads           : {load.default_threads:8.0f} decisions/s")
         print(f"  one thread is {load.speedup:.1f}x faster")
+    return 0
+
+
+def long_run(args: argparse.Namespace) -> int:
+    """Time per 10,000 decisions of a long session at its start and end, its memory and its files."""
+    from crawler.studies.bench import measure_long_run
+
+    env = flags.env_config(args)
+    env.make().close()
+    result = measure_long_run(env, args.long, seed=args.seed)
+    seconds = result.window_seconds
+    print(f"qlearning on the {env.robot} robot, {result.decisions:,} decisions, checkpoints and recording on:")
+    print(f"  first 10,000 decisions : {seconds[0]:7.2f} s (with the setup)")
+    print(f"  second 10,000          : {seconds[1]:7.2f} s")
+    print(f"  last 10,000            : {seconds[-1]:7.2f} s")
+    print(f"  last / second          : {result.ratio:7.2f}  (target ≤ 1.5)")
+    print(f"  slowest window         : {max(seconds[1:]):7.2f} s")
+    mib = 1 << 20
+    print(
+        f"  peak memory            : {result.peak_memory_first / mib:.0f} MiB after the first window, "
+        f"{result.peak_memory_last / mib:.0f} MiB at the end"
+    )
+    print("  files of the run folder:")
+    for name, size in result.file_sizes.items():
+        print(f"    {name:<22} {size / mib:9.2f} MiB")
     return 0
 
 

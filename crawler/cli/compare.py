@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -12,8 +11,6 @@ import learners
 from crawler.cli import flags
 from crawler.cli.console import phase_progress
 from crawler.errors import CrawlerError
-
-MAX_JOBS_PER_CPU = 4  # each worker is a MuJoCo process; more than this only contends for the cores
 
 
 def add_parser(commands: Any) -> None:
@@ -32,10 +29,7 @@ def add_parser(commands: Any) -> None:
         default=tabular,
         help=f"comma-separated agents, from {', '.join(learners.AGENTS)} (default {tabular}, the tabular ones)",
     )
-    parser.add_argument("--seeds", type=flags.count(1), default=20, help="seeds per agent (default 20)")
-    parser.add_argument(
-        "--first-seed", type=flags.count(0), default=0, help="seeds are first-seed, first-seed+1, … (default 0)"
-    )
+    flags.add_study_flags(parser, 0, "results.csv, curves.png, summary.md", "logs/compare-<time>/")
     parser.add_argument(
         "--decisions", type=flags.decision_count(1), default=10000, help="decisions per run: the budget (default 10000)"
     )
@@ -49,19 +43,10 @@ def add_parser(commands: Any) -> None:
         "--threshold", type=float, default=0.9, help="fraction of the optimal speed that counts as learnt (default 0.9)"
     )
     parser.add_argument(
-        "--jobs", type=flags.count(1), default=os.cpu_count() or 1, help="worker processes (default: one per CPU)"
-    )
-    parser.add_argument(
         "--set",
         action="append",
         metavar="AGENT.NAME=VALUE",
         help="an agent hyperparameter, e.g. --set qlearning.epsilon=0.5 (repeatable)",
-    )
-    parser.add_argument(
-        "--output-dir",
-        type=flags.text,
-        default=None,
-        help="folder for results.csv, curves.png, summary.md (default logs/compare-<time>/)",
     )
     flags.add_env_flags(parser)
     parser.set_defaults(handler=run)
@@ -108,8 +93,7 @@ def run(args: argparse.Namespace) -> int:
     settings = agent_settings(args.set or [], agents)
     env = flags.env_config(args)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    if args.jobs > MAX_JOBS_PER_CPU * (os.cpu_count() or 1):
-        raise CrawlerError(f"--jobs {args.jobs} is more than {MAX_JOBS_PER_CPU} worker processes per CPU")
+    flags.check_jobs(args.jobs)
     validate_comparison(agents, seeds, args.decisions, settings, args.eval_interval, args.threshold, args.jobs, env=env)
     output = Path(args.output_dir) if args.output_dir else Path("logs") / f"compare-{time.strftime('%Y%m%d-%H%M%S')}"
     RunFolder.create(output, hint="pick another --output-dir")

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import inspect
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -138,6 +139,32 @@ def env_config(args: argparse.Namespace) -> EnvConfig:
     if "xml_file" in values:
         values["xml_file"] = str(Path(values["xml_file"]).resolve())
     return EnvConfig(**values)
+
+
+# --- studies ---
+MAX_JOBS_PER_CPU = 4  # each worker is a MuJoCo process; more than this only contends for the cores
+
+
+def add_study_flags(parser: argparse.ArgumentParser, first_seed: int, outputs: str, default_folder: str) -> None:
+    """--seeds, --first-seed, --jobs and --output-dir, for commands that run many seeds."""
+    parser.add_argument("--seeds", type=count(1), default=20, help="seeds per agent (default 20)")
+    parser.add_argument(
+        "--first-seed",
+        type=count(0),
+        default=first_seed,
+        help=f"seeds are first-seed, first-seed+1, … (default {first_seed})",
+    )
+    parser.add_argument(
+        "--jobs", type=count(1), default=os.cpu_count() or 1, help="worker processes (default: one per CPU)"
+    )
+    parser.add_argument(
+        "--output-dir", type=text, default=None, help=f"folder for {outputs} (default {default_folder})"
+    )
+
+
+def check_jobs(jobs: int) -> None:
+    if jobs > MAX_JOBS_PER_CPU * (os.cpu_count() or 1):
+        raise CrawlerError(f"--jobs {jobs} is more than {MAX_JOBS_PER_CPU} worker processes per CPU")
 
 
 # --- agent hyperparameters ---

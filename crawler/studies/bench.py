@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from crawler.envs import N_ACTIONS, CrawlerEnv, EnvConfig
+from crawler.errors import CrawlerError
 from crawler.runs import RunConfig, agent_for, one_blas_thread, start_session
 from crawler.stopping import Stopped
 
@@ -191,3 +192,51 @@ def measure_blas_under_load(
             spinner.kill()
             spinner.wait()
     return BlasUnderLoad(agent, busy_processes, pinned, default)
+
+
+@dataclass(frozen=True)
+class LongRun:
+    """A long training session with checkpoints and the recording on, timed window by window."""
+
+    decisions: int
+    window: int
+    window_seconds: list[float]  # wall seconds of each window of decisions (the first includes the setup)
+    peak_memory_first: int  # bytes: the process's peak resident memory after the first window
+    peak_memory_last: int  # bytes: the same at the end
+    file_sizes: dict[str, int]  # bytes per file (or folder) of the run folder
+
+    @property
+    def ratio(self) -> float:
+        """Cost of a decision in the last window relative to the second (the first holds the setup)."""
+        return self.window_seconds[-1] / self.window_seconds[1]
+
+
+def measure_long_run(
+    env: EnvConfig, decisions: int = 1_000_000, agent: str = "qlearning", window: int = 10_000, seed: int = 0
+) -> LongRun:
+    """Train `agent` for `decisions` in a temporary run folder with the recording and the default checkpoints
+    on, timing every `window` decisions (evaluations every `window` // 10)."""
+    import resource
+
+    if decisions < 2 * window or decisions % window or window % 10:
+        raise CrawlerError(f"a long run is whole windows of {window} decisions (a multiple of 10), at least two")
+    config = RunConfig(agent=agent, decisions=decisions, seed=seed, eval_interval=window // 10, env=env)
+    marks = [time.perf_counter()]
+    memory = []
+
+    def on_progress(run: Any, row: Any) -> None:
+        if row is not None and run.decision % window == 0:
+            marks.append(time.perf_counter())
+            memory.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)  # Linux reports KiB
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "run"
+        result = start_session(config, path, on_progress=on_progress)
+        if result.stop_signal is not None:
+            raise Stopped(result.stop_signal)
+        sizes = {item.name: _size(item) for item in sorted(path.iterdir()) if not item.name.startswith(".")}
+    return LongRun(decisions, window, list(np.diff(marks)), memory[0], memory[-1], sizes)
+
+
+def _size(path: Path) -> int:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) if path.is_dir() else path.stat().st_size

@@ -40,6 +40,7 @@ class SeedResult:
     curve_decisions: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int), repr=False)
     curve_speeds: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)  # metres per decision
     curve_regret: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)  # metres
+    curve_reward: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)  # cumulative, metres
 
 
 def run_cell(config: RunConfig, yardstick: float, threshold: float = 0.9) -> SeedResult:
@@ -83,6 +84,7 @@ def _seed_result(run: TrainingRun, config: RunConfig, yardstick: float, threshol
         curve_decisions=curve_decisions,
         curve_speeds=curve_speeds,
         curve_regret=curve_regret,
+        curve_reward=np.array([row.cumulative_reward for row in rows], dtype=float),
     )
 
 

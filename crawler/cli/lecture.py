@@ -1,0 +1,93 @@
+"""`crawler lecture`: the CS188 lecture's demo, measured: ε = 0.8 Q-learning against the exploration-function
+agent (and rmax), online and greedy speed over many seeds; writes lecture.md, lecture.csv and lecture.png."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+from crawler.cli import flags
+from crawler.cli.console import phase_progress
+
+
+def add_parser(commands: Any) -> None:
+    from crawler.studies.lecture import PLANS
+
+    budgets = "; ".join(
+        f"{robot}: " + ", ".join(f"{agent} {budget:,}" for agent, budget in plan.budgets.items())
+        for robot, plan in PLANS.items()
+    )
+    parser = commands.add_parser(
+        "lecture", help="the lecture's demo: ε = 0.8 vs the exploration function, measured", description=run.__doc__
+    )
+    flags.add_study_flags(parser, 1000, "lecture.md, lecture.csv, lecture.png", "logs/lecture-<robot>-<time>/")
+    parser.add_argument(
+        "--decisions",
+        type=flags.decision_count(1),
+        default=None,
+        help=f"decisions per run for every agent (default per robot and agent: {budgets})",
+    )
+    flags.add_env_flags(parser)
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Reproduce the lecture's demo on a robot: decisions until the online speed reaches 50 % of the optimum,
+    decisions to a stable greedy 90 %, and regret, each with intervals over the seeds, and whether the
+    lecture's claims hold."""
+    from rich.console import Console
+
+    from crawler.oracle import solve_oracle
+    from crawler.runs import RunFolder
+    from crawler.studies.lecture import (
+        PLANS,
+        lecture_markdown,
+        lecture_rows,
+        plot_lecture,
+        run_lecture,
+        seed_milestones,
+        write_seed_csv,
+    )
+
+    env = flags.env_config(args)
+    plan = PLANS[env.check_robot()]
+    if args.decisions is not None:
+        plan = dataclasses.replace(plan, budgets={agent: args.decisions for agent in plan.budgets})
+    plan.check()
+    flags.check_jobs(args.jobs)
+    env.make().close()  # every environment flag checked before the folder and the oracle
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    output = Path(args.output_dir) if args.output_dir else Path("logs") / f"lecture-{env.robot}-{stamp}"
+    RunFolder.create(output, hint="pick another --output-dir")
+    with phase_progress("solving the optimal gait (the yardstick)") as on_progress:
+        yardstick = solve_oracle(env, on_progress=on_progress).yardstick
+    console = Console(stderr=True)
+    unit, scale = env.shown_unit
+    console.print(f"optimum (best executed gait): {yardstick * scale:.3f} {unit} per decision")
+    total, done = len(plan.budgets) * len(seeds), 0
+
+    def on_result(result: Any) -> None:
+        nonlocal done
+        done += 1
+        online, stable = seed_milestones(result, yardstick, plan.window)
+        console.print(
+            f"[{done}/{total}] {result.agent} seed {result.seed}: online ≥ 50 % from "
+            f"{'never' if online is None else online}, greedy stable ≥ 90 % from "
+            f"{'never' if stable is None else stable} ({result.decisions_per_second:,.0f} decisions/s)"
+        )
+
+    results = run_lecture(env, seeds, plan, yardstick, args.jobs, on_result)
+    rows = lecture_rows(results, yardstick, plan)
+    text = lecture_markdown(rows, env, plan, yardstick, len(seeds))
+    (output / "lecture.md").write_text(text)
+    write_seed_csv(results, yardstick, plan, output / "lecture.csv")
+    plot_lecture(results, yardstick, plan, f"the lecture's demo on the {env.robot} robot", output / "lecture.png")
+    print(text)
+    print(f"table and verdicts: {output / 'lecture.md'}")
+    print(f"per-seed results  : {output / 'lecture.csv'}")
+    print(f"online and greedy : {output / 'lecture.png'}")
+    return 0
