@@ -1,8 +1,10 @@
 """Sizes the project refuses before allocating or running: one place, derived from this machine's memory.
 
-A run keeps its whole history in memory (reward and pose of every decision, 48 bytes), so the decision
-limit is what fits in a quarter of physical memory, capped at 10⁹ (about a week of training at 1,500
-decisions per second). Tables and models are refused when they would need more than a quarter of memory.
+A run keeps its per-decision history in chunks (`crawler.runs.loop.HISTORY_CHUNK`), but at the shortest
+evaluation interval (1) it keeps an evaluation row for every decision, and a study's curves hold them all:
+48 bytes a decision is the budget, so the decision limit is what that fits in a quarter of physical memory,
+capped at 10⁹ (about a week of training at 1,500 decisions per second). Tables and models are refused when
+they would need more than a quarter of memory.
 """
 
 from __future__ import annotations

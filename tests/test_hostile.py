@@ -5,11 +5,12 @@ with a timeout, and expects exit code 2 (130 / 143 when it was sent SIGINT / SIG
 at most 3 non-empty lines on stderr, never a "Traceback", and a run folder's previous checkpoint byte-identical.
 One small base run is trained per module; a case that changes a run folder works on a copy of it.
 
-The 137 cases (section: what is hostile):
+The 143 cases (section: what is hostile):
 
-- A (40) checkpoint metadata and arrays that lie: 20 rewritten checkpoints × (`train --resume`, `replay`), 7 of
+- A (46) checkpoint metadata and arrays that lie: 23 rewritten checkpoints × (`train --resume`, `replay`), 7 of
   them values that pass the schema (NaN counters, 1e308 values, negative or overflowing counts, no legal action,
-  a 1e100 RNG state, 100k-deep JSON).
+  a 1e100 RNG state, 100k-deep JSON), 3 a history chunk that does not fit (an unaligned or negative start, a
+  NaN sum).
 - B (20) config.json that lies: 12 documents under `train --resume`, 8 of them also under `replay`.
 - C (10) sizes that cannot be allocated or run: decisions, eval warm-up / decisions, walk length, bucket counts,
   a 2.5e11-step decision, 1e12 demo cycles.
@@ -287,6 +288,10 @@ CHECKPOINT_DAMAGE: dict[str, Callable[[Path], None]] = {
     "rng-state=1e100": lambda p: _rewrite_checkpoint(p, _huge_rng_state),
     "meta-nested-100k-deep": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: "[" * 100_000 + "]" * 100_000),
     "stray-array": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: arrays.update(junk=np.zeros(3))),
+    # The chunked history: the current chunk must start on a chunk boundary and hold what the decision says.
+    "history_start=7": lambda p: _rewrite_checkpoint(p, _set_meta(history_start=7)),
+    "history_start=-10000": lambda p: _rewrite_checkpoint(p, _set_meta(history_start=-10_000)),
+    "earlier_reward=nan": lambda p: _rewrite_checkpoint(p, _set_meta(earlier_reward=float("nan"))),
 }
 
 RUN_COMMANDS: dict[str, Callable[[Path], list[object]]] = {

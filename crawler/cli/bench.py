@@ -31,7 +31,7 @@ def add_parser(commands: Any) -> None:
     )
     parser.add_argument(
         "--long",
-        type=flags.decision_count(20_000),
+        type=flags.decision_count(20_000),  # two windows of 10,000
         default=None,
         metavar="DECISIONS",
         help="instead, train qlearning this long with checkpoints and the recording on, and compare the time per "
@@ -111,10 +111,10 @@ def long_run(args: argparse.Namespace) -> int:
     seconds = result.window_seconds
     print(f"qlearning on the {env.robot} robot, {result.decisions:,} decisions, checkpoints and recording on:")
     print(f"  first 10,000 decisions : {seconds[0]:7.2f} s (with the setup)")
-    print(f"  second 10,000          : {seconds[1]:7.2f} s")
-    print(f"  last 10,000            : {seconds[-1]:7.2f} s")
-    print(f"  last / second          : {result.ratio:7.2f}  (target ≤ 1.5)")
-    print(f"  slowest window         : {max(seconds[1:]):7.2f} s")
+    print(f"  start, per 10,000      : {result.start_seconds:7.2f} s (median of the next 10 windows)")
+    print(f"  end, per 10,000        : {result.end_seconds:7.2f} s (median of the last 10 windows)")
+    print(f"  end / start            : {result.ratio:7.2f}  (target ≤ 1.5)")
+    print(f"  fastest, slowest window: {min(seconds[1:]):7.2f} s, {max(seconds[1:]):.2f} s")
     mib = 1 << 20
     print(
         f"  peak memory            : {result.peak_memory_first / mib:.0f} MiB after the first window, "

@@ -206,9 +206,19 @@ class LongRun:
     file_sizes: dict[str, int]  # bytes per file (or folder) of the run folder
 
     @property
+    def start_seconds(self) -> float:
+        """Median seconds of the windows 2-11 (the first holds the setup; one window alone is noisy)."""
+        return float(np.median(self.window_seconds[1:11]))
+
+    @property
+    def end_seconds(self) -> float:
+        """Median seconds of the last 10 windows."""
+        return float(np.median(self.window_seconds[-10:]))
+
+    @property
     def ratio(self) -> float:
-        """Cost of a decision in the last window relative to the second (the first holds the setup)."""
-        return self.window_seconds[-1] / self.window_seconds[1]
+        """Cost of a decision at the end relative to the start."""
+        return self.end_seconds / self.start_seconds
 
 
 def measure_long_run(
@@ -219,7 +229,7 @@ def measure_long_run(
     import resource
 
     if decisions < 2 * window or decisions % window or window % 10:
-        raise CrawlerError(f"a long run is whole windows of {window} decisions (a multiple of 10), at least two")
+        raise CrawlerError(f"a long run is whole windows of {window:,} decisions (a multiple of 10), at least two")
     config = RunConfig(agent=agent, decisions=decisions, seed=seed, eval_interval=window // 10, env=env)
     marks = [time.perf_counter()]
     memory = []

@@ -202,20 +202,23 @@ def lecture_markdown(rows: list[LectureRow], env: EnvConfig, plan: LecturePlan, 
             f"{row.regret_median:,.1f} [{row.regret_ci[0]:,.1f}, {row.regret_ci[1]:,.1f}] | "
             f"{row.final_online:.0%} | {row.final_greedy:.0%} |"
         )
-    lines += ["", *verdict_lines(rows)]
+    lines += ["", *verdict_lines(rows, plan.window)]
     return "\n".join(lines) + "\n"
 
 
-def verdict_lines(rows: list[LectureRow]) -> list[str]:
+def verdict_lines(rows: list[LectureRow], window: int) -> list[str]:
     """The lecture's claims, each checked against the measured rows."""
     by_agent = {row.agent: row for row in rows}
     lines = []
-    q, explore = by_agent.get("qlearning"), by_agent.get("explore")
+    q, explore, rmax = by_agent.get("qlearning"), by_agent.get("explore"), by_agent.get("rmax")
     if q is not None:
-        greedy_late = q.greedy.reached == 0 or q.greedy.median >= 1_000_000
+        if not q.greedy.capped:
+            verdict = "holds" if q.greedy.median >= 1_000_000 else "does not hold"
+        else:  # half the seeds or more never got there within the budget
+            verdict = "holds" if q.budget >= 1_000_000 else f"is not decided within {q.budget:,} decisions"
         lines.append(
             f"- Claim 1, ε = 0.8 explores for over a million steps before its greedy policy crawls: "
-            f"{'holds' if greedy_late else 'does not hold'} here. Its greedy policy is stable at "
+            f"{verdict} here. Its greedy policy is stable at "
             f"≥ {GREEDY_TARGET:.0%} on {q.greedy.reached}/{q.greedy.seeds} seeds, from {q.greedy.text()} decisions."
             f" Its online speed reaches {ONLINE_TARGET:.0%} on {q.online.reached}/{q.online.seeds} seeds and ends "
             f"at {q.final_online:.0%}: while ε = 0.8 explores, the crawler watched does not crawl."
@@ -230,6 +233,12 @@ def verdict_lines(rows: list[LectureRow]) -> list[str]:
             f"{explore.online.reached}/{explore.online.seeds} seeds, from {explore.online.text()} decisions, and "
             f"ends at {explore.final_online:.0%}; its greedy policy is stable at ≥ {GREEDY_TARGET:.0%} on "
             f"{explore.greedy.reached}/{explore.greedy.seeds} seeds."
+            + (
+                f" For reference, rmax's online speed reaches {ONLINE_TARGET:.0%} from {rmax.online.text()} "
+                f"decisions (no online speed is measured before the first window of {window:,})."
+                if rmax is not None
+                else ""
+            )
         )
     return lines
 
