@@ -159,3 +159,20 @@ def test_agents_learn_the_classic_gait_at_their_measured_speed() -> None:
     (qlearning,) = compare(["qlearning"], seeds, 20_000, 3.4659, env=CLASSIC, jobs=2).summaries
     assert rmax.reached == 10 and rmax.stable_median <= 400, rmax
     assert qlearning.reached == 10 and qlearning.stable_median <= 10_000, qlearning
+
+
+def test_a_failed_history_write_leaves_a_resumable_checkpoint(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def full_disk(self: RunFolder, first_decision: int, rewards: np.ndarray, poses: np.ndarray) -> None:
+        raise CrawlerError("cannot write the run's history: no space left on device")
+
+    config = RunConfig(agent="qlearning", decisions=HISTORY_CHUNK + 500, eval_interval=500, env=CLASSIC)
+    with monkeypatch.context() as patch:
+        patch.setattr(RunFolder, "write_history_chunk", full_disk)
+        with pytest.raises(CrawlerError, match="no space left"):
+            start_session(config, tmp_path / "run", record=True)
+    _, meta = read_checkpoint(tmp_path / "run" / "checkpoint.npz")
+    assert meta["decision"] == HISTORY_CHUNK and meta["history_start"] == HISTORY_CHUNK
+    resumed = resume_session(tmp_path / "run", record=True)
+    assert resumed.completed and resumed.run.decision == HISTORY_CHUNK + 500
+    with pytest.raises(CrawlerError, match="missing or corrupt"):  # the one chunk that never reached the disk
+        RunFolder(tmp_path / "run").read_history()

@@ -186,12 +186,12 @@ class TrainingRun:
                 mask = info["action_mask"]
                 if not info["diverged"]:  # a restored state says nothing about what the action does
                     agent.update(state, action, reward, next_state, mask)
-                row = self.decision - self.history_start
-                rewards[row] = reward
-                poses[row] = env.pose()
+                index = self.decision - self.history_start
+                rewards[index] = reward
+                poses[index] = env.pose()
                 state = next_state
                 self.decision += 1
-                if row + 1 == HISTORY_CHUNK:
+                if index + 1 == HISTORY_CHUNK:
                     self._complete_chunk(on_chunk)
                 if self.decision % interval == 0:
                     self.state, self.mask = state, mask
@@ -210,10 +210,13 @@ class TrainingRun:
         return self.decision >= until
 
     def _complete_chunk(self, on_chunk: ChunkCallback | None) -> None:
-        if on_chunk is not None:
-            on_chunk(self.history_start, self.rewards, self.poses)
+        # The run moves on to the next chunk first, so that if `on_chunk` fails (a full disk) the final
+        # checkpoint is still one a run can resume from; only that chunk's file is then missing.
+        first = self.history_start
         self.earlier_reward += float(self.rewards.sum())
         self.history_start += HISTORY_CHUNK
+        if on_chunk is not None:
+            on_chunk(first, self.rewards, self.poses)
 
     def recent_rewards(self) -> np.ndarray:
         """The rewards of the current history chunk so far (a view)."""

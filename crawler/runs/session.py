@@ -59,10 +59,11 @@ class _RecordingSink:
         self.tables_at = -1
 
     def on_chunk(self, first_decision: int, rewards: np.ndarray, poses: np.ndarray) -> None:
-        """Log what is not logged yet of a history chunk starting at `first_decision`."""
-        done = self.logged_decisions - first_decision
+        """Log what is not logged yet of a history chunk starting at `first_decision` (a chunk that never
+        reached the sink, when writing it failed, stays a gap)."""
+        done = max(0, self.logged_decisions - first_decision)
         if done < len(rewards):
-            self.recording.log_decisions(self.logged_decisions, rewards[done:], poses[done:])
+            self.recording.log_decisions(first_decision + done, rewards[done:], poses[done:])
         self.logged_decisions = first_decision + len(rewards)
 
     def on_evaluation(self, row: EvaluationRow) -> None:
@@ -191,7 +192,6 @@ def _train(
 
         # metrics.csv is written whole once (a resumed run's drops rows a crash left after its checkpoint),
         # then appended to: a save costs the same at the end of a long run as at its start.
-        write_text_atomically(folder.metrics_file, run.metrics_csv())
         metrics_rows = [len(run.evaluations)]
 
         def save() -> None:
@@ -215,6 +215,7 @@ def _train(
         start_decision = run.decision
         began = time.perf_counter()
         try:
+            write_text_atomically(folder.metrics_file, run.metrics_csv())
             completed = run.run(
                 should_stop=lambda: stopping.stop_requested() is not None,
                 on_evaluation=on_evaluation,
