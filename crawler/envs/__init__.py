@@ -1,7 +1,7 @@
 """Crawler robots as Gymnasium environments: the MuJoCo simulator (`physics`), the bucket MDP on top of it
-(`crawler_env`), the CS188 kinematic crawler (`classic`), the bucket grid both share (`grid`), their
-settings (`config`), the four actions, hand-written gaits, and the one rollout that runs a fixed policy or
-gait and measures it.
+(`crawler_env`), the CS188 kinematic crawler (`classic`, drawn by `classic_view`), the bucket grid both share
+(`grid`), their settings (`config`), the four actions, hand-written gaits, and the one rollout that runs a
+fixed policy or gait and measures it.
 """
 
 from crawler.envs.actions import ACTION_MOVES, ACTION_NAMES, ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP, N_ACTIONS

@@ -7,7 +7,6 @@ Re-implemented from the geometry of CS188's public `crawler.py` (`CrawlingRobot`
 
 from __future__ import annotations
 
-import itertools
 import math
 from typing import Any, ClassVar
 
@@ -25,42 +24,11 @@ BODY_WIDTH, BODY_HEIGHT = 80.0, 40.0
 ARM_LENGTH, HAND_LENGTH = 60.0, 40.0
 # Angle ranges the geometry accepts (degrees); the defaults are CS188's own limits.
 ARM_LIMITS, HAND_LIMITS = (-90.0, 90.0), (-180.0, 180.0)
-# Recordings draw the robot with MuJoCo geometry (`visual_model`) at this many metres per pixel, about the
-# physics robot's size; and replays show each move as this many frames, the joints turning linearly.
+# Recordings draw the robot with MuJoCo geometry (`visual_model`, built by `crawler.envs.classic_view`) at
+# this many metres per pixel, about the physics robot's size; and replays show each move as this many
+# frames, the joints turning linearly.
 METRES_PER_PIXEL = 0.003
 FRAMES_PER_MOVE = 10
-
-
-def visual_mjcf() -> str:
-    """An MJCF of the classic robot for drawing only (no physics is stepped): joints root_x (slide), root_pitch
-    at the body's rear corner, arm and hand (hinges, hand relative to arm), all turning up for positive angles."""
-    w, h = BODY_WIDTH * METRES_PER_PIXEL, BODY_HEIGHT * METRES_PER_PIXEL
-    arm, hand = ARM_LENGTH * METRES_PER_PIXEL, HAND_LENGTH * METRES_PER_PIXEL
-    return f"""<mujoco model="classic crawler">
-  <compiler angle="radian"/>
-  <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.42 0.58 0.32" rgb2="0.5 0.66 0.4" width="64" height="64"/>
-    <material name="grid" texture="grid" texrepeat="200 2" reflectance="0"/>
-  </asset>
-  <worldbody>
-    <light pos="0 -1 2" dir="0 0.5 -1"/>
-    <geom name="floor" type="plane" size="50 0.5 0.1" material="grid"/>
-    <body name="torso">
-      <joint name="root_x" type="slide" axis="1 0 0"/>
-      <joint name="root_pitch" type="hinge" axis="0 -1 0"/>
-      <geom name="torso" type="box" pos="{w / 2} 0 {h / 2}" size="{w / 2} 0.04 {h / 2}" rgba="0.35 0.35 0.7 1"/>
-      <body name="arm" pos="{w} 0 {h}">
-        <joint name="arm" type="hinge" axis="0 -1 0"/>
-        <geom name="arm" type="capsule" fromto="0 0 0 {arm} 0 0" size="0.01" rgba="0.8 0.35 0.15 1"/>
-        <body name="hand" pos="{arm} 0 0">
-          <joint name="hand" type="hinge" axis="0 -1 0"/>
-          <geom name="hand" type="capsule" fromto="0 0 0 {hand} 0 0" size="0.008" rgba="0.86 0.6 0.15 1"/>
-        </body>
-      </body>
-    </body>
-  </worldbody>
-</mujoco>
-"""
 
 
 def hand_tip(arm_angle: np.ndarray | float, hand_angle: np.ndarray | float) -> tuple[Any, Any]:
@@ -329,6 +297,8 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
         if self._visual_model is None:
             import mujoco
 
+            from crawler.envs.classic_view import visual_mjcf
+
             self._visual_model = mujoco.MjModel.from_xml_string(visual_mjcf())
         return self._visual_model
 
@@ -368,6 +338,8 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
+        from crawler.envs.classic_view import draw
+
         return draw(self.pose(), self.width, self.height)
 
     def close(self) -> None:
@@ -391,43 +363,3 @@ def body_tilt(arm_angle: float, hand_angle: float) -> float:
     corner until the tip is on the floor. Drawing only; the reward does not depend on it."""
     x, y = hand_tip(arm_angle, hand_angle)
     return math.atan2(-y, x) if y < 0 else 0.0
-
-
-def draw(pose: np.ndarray, width: int, height: int) -> np.ndarray:
-    """An (height, width, 3) uint8 drawing of the robot at `pose`, the view centred on the body."""
-    x_metres, tilt, arm, hand_relative = (float(v) for v in pose)
-    x, hand = x_metres / METRES_PER_PIXEL, arm + hand_relative
-    scale = width / 320.0
-    corner = np.array([width * 0.3, height * 0.75])  # the body's rear corner on screen; the floor passes here
-    rotation = np.array([[math.cos(tilt), -math.sin(tilt)], [math.sin(tilt), math.cos(tilt)]])
-
-    def screen(points: np.ndarray) -> np.ndarray:  # robot frame (px, y up) -> image (column, row)
-        turned = points @ rotation.T * scale
-        return np.column_stack([corner[0] + turned[:, 0], corner[1] - turned[:, 1]])
-
-    image = np.full((height, width, 3), 235, dtype=np.uint8)
-    image[int(corner[1]) :, :] = (120, 160, 90)  # the floor
-    stripe = round(-x * scale) % 40  # floor marks that move back as the body moves forward
-    for column in range(stripe, width, 40):
-        image[int(corner[1]) :, column : column + 2] = (90, 120, 70)
-    body = screen(np.array([[0, 0], [BODY_WIDTH, 0], [BODY_WIDTH, BODY_HEIGHT], [0, BODY_HEIGHT], [0, 0]]))
-    elbow = (BODY_WIDTH + ARM_LENGTH * math.cos(arm), BODY_HEIGHT + ARM_LENGTH * math.sin(arm))
-    tip = (elbow[0] + HAND_LENGTH * math.cos(hand), elbow[1] + HAND_LENGTH * math.sin(hand))
-    limbs = screen(np.array([[BODY_WIDTH, BODY_HEIGHT], elbow, tip]))
-    for start, end in itertools.pairwise(body):
-        _line(image, start, end, 2.0 * scale, (60, 60, 140))
-    _line(image, limbs[0], limbs[1], 4.0 * scale, (200, 90, 40))
-    _line(image, limbs[1], limbs[2], 3.0 * scale, (220, 150, 40))
-    return image
-
-
-def _line(image: np.ndarray, start: np.ndarray, end: np.ndarray, radius: float, colour: tuple[int, int, int]) -> None:
-    """Stamp discs of `radius` along the segment start-end (image columns, rows)."""
-    samples = max(2, int(np.hypot(*(end - start))) * 2)
-    height, width = image.shape[:2]
-    r = max(1, math.ceil(radius))
-    offsets = np.array([(dx, dy) for dx in range(-r, r + 1) for dy in range(-r, r + 1) if dx * dx + dy * dy <= r * r])
-    centres = np.linspace(start, end, samples).round().astype(int)
-    points = (centres[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
-    inside = (points[:, 0] >= 0) & (points[:, 0] < width) & (points[:, 1] >= 0) & (points[:, 1] < height)
-    image[points[inside, 1], points[inside, 0]] = colour

@@ -8,6 +8,9 @@ The per-decision history (rewards, poses) is kept in chunks of HISTORY_CHUNK dec
 current chunk and the sum of the completed ones, hands each completed chunk to `on_chunk` (a session writes
 it to the run folder, once), and a checkpoint holds only the current chunk. So a decision costs the same at
 the millionth as at the first, memory stays bounded, and a checkpoint's size does not grow with the run.
+
+Over 400 lines because restoring a checkpoint checks every array against the run (shapes, counts, the history
+chunk) before it touches the run's state; that belongs beside the state `save_checkpoint` writes.
 """
 
 from __future__ import annotations

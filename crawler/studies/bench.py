@@ -24,6 +24,9 @@ from crawler.errors import CrawlerError
 from crawler.runs import RunConfig, agent_for, one_blas_thread, start_session
 from crawler.stopping import Stopped
 
+# The spread of the agent benchmark's random rewards, per unit of distance: about one move's reward.
+REWARD_SCALE = {"m": 0.01, "px": 3.0}
+
 
 @dataclass(frozen=True)
 class Throughput:
@@ -134,13 +137,15 @@ def measure_agent_throughput(
 ) -> float:
     """Decisions per second of an agent alone (act + update), on the crawler's bucket graph without physics.
 
-    Rewards are a fixed random table on the scale of the real ones (±10 mm), so model-based planning does
-    the same kind of work as in training; the physics is left out to show what the learner itself costs.
-    `one_thread=False` leaves BLAS at its own thread count, as a hand-written loop would.
+    Rewards are a fixed random table on the scale of the real ones (±10 mm on the physics robot, ±3 px on the
+    classic one), so model-based planning does the same kind of work as in training; the physics is left out
+    to show what the learner itself costs. `one_thread=False` leaves BLAS at its own thread count, as a
+    hand-written loop would.
     """
-    env = (env_config or EnvConfig()).make()
+    env_config = env_config or EnvConfig()
+    env = env_config.make()
     rng = np.random.default_rng(seed)
-    rewards = rng.normal(0.0, env.max_step_reward / 3, size=(env.n_states, N_ACTIONS))
+    rewards = rng.normal(0.0, REWARD_SCALE[env_config.unit], size=(env.n_states, N_ACTIONS))
     next_state = np.array(
         [
             [env.state_index(*env.next_buckets(*env.buckets(s), a)) for a in range(N_ACTIONS)]
