@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
+from urllib.parse import quote
 
 import mujoco
 import numpy as np
@@ -35,15 +38,40 @@ def recorded_poses(decisions: np.ndarray) -> np.ndarray:
     return (decisions <= POSES_IN_FULL) | ((decisions - 1) % POSE_PERIOD >= POSE_PERIOD - POSE_WINDOW)
 
 
+# The 3-D view's background, the sky of the video frames (crawler.envs.scene).
+BACKGROUND_RGB = [170, 196, 228]
+# The greedy action's classes: id, label (with the arrow drawn on the grid, arm raised = up, hand raised = right),
+# colour.
+ACTION_CLASSES = (
+    (0, "arm up ↑", (230, 159, 0)),
+    (1, "arm down ↓", (86, 180, 233)),
+    (2, "hand up →", (0, 158, 115)),
+    (3, "hand down ←", (204, 121, 167)),
+)
+ACTION_ARROWS = np.array([(0.0, -0.35), (0.0, 0.35), (0.35, 0.0), (-0.35, 0.0)])  # image coordinates, y down
+DISTANCE_SERIES = ("greedy_speed", "cumulative_reward")  # the regret stays in the robot's unit (m or px)
+MIN_SHOWN_Q = 1e-2  # the log colour scale's floor (mm or px): Q-values at or below it share its colour
+PATH_POINTS = 400  # most points of a torso path row: its rows grow with the run, so they are thinned
+PATH_ROWS_PER_SECOND = 25  # a replay's torso path gets a row per 1/25 s, not per physics step
+# The hand tip counts as touching the floor within 3 mm of it (the tip's capsule end resting on the plane).
+CONTACT_MARGIN = 0.003
+VISITS_TITLE = "visits, log10(1 + n) (arm ↑ × hand →)"
+MAX_Q_TITLE = "max Q over legal actions, log10 of {unit} (arm ↑ × hand →)"
+
+
 def _robot_view(focus: Sequence[float]) -> rrb.Spatial3DView:
-    # The floor is long and the robot small: a fitted view would show a speck, so look at `focus` from 1.3 m.
+    # The floor is long and the robot small: a fitted view would show a speck, so look at `focus` from 0.8 m.
     x, _, z = focus
     return rrb.Spatial3DView(
         name="crawler",
         origin="/",
-        contents=["/visual_geometries/**", "/bodies/**"],
+        contents=["/visual_geometries/**", "/bodies/**", "/scene/**"],
+        background=BACKGROUND_RGB,
         eye_controls=rrb.EyeControls3D(
-            kind=rrb.Eye3DKind.Orbital, position=[x, -1.3, z + 0.45], look_target=[x, 0.0, z], eye_up=[0, 0, 1]
+            kind=rrb.Eye3DKind.Orbital,
+            position=[x + 0.1, -0.75, z + 0.35],
+            look_target=[x + 0.1, 0.0, z],
+            eye_up=[0, 0, 1],
         ),
     )
 
@@ -52,13 +80,16 @@ def _heatmap(name: str, origin: str) -> rrb.TensorView:
     return rrb.TensorView(name=name, origin=origin, scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"))
 
 
-def training_blueprint(focus: Sequence[float], feature_weights: bool = False, unit: str = "m") -> rrb.Blueprint:
+def training_blueprint(
+    focus: Sequence[float], feature_weights: bool = False, unit: str = "m", shown_unit: str = "mm"
+) -> rrb.Blueprint:
     """3-D view of the robot (looking at `focus`) beside the learning curves, with the tables underneath and,
-    for a feature agent (`feature_weights`), a bar chart of its weights; distances are in `unit` (m or px)."""
-    tables = [
-        _heatmap("max Q (arm x hand)", "/tables/max_q"),
-        _heatmap("visits (arm x hand)", "/tables/visits"),
-        _heatmap("greedy action: 0 arm up, 1 arm down, 2 hand up, 3 hand down", "/tables/greedy_action"),
+    for a feature agent (`feature_weights`), a bar chart of its weights; distances are in `shown_unit` (mm
+    or px), the regret in the robot's `unit`."""
+    tables: list[rrb.View] = [
+        _heatmap(MAX_Q_TITLE.format(unit=shown_unit), "/tables/max_q"),
+        _heatmap(VISITS_TITLE, "/tables/visits"),
+        rrb.Spatial2DView(name="greedy action (arm ↑ × hand →; hover for the key)", origin="/tables/greedy_action"),
     ]
     if feature_weights:
         tables.append(rrb.BarChartView(name="feature weights w", origin="/tables/feature_weights"))
@@ -67,10 +98,15 @@ def training_blueprint(focus: Sequence[float], feature_weights: bool = False, un
             rrb.Horizontal(
                 _robot_view(focus),
                 rrb.Vertical(
-                    rrb.TimeSeriesView(name=f"reward ({unit} per decision)", origin="/metrics/reward"),
-                    rrb.TimeSeriesView(name=f"greedy speed ({unit} per decision)", origin="/metrics/greedy_speed"),
-                    rrb.TimeSeriesView(name="exploration", origin="/metrics/exploration"),
+                    rrb.TimeSeriesView(name=f"reward ({shown_unit} per decision)", origin="/metrics/reward"),
+                    rrb.TimeSeriesView(
+                        name=f"greedy speed ({shown_unit} per decision)", origin="/metrics/greedy_speed"
+                    ),
+                    rrb.TimeSeriesView(name=f"distance travelled ({shown_unit})", origin="/metrics/cumulative_reward"),
                     rrb.TimeSeriesView(name=f"cumulative regret ({unit})", origin="/metrics/cumulative_regret"),
+                    rrb.TimeSeriesView(
+                        name="exploration (fraction of non-greedy moves)", origin="/metrics/exploration"
+                    ),
                 ),
             ),
             rrb.Horizontal(*tables),
@@ -84,7 +120,7 @@ def training_blueprint(focus: Sequence[float], feature_weights: bool = False, un
 
 def replay_blueprint(focus: Sequence[float], unit: str = "m") -> rrb.Blueprint:
     """3-D view of the robot beside its speed; the classic robot (`unit` px) has ticks, not seconds."""
-    speed = "speed (m/s)" if unit == "m" else f"speed ({unit} per tick)"
+    speed = "speed (mm/s)" if unit == "m" else f"speed ({unit} per tick)"
     return rrb.Blueprint(
         rrb.Horizontal(
             _robot_view(focus),
@@ -96,17 +132,70 @@ def replay_blueprint(focus: Sequence[float], unit: str = "m") -> rrb.Blueprint:
     )
 
 
+def thinned(count: int, most: int) -> np.ndarray:
+    """Indices of at most `most` of `count` items, evenly spread, the last always kept."""
+    if count <= most:
+        return np.arange(count)
+    return np.unique(np.linspace(0, count - 1, most).round().astype(np.int64))
+
+
+def table_grids(
+    q_values: np.ndarray,
+    visits: np.ndarray,
+    policy: np.ndarray,
+    legal: np.ndarray,
+    shape: tuple[int, int],
+    distance_scale: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three table images of a training recording, as arm x hand grids (raised arm at the top):
+    log10 of the max Q-value over the `legal` actions (in the recorded unit, floored at MIN_SHOWN_Q), log10 of
+    1 + the state's visits, and the greedy action's id."""
+    max_q = np.where(legal.astype(bool), q_values, -np.inf).max(axis=1) * distance_scale
+    # A log colour scale: optimistic values of untried pairs are many times the learnt ones.
+    shown_q = np.log10(np.clip(max_q, MIN_SHOWN_Q, None))
+    shown_visits = np.log10(1 + visits.sum(axis=1))
+    return grid_image(shown_q, shape), grid_image(shown_visits, shape), grid_image(policy, shape)
+
+
+def grid_image(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Per-state `values` as an arm x hand image with the arm's raised buckets at the top (row 0 = highest arm)."""
+    return np.ascontiguousarray(values.reshape(shape)[::-1])
+
+
+@dataclass(frozen=True)
+class LiveView:
+    """Where a recording also streams while it is written: the native viewer (`kind` "spawn") or the web viewer
+    served on localhost (`kind` "web", its page on `web_port`); `grpc_port` is the stream's own port."""
+
+    kind: str
+    grpc_port: int
+    web_port: int | None = None
+
+    @property
+    def grpc_url(self) -> str:
+        return f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
+
+    @property
+    def page_url(self) -> str:
+        """The address a browser opens (web only): the viewer's page, told where the stream is."""
+        return f"http://127.0.0.1:{self.web_port}/?url={quote(self.grpc_url, safe='')}"
+
+
 class Recording:
     """One rerun recording of a crawler model, written to `path` (a .rrd file) as it goes.
 
     Args:
         path: the .rrd file to write.
-        model: the MuJoCo model whose geometry and poses are recorded.
+        model: the MuJoCo model whose geometry and poses are recorded (the robot in its scenery).
         recording_id: rerun recording id; resumed segments of one run share it so the viewer merges them.
         blueprint: the default layout for a robot position; stored with the start position, and again on
             `close` with the last recorded one, where the time cursor opens (training).
         timeline: "decision" (a sequence, for training) or "time" (seconds, for replays); the geometry is
             logged at its start, since rerun-loader-mjcf logs capsules at the current time, not as static.
+        distance_scale: factor from the robot's distances (m or px) to the recorded ones (mm or px): rewards,
+            speeds, distance travelled and Q-values.
+        live: also stream to a viewer while writing (`LiveView`); the file gets exactly the same data.
+        floor_marks: strokes drawn on the floor (n, 2, 3: their ends), the distance marks and their numbers.
     """
 
     def __init__(
@@ -116,19 +205,31 @@ class Recording:
         recording_id: str,
         blueprint: Callable[[Sequence[float]], rrb.Blueprint],
         timeline: str = "decision",
+        distance_scale: float = 1.0,
+        live: LiveView | None = None,
+        floor_marks: np.ndarray | None = None,
     ) -> None:
         self.path = path
         self.stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
         try:
-            self.stream.save(path)
+            if live is None:
+                self.stream.save(path)
+            else:
+                self.stream.set_sinks(rr.FileSink(str(path)), *_live_sinks(live))
         except Exception as exc:  # rerun raises its own error types for I/O problems
-            raise CrawlerError(f"cannot write the recording {path}: {exc}") from None
+            raise CrawlerError(f"cannot write the recording {path}: {_first_line(exc)}") from None
+        if live is not None and live.kind == "web":
+            rr.serve_web_viewer(web_port=live.web_port, open_browser=False, connect_to=live.grpc_url)
         self.model = model
+        self.distance_scale = distance_scale
         self._blueprint = blueprint
         self._torso = model.body("torso").id
+        self._hand = model.geom("hand").id
         # Training recordings open at their last decision, so the camera goes where the robot ended up.
         self._focus_follows = timeline == "decision"
+        self._timeline = timeline
         self._tables: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]] = []
+        self._path: list[np.ndarray] = []  # the torso's recorded positions, for its growing path
         self._scratch = mujoco.MjData(model)
         self._mjcf = MJCFLogger(model)
         self.stream.set_log_time_enabled(False)  # our own timelines say when; wall-clock time is noise here
@@ -137,27 +238,59 @@ class Recording:
         else:
             self.stream.set_time("time", duration=0.0)
         self._mjcf.log_model(recording=self.stream)  # each file opens on its own, so each has the geometry
+        self._log_scene(floor_marks)
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
         self._focus = data.xpos[self._torso].copy()
         self.stream.send_blueprint(blueprint(self._focus))
 
+    def _log_scene(self, floor_marks: np.ndarray | None) -> None:
+        """The floor's marks, and the greedy action's classes."""
+        if floor_marks is not None and len(floor_marks):
+            rr.log(
+                "scene/distance_marks",
+                rr.LineStrips3D(floor_marks, colors=[25, 25, 25], radii=0.002),
+                static=True,
+                recording=self.stream,
+            )
+        rr.log(
+            "tables/greedy_action",
+            rr.AnnotationContext(
+                [rr.AnnotationInfo(id=i, label=label, color=colour) for i, label, colour in ACTION_CLASSES]
+            ),
+            static=True,
+            recording=self.stream,
+        )
+
     # --- poses ---
-    def _body_poses(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World positions (T, nbody, 3) and rerun xyzw quaternions (T, nbody, 4) for joint positions."""
+    def _body_poses(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World positions (T, nbody, 3) and rerun xyzw quaternions (T, nbody, 4) for joint positions, and the
+        hand tip's positions (T, 3)."""
         positions = np.empty((len(qpos), self.model.nbody, 3))
         quaternions = np.empty((len(qpos), self.model.nbody, 4))
-        data = self._scratch
+        tips = np.empty((len(qpos), 3))
+        data, hand = self._scratch, self._hand
+        # The hand is a capsule along its geom z axis: its tip's end-cap centre is half its length out.
+        half_length = self.model.geom_size[hand, 1]
         for i, row in enumerate(qpos):
             data.qpos[:] = row
             mujoco.mj_kinematics(self.model, data)
             positions[i] = data.xpos
             quaternions[i] = data.xquat[:, [1, 2, 3, 0]]  # MuJoCo wxyz -> rerun xyzw
-        return positions, quaternions
+            tips[i] = data.geom_xpos[hand] + data.geom_xmat[hand, [2, 5, 8]] * half_length
+        return positions, quaternions, tips
 
-    def send_poses(self, index: rr.TimeColumn, qpos: np.ndarray) -> None:
-        """Body poses for joint positions `qpos` (T, nq) at the times in `index`."""
-        positions, quaternions = self._body_poses(qpos)
+    def _index(self, times: np.ndarray) -> rr.TimeColumn:
+        if self._timeline == "decision":
+            return rr.TimeColumn("decision", sequence=np.asarray(times, dtype=np.int64))
+        return rr.TimeColumn("time", duration=np.asarray(times, dtype=np.float64))
+
+    def send_poses(self, times: np.ndarray, qpos: np.ndarray, path_rows: np.ndarray | None = None) -> None:
+        """Body poses for joint positions `qpos` (T, nq) at `times` (decisions, or seconds for a replay), the
+        hand tip where it touches the floor, and the torso's path so far at the rows `path_rows` of this batch
+        (default: its last)."""
+        positions, quaternions, tips = self._body_poses(qpos)
+        index = self._index(times)
         if self._focus_follows:
             self._focus = positions[-1, self._torso]
         for body in range(1, self.model.nbody):  # body 0 is the world
@@ -167,9 +300,40 @@ class Recording:
                 columns=rr.Transform3D.columns(translation=positions[:, body], quaternion=quaternions[:, body]),
                 recording=self.stream,
             )
+        touching = tips[:, 2] < self.model.geom_size[self._hand, 0] + CONTACT_MARGIN
+        rr.send_columns(
+            "scene/hand_contact",
+            indexes=[index],
+            columns=rr.Points3D.columns(
+                positions=tips[touching], colors=np.tile([220, 30, 30], (int(touching.sum()), 1)), radii=0.012
+            ).partition(touching.astype(np.int64)),
+            recording=self.stream,
+        )
+        rows = np.array([len(qpos) - 1]) if path_rows is None else np.asarray(path_rows)
+        self._send_path(np.asarray(times)[rows], positions[:, self._torso], rows)
 
-    def send_scalars(self, entity: str, index: rr.TimeColumn, values: np.ndarray) -> None:
-        rr.send_columns(entity, indexes=[index], columns=rr.Scalars.columns(scalars=values), recording=self.stream)
+    def _send_path(self, times: np.ndarray, torso: np.ndarray, rows: np.ndarray) -> None:
+        """The torso's path as a line strip that grows over the timeline: at each of `times`, the whole path up
+        to the batch's row in `rows`, thinned to PATH_POINTS."""
+        first = len(self._path)
+        self._path.extend(torso)
+        path = np.asarray(self._path)
+        strips = [path[thinned(first + row + 1, PATH_POINTS)] for row in rows]
+        rr.send_columns(
+            "scene/torso_path",
+            indexes=[self._index(times)],
+            columns=rr.LineStrips3D.columns(strips=strips, colors=np.tile([40, 40, 160], (len(strips), 1))).partition(
+                np.ones(len(strips), dtype=np.int64)
+            ),
+            recording=self.stream,
+        )
+        if len(self._path) > 4 * PATH_POINTS:  # bounded memory: the thinned path is all that is drawn
+            self._path = list(path[thinned(len(path), 2 * PATH_POINTS)])
+
+    def send_scalars(self, entity: str, times: np.ndarray, values: np.ndarray) -> None:
+        rr.send_columns(
+            entity, indexes=[self._index(times)], columns=rr.Scalars.columns(scalars=values), recording=self.stream
+        )
 
     # --- training ---
     def log_decisions(self, first_decision: int, rewards: np.ndarray, qpos: np.ndarray) -> None:
@@ -178,20 +342,22 @@ class Recording:
         if len(rewards) == 0:
             return
         decisions = np.arange(first_decision + 1, first_decision + 1 + len(rewards))
-        self.send_scalars("metrics/reward", rr.TimeColumn("decision", sequence=decisions), rewards)
+        self.send_scalars("metrics/reward", decisions, np.asarray(rewards) * self.distance_scale)
         kept = recorded_poses(decisions)
         if kept.any():
-            self.send_poses(rr.TimeColumn("decision", sequence=decisions[kept]), qpos[kept])
+            self.send_poses(decisions[kept], qpos[kept])
 
     def log_evaluations(self, decisions: Sequence[int], series: dict[str, Sequence[float]]) -> None:
-        """Evaluation-point series (greedy speed, exploration, cumulative reward and regret), in one batch."""
+        """Evaluation-point series (greedy speed, exploration, cumulative reward and regret), in one batch;
+        the distances among them (`DISTANCE_SERIES`) in the recorded unit."""
         if not decisions:
             return
-        index = rr.TimeColumn("decision", sequence=np.asarray(decisions))
         for name, values in series.items():
             array = np.asarray(values, dtype=np.float64)
+            if name in DISTANCE_SERIES:
+                array = array * self.distance_scale
             if np.isfinite(array).any():
-                self.send_scalars(f"metrics/{name}", index, array)
+                self.send_scalars(f"metrics/{name}", np.asarray(decisions), array)
 
     def log_tables(
         self,
@@ -199,12 +365,13 @@ class Recording:
         q_values: np.ndarray,
         visits: np.ndarray,
         policy: np.ndarray,
+        legal: np.ndarray,
         shape: tuple[int, int],
         weights: np.ndarray | None = None,
     ) -> None:
-        """Queue the Q-table (max over actions), visit counts and greedy action as arm x hand grids, and a
-        feature agent's weights."""
-        grids = (q_values.max(axis=1).reshape(shape), visits.sum(axis=1).reshape(shape), policy.reshape(shape))
+        """Queue the Q-table (max over the `legal` actions, an int mask like `q_values`), visit counts and greedy
+        action as arm x hand grids, and a feature agent's weights."""
+        grids = table_grids(q_values, visits, policy, legal, shape, self.distance_scale)
         self._tables.append((decision, *grids, None if weights is None else np.array(weights)))
 
     def flush_tables(self) -> None:
@@ -213,25 +380,39 @@ class Recording:
             self.stream.set_time("decision", sequence=decision)
             if weights is not None:
                 rr.log("tables/feature_weights", rr.BarChart(weights), recording=self.stream)
-            for entity, grid, value_range in (
-                ("tables/max_q", max_q, (float(max_q.min()), float(max_q.max()))),
-                ("tables/visits", visits, (0.0, float(visits.max()))),
-                ("tables/greedy_action", policy, (0.0, 3.0)),
-            ):
-                low, high = value_range
+            for entity, grid in (("tables/max_q", max_q), ("tables/visits", visits)):
+                low, high = float(grid.min()), float(grid.max())
                 tensor = rr.Tensor(
-                    grid.astype(np.float32), dim_names=["arm", "hand"], value_range=(low, max(high, low + 1e-9))
+                    grid.astype(np.float32),
+                    dim_names=["arm (raised at the top)", "hand"],
+                    value_range=(low, max(high, low + 1e-9)),
                 )
                 rr.log(entity, tensor, recording=self.stream)
+            rr.log("tables/greedy_action", rr.SegmentationImage(policy.astype(np.uint8)), recording=self.stream)
+            rows, columns = np.indices(policy.shape)
+            rr.log(
+                "tables/greedy_action/arrows",
+                rr.Arrows2D(
+                    origins=np.stack([columns.ravel() + 0.5, rows.ravel() + 0.5], axis=1)
+                    - ACTION_ARROWS[policy.ravel()] / 2,
+                    vectors=ACTION_ARROWS[policy.ravel()],
+                    colors=[20, 20, 20],
+                ),
+                recording=self.stream,
+            )
         self._tables.clear()
 
     # --- replay ---
     def log_replay(self, times: np.ndarray, qpos: np.ndarray, x_velocity: np.ndarray, mean_speed: np.ndarray) -> None:
-        """A replayed gait at physics rate on the `time` timeline (seconds): poses, torso speed, mean speed (m/s)."""
-        index = rr.TimeColumn("time", duration=times)
-        self.send_poses(index, qpos)
-        self.send_scalars("replay/torso_x_velocity", index, x_velocity)
-        self.send_scalars("replay/mean_speed", index, mean_speed)
+        """A replayed gait at physics rate on the `time` timeline (seconds): poses, the torso's growing path (at
+        PATH_ROWS_PER_SECOND), torso speed and mean speed (distance per second, in the recorded unit)."""
+        step = max(1.0 / PATH_ROWS_PER_SECOND, float(times[-1]) / 1000) if len(times) else 1.0
+        path_rows = np.unique(
+            np.searchsorted(times, np.arange(0.0, float(times[-1]) + step, step)).clip(0, len(times) - 1)
+        )
+        self.send_poses(times, qpos, path_rows)
+        self.send_scalars("replay/torso_x_velocity", times, x_velocity * self.distance_scale)
+        self.send_scalars("replay/mean_speed", times, mean_speed * self.distance_scale)
 
     def close(self) -> None:
         """Flush everything to the file and close it (complete .rrd with footer); a failed write (a full
@@ -244,3 +425,15 @@ class Recording:
             self.stream.disconnect()
         except RuntimeError as exc:  # rerun reports I/O failures of its file sink this way
             raise CrawlerError(f"cannot write the recording {self.path}: {str(exc).splitlines()[0]}") from None
+
+
+def _live_sinks(live: LiveView) -> list[Any]:
+    if live.kind == "spawn":
+        rr.spawn(port=live.grpc_port, connect=False, hide_welcome_screen=True)
+        return [rr.GrpcSink(live.grpc_url)]
+    return [rr.GrpcServerSink(bind_ip="127.0.0.1", port=live.grpc_port)]
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = [line for line in str(exc).splitlines() if line.strip()]
+    return lines[0] if lines else type(exc).__name__

@@ -18,7 +18,15 @@ from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 from crawler.runs import decisions_to_forward, decisions_to_stable
 from crawler.studies import AgentSummary, Comparison, SeedResult, compare, median_ci, wilson_interval
-from crawler.studies.reports import CSV_COLUMNS, plot_curves, summary_markdown, summary_table, write_csv
+from crawler.studies.reports import (
+    CSV_COLUMNS,
+    few_seeds_warning,
+    plot_curves,
+    settings_text,
+    summary_markdown,
+    summary_table,
+    write_csv,
+)
 
 YARDSTICK = 0.0096
 SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)  # 5 × 7 buckets learn in a few hundred decisions
@@ -191,6 +199,13 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path
     png = tmp_path / "curves.png"
     plot_curves(comparison, png)
     assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    plot_curves(comparison, tmp_path / "log.png", log_x=True)
+    assert (tmp_path / "log.png").read_bytes() != png.read_bytes()
+    # Two seeds: the figure's title, the table and its note say the intervals mean little.
+    assert few_seeds_warning(comparison) is not None and "rmax (n=2)" in few_seeds_warning(comparison)
+    assert comparison.hyperparameters["qlearning"]["epsilon"] == 0.8  # resolved defaults, named in the title
+    assert "reward_bound" in comparison.hyperparameters["rmax"]
+    assert "qlearning: " in settings_text(comparison) and "epsilon=0.8" in settings_text(comparison)
 
     console = Console(record=True, width=200, file=io.StringIO())
     console.print(summary_table(comparison))
@@ -199,6 +214,8 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path
     markdown = summary_markdown(comparison)
     table_rows = [line for line in markdown.splitlines() if line.startswith("| ")]
     assert len(table_rows) == 1 + len(AGENTS) and table_rows[1].startswith("| rmax |")  # header, then one row per agent
+    assert "**Warning: fewer than 5 seeds" in markdown and "Hyperparameters as run: rmax: " in markdown
+    assert "warning: fewer than 5 seeds" in text
 
 
 def test_parallel_gives_the_same_numbers(serial: tuple[Comparison, list[SeedResult]]) -> None:

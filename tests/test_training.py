@@ -90,7 +90,7 @@ def test_signal_mid_run_saves_and_resume_matches_a_straight_run(tmp_path: Path, 
     assert (run_dir / f"recording-from-{stopped}.rrd").exists()
 
 
-def _rows_by_entity(path: Path) -> dict[str, int]:
+def rows_by_entity(path: Path) -> dict[str, int]:
     rows: dict[str, int] = {}
     for chunk in RrdReader(str(path)).stream():
         rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
@@ -100,14 +100,20 @@ def _rows_by_entity(path: Path) -> dict[str, int]:
 def test_recording_holds_the_expected_entities_and_rows(tmp_path: Path) -> None:
     result = start_session(_config("rmax", 300), tmp_path / "run", record=True)
     (recording,) = result.recordings
-    rows = _rows_by_entity(recording)
+    rows = rows_by_entity(recording)
     evaluations = 300 // 50
     assert rows["/metrics/reward"] == 300
     assert rows["/bodies/torso"] >= 300 and rows["/bodies/hand"] >= 300  # + the initial pose
     assert rows["/metrics/greedy_speed"] == evaluations
     assert rows["/metrics/exploration"] == evaluations
-    # Tables at every 5th evaluation (decision 250) and at the end (300).
-    assert rows["/tables/max_q"] == 2 and rows["/tables/greedy_action"] == 2 and rows["/tables/visits"] == 2
+    # Tables at every 5th evaluation (decision 250) and at the end (300); the greedy action's classes once.
+    assert rows["/tables/max_q"] == 2 and rows["/tables/visits"] == 2
+    assert rows["/tables/greedy_action"] == 2 + 1 and rows["/tables/greedy_action/arrows"] == 2
+    # The scene: marks once, the torso's path at every evaluation's batch, the hand tip at every pose.
+    assert rows["/scene/distance_marks"] == 1
+    assert rows["/scene/torso_path"] >= evaluations
+    assert rows["/scene/hand_contact"] == rows["/bodies/torso"] - 1
+    assert rows["/metrics/cumulative_reward"] == evaluations
     assert any(entity.startswith("/visual_geometries/torso") for entity in rows)
     assert "/metrics/cumulative_regret" not in rows  # no yardstick given: no made-up regret
 
@@ -117,7 +123,7 @@ def test_replay_writes_a_recording_of_the_asked_length(tmp_path: Path, capsys: p
     assert main(["replay", str(tmp_path / "run"), "--decisions", "10", "--video", str(tmp_path / "gait.mp4")]) == 0
     out = capsys.readouterr().out
     frames = int(out.split("(")[1].split(" frames")[0])
-    rows = _rows_by_entity(tmp_path / "run" / "replay.rrd")
+    rows = rows_by_entity(tmp_path / "run" / "replay.rrd")
     assert rows["/replay/mean_speed"] == frames
     assert rows["/bodies/torso"] >= frames
     # Every physics step is a frame: at least the control period (0.3 s = 75 steps of 4 ms) per decision.

@@ -48,6 +48,7 @@ def add_parser(commands: Any) -> None:
         metavar="AGENT.NAME=VALUE",
         help="an agent hyperparameter, e.g. --set qlearning.epsilon=0.5 (repeatable)",
     )
+    parser.add_argument("--log-x", action="store_true", help="decisions on a log axis in curves.png")
     flags.add_env_flags(parser)
     parser.set_defaults(handler=run)
 
@@ -82,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
     from crawler.studies import compare, validate_comparison
     from crawler.studies.reports import (
         above_yardstick_line,
+        few_seeds_warning,
         plot_curves,
         summary_markdown,
         summary_table,
@@ -127,9 +129,11 @@ def run(args: argparse.Namespace) -> int:
         on_result=on_result,
     )
     write_csv(comparison, output / "results.csv")
-    plot_curves(comparison, output / "curves.png")
+    plot_curves(comparison, output / "curves.png", log_x=args.log_x)
     (output / "summary.md").write_text(summary_markdown(comparison))
     Console().print(summary_table(comparison))
+    if few_seeds_warning(comparison):
+        console.print(f"warning: {few_seeds_warning(comparison)}")
     print(f"per-seed results: {output / 'results.csv'}")
     print(f"learning curves : {output / 'curves.png'}")
     print(f"summary table   : {output / 'summary.md'}")

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import shutil
 import sys
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -42,18 +44,25 @@ def phase_progress(description: str) -> Iterator[Callable[[int, int], None] | No
 
 
 class TrainingProgress:
-    """A rich progress bar with the live greedy speed; silent when disabled."""
+    """A rich progress bar with the live greedy speed on a terminal; elsewhere (a log file, a pipe) one line
+    per evaluation on stdout, so a run's progress can be followed; silent when disabled."""
 
-    def __init__(self, enabled: bool) -> None:
+    def __init__(self, enabled: bool, terminal: bool | None = None) -> None:
         self.enabled = enabled
+        self.terminal = sys.stdout.isatty() if terminal is None else terminal
         self._progress: Any = None
         self._task: Any = None
+        self._began: float | None = None
 
     def __enter__(self) -> TrainingProgress:
         return self
 
     def update(self, run: Any, row: Any) -> None:
         if not self.enabled:
+            return
+        if not self.terminal:
+            if row is not None:
+                print(self.log_line(run, row), flush=True)
             return
         if self._progress is None:  # started by the first evaluation, so errors before it print alone
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -72,6 +81,23 @@ class TrainingProgress:
         unit, scale = run.config.env.shown_unit
         speed = f"{row.greedy_speed * scale:+.2f} {unit}/decision" if row is not None else "-"
         self._progress.update(self._task, completed=run.decision, speed=speed)
+
+    def log_line(self, run: Any, row: Any) -> str:
+        """One evaluation as a log line: decision, greedy speed, exploration, regret, rate since the first."""
+        now = time.perf_counter()
+        if self._began is None:
+            self._began, self._first_decision = now, run.decision
+        unit, scale = run.config.env.shown_unit
+        parts = [
+            f"decision {run.decision}/{run.config.decisions}",
+            f"greedy speed {row.greedy_speed * scale:+.2f} {unit}/decision",
+            f"exploration {row.exploration:.2f}",
+        ]
+        if math.isfinite(row.cumulative_regret):
+            parts.append(f"regret {row.cumulative_regret:.3f} {run.config.env.unit}")
+        if now > self._began:
+            parts.append(f"{(run.decision - self._first_decision) / (now - self._began):.0f} decisions/s")
+        return "  ".join(parts)
 
     def __exit__(self, *exc: object) -> None:
         if self._progress is not None:

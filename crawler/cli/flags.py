@@ -135,10 +135,15 @@ def add_env_flags(parser: argparse.ArgumentParser) -> None:
 
 
 def env_config(args: argparse.Namespace) -> EnvConfig:
+    return EnvConfig(**given_env_fields(args))
+
+
+def given_env_fields(args: argparse.Namespace) -> dict[str, Any]:
+    """The environment fields whose flags were given (a model file as an absolute path)."""
     values = given_fields(args, EnvConfig)
     if "xml_file" in values:
         values["xml_file"] = str(Path(values["xml_file"]).resolve())
-    return EnvConfig(**values)
+    return values
 
 
 # --- studies ---
@@ -229,10 +234,33 @@ def add_run_flags(parser: argparse.ArgumentParser) -> None:
     add_env_flags(parser)
 
 
-def run_config(args: argparse.Namespace) -> RunConfig:
-    """The run the flags describe; what was not given keeps `RunConfig`'s default. Checked later, once."""
+def run_config(args: argparse.Namespace, base: RunConfig | None = None) -> RunConfig:
+    """The run the flags describe; what was not given keeps `base`'s value (a `--config` file), else
+    `RunConfig`'s default. Checked later, once."""
     run = {name: value for name, value in given_fields(args, RunConfig).items() if name in RUN_FLAGS}
-    return RunConfig(**run, hyperparameters=given_hyperparameters(args), env=env_config(args))
+    if base is None:
+        return RunConfig(**run, hyperparameters=given_hyperparameters(args), env=env_config(args))
+    hyperparameters = given_hyperparameters(args)
+    if "agent" in run and run["agent"] != base.agent:
+        base = dataclasses.replace(base, hyperparameters={})  # another agent's settings do not apply
+    env = dataclasses.replace(base.env, **given_env_fields(args))
+    return dataclasses.replace(base, **run, hyperparameters={**base.hyperparameters, **hyperparameters}, env=env)
+
+
+def bounded_int(low: int, high: int) -> Callable[[str], int]:
+    """An argparse type: an integer in [`low`, `high`]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {value}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
 
 
 def given_run_flags(args: argparse.Namespace) -> list[str]:

@@ -3,15 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
-import os
-import subprocess
 from pathlib import Path
 from typing import Any
 
-from crawler.cli import flags
+from crawler.cli import flags, viewer
 from crawler.cli.console import installed_command
-from crawler.errors import CrawlerError
 
 
 def add_parser(commands: Any) -> None:
@@ -21,11 +17,10 @@ def add_parser(commands: Any) -> None:
         "--decisions", type=flags.decision_count(1), default=56, help="greedy decisions to replay (default 56)"
     )
     parser.add_argument("--output", type=flags.text, default=None, help="recording file (default RUN_DIR/replay.rrd)")
-    parser.add_argument("--spawn", action="store_true", help="open the native rerun viewer (needs a display)")
-    parser.add_argument("--web", action="store_true", help="serve rerun's web viewer on localhost")
     parser.add_argument(
         "--video", metavar="FILE", type=flags.text, default=None, help="also write an .mp4 (or .gif) of the gait"
     )
+    viewer.add_viewer_flags(parser, "the replay")
     parser.set_defaults(handler=run)
 
 
@@ -34,10 +29,7 @@ def run(args: argparse.Namespace) -> int:
     from crawler.runs import RunFolder
     from crawler.runs.replay import replay
 
-    if args.spawn and args.web:
-        raise CrawlerError("choose one of --spawn and --web")
-    if args.spawn and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise CrawlerError("--spawn needs a display; use --web, or open the file on a machine with one")
+    live = viewer.live_view(args)  # ports and display checked before simulating
     folder = RunFolder.open(Path(args.run_dir), write=False)
     output = Path(args.output) if args.output else None
     result = replay(folder, args.decisions, output, Path(args.video) if args.video else None)
@@ -49,13 +41,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"  recording: {result.recording}")
     if result.video:
         print(f"  video: {result.video}")
-    viewer = installed_command("rerun")
-    if args.spawn:
-        subprocess.Popen([viewer, str(result.recording)], start_new_session=True)
-    elif args.web:
-        print("  serving the web viewer on localhost (Ctrl-C to stop)")
-        with contextlib.suppress(KeyboardInterrupt):
-            subprocess.run([viewer, "--web-viewer", "--bind", "127.0.0.1", str(result.recording)], check=False)
-    else:
-        print(f"  open it with: {viewer} {result.recording}   (or: {viewer} --web-viewer {result.recording})")
+    if live is not None:
+        return viewer.serve_files(live, [result.recording])
+    rerun = installed_command("rerun")
+    print(f"  open it with: {rerun} {result.recording}   (or: crawler replay {args.run_dir} --web)")
     return 0

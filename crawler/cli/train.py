@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from crawler.cli import flags
+from crawler.cli import flags, viewer
 from crawler.cli.console import EXIT_SIGINT, EXIT_SIGTERM, TrainingProgress, installed_command, phase_progress
 from crawler.errors import CrawlerError
 from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL
@@ -42,28 +42,48 @@ def add_parser(commands: Any) -> None:
         default=DEFAULT_CHECKPOINT_INTERVAL,
         help=f"write the checkpoint every N decisions (default {DEFAULT_CHECKPOINT_INTERVAL}; always at the end)",
     )
-    files.add_argument("--quiet", action="store_true", help="no progress bar")
+    files.add_argument(
+        "--config",
+        metavar="PATH",
+        type=flags.text,
+        default=None,
+        help="start from a run's config.json (its effective hyperparameters) or a TOML file of the same fields; "
+        "flags given override it",
+    )
+    files.add_argument("--quiet", action="store_true", help="no progress bar, no log lines")
     files.add_argument(
         "--no-regret",
         action="store_true",
         help="do not solve the optimal gait (the yardstick regret is measured against)",
     )
+    viewer.add_viewer_flags(parser, "the run while it learns (and still record it)")
     parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Train an agent on the crawler; Ctrl-C stops cleanly and `--resume` continues exactly."""
-    from crawler.runs import RunFolder, resume_session, start_session
+    from crawler.runs import RunFolder, load_run_config, resume_session, start_session
 
-    options: dict[str, Any] = {"record": not args.no_record, "checkpoint_interval": args.checkpoint_interval}
+    live = viewer.live_view(args)
+    if live is not None and args.no_record:
+        raise CrawlerError("--spawn and --web show the recording: they cannot go with --no-record")
+    options: dict[str, Any] = {
+        "record": not args.no_record,
+        "live": live,
+        "checkpoint_interval": args.checkpoint_interval,
+    }
+    if live is not None and live.kind == "web":
+        print(f"web viewer (live): {live.page_url}", flush=True)
     with TrainingProgress(enabled=not args.quiet) as progress:
         if args.resume is not None:
-            given = flags.given_run_flags(args) + (["--run-dir"] if args.run_dir is not None else [])
+            given = flags.given_run_flags(args) + [
+                name for name, value in (("--run-dir", args.run_dir), ("--config", args.config)) if value is not None
+            ]
             if given:
                 raise CrawlerError(f"{', '.join(given)} cannot change a run being resumed (only --decisions can)")
             result = resume_session(Path(args.resume), decisions=args.decisions, on_progress=progress.update, **options)
         else:
-            config = flags.run_config(args)
+            config = flags.run_config(args, base=load_run_config(Path(args.config)) if args.config else None)
             folder = (
                 Path(args.run_dir) if args.run_dir else RunFolder.default_path(Path("logs"), config.agent, config.seed)
             )
@@ -72,6 +92,8 @@ def run(args: argparse.Namespace) -> int:
     stream = sys.stdout if result.completed else sys.stderr
     for line in summary_lines(result):
         print(line, file=stream)
+    if live is not None and live.kind == "web" and result.stop_signal is None:
+        viewer.wait_for_ctrl_c(live)
     if result.stop_signal == signal.SIGINT:
         return EXIT_SIGINT
     if result.stop_signal == signal.SIGTERM:
@@ -122,8 +144,10 @@ def summary_lines(result: Any) -> list[str]:
     if run.env.divergences:
         lines.append(f"  physics divergences recovered: {run.env.divergences}")
     lines.append(f"  run folder: {folder.path}")
-    for path in result.recordings:
-        lines.append(f"  recording: {path}   (open with: {installed_command('rerun')} {path})")
+    if result.recordings:
+        names = " ".join(str(path) for path in result.recordings)
+        what = "recording" if len(result.recordings) == 1 else f"recordings (one per session, {len(result.recordings)})"
+        lines.append(f"  {what}: open with: {installed_command('rerun')} {names}")
     if result.completed:
         lines.append(f"  replay the gait: {installed_command('crawler')} replay {folder.path}")
     else:

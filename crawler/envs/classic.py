@@ -295,11 +295,10 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
     def visual_model(self) -> Any:
         """A MuJoCo model of the robot's shape, for recordings; its qpos is `pose()`. Built on first use."""
         if self._visual_model is None:
-            import mujoco
-
+            from crawler.envs import scene
             from crawler.envs.classic_view import visual_mjcf
 
-            self._visual_model = mujoco.MjModel.from_xml_string(visual_mjcf())
+            self._visual_model = scene.scene_model(visual_mjcf(), from_file=False, marks=False)
         return self._visual_model
 
     def hand_tips(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

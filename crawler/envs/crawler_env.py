@@ -337,8 +337,9 @@ class CrawlerEnv(BucketGrid, gym.Env):
         return self.physics.torso_x_velocity()
 
     def visual_model(self) -> Any:
-        """The MuJoCo model recordings draw, whose qpos is `pose()`: the simulated one."""
-        return self.physics.model
+        """The MuJoCo model recordings draw, whose qpos is `pose()`: the simulated robot in its scenery (the
+        distance marks are the recording's own lines)."""
+        return self.physics.drawing_model(marks=False)
 
     # --- exact state, for checkpoints ---
     def get_state(self) -> dict[str, np.ndarray]:

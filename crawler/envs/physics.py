@@ -25,6 +25,8 @@ if "MUJOCO_GL" not in os.environ and not (os.environ.get("DISPLAY") or os.enviro
 
 import mujoco
 
+from crawler.envs import scene
+
 log = logging.getLogger("crawler.envs.physics")
 
 REQUIRED_JOINTS = ("root_x", "root_z", "root_pitch", "arm", "hand")
@@ -185,6 +187,7 @@ class CrawlerPhysics:
         self.state_size = mujoco.mj_stateSize(self.model, self._state_spec)
         self.timestep = float(self.model.opt.timestep)
         self._renderer: Any = None
+        self._drawing_models: dict[bool, mujoco.MjModel] = {}
 
     # --- named accessors (radians, metres) ---
     def joint_range(self, joint: str) -> tuple[float, float]:
@@ -307,17 +310,26 @@ class CrawlerPhysics:
         mujoco.mj_forward(self.model, self.data)
 
     # --- rendering ---
-    def render(self, width: int, height: int, camera: str = "track") -> np.ndarray:
-        """An RGB frame (height, width, 3) of the current state from `camera`; the renderer is made once."""
+    def drawing_model(self, marks: bool) -> mujoco.MjModel:
+        """The robot in its scenery (`crawler.envs.scene`), with or without the distance marks; made once each."""
+        if marks not in self._drawing_models:
+            self._drawing_models[marks] = scene.scene_model(str(self.xml_file), marks=marks)
+        return self._drawing_models[marks]
+
+    def render(self, width: int, height: int, camera: str = scene.FOLLOW_CAMERA) -> np.ndarray:
+        """An RGB frame (height, width, 3) of the current state from `camera`, drawn in its scenery
+        (`crawler.envs.scene`); the drawing model and renderer are made once."""
         if self._renderer is None:
-            model = self.model
-            model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
-            model.vis.global_.offheight = max(model.vis.global_.offheight, height)
-            self._renderer = mujoco.Renderer(model, height, width)
+            self._scene_model = self.drawing_model(marks=True)
+            self._scene_model.vis.global_.offwidth = max(self._scene_model.vis.global_.offwidth, width)
+            self._scene_model.vis.global_.offheight = max(self._scene_model.vis.global_.offheight, height)
+            self._scene_data = mujoco.MjData(self._scene_model)
+            self._renderer = mujoco.Renderer(self._scene_model, height, width)
             # Shadows and reflections cost most of the frame time and show nothing we need.
             self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
             self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-        self._renderer.update_scene(self.data, camera=camera)
+        scene.copy_pose(self.data, self._scene_model, self._scene_data)
+        self._renderer.update_scene(self._scene_data, camera=camera)
         return self._renderer.render()
 
     def close(self) -> None:

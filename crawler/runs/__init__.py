@@ -13,6 +13,7 @@ from typing import Any
 _FACE = {
     "RunConfig": "config",
     "agent_for": "config",
+    "load_run_config": "config",
     "prepare": "config",
     "decisions_to_forward": "curves",
     "decisions_to_stable": "curves",

@@ -5,7 +5,10 @@ builds its environment and agent. `agent_for` sizes and bounds a learner for a c
 from __future__ import annotations
 
 import dataclasses
+import json
+import tomllib
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import learners
@@ -106,6 +109,33 @@ class RunConfig:
         data = self.to_json()
         data.pop("decisions")
         return data
+
+
+MAX_CONFIG_BYTES = 1 << 20  # a configuration holds a few settings; anything larger is not one
+
+
+def load_run_config(path: Path) -> RunConfig:
+    """The run a file describes, for `crawler train --config`: a run folder's config.json (its effective
+    hyperparameters, so the new run repeats it exactly), or a TOML (or JSON) file of `RunConfig`'s fields
+    with `[hyperparameters]` and `[env]` tables. Checked in full; else one `CrawlerError`."""
+    try:
+        if path.stat().st_size > MAX_CONFIG_BYTES:
+            raise CrawlerError(f"{path} is larger than {MAX_CONFIG_BYTES:,} bytes: not a run configuration")
+        text = path.read_text()
+        data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CrawlerError(f"cannot read the configuration {path}: {getattr(exc, 'strerror', None) or exc}") from None
+    except (ValueError, RecursionError) as exc:  # tomllib.TOMLDecodeError and json.JSONDecodeError are ValueErrors
+        raise CrawlerError(f"{path} is not a valid {path.suffix.lstrip('.') or 'JSON'} file ({exc})") from None
+    if not isinstance(data, dict):
+        raise CrawlerError(f"{path}: the document must be a table of settings")
+    if "run" in data:  # a run folder's config.json
+        run = data["run"]
+        effective = data.get("effective", {})
+        if isinstance(run, dict) and isinstance(effective, dict) and "hyperparameters" in effective:
+            run = {**run, "hyperparameters": effective["hyperparameters"]}
+        return RunConfig.from_json(run, str(path), "run")
+    return RunConfig.from_json(data, str(path))
 
 
 def check_count(name: str, value: Any, low: int) -> int:

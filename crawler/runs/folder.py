@@ -19,10 +19,9 @@ import numpy as np
 
 from crawler.atomic import write_atomically, write_text_atomically
 from crawler.errors import CrawlerError
-from crawler.runs.config import RunConfig
+from crawler.runs.config import MAX_CONFIG_BYTES, RunConfig
 from crawler.runs.loop import TrainingRun
 
-MAX_CONFIG_BYTES = 1 << 20  # config.json holds a few settings; anything larger is not one
 LOCK_NAME = ".lock"
 
 

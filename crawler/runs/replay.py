@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from crawler.envs import CrawlerRobot, EnvConfig
+from crawler.envs import CrawlerRobot, EnvConfig, scene
 from crawler.envs.rollout import rollout
 from crawler.errors import CrawlerError
 from crawler.limits import check_allocation
@@ -122,7 +122,16 @@ def _replay(
     with np.errstate(invalid="ignore", divide="ignore"):
         mean_speed = np.where(t > 0, (np.asarray(torso_x) - x_start) / t, 0.0)
     blueprint = partial(replay_blueprint, unit=unit)
-    recording = Recording(output, env.visual_model(), recording_id, blueprint, timeline="time")
+    scale = EnvConfig.of(env).shown_unit[1]
+    recording = Recording(
+        output,
+        env.visual_model(),
+        recording_id,
+        blueprint,
+        timeline="time",
+        distance_scale=scale,
+        floor_marks=scene.floor_marks(),
+    )
     recording.log_replay(t, np.asarray(poses), np.asarray(x_velocity), mean_speed)
     recording.close()
     return ReplayResult(

@@ -21,8 +21,9 @@ import numpy as np
 import learners
 from crawler import stopping
 from crawler.atomic import append_text, write_text_atomically
+from crawler.envs import scene
 from crawler.errors import CrawlerError
-from crawler.record import Recording, training_blueprint
+from crawler.record import LiveView, Recording, training_blueprint
 from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL, RunConfig
 from crawler.runs.folder import RunFolder
 from crawler.runs.loop import EvaluationRow, TrainingRun
@@ -87,7 +88,9 @@ class _RecordingSink:
         policy = run.last_policy if run.last_policy is not None else run.greedy_policy()
         shape = (env.arm_buckets, env.hand_buckets)
         weights = run.agent.weights() if isinstance(run.agent, learners.FeatureAgent) else None
-        self.recording.log_tables(run.decision, run.agent.q_values(), run.agent.visit_counts(), policy, shape, weights)
+        self.recording.log_tables(
+            run.decision, run.agent.q_values(), run.agent.visit_counts(), policy, env.action_masks, shape, weights
+        )
         self.tables_at = run.decision
 
     def close(self) -> None:
@@ -106,6 +109,7 @@ def start_session(
     folder_path: Path,
     *,
     record: bool = True,
+    live: LiveView | None = None,
     checkpoint_interval: int = DEFAULT_CHECKPOINT_INTERVAL,
     optimal_speed_for: Callable[[RunConfig], float | None] | None = None,
     on_progress: ProgressCallback | None = None,
@@ -120,14 +124,16 @@ def start_session(
     try:
         folder = RunFolder.create(folder_path)
         run.optimal_speed = optimal_speed_for(config) if optimal_speed_for is not None else None
-        folder.write_config(config, {"recording_id": str(uuid.uuid4())})
+        # What ran, defaults resolved (a derived reward bound, a feature set): `train --config` repeats it.
+        effective = {"hyperparameters": run.agent.hyperparameters()}
+        folder.write_config(config, {"recording_id": str(uuid.uuid4()), "effective": effective})
         run.save_checkpoint(folder.checkpoint_file)
     except BaseException:
         run.close()
         if folder is not None:
             folder.release()
         raise
-    return _train(run, folder, record, checkpoint_interval, on_progress)
+    return _train(run, folder, record, live, checkpoint_interval, on_progress)
 
 
 def resume_session(
@@ -135,6 +141,7 @@ def resume_session(
     *,
     decisions: int | None = None,
     record: bool = True,
+    live: LiveView | None = None,
     checkpoint_interval: int = DEFAULT_CHECKPOINT_INTERVAL,
     on_progress: ProgressCallback | None = None,
 ) -> SessionResult:
@@ -160,13 +167,14 @@ def resume_session(
             run.close()
         folder.release()
         raise
-    return _train(run, folder, record, checkpoint_interval, on_progress)
+    return _train(run, folder, record, live, checkpoint_interval, on_progress)
 
 
 def _train(
     run: TrainingRun,
     folder: RunFolder,
     record: bool,
+    live: LiveView | None,
     checkpoint_interval: int,
     on_progress: ProgressCallback | None,
 ) -> SessionResult:
@@ -178,12 +186,22 @@ def _train(
             recording_id = folder.read_document().get("recording_id", str(uuid.uuid4()))
             try:
                 path = folder.recording_file(run.decision)
+                shown_unit, scale = run.config.env.shown_unit
                 blueprint = partial(
                     training_blueprint,
                     feature_weights=isinstance(run.agent, learners.FeatureAgent),
                     unit=run.config.env.unit,
+                    shown_unit=shown_unit,
                 )
-                recording = Recording(path, run.env.visual_model(), recording_id, blueprint)
+                recording = Recording(
+                    path,
+                    run.env.visual_model(),
+                    recording_id,
+                    blueprint,
+                    distance_scale=scale,
+                    live=live,
+                    floor_marks=scene.floor_marks(),
+                )
             except BaseException:
                 run.close()
                 folder.release()

@@ -83,6 +83,8 @@ class Comparison:
     yardstick: float
     threshold: float
     env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
+    # Each agent's hyperparameters as they ran, defaults resolved (for the figure's title and the table's note).
+    hyperparameters: dict[str, dict] = dataclasses.field(default_factory=dict)
 
     @property
     def above_yardstick(self) -> list[SeedResult]:
@@ -173,4 +175,19 @@ def compare(
     ]
     ordered = run_cells(configs, yardstick, threshold, jobs, on_result)
     summaries = [AgentSummary.of(agent, [r for r in ordered if r.agent == agent], threshold) for agent in agents]
-    return Comparison(results=ordered, summaries=summaries, yardstick=yardstick, threshold=threshold, env=env)
+    effective = {agent: effective_hyperparameters(configs[agents.index(agent) * len(seeds)]) for agent in agents}
+    return Comparison(
+        results=ordered,
+        summaries=summaries,
+        yardstick=yardstick,
+        threshold=threshold,
+        env=env,
+        hyperparameters=effective,
+    )
+
+
+def effective_hyperparameters(config: RunConfig) -> dict:
+    """The hyperparameters `config`'s agent runs with, its defaults resolved (built, not trained)."""
+    env, agent = prepare(config)
+    env.close()
+    return agent.hyperparameters()

@@ -15,7 +15,6 @@ from rich.table import Table
 
 from crawler.atomic import write_text_atomically
 from crawler.studies.compare import Comparison
-from crawler.studies.stats import median_ci
 
 CSV_COLUMNS = [
     "agent",
@@ -91,7 +90,9 @@ def _headers(comparison: Comparison) -> list[str]:
 def summary_table(comparison: Comparison) -> Table:
     """The per-agent summary as a rich table."""
     unit, scale = comparison.env.shown_unit
-    table = Table(title=f"yardstick {scale * comparison.yardstick:.2f} {unit}/decision")
+    warning = few_seeds_warning(comparison)
+    caption = f"[bold red]warning: {warning}[/]" if warning else None
+    table = Table(title=f"yardstick {scale * comparison.yardstick:.2f} {unit}/decision", caption=caption)
     for i, header in enumerate(_headers(comparison)):
         table.add_column(header, justify="left" if i == 0 else "right")
     for row in _rows(comparison):
@@ -114,6 +115,10 @@ def summary_markdown(comparison: Comparison) -> str:
         "conservative (≥ marks a capped median). Intervals: percentile bootstrap of the median, Wilson for "
         "the fraction reached. Regret = decisions · yardstick − distance travelled.",
     ]
+    lines += ["", f"Hyperparameters as run: {settings_text(comparison, 10_000).replace(chr(10), '; ')}."]
+    warning = few_seeds_warning(comparison)
+    if warning:
+        lines += ["", f"**Warning: {warning}.**"]
     lines += ["", above_yardstick_line(comparison)]
     return "\n".join(lines) + "\n"
 
@@ -148,13 +153,37 @@ def write_above_yardstick(comparison: Comparison, path: Path | str) -> bool:
     return True
 
 
-def plot_curves(comparison: Comparison, path: Path | str) -> None:
-    """PNG: fraction of optimal speed (left) and cumulative regret (right) vs decisions, median and 95 % band."""
+FEW_SEEDS = 5  # below this many seeds an interval over seeds says little: figures and tables warn
+
+
+def few_seeds_warning(comparison: Comparison) -> str | None:
+    """A warning when some agent has fewer than FEW_SEEDS seeds, else None."""
+    few = [f"{s.agent} (n={s.seeds})" for s in comparison.summaries if s.seeds < FEW_SEEDS]
+    if not few:
+        return None
+    return f"fewer than {FEW_SEEDS} seeds for {', '.join(few)}: the intervals and bands mean little"
+
+
+def settings_text(comparison: Comparison, width: int = 150) -> str:
+    """Each agent's hyperparameters as run, one agent per line (wrapped to `width`)."""
+    import textwrap
+
+    lines = []
+    for agent, settings in comparison.hyperparameters.items():
+        shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in settings.items())
+        lines.extend(textwrap.wrap(f"{agent}: {shown or 'no hyperparameters'}", width))
+    return "\n".join(lines)
+
+
+def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -> None:
+    """PNG: fraction of optimal speed (left) and cumulative regret (right) vs decisions: every seed as a thin
+    line, the median over seeds, and the band between the 25th and 75th percentiles (linearly interpolated
+    between seeds, so it keeps its width where the seeds split). `log_x` puts decisions on a log axis."""
     import matplotlib
     from matplotlib.figure import Figure
 
     # A bare Figure renders with Agg and leaves pyplot's global state (and the user's backend) alone.
-    figure = Figure(figsize=(12, 4.5), layout="constrained")
+    figure = Figure(figsize=(12, 5.5), layout="constrained")
     speed_axis, regret_axis = figure.subplots(1, 2)
     colours = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     for index, summary in enumerate(comparison.summaries):
@@ -168,9 +197,11 @@ def plot_curves(comparison: Comparison, path: Path | str) -> None:
         fractions = np.array([r.curve_speeds[:length] / comparison.yardstick for r in results])
         regrets = np.array([r.curve_regret[:length] for r in results])
         for axis, data in ((speed_axis, fractions), (regret_axis, regrets)):
-            median, low, high = median_ci(data)
-            axis.plot(x, median, color=colour, label=f"{summary.agent} (n={len(results)})")
-            axis.fill_between(x, low, high, color=colour, alpha=0.2, linewidth=0)
+            for seed_curve in data:
+                axis.plot(x, seed_curve, color=colour, alpha=0.25, linewidth=0.6)
+            low, median, high = np.percentile(data, [25, 50, 75], axis=0)
+            axis.plot(x, median, color=colour, linewidth=2, label=f"{summary.agent} median (n={len(results)})")
+            axis.fill_between(x, low, high, color=colour, alpha=0.18, linewidth=0)
     speed_axis.axhline(
         comparison.threshold,
         color="grey",
@@ -181,9 +212,22 @@ def plot_curves(comparison: Comparison, path: Path | str) -> None:
     speed_axis.set(xlabel="decisions", ylabel="greedy speed / optimal", title="Fraction of optimal speed")
     regret_axis.set(xlabel="decisions", ylabel=f"cumulative regret ({comparison.env.unit})", title="Cumulative regret")
     for axis in (speed_axis, regret_axis):
-        axis.grid(alpha=0.3)
+        if log_x:
+            axis.set_xscale("log")
+        axis.grid(alpha=0.3, which="both" if log_x else "major")
         axis.legend(loc="best", fontsize="small")
-    figure.suptitle("median over seeds, band = 95 % bootstrap CI of the median", fontsize="small")
+    seeds = sorted({r.seed for r in comparison.results})
+    budgets = ", ".join(f"{s.agent} {s.budget:,}" for s in comparison.summaries)
+    seed_text = f"seeds {seeds[0]}–{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else f"seeds {seeds}"
+    title = (
+        f"{seed_text}; budget (decisions) {budgets}; yardstick {_speed(comparison, comparison.yardstick, 2)}\n"
+        "thin lines: seeds; thick: median; band: 25th-75th percentile over seeds\n"
+        f"{settings_text(comparison)}"
+    )
+    warning = few_seeds_warning(comparison)
+    if warning:
+        title += f"\nWARNING: {warning}"
+    figure.suptitle(title, fontsize="small", color="darkred" if warning else "black")
     figure.savefig(path, dpi=110)
 
 
