@@ -1,4 +1,7 @@
-"""All rerun calls of the project: training recordings and gait replays.
+"""All rerun calls of the project: training recordings and gait replays, their layouts and the live view.
+
+Over 400 lines on purpose: rerun is called from this one module (tests/test_layout.py holds it to that), so
+the blueprints, the scene's marks, the tables and the live sinks all live here.
 
 Geometry comes from the MJCF once (static, via rerun-loader-mjcf); body poses, scalar series and tables are
 sent in batches with `send_columns`, never one `log` call per decision.
@@ -7,6 +10,7 @@ sent in batches with `send_columns`, never one `log` call per decision.
 from __future__ import annotations
 
 import os
+import socket
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -160,6 +164,13 @@ def table_grids(
 def grid_image(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """Per-state `values` as an arm x hand image with the arm's raised buckets at the top (row 0 = highest arm)."""
     return np.ascontiguousarray(values.reshape(shape)[::-1])
+
+
+def free_port() -> int:
+    """A port on 127.0.0.1 that nothing listens on now (for a viewer's data stream)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
 
 
 @dataclass(frozen=True)

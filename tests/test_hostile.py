@@ -355,6 +355,9 @@ CONFIG_DAMAGE: dict[str, Callable[[Any], Any]] = {
     "not-json": lambda document: "{not json",
     "json-list": lambda document: [document],
     "recording_id=empty": _set_document("recording_id", ""),
+    "effective=ab": _set_document("effective", "ab"),
+    "effective-hyperparameters=[]": _set_document("effective", {"hyperparameters": []}),
+    "effective-gamma=7": _set_document("effective", {"hyperparameters": {"gamma": 7.0}}),
 }
 REPLAYED_CONFIG_DAMAGE = [
     "run=[]",
@@ -366,9 +369,13 @@ REPLAYED_CONFIG_DAMAGE = [
     "not-json",
     "json-list",
 ]
-CONFIG_CASES = [(damage, "train-resume") for damage in CONFIG_DAMAGE] + [
-    (damage, "replay") for damage in REPLAYED_CONFIG_DAMAGE
-]
+# `train --config RUN_DIR/config.json` reads the run and its effective hyperparameters, not the recording id.
+CONFIGURED_DAMAGE = [damage for damage in CONFIG_DAMAGE if damage != "recording_id=empty"]
+CONFIG_CASES = (
+    [(damage, "train-resume") for damage in CONFIG_DAMAGE if not damage.startswith("effective")]
+    + [(damage, "replay") for damage in REPLAYED_CONFIG_DAMAGE]
+    + [(damage, "train-config") for damage in CONFIGURED_DAMAGE]
+)
 
 
 def _damage_config(run: Path, damage: str) -> None:
@@ -385,10 +392,15 @@ def test_b_lying_config_is_refused_and_the_checkpoint_kept(
 ) -> None:
     _damage_config(run_copy, damage)
     before = _checkpoint(run_copy).read_bytes()
-    args = ["train", "--resume", run_copy, "--quiet"] if command == "train-resume" else ["replay", run_copy]
+    args = {
+        "train-resume": ["train", "--resume", run_copy, "--quiet"],
+        "replay": ["replay", run_copy],
+        "train-config": ["train", "--config", run_copy / "config.json", "--run-dir", tmp_path / "new", "--quiet"],
+    }[command]
     result = crawler(*args, cwd=tmp_path, timeout=TIMEOUT)
     assert_one_line_error(result, 2)
     assert _checkpoint(run_copy).read_bytes() == before, "the checkpoint was changed"
+    assert not (tmp_path / "new").exists() or not any((tmp_path / "new").iterdir()), "a run was started"
 
 
 # --- C. sizes never bounded before allocating ---

@@ -44,6 +44,7 @@ ALLOWED = {
         "crawler.envs",
         "crawler.oracle",
         "crawler.runs",
+        "crawler.record",
         "learners",
         "crawler.stopping",
         "crawler.limits",

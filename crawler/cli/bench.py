@@ -25,6 +25,11 @@ def add_parser(commands: Any) -> None:
         "--recording", action="store_true", help="also measure what the rerun recording adds to training time"
     )
     parser.add_argument(
+        "--live",
+        action="store_true",
+        help="also measure what train --web's live stream adds to a recorded run's training time",
+    )
+    parser.add_argument(
         "--blas",
         action="store_true",
         help="also measure rmax alone with BLAS on one thread vs its default, with two busy processes",
@@ -59,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
     from crawler.studies.bench import (
         measure_agent_throughput,
         measure_blas_under_load,
+        measure_live_overhead,
         measure_recording_overhead,
         measure_step_rate,
         measure_throughput,
@@ -92,6 +98,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"  without recording: {cost.seconds_without:6.2f} s")
             print(f"  with recording   : {cost.seconds_with:6.2f} s")
             print(f"  overhead         : {cost.overhead:6.1%}  (target ≤ 10 %)")
+    if args.live:
+        cost = measure_live_overhead(args.decisions, "rmax", rounds=args.rounds, env=env)
+        print(f"training {cost.decisions} decisions (rmax) with the recording, best of {args.rounds} rounds each:")
+        print(f"  to the file only              : {cost.seconds_without:6.2f} s")
+        print(f"  to the file and the web viewer: {cost.seconds_with:6.2f} s")
+        print(f"  overhead of the live view     : {cost.overhead:6.1%}  (target ≤ 10 %)")
     if args.blas:
         load = measure_blas_under_load("rmax", args.decisions, seed=args.seed, env=env)
         print(f"rmax alone, {load.busy_processes} busy processes on the cores:")

@@ -15,7 +15,7 @@ from crawler import stopping
 from crawler.cli import flags
 from crawler.cli.console import installed_command
 from crawler.errors import CrawlerError
-from crawler.record import LiveView
+from crawler.record import LiveView, free_port
 
 DEFAULT_WEB_PORT = 9090  # rerun's own default for its web viewer
 STOPS = (KeyboardInterrupt, stopping.Stopped)  # how Ctrl-C and SIGTERM reach a command
@@ -43,13 +43,6 @@ def check_port_free(port: int) -> None:
             probe.bind(("127.0.0.1", port))
         except OSError:
             raise CrawlerError(f"port {port} on 127.0.0.1 is in use; choose another with --port") from None
-
-
-def free_port() -> int:
-    """A port on 127.0.0.1 that nothing listens on now (for the viewer's data stream)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
 
 
 def has_display() -> bool:

@@ -16,7 +16,7 @@ import numpy as np
 
 SQUARE = 0.05  # floor squares (m): a gait cycle of ~13 cm crosses a few of them
 MARK_SPACING = 0.1  # a distance mark every 10 cm, with its metre number at every metre
-MARKS_FROM, MARKS_TO = -2, 20  # marked metres (x); a replay starts at x = 0 and moves a few cm per second
+MARKS_FROM, MARKS_TO = -2, 50  # marked metres (x), to the floor plane's end; replays start at x = 0
 # Marks lie on the floor in front of the robot (the camera looks from -y), clear of the torso (|y| < 0.08 m).
 MARK_Y = (-0.2, -0.12)  # a 10 cm mark's ends in y; a metre mark reaches MAJOR_MARK_Y
 MAJOR_MARK_Y = -0.23

@@ -131,9 +131,12 @@ def load_run_config(path: Path) -> RunConfig:
         raise CrawlerError(f"{path}: the document must be a table of settings")
     if "run" in data:  # a run folder's config.json
         run = data["run"]
-        effective = data.get("effective", {})
-        if isinstance(run, dict) and isinstance(effective, dict) and "hyperparameters" in effective:
-            run = {**run, "hyperparameters": effective["hyperparameters"]}
+        if "effective" in data:
+            effective = data["effective"]
+            if not isinstance(effective, dict) or not isinstance(effective.get("hyperparameters"), dict):
+                raise CrawlerError(f"{path}: effective must hold the hyperparameters as a table of names to values")
+            if isinstance(run, dict):
+                run = {**run, "hyperparameters": effective["hyperparameters"]}
         return RunConfig.from_json(run, str(path), "run")
     return RunConfig.from_json(data, str(path))
 

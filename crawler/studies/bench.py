@@ -21,6 +21,7 @@ import numpy as np
 
 from crawler.envs import N_ACTIONS, CrawlerEnv, EnvConfig
 from crawler.errors import CrawlerError
+from crawler.record import LiveView, free_port
 from crawler.runs import RunConfig, agent_for, one_blas_thread, start_session
 from crawler.stopping import Stopped
 
@@ -129,6 +130,24 @@ def measure_recording_overhead(
                 if result.stop_signal is not None:  # the session saved and returned; the benchmark stops
                     raise Stopped(result.stop_signal)
                 best[record] = min(best[record], result.seconds)
+    return RecordingOverhead(decisions, best[False], best[True])
+
+
+def measure_live_overhead(
+    decisions: int = 2000, agent: str = "rmax", rounds: int = 3, env: EnvConfig | None = None
+) -> RecordingOverhead:
+    """Wall time of the same recorded training run without and with the live web viewer's stream (the gRPC
+    server `crawler train --web` starts, no browser attached), best of `rounds` each."""
+    config = RunConfig(agent=agent, decisions=decisions, env=env or EnvConfig())
+    best = {True: np.inf, False: np.inf}
+    with tempfile.TemporaryDirectory() as folder:
+        for round_ in range(rounds):
+            for live in (False, True):
+                view = LiveView("web", grpc_port=free_port(), web_port=free_port()) if live else None
+                result = start_session(config, Path(folder) / f"{round_}-{live}", live=view)
+                if result.stop_signal is not None:
+                    raise Stopped(result.stop_signal)
+                best[live] = min(best[live], result.seconds)
     return RecordingOverhead(decisions, best[False], best[True])
 
 

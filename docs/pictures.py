@@ -1,0 +1,100 @@
+"""Regenerate the README's pictures of a run: `docs/recording.png`, the training recording in rerun's web viewer
+(headless Chromium, as the browser test drives it), and `docs/replay_frames.png`, frames of the replay video.
+
+    .venv/bin/python docs/pictures.py            # trains with the defaults in logs/pictures-<time>/
+
+Needs Debian's chromium (`apt-get install -y chromium`) and the dev extra (playwright, imageio with ffmpeg).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from test_browser import CHROMIUM, CHROMIUM_ARGS, torso_pixels  # noqa: E402  (the browser test's settings)
+
+from crawler.record import free_port  # noqa: E402
+
+FRAME_TIMES = (0.0, 3.0, 6.0, 9.0)  # seconds into the replay video
+VIDEO_FPS = 50  # crawler.runs.replay.VIDEO_FPS
+
+
+def crawler(*args: str) -> None:
+    subprocess.run([str(Path(sys.executable).parent / "crawler"), *args], check=True)
+
+
+def screenshot(recording: Path, output: Path, settle_seconds: float) -> None:
+    """The recording in the web viewer, once the robot shows and `settle_seconds` more have passed (the viewer
+    loads the whole file while it draws)."""
+    from playwright.sync_api import sync_playwright
+
+    web_port, grpc_port = free_port(), free_port()
+    viewer = Path(sys.executable).parent / "rerun"
+    command = [str(viewer), "--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port)]
+    server = subprocess.Popen([*command, "--port", str(grpc_port), str(recording)], stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(2)
+        url = f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
+        with sync_playwright() as playwright:
+            browser = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport={"width": 1600, "height": 1000})
+            page.goto(url)
+            deadline = time.monotonic() + 180
+            while time.monotonic() < deadline:
+                time.sleep(5)
+                page.screenshot(path=str(output))
+                if torso_pixels(_read_png(output)[40:600, :800]) > 400:
+                    break
+            time.sleep(settle_seconds)
+            page.mouse.move(1590, 990)  # no hover labels over the views
+            page.screenshot(path=str(output))
+            browser.close()
+    finally:
+        server.terminate()
+        server.wait()
+
+
+def video_frames(video: Path, output: Path) -> None:
+    """A strip of the video's frames at FRAME_TIMES, each titled with its time."""
+    import imageio.v2 as imageio
+    from matplotlib.figure import Figure
+
+    with imageio.get_reader(str(video)) as reader:
+        frames = [reader.get_data(round(t * VIDEO_FPS)) for t in FRAME_TIMES]
+    figure = Figure(figsize=(4 * len(frames), 3.4), layout="constrained")
+    for axis, frame, t in zip(figure.subplots(1, len(frames)), frames, FRAME_TIMES, strict=True):
+        axis.imshow(frame)
+        axis.set_title(f"t = {t:.0f} s", fontsize="medium")
+        axis.axis("off")
+    figure.savefig(output, dpi=80)
+
+
+def _read_png(path: Path) -> np.ndarray:
+    import matplotlib.image
+
+    return (matplotlib.image.imread(str(path))[..., :3] * 255).astype(np.uint8)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--run-dir", default=f"logs/pictures-{time.strftime('%Y%m%d-%H%M%S')}")
+    parser.add_argument("--settle", type=float, default=60.0, help="seconds to let the viewer load (default 60)")
+    args = parser.parse_args()
+    run = Path(args.run_dir)
+    crawler("train", "--run-dir", str(run), "--quiet")
+    crawler("replay", str(run), "--decisions", "28", "--video", str(run / "gait.mp4"))
+    screenshot(run / "recording.rrd", ROOT / "docs" / "recording.png", args.settle)
+    video_frames(run / "gait.mp4", ROOT / "docs" / "replay_frames.png")
+    print(f"wrote {ROOT / 'docs' / 'recording.png'} and {ROOT / 'docs' / 'replay_frames.png'} from {run}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
