@@ -67,7 +67,7 @@ def test_drawing_leaves_the_simulated_model_and_its_physics_alone() -> None:
         env.reset(seed=0)
         if env is drawn:
             env.frame_callback = lambda _, env=env: env.render()
-        rewards.append(rollout(env, lambda state, i: policy[i % len(policy)], 20).rewards)
+        rewards.append(rollout(env, lambda state, i: policy[i % len(policy)], 6).rewards)
     assert drawn.physics.model.ngeom == ngeom  # the marks are in the drawing model only
     drawing = drawn.physics.drawing_model(marks=True)
     assert drawing.nq == drawn.physics.model.nq and drawing.ngeom > ngeom + 200

@@ -59,10 +59,12 @@ def _crawler(*args: str, cwd: Path) -> subprocess.Popen:
 
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_signal_mid_run_saves_and_resume_matches_a_straight_run(tmp_path: Path, signum: int, code: int) -> None:
+    # No yardstick: solving it took up to a minute on a loaded machine, and a signal then stops the solve instead.
     flags = ["--agent", "qlearning", "--arm-buckets", "5", "--hand-buckets", "7", "--eval-interval", "50", "--quiet"]
+    flags.append("--no-regret")
     run_dir = tmp_path / "interrupted"
     process = _crawler("train", *flags, "--decisions", "100000", "--run-dir", str(run_dir), cwd=tmp_path)
-    deadline = time.time() + 60
+    deadline = time.time() + 180
     # The recording is opened after the first checkpoint, just before the first decision: on a loaded machine
     # that takes seconds, so wait for it rather than for the checkpoint.
     while not (run_dir / "recording.rrd").exists() and time.time() < deadline:

@@ -130,14 +130,15 @@ def load_run_config(path: Path) -> RunConfig:
     if not isinstance(data, dict):
         raise CrawlerError(f"{path}: the document must be a table of settings")
     if "run" in data:  # a run folder's config.json
-        run = data["run"]
+        config = RunConfig.from_json(data["run"], str(path), "run")  # the run as given must hold up too
         if "effective" in data:
             effective = data["effective"]
             if not isinstance(effective, dict) or not isinstance(effective.get("hyperparameters"), dict):
                 raise CrawlerError(f"{path}: effective must hold the hyperparameters as a table of names to values")
-            if isinstance(run, dict):
-                run = {**run, "hyperparameters": effective["hyperparameters"]}
-        return RunConfig.from_json(run, str(path), "run")
+            config = RunConfig.from_json(
+                {**data["run"], "hyperparameters": effective["hyperparameters"]}, str(path), "effective"
+            )
+        return config
     return RunConfig.from_json(data, str(path))
 
 
