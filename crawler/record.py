@@ -28,7 +28,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun_loader_mjcf import MJCFLogger
 
-from crawler.errors import CrawlerError
+from crawler.errors import CrawlerError, first_line
 
 APPLICATION_ID = "crawler"
 # A training recording holds the pose of every decision of the first POSES_IN_FULL, then of the last
@@ -228,7 +228,7 @@ class Recording:
             else:
                 self.stream.set_sinks(rr.FileSink(str(path)), *_live_sinks(live))
         except Exception as exc:  # rerun raises its own error types for I/O problems
-            raise CrawlerError(f"cannot write the recording {path}: {_first_line(exc)}") from None
+            raise CrawlerError(f"cannot write the recording {path}: {first_line(exc)}") from None
         if live is not None and live.kind == "web":
             rr.serve_web_viewer(web_port=live.web_port, open_browser=False, connect_to=live.grpc_url)
         self.model = model
@@ -435,7 +435,7 @@ class Recording:
             self.stream.flush()
             self.stream.disconnect()
         except RuntimeError as exc:  # rerun reports I/O failures of its file sink this way
-            raise CrawlerError(f"cannot write the recording {self.path}: {str(exc).splitlines()[0]}") from None
+            raise CrawlerError(f"cannot write the recording {self.path}: {first_line(exc)}") from None
 
 
 def _live_sinks(live: LiveView) -> list[Any]:
@@ -443,8 +443,3 @@ def _live_sinks(live: LiveView) -> list[Any]:
         rr.spawn(port=live.grpc_port, connect=False, hide_welcome_screen=True)
         return [rr.GrpcSink(live.grpc_url)]
     return [rr.GrpcServerSink(bind_ip="127.0.0.1", port=live.grpc_port)]
-
-
-def _first_line(exc: BaseException) -> str:
-    lines = [line for line in str(exc).splitlines() if line.strip()]
-    return lines[0] if lines else type(exc).__name__

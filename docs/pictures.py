@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 from test_browser import CHROMIUM, CHROMIUM_ARGS, torso_pixels  # noqa: E402  (the browser test's settings)
 
-from crawler.record import free_port  # noqa: E402
+from crawler.record import LiveView, free_port  # noqa: E402
 
 FRAME_TIMES = (0.0, 3.0, 6.0, 9.0)  # seconds into the replay video
 VIDEO_FPS = 50  # crawler.runs.replay.VIDEO_FPS
@@ -35,13 +35,13 @@ def screenshot(recording: Path, output: Path, settle_seconds: float) -> None:
     loads the whole file while it draws)."""
     from playwright.sync_api import sync_playwright
 
-    web_port, grpc_port = free_port(), free_port()
+    view = LiveView("web", grpc_port=free_port(), web_port=free_port())
     viewer = Path(sys.executable).parent / "rerun"
-    command = [str(viewer), "--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port)]
-    server = subprocess.Popen([*command, "--port", str(grpc_port), str(recording)], stderr=subprocess.DEVNULL)
+    command = [str(viewer), "--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(view.web_port)]
+    server = subprocess.Popen([*command, "--port", str(view.grpc_port), str(recording)], stderr=subprocess.DEVNULL)
     try:
         time.sleep(2)
-        url = f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
+        url = view.page_url
         with sync_playwright() as playwright:
             browser = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
             page = browser.new_page(viewport={"width": 1600, "height": 1000})

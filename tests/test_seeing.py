@@ -4,18 +4,16 @@ terminal, one command to open a resumed run, and the live view (the web viewer s
 from __future__ import annotations
 
 import json
-import os
 import signal
 import socket
-import subprocess
-import sys
 import time
 import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
-from test_training import rows_by_entity
+from test_browser import torso_pixels
+from test_training import crawler_process, rows_by_entity
 
 from crawler.cli import main
 from crawler.cli.train import summary_lines
@@ -30,11 +28,6 @@ SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)
 
 def _config(decisions: int = 150, agent: str = "rmax") -> RunConfig:
     return RunConfig(agent=agent, decisions=decisions, eval_interval=50, env=SMALL_ENV)
-
-
-def _blue(image: np.ndarray) -> int:
-    red, green, blue = (image[..., i].astype(np.int32) for i in range(3))
-    return int(np.count_nonzero((blue > 120) & (blue - red > 75) & (green > red)))
 
 
 # --- the scene ---
@@ -54,7 +47,7 @@ def test_video_frames_show_the_floor_moving_under_a_big_robot_and_a_sky() -> Non
     for moved in frames[1:]:
         assert np.abs(moved[floor] - frames[0][floor]).mean() > 4
     assert frames[0][:20].mean() > 150  # the sky is light, not black
-    assert _blue(frames[0]) > 0.05 * 320 * 240  # the torso alone covers over 5 % of the frame
+    assert torso_pixels(frames[0]) > 0.05 * 320 * 240  # the torso alone covers over 5 % of the frame
 
 
 def test_drawing_leaves_the_simulated_model_and_its_physics_alone() -> None:
@@ -188,18 +181,8 @@ def test_a_bad_config_file_is_one_line_and_exit_2(
 
 
 # --- what the CLI prints ---
-def _crawler(*args: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "crawler.cli", *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "MUJOCO_GL": "egl"},
-    )
-
-
 def test_train_off_a_terminal_prints_a_line_per_evaluation(tmp_path: Path) -> None:
-    process = _crawler(
+    process = crawler_process(
         "train",
         "--decisions",
         "150",
@@ -213,6 +196,7 @@ def test_train_off_a_terminal_prints_a_line_per_evaluation(tmp_path: Path) -> No
         "--no-regret",
         "--run-dir",
         str(tmp_path / "run"),
+        cwd=tmp_path,
     )
     out, err = process.communicate(timeout=300)
     assert process.returncode == 0, err
@@ -254,10 +238,12 @@ def test_viewer_flags_that_cannot_work_are_one_line_and_exit_2(tmp_path: Path, c
 def test_train_web_serves_the_viewer_live_and_the_file_gets_the_same_data(tmp_path: Path) -> None:
     common = ["--decisions", "150", "--eval-interval", "50", "--arm-buckets", "5", "--hand-buckets", "7", "--no-regret"]
     saved = tmp_path / "saved"
-    plain = _crawler("train", *common, "--run-dir", str(saved))
+    plain = crawler_process("train", *common, "--run-dir", str(saved), cwd=tmp_path)
     assert plain.wait(timeout=300) == 0
     port = free_port()
-    live = _crawler("train", *common, "--run-dir", str(tmp_path / "live"), "--web", "--port", str(port))
+    live = crawler_process(
+        "train", *common, "--run-dir", str(tmp_path / "live"), "--web", "--port", str(port), cwd=tmp_path
+    )
     try:
         first = live.stdout.readline()  # type: ignore[union-attr]
         assert first.startswith(f"web viewer (live): http://127.0.0.1:{port}/?url="), first

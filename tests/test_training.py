@@ -47,7 +47,7 @@ def test_resumed_run_is_bit_identical_to_an_uninterrupted_one(tmp_path: Path, ag
     _assert_same_run(tmp_path / "straight", tmp_path / "resumed")
 
 
-def _crawler(*args: str, cwd: Path) -> subprocess.Popen:
+def crawler_process(*args: str, cwd: Path) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "crawler.cli", *args],
         cwd=cwd,
@@ -63,7 +63,7 @@ def test_signal_mid_run_saves_and_resume_matches_a_straight_run(tmp_path: Path, 
     flags = ["--agent", "qlearning", "--arm-buckets", "5", "--hand-buckets", "7", "--eval-interval", "50", "--quiet"]
     flags.append("--no-regret")
     run_dir = tmp_path / "interrupted"
-    process = _crawler("train", *flags, "--decisions", "100000", "--run-dir", str(run_dir), cwd=tmp_path)
+    process = crawler_process("train", *flags, "--decisions", "100000", "--run-dir", str(run_dir), cwd=tmp_path)
     deadline = time.time() + 180
     # The recording is opened after the first checkpoint, just before the first decision: on a loaded machine
     # that takes seconds, so wait for it rather than for the checkpoint.
@@ -81,11 +81,11 @@ def test_signal_mid_run_saves_and_resume_matches_a_straight_run(tmp_path: Path, 
     assert (run_dir / "recording.rrd").stat().st_size > 0
 
     total = stopped + 120
-    resumed = _crawler("train", "--resume", str(run_dir), "--decisions", str(total), "--quiet", cwd=tmp_path)
+    resumed = crawler_process("train", "--resume", str(run_dir), "--decisions", str(total), "--quiet", cwd=tmp_path)
     _, stderr = resumed.communicate(timeout=120)
     assert resumed.returncode == 0, stderr
     straight_dir = tmp_path / "straight"
-    straight = _crawler("train", *flags, "--decisions", str(total), "--run-dir", str(straight_dir), cwd=tmp_path)
+    straight = crawler_process("train", *flags, "--decisions", str(total), "--run-dir", str(straight_dir), cwd=tmp_path)
     _, stderr = straight.communicate(timeout=300)
     assert straight.returncode == 0, stderr
     _assert_same_run(straight_dir, run_dir)

@@ -132,8 +132,9 @@ def run(args: argparse.Namespace) -> int:
     plot_curves(comparison, output / "curves.png", log_x=args.log_x)
     (output / "summary.md").write_text(summary_markdown(comparison))
     Console().print(summary_table(comparison))
-    if few_seeds_warning(comparison):
-        console.print(f"warning: {few_seeds_warning(comparison)}")
+    warning = few_seeds_warning(comparison)
+    if warning:
+        console.print(f"warning: {warning}")
     print(f"per-seed results: {output / 'results.csv'}")
     print(f"learning curves : {output / 'curves.png'}")
     print(f"summary table   : {output / 'summary.md'}")

@@ -36,14 +36,24 @@ def flag_name(name: str) -> str:
 
 def count(low: int) -> Callable[[str], int]:
     """An argparse type: an integer ≥ `low` (1 = positive, 0 = non-negative)."""
+    return _integer(low, None)
+
+
+def bounded_int(low: int, high: int) -> Callable[[str], int]:
+    """An argparse type: an integer in [`low`, `high`]."""
+    return _integer(low, high)
+
+
+def _integer(low: int, high: int | None) -> Callable[[str], int]:
+    expected = f"an integer ≥ {low}" if high is None else f"an integer in [{low}, {high}]"
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer ≥ {low}, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"expected an integer ≥ {low}, got {value}")
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+        if value < low or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {value}")
         return value
 
     parse.__name__ = "integer"  # argparse names the type in its messages
@@ -245,22 +255,6 @@ def run_config(args: argparse.Namespace, base: RunConfig | None = None) -> RunCo
         base = dataclasses.replace(base, hyperparameters={})  # another agent's settings do not apply
     env = dataclasses.replace(base.env, **given_env_fields(args))
     return dataclasses.replace(base, **run, hyperparameters={**base.hyperparameters, **hyperparameters}, env=env)
-
-
-def bounded_int(low: int, high: int) -> Callable[[str], int]:
-    """An argparse type: an integer in [`low`, `high`]."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {text!r}") from None
-        if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {value}")
-        return value
-
-    parse.__name__ = "integer"
-    return parse
 
 
 def given_run_flags(args: argparse.Namespace) -> list[str]:

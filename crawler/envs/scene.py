@@ -62,12 +62,6 @@ def distance_marks() -> Iterator[tuple[float, Segment]]:
         yield x, Segment((x, far), (x, MARK_Y[1]))
 
 
-def metre_labels() -> Iterator[tuple[int, float]]:
-    """(metre, x) of every number drawn on the floor."""
-    for metre in range(MARKS_FROM, MARKS_TO + 1):
-        yield metre, float(metre)
-
-
 def digit_strokes(text: str, centre_x: float) -> list[Segment]:
     """Seven-segment strokes of `text` centred on `centre_x`, its top edge at LABEL_Y, read from -y."""
     pitch = DIGIT_WIDTH * 1.5
@@ -93,8 +87,8 @@ def digit_strokes(text: str, centre_x: float) -> list[Segment]:
 def scene_segments() -> list[Segment]:
     """Every stroke drawn on the floor: the distance marks and the metre numbers."""
     strokes = [mark for _, mark in distance_marks()]
-    for metre, x in metre_labels():
-        strokes.extend(digit_strokes(str(metre), x))
+    for metre in range(MARKS_FROM, MARKS_TO + 1):  # each metre's number under its mark
+        strokes.extend(digit_strokes(str(metre), float(metre)))
     return strokes
 
 

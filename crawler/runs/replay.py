@@ -13,7 +13,7 @@ import numpy as np
 
 from crawler.envs import CrawlerRobot, EnvConfig, scene
 from crawler.envs.rollout import rollout
-from crawler.errors import CrawlerError
+from crawler.errors import CrawlerError, first_line
 from crawler.limits import check_allocation
 from crawler.record import Recording, replay_blueprint
 from crawler.runs.folder import RunFolder
@@ -108,7 +108,7 @@ def _replay(
     try:
         rewards = rollout(env, lambda state, _: policy[state], decisions, on_reset=begin).rewards
     except (OSError, RuntimeError) as exc:  # the video encoder died: a full disk, a closed pipe
-        raise CrawlerError(f"cannot write the video {video}: {_first_line(exc)}") from None
+        raise CrawlerError(f"cannot write the video {video}: {first_line(exc, limit=200)}") from None
     finally:
         env.frame_callback = None
         if writer is not None:
@@ -143,12 +143,7 @@ def _close_video(writer: Any, path: Path) -> None:
     try:
         writer.close()
     except (OSError, RuntimeError, ValueError) as exc:
-        raise CrawlerError(f"cannot write the video {path}: {_first_line(exc)}") from None
-
-
-def _first_line(exc: BaseException) -> str:
-    lines = [line for line in str(exc).splitlines() if line.strip()]
-    return lines[0][:200] if lines else type(exc).__name__
+        raise CrawlerError(f"cannot write the video {path}: {first_line(exc, limit=200)}") from None
 
 
 def _check_video(path: Path, frames: int) -> None:
