@@ -9,6 +9,8 @@ Needs Debian's chromium (`apt-get install -y chromium`) and the dev extra (playw
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -38,7 +40,10 @@ def screenshot(recording: Path, output: Path, settle_seconds: float) -> None:
     view = LiveView("web", grpc_port=free_port(), web_port=free_port())
     viewer = Path(sys.executable).parent / "rerun"
     command = [str(viewer), "--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(view.web_port)]
-    server = subprocess.Popen([*command, "--port", str(view.grpc_port), str(recording)], stderr=subprocess.DEVNULL)
+    # A session of its own, stopped as a group: the `rerun` entry point runs the viewer binary as its child.
+    server = subprocess.Popen(
+        [*command, "--port", str(view.grpc_port), str(recording)], stderr=subprocess.DEVNULL, start_new_session=True
+    )
     try:
         time.sleep(2)
         url = view.page_url
@@ -57,7 +62,7 @@ def screenshot(recording: Path, output: Path, settle_seconds: float) -> None:
             page.screenshot(path=str(output))
             browser.close()
     finally:
-        server.terminate()
+        os.killpg(server.pid, signal.SIGTERM)
         server.wait()
 
 

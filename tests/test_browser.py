@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import queue
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -126,6 +127,16 @@ def test_the_web_viewer_shows_the_replayed_robot(tmp_path: Path) -> None:
             process.kill()
             raise
     assert code == 0
+    # The viewer went with it: nothing serves the port any more (rerun's entry point runs a child binary).
+    deadline = time.monotonic() + 10
+    while _serves(port) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _serves(port), f"a web viewer still serves port {port} after the replay stopped"
+
+
+def _serves(port: int) -> bool:
+    with socket.socket() as probe:
+        return probe.connect_ex(("127.0.0.1", port)) == 0
 
 
 def _png(path: Path) -> np.ndarray:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import signal
 import socket
 import subprocess
 import time
@@ -85,11 +86,16 @@ def serve_files(view: LiveView, files: list[Path]) -> int:
         *map(str, files),
     ]
     print(f"  web viewer: {view.page_url}   (Ctrl-C to stop)", flush=True)
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # A session of its own: the `rerun` entry point runs the viewer binary as its child, and stopping only the
+    # entry point would leave the binary serving; the whole group is stopped.
+    process = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
     try:
         _, errors = process.communicate()
     except STOPS:  # Ctrl-C or SIGTERM: the user is done looking
-        process.terminate()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGTERM)
         process.wait()
         return 0
     lines = [line for line in (errors or "").splitlines() if line.strip()]
