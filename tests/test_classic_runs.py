@@ -129,7 +129,7 @@ def test_online_curve_is_the_trailing_window_mean() -> None:
 
     rewards = np.arange(1, 3001, dtype=float)
     decisions = np.arange(500, 3001, 500)
-    result = SeedResult("qlearning", 0, 3000, None, False, None, 0.0, 0.0, 0.0, 1.0, 0)
+    result = SeedResult("qlearning", 0, 3000, 3.4659, None, False, None, 0.0, 0.0, 0.0, 1.0, 0)
     result.curve_decisions, result.curve_reward = decisions, np.cumsum(rewards)[decisions - 1]
     x, online = online_curve(result, 1000)
     assert list(x) == [1000, 1500, 2000, 2500, 3000]

@@ -19,14 +19,13 @@ from crawler.errors import CrawlerError
 from crawler.runs import decisions_to_forward, decisions_to_stable
 from crawler.studies import AgentSummary, Comparison, SeedResult, compare, median_ci, wilson_interval
 from crawler.studies.reports import (
-    CSV_COLUMNS,
     few_seeds_warning,
     plot_curves,
     settings_text,
     summary_markdown,
     summary_table,
-    write_csv,
 )
+from crawler.studies.table import COLUMNS, ResultsTable, write_table
 
 YARDSTICK = 0.0096
 SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)  # 5 × 7 buckets learn in a few hundred decisions
@@ -115,6 +114,7 @@ def _result(seed: int, stable: int | None, forward: int | None = 100, regret: fl
         agent="a",
         seed=seed,
         decisions=1000,
+        yardstick=YARDSTICK,
         decisions_to_stable=stable,
         reached=stable is not None,
         decisions_to_forward=forward,
@@ -187,14 +187,20 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path
     assert all(r.reached and r.decisions_to_forward is not None for r in rmax)  # 5 × 7 is easy for R-max
 
     path = tmp_path / "seeds.csv"
-    write_csv(comparison, path)
+    write_table(path, comparison.results, comparison.threshold)
     with open(path, newline="") as handle:
         rows = list(csv.DictReader(handle))
-    assert list(rows[0]) == CSV_COLUMNS
+    assert list(rows[0]) == COLUMNS
     assert [(row["agent"], int(row["seed"])) for row in rows] == [(r.agent, r.seed) for r in comparison.results]
     for row, r in zip(rows, comparison.results, strict=True):
         assert float(row["final_speed_m_per_decision"]) == r.final_speed
         assert row["decisions_to_stable"] == ("" if r.decisions_to_stable is None else str(r.decisions_to_stable))
+    # The table alone gives the results back, curves and configuration included.
+    read_back = list(ResultsTable(path).results.values())
+    for back, r in zip(read_back, comparison.results, strict=True):
+        assert back.config == r.config and back.final_gait == r.final_gait and back.label == r.label
+        np.testing.assert_array_equal(back.curve_speeds, r.curve_speeds)
+        assert back.cumulative_regret == r.cumulative_regret
 
     png = tmp_path / "curves.png"
     plot_curves(comparison, png)

@@ -1,20 +1,32 @@
-"""Studies over many runs: the engine that runs (configuration, seed) cells (`cells`), agents × seeds
-comparisons (`compare`), statistics over seeds (`stats`), their reports (`reports`) and throughput
-benchmarks (`bench`).
+"""Studies over many runs: the engine that runs (configuration, seed) cells (`cells`) on a backend
+(`backends`: a local pool or Ray), sweeps over a grid with tuning (`sweep`) kept in a resumable table
+(`table`), agents × seeds comparisons (`compare`), statistics over seeds (`stats`), their reports (`reports`,
+`sweep_reports`) and throughput benchmarks (`bench`).
 """
 
+from crawler.studies.backends import Backend
 from crawler.studies.cells import SeedResult, run_cell, run_cells
 from crawler.studies.compare import AgentSummary, Comparison, compare, validate_comparison
 from crawler.studies.stats import median_ci, wilson_interval
+from crawler.studies.sweep import SweepResult, SweepSpec, TuneResult, configurations, run_sweep, tune
+from crawler.studies.table import ResultsTable
 
 __all__ = [
     "AgentSummary",
+    "Backend",
     "Comparison",
+    "ResultsTable",
     "SeedResult",
+    "SweepResult",
+    "SweepSpec",
+    "TuneResult",
     "compare",
+    "configurations",
     "median_ci",
     "run_cell",
     "run_cells",
+    "run_sweep",
+    "tune",
     "validate_comparison",
     "wilson_interval",
 ]

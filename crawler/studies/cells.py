@@ -1,14 +1,12 @@
 """The engine behind every study: many (configuration, seed) cells, each one `TrainingRun` of the one loop,
-measured into a `SeedResult`; run in this process or in a pool of worker processes.
+measured into a `SeedResult`; run in this process, a pool of worker processes or on Ray (`backends`).
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import signal
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,6 +14,7 @@ import numpy as np
 from crawler.envs.gaits import policy_gait, steady_speed
 from crawler.runs import RunConfig, TrainingRun, decisions_to_forward, decisions_to_stable
 from crawler.stopping import Stopped
+from crawler.studies.backends import Backend, run_tasks
 
 
 @dataclass
@@ -25,6 +24,7 @@ class SeedResult:
     agent: str
     seed: int
     decisions: int  # the budget
+    yardstick: float  # metres per decision: the optimal speed of this cell's robot
     decisions_to_stable: int | None  # first evaluation from which greedy speed stays >= threshold · yardstick
     reached: bool
     decisions_to_forward: int | None  # first evaluation with greedy speed > FORWARD_SPEED
@@ -41,6 +41,11 @@ class SeedResult:
     curve_speeds: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)  # metres per decision
     curve_regret: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)  # metres
     curve_reward: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)  # cumulative, metres
+    label: str = ""  # the configuration's name in a study's tables (the agent's name in a comparison)
+    config: RunConfig | None = field(default=None, repr=False)  # what ran: a study table's row keeps all of it
+
+    def __post_init__(self) -> None:
+        self.label = self.label or self.agent
 
 
 def run_cell(config: RunConfig, yardstick: float, threshold: float = 0.9) -> SeedResult:
@@ -70,6 +75,7 @@ def _seed_result(run: TrainingRun, config: RunConfig, yardstick: float, threshol
         agent=config.agent,
         seed=config.seed,
         decisions=config.decisions,
+        yardstick=yardstick,
         decisions_to_stable=stable,
         reached=stable is not None,
         decisions_to_forward=decisions_to_forward(curve_decisions, curve_speeds),
@@ -85,49 +91,32 @@ def _seed_result(run: TrainingRun, config: RunConfig, yardstick: float, threshol
         curve_speeds=curve_speeds,
         curve_regret=curve_regret,
         curve_reward=np.array([row.cumulative_reward for row in rows], dtype=float),
+        config=config,
     )
-
-
-def _start_worker() -> None:
-    # Stop signals are the parent's to handle (it cancels the queue and kills the workers), not each worker's.
-    for stop_signal in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(stop_signal, signal.SIG_IGN)
 
 
 def run_cells(
     configs: Sequence[RunConfig],
-    yardstick: float,
+    yardstick: float | Sequence[float],
     threshold: float = 0.9,
     jobs: int = 1,
     on_result: Callable[[SeedResult], None] | None = None,
+    backend: Backend | None = None,
 ) -> list[SeedResult]:
-    """Every cell's result, in the order of `configs`; `jobs` > 1 runs them in spawned worker processes.
+    """Every cell's result, in the order of `configs`, measured against `yardstick` (one for all, or one per
+    config); `jobs` > 1 runs them in spawned worker processes, `backend` anywhere else.
 
-    Each cell is deterministic, so the results do not depend on `jobs`. `on_result` is called in this process
-    as each cell finishes (in completion order). The loop pins BLAS to one thread in every worker.
+    Each cell is deterministic, so the results do not depend on `jobs` or the backend. `on_result` is called
+    in this process as each cell finishes (in completion order). The loop pins BLAS to one thread.
     """
+    backend = backend or Backend(jobs=jobs)
+    yardsticks = [yardstick] * len(configs) if isinstance(yardstick, int | float) else list(yardstick)
     results: list[SeedResult | None] = [None] * len(configs)
-    if jobs == 1:
-        for index, config in enumerate(configs):
-            results[index] = run_cell(config, yardstick, threshold)
-            if on_result is not None:
-                on_result(results[index])  # type: ignore[arg-type]
-        return results  # type: ignore[return-value]
-    # Spawned workers: a forked MuJoCo/BLAS state is not safe.
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(min(jobs, len(configs)), mp_context=context, initializer=_start_worker) as pool:
-        futures = {pool.submit(run_cell, config, yardstick, threshold): i for i, config in enumerate(configs)}
-        try:
-            for future in as_completed(futures):
-                result = future.result()
-                results[futures[future]] = result
-                if on_result is not None:
-                    on_result(result)
-        except BaseException:
-            # A failed cell or Ctrl-C: do not train the cells still queued, nor finish the running ones.
-            workers = list((getattr(pool, "_processes", None) or {}).values())  # no public way to stop them
-            for worker in workers:
-                worker.kill()
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise
+
+    def keep(index: int, result: SeedResult) -> None:
+        results[index] = result
+        if on_result is not None:
+            on_result(result)
+
+    run_tasks(run_cell, [(c, y, threshold) for c, y in zip(configs, yardsticks, strict=True)], backend, keep)
     return results  # type: ignore[return-value]

@@ -15,6 +15,7 @@ from crawler.envs import EnvConfig
 from crawler.envs.gaits import SPEED_RESOLUTION
 from crawler.errors import CrawlerError
 from crawler.runs import RunConfig, prepare
+from crawler.studies.backends import Backend
 from crawler.studies.cells import SeedResult, run_cells
 from crawler.studies.stats import median_ci, wilson_interval
 
@@ -28,6 +29,7 @@ class AgentSummary:
     holds for `forward_median`.
     """
 
+    label: str  # the configuration: the agent's name in a comparison, with its settings in a sweep
     agent: str
     seeds: int
     budget: int
@@ -48,7 +50,8 @@ class AgentSummary:
         return self.stable_median >= self.budget
 
     @classmethod
-    def of(cls, agent: str, results: list[SeedResult], threshold: float) -> AgentSummary:
+    def of(cls, label: str, results: list[SeedResult], threshold: float) -> AgentSummary:
+        """The summary of `results`, all seeds of one configuration, called `label`."""
         budget = max(r.decisions for r in results)
         stable = [r.decisions_to_stable if r.decisions_to_stable is not None else r.decisions for r in results]
         forward = [r.decisions_to_forward if r.decisions_to_forward is not None else r.decisions for r in results]
@@ -56,7 +59,8 @@ class AgentSummary:
         stable_median, stable_low, stable_high = median_ci(stable)
         regret_median, regret_low, regret_high = median_ci([r.cumulative_regret for r in results])
         return cls(
-            agent=agent,
+            label=label,
+            agent=results[0].agent,
             seeds=len(results),
             budget=budget,
             threshold=threshold,
@@ -76,7 +80,9 @@ class AgentSummary:
 # --- the comparison ---
 @dataclass
 class Comparison:
-    """Seed results ordered by (agent, seed) as given, and one summary per agent."""
+    """Seed results ordered by (configuration, seed) as given, and one summary per configuration (per agent in
+    a comparison). `yardstick` is the robot's optimal speed when every result shares one robot, else NaN:
+    each result carries its own."""
 
     results: list[SeedResult]
     summaries: list[AgentSummary]
@@ -90,7 +96,11 @@ class Comparison:
     def above_yardstick(self) -> list[SeedResult]:
         """Runs whose final gait, over the yardstick's steady window, is faster than the yardstick: the
         oracle missed that gait, and `crawler optimal --candidate` can take it."""
-        return [r for r in self.results if r.final_gait_speed > self.yardstick + SPEED_RESOLUTION]
+        return [r for r in self.results if r.final_gait_speed > r.yardstick + SPEED_RESOLUTION]
+
+    @property
+    def yardsticks(self) -> list[float]:
+        return sorted({r.yardstick for r in self.results})
 
 
 def validate_comparison(
@@ -152,8 +162,10 @@ def compare(
     threshold: float = 0.9,
     jobs: int = 1,
     on_result: Callable[[SeedResult], None] | None = None,
+    backend: Backend | None = None,
 ) -> Comparison:
-    """Train every agent with every seed and summarise; `jobs` > 1 runs seeds in parallel worker processes.
+    """Train every agent with every seed and summarise; `jobs` > 1 runs seeds in parallel worker processes,
+    `backend` (which then sets the jobs) on Ray.
 
     Each seed is deterministic, so the results do not depend on `jobs`. `on_result` is called in this process as
     each seed finishes (in completion order); the returned results are ordered by (agent, seed) as given.
@@ -173,7 +185,7 @@ def compare(
         for agent in agents
         for seed in seeds
     ]
-    ordered = run_cells(configs, yardstick, threshold, jobs, on_result)
+    ordered = run_cells(configs, yardstick, threshold, jobs, on_result, backend)
     summaries = [AgentSummary.of(agent, [r for r in ordered if r.agent == agent], threshold) for agent in agents]
     effective = {agent: effective_hyperparameters(configs[agents.index(agent) * len(seeds)]) for agent in agents}
     return Comparison(

@@ -1,10 +1,9 @@
-"""A comparison written out: one CSV row per seed, the per-agent summary as a rich table and as Markdown, and
-a two-panel learning-curve figure (PNG).
+"""A comparison or sweep written out: the per-configuration summary as a rich table and as Markdown, and a
+two-panel learning-curve figure (PNG). The per-cell rows are the study's table (`table`).
 """
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from collections.abc import Iterator
@@ -16,60 +15,19 @@ from rich.table import Table
 from crawler.atomic import write_text_atomically
 from crawler.studies.compare import Comparison
 
-CSV_COLUMNS = [
-    "agent",
-    "seed",
-    "decisions",
-    "yardstick_m_per_decision",
-    "threshold_fraction",
-    "decisions_to_stable",
-    "reached",
-    "decisions_to_forward",
-    "final_speed_m_per_decision",
-    "final_fraction_of_optimal",
-    "final_gait_m_per_decision",
-    "cumulative_regret_m",
-    "decisions_per_second",
-    "divergences",
-]
-
-
-def write_csv(comparison: Comparison, path: Path | str) -> None:
-    """One row per seed; empty cells where a seed never reached the mark."""
-    with open(path, "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(CSV_COLUMNS)
-        for r in comparison.results:
-            writer.writerow(
-                [
-                    r.agent,
-                    r.seed,
-                    r.decisions,
-                    repr(comparison.yardstick),
-                    repr(comparison.threshold),
-                    "" if r.decisions_to_stable is None else r.decisions_to_stable,
-                    int(r.reached),
-                    "" if r.decisions_to_forward is None else r.decisions_to_forward,
-                    repr(r.final_speed),
-                    repr(r.final_fraction),
-                    repr(r.final_gait_speed),
-                    repr(r.cumulative_regret),
-                    repr(r.decisions_per_second),
-                    r.divergences,
-                ]
-            )
-
 
 def _rows(comparison: Comparison) -> Iterator[list[str]]:
+    above = [r.label for r in comparison.above_yardstick]
     for s in comparison.summaries:
         low, high = s.reached_ci
         capped = "≥" if s.stable_capped else ""
         stable = f"{capped}{s.stable_median:,.0f} [{s.stable_ci[0]:,.0f}, {s.stable_ci[1]:,.0f}]"
+        warning = f" ⚠ {above.count(s.label)} above yardstick" if s.label in above else ""
         yield [
-            s.agent,
+            s.label,
             f"{s.reached}/{s.seeds} [{low:.2f}, {high:.2f}]",
             stable,
-            _percent(s.final_fraction_median),
+            _percent(s.final_fraction_median) + warning,
             f"{s.regret_median:.2f} [{s.regret_ci[0]:.2f}, {s.regret_ci[1]:.2f}]",
             f"{s.decisions_per_second_median:,.0f}",
         ]
@@ -77,8 +35,9 @@ def _rows(comparison: Comparison) -> Iterator[list[str]]:
 
 def _headers(comparison: Comparison) -> list[str]:
     percent = f"{100 * comparison.threshold:.0f} %"
+    by_agent = all(s.label == s.agent for s in comparison.summaries)
     return [
-        "agent",
+        "agent" if by_agent else "configuration",
         f"reached {percent} [Wilson 95 % CI]",
         f"median decisions to stable {percent} [95 % CI]",
         "final % of optimal (median)",
@@ -89,10 +48,9 @@ def _headers(comparison: Comparison) -> list[str]:
 
 def summary_table(comparison: Comparison) -> Table:
     """The per-agent summary as a rich table."""
-    unit, scale = comparison.env.shown_unit
     warning = few_seeds_warning(comparison)
     caption = f"[bold red]warning: {warning}[/]" if warning else None
-    table = Table(title=f"yardstick {scale * comparison.yardstick:.2f} {unit}/decision", caption=caption)
+    table = Table(title=f"yardstick {yardstick_text(comparison, 2)}", caption=caption)
     for i, header in enumerate(_headers(comparison)):
         table.add_column(header, justify="left" if i == 0 else "right")
     for row in _rows(comparison):
@@ -106,11 +64,11 @@ def summary_markdown(comparison: Comparison) -> str:
     lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(["---"] + ["---:"] * (len(headers) - 1)) + "|"]
     lines += ["| " + " | ".join(row) + " |" for row in _rows(comparison)]
     seeds = ", ".join(sorted({str(s.seeds) for s in comparison.summaries}))
-    budgets = ", ".join(f"{s.agent} {s.budget:,}" for s in comparison.summaries)
+    budgets = ", ".join(f"{s.label} {s.budget:,}" for s in comparison.summaries)
     lines += [
         "",
         f'{seeds} seeds per agent; budgets (decisions): {budgets}. "Stable" = the greedy policy stays at or '
-        f"above {100 * comparison.threshold:.0f} % of the yardstick ({_speed(comparison, comparison.yardstick, 2)}) at "
+        f"above {100 * comparison.threshold:.0f} % of the yardstick ({yardstick_text(comparison, 2)}) at "
         "every later evaluation. Seeds that never get there count as the budget, so the medians are "
         "conservative (≥ marks a capped median). Intervals: percentile bootstrap of the median, Wilson for "
         "the fraction reached. Regret = decisions · yardstick − distance travelled.",
@@ -129,13 +87,14 @@ def above_yardstick_line(comparison: Comparison) -> str:
     if not above:
         return (
             f"No run ended above the yardstick: every final greedy gait, run over the yardstick's steady window, "
-            f"is at most {_speed(comparison, comparison.yardstick, 3)}."
+            f"is at most {yardstick_text(comparison, 3)}."
         )
     best = max(above, key=lambda r: r.final_gait_speed)
-    runs = ", ".join(f"{r.agent} seed {r.seed}" for r in above)
+    runs = ", ".join(f"{r.label} seed {r.seed}" for r in above)
+    unit, scale = comparison.env.shown_unit
     return (
-        f"**{len(above)} run(s) ended above the yardstick** ({runs}; best {1000 * best.final_gait_speed:.3f} "
-        f"against {_speed(comparison, comparison.yardstick, 3)}): the oracle missed their gaits, so the "
+        f"**{len(above)} run(s) ended above the yardstick** ({runs}; best {scale * best.final_gait_speed:.3f} "
+        f"against {scale * best.yardstick:.3f} {unit}/decision): the oracle missed their gaits, so the "
         "percentages above are too high. Feed them back with `crawler optimal --candidate above_yardstick.json`."
     )
 
@@ -147,7 +106,15 @@ def write_above_yardstick(comparison: Comparison, path: Path | str) -> bool:
     if not above:
         return False
     entries = [
-        {"agent": r.agent, "seed": r.seed, "steady_speed": r.final_gait_speed, "gait": r.final_gait} for r in above
+        {
+            "agent": r.agent,
+            "label": r.label,
+            "seed": r.seed,
+            "yardstick": r.yardstick,
+            "steady_speed": r.final_gait_speed,
+            "gait": r.final_gait,
+        }
+        for r in above
     ]
     write_text_atomically(Path(path), json.dumps(entries, indent=1))
     return True
@@ -158,7 +125,7 @@ FEW_SEEDS = 5  # below this many seeds an interval over seeds says little: figur
 
 def few_seeds_warning(comparison: Comparison) -> str | None:
     """A warning when some agent has fewer than FEW_SEEDS seeds, else None."""
-    few = [f"{s.agent} (n={s.seeds})" for s in comparison.summaries if s.seeds < FEW_SEEDS]
+    few = [f"{s.label} (n={s.seeds})" for s in comparison.summaries if s.seeds < FEW_SEEDS]
     if not few:
         return None
     return f"fewer than {FEW_SEEDS} seeds for {', '.join(few)}: the intervals and bands mean little"
@@ -188,19 +155,19 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
     colours = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     for index, summary in enumerate(comparison.summaries):
         colour = colours[index % len(colours)]
-        results = [r for r in comparison.results if r.agent == summary.agent and len(r.curve_decisions)]
+        results = [r for r in comparison.results if r.label == summary.label and len(r.curve_decisions)]
         if not results:
             continue
         # Seeds of one agent share budget and interval; truncate to the shortest to be safe.
         length = min(len(r.curve_decisions) for r in results)
         x = results[0].curve_decisions[:length]
-        fractions = np.array([r.curve_speeds[:length] / comparison.yardstick for r in results])
+        fractions = np.array([r.curve_speeds[:length] / r.yardstick for r in results])
         regrets = np.array([r.curve_regret[:length] for r in results])
         for axis, data in ((speed_axis, fractions), (regret_axis, regrets)):
             for seed_curve in data:
                 axis.plot(x, seed_curve, color=colour, alpha=0.25, linewidth=0.6)
             low, median, high = np.percentile(data, [25, 50, 75], axis=0)
-            axis.plot(x, median, color=colour, linewidth=2, label=f"{summary.agent} median (n={len(results)})")
+            axis.plot(x, median, color=colour, linewidth=2, label=f"{summary.label} median (n={len(results)})")
             axis.fill_between(x, low, high, color=colour, alpha=0.18, linewidth=0)
     speed_axis.axhline(
         comparison.threshold,
@@ -217,23 +184,30 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
         axis.grid(alpha=0.3, which="both" if log_x else "major")
         axis.legend(loc="best", fontsize="small")
     seeds = sorted({r.seed for r in comparison.results})
-    budgets = ", ".join(f"{s.agent} {s.budget:,}" for s in comparison.summaries)
+    budgets = ", ".join(f"{s.label} {s.budget:,}" for s in comparison.summaries)
     seed_text = f"seeds {seeds[0]}–{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else f"seeds {seeds}"
     title = (
-        f"{seed_text}; budget (decisions) {budgets}; yardstick {_speed(comparison, comparison.yardstick, 2)}\n"
+        f"{seed_text}; budget (decisions) {budgets}; yardstick {yardstick_text(comparison, 2)}\n"
         "thin lines: seeds; thick: median; band: 25th-75th percentile over seeds\n"
         f"{settings_text(comparison)}"
     )
     warning = few_seeds_warning(comparison)
     if warning:
         title += f"\nWARNING: {warning}"
+    if comparison.above_yardstick:
+        warning = f"{len(comparison.above_yardstick)} run(s) ended above the yardstick: the percentages are too high"
+        title += f"\nWARNING: {warning}"
     figure.suptitle(title, fontsize="small", color="darkred" if warning else "black")
     figure.savefig(path, dpi=110)
 
 
-def _speed(comparison: Comparison, speed: float, digits: int) -> str:
+def yardstick_text(comparison: Comparison, digits: int) -> str:
+    """The yardstick with its unit, or the range of them when the configurations run on different robots."""
     unit, scale = comparison.env.shown_unit
-    return f"{scale * speed:.{digits}f} {unit}/decision"
+    low, high = comparison.yardsticks[0], comparison.yardsticks[-1]
+    if low == high:
+        return f"{scale * low:.{digits}f} {unit}/decision"
+    return f"each robot's own, {scale * low:.{digits}f}–{scale * high:.{digits}f} {unit}/decision"
 
 
 def _percent(fraction: float) -> str:

@@ -1,0 +1,260 @@
+"""What `crawler compare` and `crawler sweep` share: the flags of a study's cells and backend, its folder (a
+new one, or one whose table a rerun resumes), the oracle's yardstick per robot, a progress bar with ETA over
+cells, and the reports.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from crawler.cli import flags
+from crawler.cli.console import phase_progress
+from crawler.envs import EnvConfig
+from crawler.errors import CrawlerError
+from crawler.studies.backends import BACKENDS, Backend
+
+
+def add_cell_flags(parser: argparse.ArgumentParser, what: str, outputs: str) -> None:
+    """Seeds, budget, evaluation, threshold, fixed hyperparameters, backend, figure and environment flags."""
+    flags.add_study_flags(parser, 0, outputs, f"logs/{what}-<time>/; an existing one is resumed")
+    parser.add_argument(
+        "--decisions", type=flags.decision_count(1), default=10000, help="decisions per run: the budget (default 10000)"
+    )
+    parser.add_argument(
+        "--eval-interval",
+        type=flags.count(1),
+        default=100,
+        help="evaluate the greedy policy every N decisions (default 100)",
+    )
+    parser.add_argument(
+        "--threshold", type=float, default=0.9, help="fraction of the optimal speed that counts as learnt (default 0.9)"
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="AGENT.NAME=VALUE",
+        help="an agent hyperparameter, e.g. --set qlearning.epsilon=0.5 (repeatable)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help='where cells run: local (a process pool of --jobs) or ray (pip install "crawler[ray]")',
+    )
+    parser.add_argument(
+        "--address",
+        type=flags.text,
+        default=None,
+        help="with --backend ray: join this Ray cluster (auto, or ray://HOST:10001); default: start a local Ray",
+    )
+    parser.add_argument("--log-x", action="store_true", help="decisions on a log axis in curves.png")
+    flags.add_env_flags(parser)
+
+
+def agent_settings(items: list[str], agents: list[str]) -> dict[str, dict[str, object]]:
+    """Parse repeated `--set AGENT.NAME=VALUE` into {agent: {name: value}} (numbers where they parse)."""
+    from crawler.studies.sweep import parse_value
+
+    settings: dict[str, dict[str, object]] = {agent: {} for agent in agents}
+    for item in items:
+        target, equals, text = item.partition("=")
+        agent, dot, name = target.partition(".")
+        if not (equals and dot and name):
+            raise CrawlerError(f"--set takes AGENT.NAME=VALUE (e.g. qlearning.epsilon=0.5), got {item!r}")
+        if agent not in settings:
+            raise CrawlerError(f"--set names agent {agent!r}, which is not among the agents {','.join(agents)}")
+        settings[agent][name] = parse_value(text)
+    return settings
+
+
+def backend_of(args: argparse.Namespace) -> Backend:
+    flags.check_jobs(args.jobs)
+    backend = Backend(args.backend, args.jobs, args.address)
+    backend.check()
+    return backend
+
+
+def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any]:
+    """The study's folder and its results table: a folder holding a table is resumed, else created empty."""
+    from crawler.runs import RunFolder
+    from crawler.studies.table import TABLE_FILE, ResultsTable
+
+    output = Path(output_dir) if output_dir else Path("logs") / f"{what}-{time.strftime('%Y%m%d-%H%M%S')}"
+    if not (output / TABLE_FILE).is_file():
+        RunFolder.create(output, hint="pick another --output-dir")
+    return output, ResultsTable(output / TABLE_FILE)
+
+
+def yardstick_solver(console: Any, base: EnvConfig) -> Callable[[EnvConfig], float]:
+    """The oracle's yardstick of each robot, solved once (and cached on disk), printed as it is found."""
+    from crawler.oracle import solve_oracle
+
+    unit, scale = base.shown_unit
+
+    def yardstick_of(env: EnvConfig) -> float:
+        changed = [
+            f"{f.name}={getattr(env, f.name)}"
+            for f in dataclasses.fields(env)
+            if getattr(env, f.name) != getattr(base, f.name)
+        ]
+        where = f" ({', '.join(changed)})" if changed else ""
+        with phase_progress(f"solving the optimal gait{where}") as on_progress:
+            oracle = solve_oracle(env, on_progress=on_progress)
+        console.print(f"yardstick{where} (optimal gait, executed): {oracle.yardstick * scale:.3f} {unit} per decision")
+        return oracle.yardstick
+
+    return yardstick_of
+
+
+class CellProgress:
+    """A progress bar with ETA over a stage's cells (on a terminal) and a line per finished cell (always).
+
+    Args:
+        console: the rich console on stderr.
+        threshold: the fraction of the yardstick a cell's line reports stability at.
+    """
+
+    def __init__(self, console: Any, threshold: float) -> None:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn())
+        columns += (TimeElapsedColumn(), TimeRemainingColumn())
+        self.progress = Progress(*columns, console=console, disable=not sys.stderr.isatty())
+        self.threshold = threshold
+        self.task: Any = None
+        self.done = self.total = 0
+
+    def start(self, stage: str, cells: int) -> None:
+        self.task = self.progress.add_task(stage, total=cells)
+        self.done, self.total = 0, cells
+
+    def on_cell(self, result: Any) -> None:
+        self.done += 1
+        if self.task is not None:
+            self.progress.advance(self.task)
+        stable = result.decisions_to_stable if result.decisions_to_stable is not None else "never"
+        self.progress.console.print(
+            f"[{self.done}/{self.total}] {result.label} seed {result.seed}: stable at {self.threshold:.0%} "
+            f"from {stable}, final {result.final_fraction:.0%} of optimal"
+        )
+
+    def on_retry(self, cells: int) -> None:
+        self.progress.console.print(
+            f"a worker died: its cell and the other unfinished ones ({cells} in all) are queued again"
+        )
+
+    def __enter__(self) -> CellProgress:
+        self.progress.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.progress.stop()
+
+
+def write_reports(comparison: Any, output: Path, log_x: bool, console: Any, curves: bool = True) -> None:
+    """summary.md, curves.png, the rich table, and loud warnings (stderr too) when a gait beat its yardstick."""
+    from rich.console import Console
+
+    from crawler.studies.reports import (
+        above_yardstick_line,
+        few_seeds_warning,
+        plot_curves,
+        summary_markdown,
+        summary_table,
+        write_above_yardstick,
+    )
+
+    (output / "summary.md").write_text(summary_markdown(comparison))
+    if curves:
+        plot_curves(comparison, output / "curves.png", log_x=log_x)
+    Console().print(summary_table(comparison))
+    warning = few_seeds_warning(comparison)
+    if warning:
+        console.print(f"warning: {warning}")
+    print(f"per-cell table  : {output / 'results.csv'}")
+    if curves:
+        print(f"learning curves : {output / 'curves.png'}")
+    print(f"summary table   : {output / 'summary.md'}")
+    if write_above_yardstick(comparison, output / "above_yardstick.json"):
+        console.print(f"[bold red]warning: {above_yardstick_line(comparison).replace('**', '')}[/]")
+        print(f"their gaits     : {output / 'above_yardstick.json'}")
+
+
+def stopped_hint(table: Any, output: Path) -> str:
+    return (
+        f"{len(table.results)} finished cell(s) are kept in {output / 'results.csv'}; rerun the same command to go on"
+    )
+
+
+def run_study(args: argparse.Namespace, spec: Any, what: str, tuning_seeds: list[int] | None = None) -> int:
+    """Check everything, open the folder, then sweep `spec` (or tune it on `tuning_seeds`) and write the reports."""
+    from rich.console import Console
+
+    from crawler.stopping import Stopped
+    from crawler.studies.sweep import check_configurations, check_equal_budget, configurations, run_sweep, tune
+    from crawler.studies.sweep_reports import plot_sensitivity, tuning_markdown, varying_axes
+
+    console = Console(stderr=True)
+    backend = backend_of(args)
+    if not 0 < spec.threshold <= 1:
+        raise CrawlerError(f"--threshold is a fraction of the optimal speed in (0, 1], got {spec.threshold!r}")
+    if spec.decisions < spec.eval_interval:
+        raise CrawlerError(f"--decisions ({spec.decisions}) must be at least --eval-interval ({spec.eval_interval})")
+    found = configurations(spec)
+    if tuning_seeds is not None:
+        check_equal_budget(found)
+    check_configurations(found, spec)  # before the folder or the oracle: bad input costs nothing
+    output, table = open_folder(args.output_dir, what)
+    if table.results:
+        console.print(f"resuming: {len(table.results)} finished cell(s) in {output / 'results.csv'} are not run again")
+    yardstick_of = yardstick_solver(console, spec.env)
+    try:
+        with CellProgress(console, spec.threshold) as progress:
+            if tuning_seeds is not None:
+                outcome = tune(
+                    spec,
+                    tuning_seeds,
+                    table,
+                    backend,
+                    yardstick_of,
+                    progress.on_cell,
+                    progress.start,
+                    progress.on_retry,
+                )
+            else:
+                progress.start(what, len(found) * len(spec.seeds))
+                result = run_sweep(spec, table, backend, yardstick_of, found, progress.on_cell, progress.on_retry)
+    except (Stopped, KeyboardInterrupt):
+        console.print(stopped_hint(table, output))
+        raise
+    if tuning_seeds is not None:
+        (output / "tuning.md").write_text(tuning_markdown(outcome))
+        plot_sensitivity(outcome.tuning, output / "sensitivity.png", getattr(args, "sensitivity", None))
+        write_reports(outcome.fresh.comparison(), output, args.log_x, console)
+        for agent, configuration in outcome.chosen.items():
+            console.print(f"tuned {agent}: {configuration.label} ({outcome.budget[agent]:,} tuning decisions)")
+        print(f"tuning          : {output / 'tuning.md'}")
+        print(f"sensitivity     : {output / 'sensitivity.png'}")
+        return 0
+    few_configurations = len(found) <= MAX_CURVES
+    write_reports(result.comparison(), output, args.log_x, console, curves=few_configurations)
+    if any(varying_axes(result, agent) for agent in spec.agents):
+        plot_sensitivity(result, output / "sensitivity.png", getattr(args, "sensitivity", None))
+        print(f"sensitivity     : {output / 'sensitivity.png'}")
+    return 0
+
+
+MAX_CURVES = 12  # configurations in one learning-curve figure; more are summarised by the sensitivity figure

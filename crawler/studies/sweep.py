@@ -1,0 +1,367 @@
+"""Sweeps: a grid over agents × hyperparameters × environment settings × seeds, each cell one run of the one
+loop (`cells`), on a backend (`backends`), kept in an append-only table (`table`) that a rerun resumes from.
+`tune` picks each agent's best configuration on tuning seeds and reruns it on fresh ones. `crawler compare` is
+the sweep whose only axis is the agent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import itertools
+import json
+import math
+import tomllib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import learners
+from crawler.envs import EnvConfig
+from crawler.errors import CrawlerError
+from crawler.runs import RunConfig, prepare
+from crawler.studies.backends import Backend, run_tasks
+from crawler.studies.cells import SeedResult, run_cell
+from crawler.studies.compare import AgentSummary, Comparison, effective_hyperparameters
+from crawler.studies.table import ResultsTable, cell_id
+
+AGENT_AXIS = "agent"
+# Environment fields a grid may vary: numbers, one value per cell (the ranges and the model file stay fixed).
+ENV_AXES = tuple(
+    f.name for f in dataclasses.fields(EnvConfig) if str(f.type) in ("int", "float", "str") and f.name != "robot"
+)
+SPEC_KEYS = ("seeds", "first_seed", "decisions", "eval_interval", "threshold")  # a TOML file's top-level keys
+
+
+def hyperparameter_names(agent: str) -> set[str]:
+    return set(_hyperparameter_types(agent))
+
+
+def _hyperparameter_types(agent: str) -> dict[str, str]:
+    parameters = inspect.signature(learners.AGENTS[agent].__init__).parameters
+    return {
+        n: str(p.annotation) for n, p in parameters.items() if p.kind is inspect.Parameter.KEYWORD_ONLY and n != "seed"
+    }
+
+
+_ENV_TYPES = {f.name: str(f.type) for f in dataclasses.fields(EnvConfig)}
+
+
+def _typed(value: Any, annotation: str) -> Any:
+    """A float-typed setting given as an integer becomes a float, so `1` and `1.0` are the same cell."""
+    floats = annotation.replace(" | None", "").strip() == "float"
+    return float(value) if floats and isinstance(value, int) and not isinstance(value, bool) else value
+
+
+@dataclass
+class SweepSpec:
+    """What a sweep runs: every agent × every combination of the axes that apply to it × every seed.
+
+    Args:
+        axes: axis name → values. `agent` lists the agents; an `EnvConfig` field (`friction_scale`) applies to
+            all of them; a hyperparameter (`epsilon`) to each agent that takes it; `AGENT.NAME` to that one.
+        seeds: the seeds of every configuration.
+        decisions: the budget of every cell.
+        eval_interval: decisions between greedy evaluations.
+        threshold: the fraction of the yardstick that counts as learnt.
+        hyperparameters: fixed settings per agent, beneath the grid's values.
+        env: the environment the axes change.
+    """
+
+    axes: dict[str, list[Any]]
+    seeds: list[int]
+    decisions: int = 10_000
+    eval_interval: int = 100
+    threshold: float = 0.9
+    hyperparameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+    env: EnvConfig = field(default_factory=EnvConfig)
+
+    @property
+    def agents(self) -> list[str]:
+        return list(self.axes.get(AGENT_AXIS, []))
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One point of the grid: an agent with its settings, run on every seed."""
+
+    label: str  # the agent, then the settings that vary, e.g. "qlearning epsilon=0.1 friction_scale=0.5"
+    agent: str
+    settings: tuple[tuple[str, Any], ...]  # (axis, value) of every axis applied, in the grid's order
+    hyperparameters: dict[str, Any]
+    env: EnvConfig
+
+    def run_config(self, spec: SweepSpec, seed: int) -> RunConfig:
+        return RunConfig(
+            agent=self.agent,
+            decisions=spec.decisions,
+            seed=seed,
+            eval_interval=spec.eval_interval,
+            hyperparameters=dict(self.hyperparameters),
+            env=dataclasses.replace(self.env),
+        )
+
+
+# --- the grid ---
+def parse_value(text: str) -> Any:
+    """A grid value from the command line: an int or a float where it parses, else the text."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            continue
+    return text.strip()
+
+
+def parse_grid_flag(item: str) -> tuple[str, list[Any]]:
+    """`NAME=v1,v2,…` → (NAME, [v1, v2, …])."""
+    name, equals, values = item.partition("=")
+    parsed = [parse_value(v) for v in values.split(",") if v.strip()]
+    if not (equals and name.strip() and parsed):
+        raise CrawlerError(f"--grid takes NAME=V1,V2,… (e.g. epsilon=0.05,0.1), got {item!r}")
+    return name.strip(), parsed
+
+
+def read_grid_file(path: Path) -> tuple[dict[str, list[Any]], dict[str, Any]]:
+    """A TOML sweep file: its `[grid]` axes, and its top-level settings (seeds, decisions, …)."""
+    try:
+        document = tomllib.loads(Path(path).read_text())
+    except OSError as exc:
+        raise CrawlerError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise CrawlerError(f"{path} is not valid TOML: {exc}") from None
+    grid = document.pop("grid", {})
+    if not isinstance(grid, dict):
+        raise CrawlerError(f"{path}: [grid] must be a table of NAME = [values]")
+    strays = sorted(set(document) - set(SPEC_KEYS))
+    if strays:
+        raise CrawlerError(
+            f"{path}: unknown key(s) {', '.join(strays)}; a sweep file takes {', '.join(SPEC_KEYS)} and [grid]"
+        )
+    axes = {}
+    for name, values in grid.items():
+        values = values if isinstance(values, list) else [values]
+        if not values or any(isinstance(v, list | dict) for v in values):
+            raise CrawlerError(f"{path}: grid.{name} must be a value or a list of values")
+        axes[name] = values
+    return axes, document
+
+
+def check_spec(spec: SweepSpec) -> None:
+    """Names, repeats and the agents' reach of every axis; values are checked by `configurations`."""
+    agents = spec.agents
+    if not agents:
+        raise CrawlerError("give the agents: --grid agent=qlearning,explore (or agent = [...] in the file)")
+    unknown = [a for a in agents if a not in learners.AGENTS]
+    if unknown:
+        raise CrawlerError(f"unknown agent(s) {', '.join(map(str, unknown))}; choose from {', '.join(learners.AGENTS)}")
+    if not spec.seeds or len(set(spec.seeds)) != len(spec.seeds):
+        raise CrawlerError("give at least one seed, none repeated")
+    for name, values in spec.axes.items():
+        if len({json.dumps(v) for v in values}) != len(values):
+            raise CrawlerError(f"grid axis {name} repeats a value")
+        if name == AGENT_AXIS or name in ENV_AXES:
+            continue
+        agent, dot, parameter = name.rpartition(".")
+        if dot and agent not in agents:
+            raise CrawlerError(f"grid axis {name} names agent {agent!r}, which is not among the agents swept")
+        takers = [a for a in ([agent] if dot else agents) if parameter in hyperparameter_names(a)]
+        if not takers:
+            known = sorted(set(ENV_AXES) | set().union(*(hyperparameter_names(a) for a in agents)))
+            raise CrawlerError(
+                f"grid axis {name!r} is no environment field nor a hyperparameter of {', '.join(agents)}; "
+                f"choose from {', '.join(known)}"
+            )
+
+
+def configurations(spec: SweepSpec) -> list[Configuration]:
+    """Every configuration of the grid, agent by agent, each axis's values in the order given."""
+    check_spec(spec)
+    found = []
+    for agent in spec.agents:
+        names = [n for n in spec.axes if n != AGENT_AXIS and _applies(n, agent)]
+        for values in itertools.product(*(spec.axes[n] for n in names)):
+            settings = tuple(zip(names, values, strict=True))
+            hyperparameters = dict(spec.hyperparameters.get(agent, {}))
+            env_fields = {}
+            for name, value in settings:
+                if name in ENV_AXES:
+                    env_fields[name] = _typed(value, _ENV_TYPES[name])
+                    continue
+                parameter = name.rpartition(".")[2]
+                value = _typed(value, _hyperparameter_types(agent)[parameter])
+                if any(other.rpartition(".")[2] == parameter for other, _ in settings if other != name):
+                    raise CrawlerError(f"two grid axes set {agent}'s {parameter}: keep one")
+                hyperparameters[parameter] = value
+            env = dataclasses.replace(spec.env, **env_fields)
+            shown = " ".join(f"{n.rpartition('.')[2]}={_shown(v)}" for n, v in settings if len(spec.axes[n]) > 1)
+            found.append(Configuration(f"{agent} {shown}".strip(), agent, settings, hyperparameters, env))
+    return found
+
+
+def _applies(name: str, agent: str) -> bool:
+    if name in ENV_AXES:
+        return True
+    owner, dot, parameter = name.rpartition(".")
+    return (not dot or owner == agent) and parameter in hyperparameter_names(agent)
+
+
+def _shown(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def check_configurations(found: Sequence[Configuration], spec: SweepSpec) -> None:
+    """Build each configuration's environment and agent once, so a bad value fails before any worker starts."""
+    for configuration in found:
+        try:
+            environment, _ = prepare(configuration.run_config(spec, spec.seeds[0]))
+        except CrawlerError as exc:
+            raise CrawlerError(f"{configuration.label}: {exc}") from None
+        environment.close()
+
+
+# --- running ---
+@dataclass
+class SweepResult:
+    """Every cell's result in grid order (configuration, then seed), and how many came from the table."""
+
+    spec: SweepSpec
+    configurations: list[Configuration]
+    results: list[SeedResult]
+    resumed: int  # cells found finished in the table, not run again
+
+    def comparison(self, configurations: Sequence[Configuration] | None = None) -> Comparison:
+        """The per-configuration summary of `configurations` (default all), for the reports."""
+        chosen = list(configurations or self.configurations)
+        labels = {c.label for c in chosen}
+        results = [r for r in self.results if r.label in labels]
+        summaries = [
+            AgentSummary.of(c.label, [r for r in results if r.label == c.label], self.spec.threshold) for c in chosen
+        ]
+        yardsticks = {r.yardstick for r in results}
+        agents = list(dict.fromkeys(c.agent for c in chosen))
+        if len(chosen) == len(agents):  # one configuration per agent: show each one's settings in full
+            hyperparameters = {c.label: effective_hyperparameters(c.run_config(self.spec, 0)) for c in chosen}
+        else:  # the grid's values differ per configuration (and are in the labels): show the fixed ones
+            hyperparameters = {a: dict(self.spec.hyperparameters.get(a, {})) for a in agents}
+        return Comparison(
+            results=results,
+            summaries=summaries,
+            yardstick=yardsticks.pop() if len(yardsticks) == 1 else math.nan,
+            threshold=self.spec.threshold,
+            env=self.spec.env,
+            hyperparameters=hyperparameters,
+        )
+
+
+YardstickOf = Callable[[EnvConfig], float]
+
+
+def run_sweep(
+    spec: SweepSpec,
+    table: ResultsTable,
+    backend: Backend,
+    yardstick_of: YardstickOf,
+    found: Sequence[Configuration] | None = None,
+    on_result: Callable[[SeedResult], None] | None = None,
+    on_retry: Callable[[int], None] | None = None,
+) -> SweepResult:
+    """Run every cell of `found` (default: the grid's configurations) × `spec.seeds` not in `table` yet.
+
+    Each finished cell is appended to `table` here, in the parent, as it arrives; a stop or a failure leaves
+    every finished cell in the table, so the same call goes on where it stopped. `yardstick_of(env)` gives
+    each robot's optimal speed (the oracle), asked once per distinct robot.
+    """
+    found = list(found) if found is not None else configurations(spec)
+    check_configurations(found, spec)
+    cells = [(c, c.run_config(spec, seed)) for c in found for seed in spec.seeds]
+    yardsticks: dict[str, float] = {}
+    for _, config in cells:
+        key = json.dumps(config.env.identity(), sort_keys=True, default=list)
+        if key not in yardsticks:
+            yardsticks[key] = yardstick_of(config.env)
+    ids = [cell_id(config, spec.threshold) for _, config in cells]
+    waiting = [i for i, key in enumerate(ids) if key not in table.results]
+
+    def keep(position: int, result: SeedResult) -> None:
+        result.label = cells[waiting[position]][0].label
+        table.append(result, spec.threshold)
+        if on_result is not None:
+            on_result(result)
+
+    arguments = []
+    for i in waiting:
+        config = cells[i][1]
+        yardstick = yardsticks[json.dumps(config.env.identity(), sort_keys=True, default=list)]
+        arguments.append((config, yardstick, spec.threshold))
+    run_tasks(run_cell, arguments, backend, keep, on_retry)
+    results = [table.results[key] for key in ids]
+    for (configuration, _), result in zip(cells, results, strict=True):
+        result.label = configuration.label  # a table row keeps the label of the sweep that ran it
+    return SweepResult(spec, found, results, resumed=len(cells) - len(waiting))
+
+
+# --- tuning ---
+@dataclass
+class TuneResult:
+    """The tuning sweep (tuning seeds), each agent's chosen configuration, and those rerun on fresh seeds."""
+
+    tuning: SweepResult
+    chosen: dict[str, Configuration]
+    fresh: SweepResult
+    budget: dict[str, int]  # decisions spent tuning each agent: configurations × tuning seeds × decisions
+
+
+def tuning_score(summary: AgentSummary) -> tuple[float, float]:
+    """Lower is better: median decisions to a stable gait (the budget when never), then median regret."""
+    return (summary.stable_median, summary.regret_median)
+
+
+def check_equal_budget(found: Sequence[Configuration]) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for configuration in found:
+        counts[configuration.agent] = counts.get(configuration.agent, 0) + 1
+    if len(set(counts.values())) > 1:
+        shown = ", ".join(f"{agent} {n}" for agent, n in counts.items())
+        raise CrawlerError(
+            f"--tune needs the same number of configurations per agent, so each gets the same tuning budget; "
+            f"the grid gives {shown}: add or drop values (an AGENT.NAME axis applies to one agent only)"
+        )
+    return counts
+
+
+def tune(
+    spec: SweepSpec,
+    tuning_seeds: list[int],
+    table: ResultsTable,
+    backend: Backend,
+    yardstick_of: YardstickOf,
+    on_result: Callable[[SeedResult], None] | None = None,
+    on_stage: Callable[[str, int], None] | None = None,
+    on_retry: Callable[[int], None] | None = None,
+) -> TuneResult:
+    """Sweep the grid on `tuning_seeds`, choose each agent's best configuration (`tuning_score`), then run the
+    chosen ones on `spec.seeds`, which must not overlap the tuning seeds. `on_stage(name, cells)` announces
+    each stage."""
+    overlap = sorted(set(tuning_seeds) & set(spec.seeds))
+    if overlap:
+        raise CrawlerError(f"the fresh seeds must not include tuning seeds (both have {overlap[:5]})")
+    tuning_spec = dataclasses.replace(spec, seeds=list(tuning_seeds))
+    found = configurations(tuning_spec)
+    counts = check_equal_budget(found)
+    check_configurations(found, spec)
+    if on_stage:
+        on_stage("tuning", len(found) * len(tuning_seeds))
+    tuning = run_sweep(tuning_spec, table, backend, yardstick_of, found, on_result, on_retry)
+    summaries = {s.label: s for s in tuning.comparison().summaries}
+    chosen: dict[str, Configuration] = {}
+    for configuration in found:  # the first of equal scores wins: the grid's order decides ties
+        best = chosen.get(configuration.agent)
+        if best is None or tuning_score(summaries[configuration.label]) < tuning_score(summaries[best.label]):
+            chosen[configuration.agent] = configuration
+    if on_stage:
+        on_stage("fresh seeds", len(chosen) * len(spec.seeds))
+    fresh = run_sweep(spec, table, backend, yardstick_of, list(chosen.values()), on_result, on_retry)
+    budget = {agent: n * len(tuning_seeds) * spec.decisions for agent, n in counts.items()}
+    return TuneResult(tuning, chosen, fresh, budget)

@@ -1,0 +1,112 @@
+"""A sweep's own reports, beside the per-configuration summary it shares with `compare` (`reports`): the
+sensitivity figure (median decisions to a stable gait over two axes, one panel per agent) and the tuning
+protocol's Markdown (every configuration on the tuning seeds, the choice, and the budget).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from crawler.studies.reports import summary_markdown
+from crawler.studies.sweep import SweepResult, TuneResult
+
+
+def varying_axes(result: SweepResult, agent: str) -> list[str]:
+    """The axes with more than one value among `agent`'s configurations, in the grid's order."""
+    mine = [c for c in result.configurations if c.agent == agent]
+    names = [name for name, _ in mine[0].settings] if mine else []
+    return [n for n in names if len({repr(dict(c.settings)[n]) for c in mine}) > 1]
+
+
+def plot_sensitivity(result: SweepResult, path: Path | str, axes: tuple[str, ...] | None = None) -> None:
+    """PNG: per agent, a heatmap of the median decisions to a stable gait over two axes (`axes`, default its
+    first two varying ones); other varying axes are reduced to their best value, as the panel says."""
+    from matplotlib.figure import Figure
+
+    agents = list(dict.fromkeys(c.agent for c in result.configurations))
+    summaries = {s.label: s for s in result.comparison().summaries}
+    figure = Figure(figsize=(5.2 * len(agents), 4.6), layout="constrained")
+    panels = np.atleast_1d(figure.subplots(1, len(agents)))
+    budget = result.spec.decisions
+    for panel, agent in zip(panels, agents, strict=True):
+        varying = varying_axes(result, agent)
+        shown = [a for a in (axes or ()) if a in varying] or varying[:2]
+        x_name = shown[0] if shown else None
+        y_name = shown[1] if len(shown) > 1 else None
+        mine = [c for c in result.configurations if c.agent == agent]
+        x_values = _values(mine, x_name)
+        y_values = _values(mine, y_name)
+        grid = np.full((len(y_values), len(x_values)), np.nan)
+        for configuration in mine:
+            settings = dict(configuration.settings)
+            column = x_values.index(settings[x_name]) if x_name else 0
+            row = y_values.index(settings[y_name]) if y_name else 0
+            stable = summaries[configuration.label].stable_median
+            grid[row, column] = np.nanmin([grid[row, column], stable])  # best over the axes not shown
+        image = panel.imshow(grid, origin="lower", cmap="viridis_r", vmin=0, vmax=budget, aspect="auto")
+        for (row, column), value in np.ndenumerate(grid):
+            text = "–" if np.isnan(value) else f"{'≥' if value >= budget else ''}{value:,.0f}"
+            colour = "white" if not np.isnan(value) and value > 0.6 * budget else "black"
+            panel.text(column, row, text, ha="center", va="center", fontsize="small", color=colour)
+        panel.set_xticks(range(len(x_values)), [_text(v) for v in x_values])
+        panel.set_yticks(range(len(y_values)), [_text(v) for v in y_values])
+        panel.set(xlabel=x_name or "", ylabel=y_name or "")
+        hidden = [a for a in varying if a not in (x_name, y_name)]
+        title = agent + (f"\n(best over {', '.join(hidden)})" if hidden else "")
+        panel.set_title(title, fontsize="medium")
+        figure.colorbar(image, ax=panel, label="median decisions to stable")
+    seeds = result.spec.seeds
+    figure.suptitle(
+        f"Median decisions until the greedy gait stays ≥ {result.spec.threshold:.0%} of optimal "
+        f"({len(seeds)} seeds, budget {budget:,}; ≥ marks a median capped at the budget)",
+        fontsize="small",
+    )
+    figure.savefig(path, dpi=110)
+
+
+def _values(configurations: list, name: str | None) -> list:
+    if name is None:
+        return [None]
+    return list(dict.fromkeys(dict(c.settings)[name] for c in configurations))
+
+
+def _text(value: object) -> str:
+    return "" if value is None else (f"{value:g}" if isinstance(value, float) else str(value))
+
+
+def tuning_markdown(outcome: TuneResult) -> str:
+    """The protocol as Markdown: the budget, every configuration on the tuning seeds with the chosen marked,
+    then the chosen configurations on the fresh seeds."""
+    tuning, fresh = outcome.tuning, outcome.fresh
+    chosen = {c.label for c in outcome.chosen.values()}
+    budget = ", ".join(f"{agent} {decisions:,}" for agent, decisions in outcome.budget.items())
+    configurations = {c.agent: 0 for c in tuning.configurations}
+    for configuration in tuning.configurations:
+        configurations[configuration.agent] += 1
+    lines = [
+        "## Tuning",
+        "",
+        f"Tuning seeds {_seed_range(tuning.spec.seeds)}: {', '.join(f'{a} {n}' for a, n in configurations.items())} "
+        f"configurations × {len(tuning.spec.seeds)} seeds × {tuning.spec.decisions:,} decisions; tuning budget "
+        f"(decisions) {budget}. Each agent keeps the configuration with the lowest median decisions to stable, "
+        "then the lowest median regret (**bold** below).",
+        "",
+    ]
+    table = summary_markdown(tuning.comparison()).split("\n\n")[0].splitlines()
+    for line in table:
+        cells = line.split(" | ")
+        label = cells[0].removeprefix("| ")
+        lines.append(line.replace(f"| {label} |", f"| **{label}** |", 1) if label in chosen else line)
+    lines += [
+        "",
+        f"## The chosen configurations on fresh seeds {_seed_range(fresh.spec.seeds)}",
+        "",
+        summary_markdown(fresh.comparison()),
+    ]
+    return "\n".join(lines)
+
+
+def _seed_range(seeds: list[int]) -> str:
+    return f"{seeds[0]}–{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else str(seeds)

@@ -1,0 +1,282 @@
+"""`crawler sweep` and its engine: the grid, the append-only table and its resume, the local pool and Ray
+giving the same cells, a killed worker's cell retried once, Ctrl-C, and the tuning protocol."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from crawler.cli import main
+from crawler.envs import EnvConfig
+from crawler.errors import CrawlerError
+from crawler.studies.backends import Backend
+from crawler.studies.sweep import SweepSpec, configurations, read_grid_file, run_sweep, tune
+from crawler.studies.table import ResultsTable
+
+SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)
+SMALL = ["--arm-buckets", "5", "--hand-buckets", "7"]
+YARDSTICK = 0.0136  # about the 5 × 7 robot's optimum: the tests that call the engine need no oracle
+
+
+def _spec(**changes: object) -> SweepSpec:
+    spec = SweepSpec(
+        axes={"agent": ["qlearning", "rmax"], "gamma": [0.8, 0.9]},
+        seeds=[0, 1],
+        decisions=300,
+        eval_interval=100,
+        env=SMALL_ENV,
+    )
+    return dataclasses.replace(spec, **changes)
+
+
+def _yardstick(env: EnvConfig) -> float:
+    return YARDSTICK * env.friction_scale
+
+
+def _fields(result: object) -> dict:
+    """A result's numbers and curves, for exact comparison (the worker's speed is wall clock, so not compared)."""
+    data = dataclasses.asdict(result)  # type: ignore[call-overload]
+    data.pop("decisions_per_second")
+    return {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in data.items()}
+
+
+# --- the grid ---
+def test_the_grid_applies_each_axis_to_the_agents_that_take_it() -> None:
+    spec = _spec(axes={"agent": ["qlearning", "rmax"], "epsilon": [0.1, 0.5], "friction_scale": [0.5, 1]})
+    found = configurations(spec)
+    # epsilon is qlearning's only: rmax varies on friction alone. Integer 1 is the float field's 1.0.
+    assert [c.label for c in found] == [
+        "qlearning epsilon=0.1 friction_scale=0.5",
+        "qlearning epsilon=0.1 friction_scale=1",
+        "qlearning epsilon=0.5 friction_scale=0.5",
+        "qlearning epsilon=0.5 friction_scale=1",
+        "rmax friction_scale=0.5",
+        "rmax friction_scale=1",
+    ]
+    assert found[1].env == SMALL_ENV and isinstance(found[1].env.friction_scale, float)
+    assert found[2].hyperparameters == {"epsilon": 0.5}
+    one = configurations(_spec(axes={"agent": ["qlearning", "explore"], "qlearning.alpha": [0.2, 0.4]}))
+    assert [c.label for c in one] == ["qlearning alpha=0.2", "qlearning alpha=0.4", "explore"]
+
+
+@pytest.mark.parametrize(
+    ("axes", "message"),
+    [
+        ({"gamma": [0.9]}, "give the agents"),
+        ({"agent": ["nope"]}, "unknown agent"),
+        ({"agent": ["rmax"], "epsilon": [0.1]}, "no environment field nor a hyperparameter of rmax"),
+        ({"agent": ["rmax"], "qlearning.epsilon": [0.1]}, "not among the agents"),
+        ({"agent": ["qlearning"], "epsilon": [0.1, 0.1]}, "repeats a value"),
+        ({"agent": ["qlearning"], "epsilon": [0.1], "qlearning.epsilon": [0.2]}, "two grid axes"),
+    ],
+)
+def test_a_bad_grid_is_refused_before_any_cell_runs(axes: dict, message: str) -> None:
+    with pytest.raises(CrawlerError, match=message):
+        configurations(_spec(axes=axes))
+
+
+def test_a_grid_file_gives_axes_and_settings(tmp_path: Path) -> None:
+    path = tmp_path / "grid.toml"
+    path.write_text('seeds = 3\ndecisions = 500\n[grid]\nagent = ["qlearning"]\nepsilon = [0.1, 0.3]\n')
+    axes, settings = read_grid_file(path)
+    assert axes == {"agent": ["qlearning"], "epsilon": [0.1, 0.3]} and settings == {"seeds": 3, "decisions": 500}
+    path.write_text("budget = 3\n")
+    with pytest.raises(CrawlerError, match="unknown key"):
+        read_grid_file(path)
+
+
+# --- the table and resume ---
+def test_a_resumed_sweep_runs_only_the_cells_not_in_its_table(tmp_path: Path) -> None:
+    table_file = tmp_path / "results.csv"
+    first = run_sweep(_spec(seeds=[0]), ResultsTable(table_file), Backend(), _yardstick)
+    assert first.resumed == 0 and len(first.results) == 4
+    ran: list[tuple[str, int]] = []
+    # A crash mid-append leaves a partial last line: it never counted, and opening the table cuts it off.
+    with open(table_file, "a") as handle:
+        handle.write("0123456789abcdef,qlearning gamma=0.8,qlear")
+    second = run_sweep(
+        _spec(), ResultsTable(table_file), Backend(), _yardstick, on_result=lambda r: ran.append((r.label, r.seed))
+    )
+    assert second.resumed == 4
+    assert ran == [("qlearning gamma=0.8", 1), ("qlearning gamma=0.9", 1), ("rmax gamma=0.8", 1), ("rmax gamma=0.9", 1)]
+    rows = list(csv.DictReader(table_file.open()))
+    assert len(rows) == 8 and len({row["cell_id"] for row in rows}) == 8
+    # The table alone rebuilds every result, curves included.
+    again = run_sweep(_spec(), ResultsTable(table_file), Backend(), _yardstick)
+    assert again.resumed == 8
+    assert [_fields(r) for r in again.results] == [_fields(r) for r in second.results]
+    assert [(r.label, r.seed) for r in second.results][:2] == [("qlearning gamma=0.8", 0), ("qlearning gamma=0.8", 1)]
+
+
+def test_a_damaged_table_row_is_one_clear_error(tmp_path: Path) -> None:
+    table_file = tmp_path / "results.csv"
+    run_sweep(_spec(seeds=[0], axes={"agent": ["qlearning"]}), ResultsTable(table_file), Backend(), _yardstick)
+    text = table_file.read_text().replace(",qlearning,0,300,", ",qlearning,7,300,")  # the seed no longer matches
+    table_file.write_text(text)
+    with pytest.raises(CrawlerError, match="line 2: the row disagrees with its own configuration"):
+        ResultsTable(table_file)
+    table_file.write_text(text.replace(",qlearning,7,300,", ",qlearning,0,300,").replace('""speeds""', '""speedz""'))
+    with pytest.raises(CrawlerError, match="line 2: a damaged row"):
+        ResultsTable(table_file)
+
+
+# --- backends ---
+def test_the_local_pool_and_ray_give_identical_cells() -> None:
+    try:
+        import ray  # noqa: F401  (the README's test command installs the ray extra; CI must run this test)
+    except ImportError:
+        pytest.fail('Ray is not installed: pip install ".[dev,ray]"')
+    spec = _spec(axes={"agent": ["qlearning", "rmax"], "friction_scale": [0.8, 1.0]}, seeds=[3])
+    serial = run_sweep(spec, _table(), Backend(), _yardstick)
+    pool = run_sweep(spec, _table(), Backend("local", jobs=2), _yardstick)
+    on_ray = run_sweep(spec, _table(), Backend("ray", jobs=2), _yardstick)
+    assert [_fields(r) for r in pool.results] == [_fields(r) for r in serial.results]
+    assert [_fields(r) for r in on_ray.results] == [_fields(r) for r in serial.results]
+    assert {r.yardstick for r in serial.results} == {0.8 * YARDSTICK, YARDSTICK}  # each robot its own
+
+
+def _table() -> ResultsTable:
+    import tempfile
+
+    return ResultsTable(Path(tempfile.mkdtemp(prefix="sweep-table-")) / "results.csv")
+
+
+def _children(pid: int) -> list[int]:
+    """The pool's worker processes of `pid` (spawned: their command line runs multiprocessing's spawn_main)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == pid and "spawn_main" in cmdline:
+            found.append(int(entry.name))
+    return found
+
+
+def _sweep_process(*args: str, cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "crawler.cli", "sweep", *args],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _wait(condition: object, seconds: float, process: subprocess.Popen, what: str) -> None:
+    deadline = time.monotonic() + seconds
+    while not condition():  # type: ignore[operator]
+        if process.poll() is not None:
+            raise AssertionError(f"the sweep ended (exit {process.returncode}) before {what}: {process.stderr.read()}")
+        if time.monotonic() > deadline:
+            raise AssertionError(f"no {what} after {seconds} s")
+        time.sleep(0.05)
+
+
+# Two cells of a few seconds each: long enough to be killed or stopped mid-cell.
+SLOW_CELLS = ["--grid", "agent=qlearning", "--seeds", "2", "--decisions", "3000", "--eval-interval", "1000", *SMALL]
+
+
+def test_a_killed_worker_is_retried_and_the_table_holds_each_cell_once(tmp_path: Path) -> None:
+    output = tmp_path / "sweep"
+    process = _sweep_process(*SLOW_CELLS, "--jobs", "2", "--output-dir", str(output), cwd=tmp_path)
+    try:
+        _wait(lambda: len(_children(process.pid)) == 2, 120, process, "two workers")
+        time.sleep(1.0)  # into the first cells
+        os.kill(_children(process.pid)[0], signal.SIGKILL)
+        _, stderr = process.communicate(timeout=240)
+    finally:
+        process.kill()
+    assert process.returncode == 0, stderr
+    assert "a worker died" in stderr and "Traceback" not in stderr
+    rows = list(csv.DictReader((output / "results.csv").open()))
+    assert sorted(int(row["seed"]) for row in rows) == [0, 1]  # each cell once, none lost
+    # A retried cell gives what an undisturbed run gives: the physics and the agent are deterministic.
+    reference = run_sweep(
+        SweepSpec({"agent": ["qlearning"]}, [0, 1], 3000, 1000, env=SMALL_ENV),
+        _table(),
+        Backend(),
+        lambda env: float(rows[0]["yardstick_m_per_decision"]),
+    )
+    by_seed = {int(row["seed"]): row for row in rows}
+    for result in reference.results:
+        assert float(by_seed[result.seed]["cumulative_regret_m"]) == result.cumulative_regret
+
+
+def test_ctrl_c_stops_a_sweep_with_130_and_a_rerun_goes_on(tmp_path: Path) -> None:
+    output = tmp_path / "sweep"
+    process = _sweep_process(*SLOW_CELLS, "--jobs", "2", "--output-dir", str(output), cwd=tmp_path)
+    try:
+        _wait(lambda: len(_children(process.pid)) == 2, 120, process, "two workers")
+        time.sleep(1.0)
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=30)
+    finally:
+        process.kill()
+    assert process.returncode == 130, stderr
+    assert "Traceback" not in stderr and "rerun the same command to go on" in stderr
+    assert main(["sweep", *SLOW_CELLS, "--jobs", "1", "--output-dir", str(output)]) == 0
+    rows = list(csv.DictReader((output / "results.csv").open()))
+    assert sorted(int(row["seed"]) for row in rows) == [0, 1]
+
+
+# --- tuning ---
+def test_tuning_chooses_on_tuning_seeds_and_reports_on_fresh_ones(tmp_path: Path) -> None:
+    spec = _spec(axes={"agent": ["qlearning", "rmax"], "gamma": [0.5, 0.9]}, seeds=[2, 3], decisions=400)
+    outcome = tune(spec, [0, 1], ResultsTable(tmp_path / "results.csv"), Backend(), _yardstick)
+    assert {r.seed for r in outcome.tuning.results} == {0, 1}
+    assert {r.seed for r in outcome.fresh.results} == {2, 3}
+    assert outcome.budget == {"qlearning": 2 * 2 * 400, "rmax": 2 * 2 * 400}
+    summaries = {s.label: s for s in outcome.tuning.comparison().summaries}
+    for agent, chosen in outcome.chosen.items():
+        scores = [(s.stable_median, s.regret_median) for s in summaries.values() if s.agent == agent]
+        assert (summaries[chosen.label].stable_median, summaries[chosen.label].regret_median) == min(scores)
+    assert [c.label for c in outcome.fresh.configurations] == [c.label for c in outcome.chosen.values()]
+    with pytest.raises(CrawlerError, match="same number of configurations per agent"):
+        tune(_spec(axes={"agent": ["qlearning", "rmax"], "epsilon": [0.1, 0.2]}), [5], _table(), Backend(), _yardstick)
+    with pytest.raises(CrawlerError, match="must not include tuning seeds"):
+        tune(spec, [2], _table(), Backend(), _yardstick)
+
+
+def test_sweep_tune_from_the_command_line_writes_its_reports(tmp_path: Path) -> None:
+    output = tmp_path / "tuned"
+    args = ["sweep", "--tune", "--tune-seeds", "1", "--seeds", "1", "--decisions", "300", "--jobs", "1"]
+    args += ["--grid", "agent=qlearning,explore", "--grid", "gamma=0.8,0.9", *SMALL, "--output-dir", str(output)]
+    assert main(args) == 0
+    tuning = (output / "tuning.md").read_text()
+    assert "tuning budget (decisions) qlearning 600, explore 600" in tuning and tuning.count("| **") == 2
+    assert (output / "sensitivity.png").stat().st_size > 10_000 and (output / "curves.png").exists()
+    assert "| qlearning gamma=" in (output / "summary.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--grid", "agent"], "--grid takes NAME=V1,V2"),
+        (["--grid", "agent=rmax", "--grid", "epsilon=0.1"], "no environment field nor a hyperparameter"),
+        (["--grid", "agent=rmax", "--address", "auto"], "--address joins a Ray cluster"),
+        (["--grid", "agent=qlearning", "--grid", "epsilon=2"], "epsilon"),
+        (["--grid-file", "missing.toml"], "cannot read"),
+        (["--grid", "agent=qlearning,rmax", "--grid", "epsilon=0.1,0.2", "--tune"], "same number of configurations"),
+    ],
+)
+def test_bad_sweep_input_is_one_line_and_exit_2(
+    args: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    code = main(["sweep", *args, "--seeds", "1", "--decisions", "100", *SMALL, "--output-dir", str(tmp_path / "o")])
+    error = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(error) == 1 and message in error[0], error
+    assert not (tmp_path / "o").exists()  # refused before the folder
