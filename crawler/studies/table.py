@@ -55,9 +55,23 @@ COLUMNS = [
 
 
 def cell_id(config: RunConfig, threshold: float) -> str:
-    """The cell's identity: every field of its run and the threshold its stability is measured at."""
-    text = json.dumps({"run": dataclasses.asdict(config), "threshold": threshold}, sort_keys=True, default=list)
+    """The cell's identity: every field of its run and the threshold its stability is measured at. Fields at
+    their defaults are left out, so a field added later (at its default) keeps the ids of a table's cells."""
+    text = json.dumps({"run": _changed_fields(config), "threshold": threshold}, sort_keys=True, default=list)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _changed_fields(instance: Any) -> dict[str, Any]:
+    changed = {}
+    for item in dataclasses.fields(instance):
+        value = getattr(instance, item.name)
+        if dataclasses.is_dataclass(value):
+            changed[item.name] = _changed_fields(value)
+        elif item.default is dataclasses.MISSING and item.default_factory is dataclasses.MISSING:
+            changed[item.name] = value
+        elif value != (item.default if item.default is not dataclasses.MISSING else item.default_factory()):
+            changed[item.name] = value
+    return changed
 
 
 def table_row(result: SeedResult, threshold: float, worker: str = "") -> list[str]:
