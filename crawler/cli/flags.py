@@ -235,7 +235,17 @@ def given_hyperparameters(args: argparse.Namespace) -> dict[str, Any]:
 
 
 # --- run ---
-RUN_FLAGS = ["agent", "decisions", "seed", "eval_interval", "eval_decisions", "eval_warmup"]
+RUN_FLAGS = [
+    "agent",
+    "decisions",
+    "seed",
+    "eval_interval",
+    "eval_decisions",
+    "eval_warmup",
+    "randomise_friction",
+    "randomise_mass",
+    "randomise_block",
+]
 
 
 def add_run_flags(parser: argparse.ArgumentParser) -> None:

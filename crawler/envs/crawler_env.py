@@ -167,8 +167,7 @@ class CrawlerEnv(BucketGrid, gym.Env):
             ("friction_scale", friction_scale),
             ("mass_scale", mass_scale),
         ):
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise CrawlerError(f"{name} must be a positive number, got {value!r}")
+            _check_positive(name, value)
         if settle_limit < control_period:
             raise CrawlerError(
                 f"settle_limit ({settle_limit}) must be ≥ control_period ({control_period}): it caps the decision"
@@ -341,6 +340,14 @@ class CrawlerEnv(BucketGrid, gym.Env):
         distance marks are the recording's own lines)."""
         return self.physics.drawing_model(marks=False)
 
+    def set_scales(self, friction_scale: float, mass_scale: float) -> None:
+        """Make this the robot with these `friction_scale` and `mass_scale` from the next step on (domain
+        randomisation), keeping the pose: the same robot as one made with them. The attributes follow."""
+        _check_positive("friction_scale", friction_scale)
+        _check_positive("mass_scale", mass_scale)
+        self.physics.set_scales(friction_scale, mass_scale)
+        self.friction_scale, self.mass_scale = friction_scale, mass_scale
+
     # --- exact state, for checkpoints ---
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything needed to continue exactly: physics state, buckets, counters (numpy arrays only)."""
@@ -375,3 +382,8 @@ class CrawlerEnv(BucketGrid, gym.Env):
 
     def close(self) -> None:
         self.physics.close()
+
+
+def _check_positive(name: str, value: object) -> None:
+    if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise CrawlerError(f"{name} must be a positive number, got {value!r}")

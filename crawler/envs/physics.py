@@ -135,7 +135,8 @@ class CrawlerPhysics:
     Args:
         xml_file: MJCF file; it must have joints root_x, root_z, root_pitch, arm, hand and position actuators
             arm, hand.
-        friction_scale: multiplies every geom's friction coefficients (robustness studies).
+        friction_scale: multiplies every geom's friction coefficients (robustness studies; `set_scales`
+            changes it later).
         mass_scale: multiplies every body's mass and inertia.
     """
 
@@ -167,9 +168,13 @@ class CrawlerPhysics:
             if not self.model.jnt_limited[self.model.joint(joint).id]:
                 raise CrawlerError(f"MJCF file {path}: the {joint} joint needs a range (its bucket angles lie in it)")
 
-        self.model.geom_friction[:] *= friction_scale
-        self.model.body_mass[:] *= mass_scale
-        self.model.body_inertia[:] *= mass_scale
+        # The model file's values, which `set_scales` multiplies (a scale never compounds on another).
+        self._nominal = {
+            "geom_friction": self.model.geom_friction.copy(),
+            "body_mass": self.model.body_mass.copy(),
+            "body_inertia": self.model.body_inertia.copy(),
+        }
+        self.set_scales(friction_scale, mass_scale)
         # We detect divergence ourselves and restore a settled state; MuJoCo's silent auto-reset would hide it.
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
         self.data = mujoco.MjData(self.model)
@@ -188,6 +193,14 @@ class CrawlerPhysics:
         self.timestep = float(self.model.opt.timestep)
         self._renderer: Any = None
         self._drawing_models: dict[bool, mujoco.MjModel] = {}
+
+    def set_scales(self, friction_scale: float, mass_scale: float) -> None:
+        """Friction coefficients, masses and inertias as the model file's times these scales, on the live model:
+        the next step simulates that robot. Derived constants (`mj_setConst`) are left as compiled, as for the
+        scales given at load, so a scale set here is exactly the robot made with it."""
+        self.model.geom_friction[:] = self._nominal["geom_friction"] * friction_scale
+        self.model.body_mass[:] = self._nominal["body_mass"] * mass_scale
+        self.model.body_inertia[:] = self._nominal["body_inertia"] * mass_scale
 
     # --- named accessors (radians, metres) ---
     def joint_range(self, joint: str) -> tuple[float, float]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +23,7 @@ from crawler.runs.features import FEATURE_SETS, feature_matrix
 # on seeds 100-101 (README, "Feature agents").
 DEFAULT_FEATURE_SETS = {"approx": "tiles+kinematic", "lspi": "fine_tiles+kinematic", "search": "tiles+kinematic"}
 DEFAULT_CHECKPOINT_INTERVAL = 1000  # decisions between a session's checkpoints (and one at the end)
+RANDOMISED = ("randomise_friction", "randomise_mass")  # ranges of factors of the robot's scales
 
 # Hyperparameters whose default the crawler derives from the environment rather than the learner's own.
 DERIVED_DEFAULTS = {
@@ -62,8 +64,35 @@ class RunConfig:
             "decisions": True,
         },
     )
+    randomise_friction: tuple[float, float] | None = field(
+        default=None,
+        metadata={
+            "help": "domain randomisation: train with the friction scale times a factor drawn uniformly in "
+            "[LOW, HIGH] for each block of decisions (evaluations stay on the robot as configured)"
+        },
+    )
+    randomise_mass: tuple[float, float] | None = field(
+        default=None,
+        metadata={"help": "domain randomisation: the same for the mass scale (masses and inertias)"},
+    )
+    randomise_block: int = field(
+        default=500,
+        metadata={"help": "decisions per block of randomised friction and mass", "min": 1, "decisions": True},
+    )
     hyperparameters: dict[str, Any] = field(default_factory=dict, metadata={"help": "agent hyperparameters"})
     env: EnvConfig = field(default_factory=EnvConfig)
+
+    def __post_init__(self) -> None:
+        # JSON and TOML give ranges back as lists; keep one form so that configurations compare equal.
+        for name in RANDOMISED:
+            value = getattr(self, name)
+            if isinstance(value, list):
+                setattr(self, name, tuple(value))
+
+    @property
+    def randomised(self) -> bool:
+        """True if friction or mass is drawn anew for each block of training decisions."""
+        return any(getattr(self, name) is not None for name in RANDOMISED)
 
     def check(self) -> None:
         """Types and ranges of the run's own fields, the agent's name and its hyperparameters' names.
@@ -82,6 +111,7 @@ class RunConfig:
             raise CrawlerError(f"hyperparameters must be a mapping of names to values, got {self.hyperparameters!r}")
         if not isinstance(self.env, EnvConfig):
             raise CrawlerError(f"env must be an EnvConfig, got {type(self.env).__name__}")
+        self._check_randomisation()
         # The seed is the run's own field, not a hyperparameter.
         accepted = [name for name in learners.hyperparameter_names(learners.AGENTS[self.agent]) if name != "seed"]
         foreign = sorted(set(self.hyperparameters) - set(accepted))
@@ -89,6 +119,20 @@ class RunConfig:
             raise CrawlerError(
                 f"unknown hyperparameter(s) {', '.join(foreign)} for agent {self.agent!r} "
                 f"(does not apply; valid: {', '.join(accepted)})"
+            )
+
+    def _check_randomisation(self) -> None:
+        for name in RANDOMISED:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            numbers = isinstance(value, tuple) and len(value) == 2
+            numbers = numbers and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+            if not numbers or not (math.isfinite(value[0]) and math.isfinite(value[1]) and 0 < value[0] <= value[1]):
+                raise CrawlerError(f"{name} must be LOW,HIGH with 0 < LOW ≤ HIGH (factors of the scale), got {value!r}")
+        if self.randomised and self.env.robot != "physics":
+            raise CrawlerError(
+                f"domain randomisation needs the physics robot; the {self.env.robot} robot has no physics"
             )
 
     def to_json(self) -> dict[str, Any]:

@@ -33,6 +33,7 @@ from crawler.errors import CrawlerError
 from crawler.limits import check_decisions
 from crawler.runs.checkpoint import read_checkpoint, write_checkpoint
 from crawler.runs.config import RunConfig, check_count, prepare
+from crawler.runs.randomise import block_scales
 from crawler.stopping import Stopped
 
 # Decisions per history chunk: a checkpoint holds at most this many rows of rewards and poses.
@@ -84,7 +85,8 @@ class TrainingRun:
 
     Args:
         config: what is run; it must describe `env` and `agent` (the constructors ensure it).
-        env: the environment trained on; a second one like it (`eval_env`) measures greedy policies.
+        env: the environment trained on (its friction and mass change per block when `config` randomises
+            them); a second one as configured (`eval_env`, never randomised) measures greedy policies.
         agent: the learner.
         optimal_speed: the yardstick v* (metres per decision) for regret, or None if not known.
     """
@@ -182,8 +184,11 @@ class TrainingRun:
                 return False
             if on_evaluation is not None:
                 on_evaluation(row)
+        redraw = self._randomise()  # where the next block of randomised scales begins; -1 if none
         try:
             while self.decision < until:
+                if self.decision == redraw:
+                    redraw = self._randomise()
                 action = agent.act(state, mask)
                 next_state, reward, _, _, info = env.step(action)
                 mask = info["action_mask"]
@@ -211,6 +216,16 @@ class TrainingRun:
         finally:
             self.state, self.mask = state, mask
         return self.decision >= until
+
+    def _randomise(self) -> int:
+        """Give the training robot its scales for the block `decision` is in (`crawler.runs.randomise`); the
+        first decision of the next block, or -1 when the run is not randomised."""
+        if not self.config.randomised:
+            return -1
+        assert isinstance(self.env, CrawlerEnv)  # RunConfig.check: randomisation needs the physics robot
+        block = self.decision // self.config.randomise_block
+        self.env.set_scales(*block_scales(self.config, block))
+        return (block + 1) * self.config.randomise_block
 
     def _complete_chunk(self, on_chunk: ChunkCallback | None) -> None:
         # The run moves on to the next chunk first, so that if `on_chunk` fails (a full disk) the final
