@@ -5,7 +5,7 @@ with a timeout, and expects exit code 2 (130 / 143 when it was sent SIGINT / SIG
 at most 3 non-empty lines on stderr, never a "Traceback", and a run folder's previous checkpoint byte-identical.
 One small base run is trained per module; a case that changes a run folder works on a copy of it.
 
-The 143 cases (section: what is hostile):
+The cases, by section (what is hostile):
 
 - A (46) checkpoint metadata and arrays that lie: 23 rewritten checkpoints × (`train --resume`, `replay`), 7 of
   them values that pass the schema (NaN counters, 1e308 values, negative or overflowing counts, no legal action,
@@ -22,6 +22,8 @@ The 143 cases (section: what is hostile):
   damaged oracle cache (7 kinds, must re-solve: exit 0), an orphan temporary checkpoint (exit 0, removed).
 - H (8) two writers on one run folder: 5 races of two new runs, 3 races of two resumes; one wins, one exits 2.
 - I (8) empty strings for names and paths, and an existing system folder as an output folder.
+- J (11) `transfer` of what is no run (no folder, no config.json, a junk checkpoint), scales that are no
+  positive numbers or no list, and output folders it cannot make.
 - review (5) found by a reviewer: a planted `.lock` symlink, replay bounds and output folder, `--jobs 100000`,
   a config that disagrees with its checkpoint, SIGTERM to a serial compare.
 """
@@ -860,6 +862,38 @@ def test_i_empty_names_and_paths_are_refused(tmp_path: Path, case: str) -> None:
     _assert_empty_or_absent(cwd / "out")
     if case == "compare-output-dir=/etc":
         assert "--resume" not in line, f"compare has no --resume: {line!r}"
+
+
+# --- J. transfer: runs and scales that are not ---
+
+
+def _junk_checkpoint(run: Path) -> Path:
+    _checkpoint(run).write_bytes(b"PK\x03\x04 not a zip at all")
+    return run
+
+
+TRANSFER_CASES: dict[str, Callable[[Path, Path], list[object]]] = {
+    "not-a-run-folder": lambda run, tmp: ["transfer", tmp],
+    "no-such-folder": lambda run, tmp: ["transfer", tmp / "missing"],
+    "corrupt-checkpoint": lambda run, tmp: ["transfer", _junk_checkpoint(run)],
+    "friction=0": lambda run, tmp: ["transfer", run, "--friction", "0,1"],
+    "friction=-1": lambda run, tmp: ["transfer", run, "--friction=-1"],
+    "mass=abc": lambda run, tmp: ["transfer", run, "--mass", "abc"],
+    "mass=nan": lambda run, tmp: ["transfer", run, "--mass", "1,nan"],
+    "friction=empty": lambda run, tmp: ["transfer", run, "--friction", ""],
+    "mass=comma": lambda run, tmp: ["transfer", run, "--mass", ","],
+    "output-dir=/etc": lambda run, tmp: ["transfer", run, "--output-dir", "/etc"],
+    "output-dir-under-a-file": lambda run, tmp: ["transfer", run, "--output-dir", tmp / "run" / "config.json" / "out"],
+}
+
+
+@pytest.mark.parametrize("case", list(TRANSFER_CASES), ids=[f"transfer-{case}-exit2" for case in TRANSFER_CASES])
+def test_j_transfer_refuses_what_is_no_run_or_no_scale(run_copy: Path, tmp_path: Path, case: str) -> None:
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    result = crawler(*TRANSFER_CASES[case](run_copy, tmp_path), cwd=cwd, timeout=QUICK)
+    assert_one_line_error(result, 2)
+    assert not (cwd / "logs").exists(), "a default output folder was made before the input was checked"
 
 
 # --- found by review: more ways in ---
