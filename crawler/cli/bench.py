@@ -53,6 +53,14 @@ def add_parser(commands: Any) -> None:
         default="all",
         help="with --yardstick: variant ids, comma-separated (default all)",
     )
+    parser.add_argument(
+        "--sweep",
+        type=flags.count(2),
+        default=None,
+        metavar="CELLS",
+        help="instead, time a sweep of CELLS qlearning cells of --decisions each on 1 and 2 local workers and on Ray "
+        "with 2 CPUs (e.g. 40; needs the ray extra)",
+    )
     parser.add_argument("--seeds", type=flags.count(1), default=5, help="with --yardstick: seeds per agent (default 5)")
     parser.add_argument("--jobs", type=flags.count(1), default=1, help="with --yardstick: worker processes (default 1)")
     flags.add_env_flags(parser)
@@ -74,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
         return yardstick_table(args)
     if args.long is not None:
         return long_run(args)
+    if args.sweep is not None:
+        return sweep_scaling(args)
     env = flags.env_config(args)
     if env.check_robot() == "physics":
         result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **env.arguments())
@@ -111,6 +121,22 @@ def run(args: argparse.Namespace) -> int:
         print(f"  BLAS at its default threads           : {load.default_threads:8.0f} decisions/s")
         print(f"  one thread is {load.speedup:.1f}x faster")
     return 0
+
+
+def sweep_scaling(args: argparse.Namespace) -> int:
+    """The sweep engine's scaling and Ray's overhead, printed as ratios."""
+    from crawler.studies.backends import Backend
+    from crawler.studies.bench import measure_sweep_scaling
+
+    Backend("ray").check()  # one line if Ray is missing, before minutes of local timing
+    result = measure_sweep_scaling(args.sweep, args.decisions, env=flags.env_config(args))
+    print(f"a sweep of {result.cells} qlearning cells x {result.decisions:,} decisions, wall time with start-up:")
+    for name, seconds in result.seconds.items():
+        print(f"  {name} worker(s): {seconds:7.1f} s")
+    print(f"  2 workers vs 1      : {result.speedup:5.2f}x  (target ≥ 1.8x)")
+    print(f"  Ray vs local, 2 each: {result.ray_overhead:+6.1%}  (target ≤ +15 %)")
+    print(f"  same per-cell results on every backend: {'yes' if result.identical else 'NO'}")
+    return 0 if result.identical else 1
 
 
 def long_run(args: argparse.Namespace) -> int:

@@ -274,3 +274,49 @@ def measure_long_run(
 
 def _size(path: Path) -> int:
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) if path.is_dir() else path.stat().st_size
+
+
+@dataclass(frozen=True)
+class SweepScaling:
+    """One grid of fixed work timed on the local pool with 1 and 2 workers and on a local Ray with 2 CPUs,
+    start-up (pool spawn, `ray.init`) included: what a user waits for."""
+
+    cells: int
+    decisions: int
+    seconds: dict[str, float]  # wall seconds per backend: "local 1", "local 2", "ray 2"
+    identical: bool  # every backend gave the same per-cell results
+
+    @property
+    def speedup(self) -> float:
+        """How much faster 2 local workers are than 1 (target ≥ 1.8 on 2 cores)."""
+        return self.seconds["local 1"] / self.seconds["local 2"]
+
+    @property
+    def ray_overhead(self) -> float:
+        """Ray's extra wall time over the local pool with as many workers (target ≤ 15 %)."""
+        return self.seconds["ray 2"] / self.seconds["local 2"] - 1
+
+
+def measure_sweep_scaling(
+    cells: int = 40, decisions: int = 2000, agent: str = "qlearning", env: EnvConfig | None = None
+) -> SweepScaling:
+    """`cells` seeds of `agent` for `decisions` each, swept on each backend into a fresh table."""
+    from crawler.oracle import solve_oracle
+    from crawler.studies.backends import Backend
+    from crawler.studies.sweep import SweepSpec, run_sweep
+    from crawler.studies.table import ResultsTable
+
+    env = env or EnvConfig()
+    yardstick = solve_oracle(env).yardstick  # before the clocks start (cached after the first solve)
+    spec = SweepSpec({"agent": [agent]}, list(range(cells)), decisions, env=env)
+    backends = {"local 1": Backend("local", 1), "local 2": Backend("local", 2), "ray 2": Backend("ray", 2)}
+    seconds, results = {}, {}
+    for name, backend in backends.items():
+        with tempfile.TemporaryDirectory() as folder:
+            table = ResultsTable(Path(folder) / "results.csv")
+            began = time.perf_counter()
+            swept = run_sweep(spec, table, backend, lambda _: yardstick)
+            seconds[name] = time.perf_counter() - began
+        results[name] = [(r.cumulative_regret, r.curve_speeds.tolist()) for r in swept.results]
+    identical = all(value == results["local 1"] for value in results.values())
+    return SweepScaling(cells, decisions, seconds, identical)

@@ -67,9 +67,14 @@ def _changed_fields(instance: Any) -> dict[str, Any]:
         value = getattr(instance, item.name)
         if dataclasses.is_dataclass(value):
             changed[item.name] = _changed_fields(value)
-        elif item.default is dataclasses.MISSING and item.default_factory is dataclasses.MISSING:
-            changed[item.name] = value
-        elif value != (item.default if item.default is not dataclasses.MISSING else item.default_factory()):
+            continue
+        if item.default is not dataclasses.MISSING:
+            default = item.default
+        elif item.default_factory is not dataclasses.MISSING:
+            default = item.default_factory()
+        else:
+            default = dataclasses.MISSING  # a required field: always part of the identity
+        if value != default:
             changed[item.name] = value
     return changed
 
