@@ -154,3 +154,10 @@ def test_transfer_command_compares_two_runs_against_the_oracle_on_each_variant(
     above = sum(int(row["above_yardstick"]) for row in rows)
     assert err.count("warning: ") == len({row["run"] for row in rows if row["above_yardstick"] == "1"})
     assert (output / "above_yardstick.json").exists() == (above > 0)
+    # replay takes the same variants: the gait on friction × 0.75 is not the gait on the run's own robot.
+    speeds = []
+    for variant in ([], ["--friction-scale", "0.75"]):
+        recording = tmp_path / f"replay{len(variant)}.rrd"
+        assert main(["replay", str(runs["nominal"]), "--decisions", "30", "--output", str(recording), *variant]) == 0
+        speeds.append(next(line for line in capsys.readouterr().out.splitlines() if line.startswith("replayed")))
+    assert speeds[0] != speeds[1]

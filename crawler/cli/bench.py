@@ -168,6 +168,9 @@ def yardstick_table(args: argparse.Namespace) -> int:
     """The yardstick against the best final greedy gaits of each agent, on every grid and robot variant."""
     from crawler.studies.yardstick import VARIANTS, measure_variant, table_markdown
 
+    given = [flags.flag_name(name) for name in flags.given_env_fields(args)]
+    if given:  # each variant is a robot of its own: a flag would silently not apply
+        raise CrawlerError(f"--yardstick runs its own grids and robots (--variants): drop {', '.join(given)}")
     chosen = list(VARIANTS) if args.variants == "all" else [v.strip() for v in args.variants.split(",")]
     unknown = [v for v in chosen if v not in VARIANTS]
     if unknown:

@@ -44,5 +44,6 @@ def run(args: argparse.Namespace) -> int:
         threshold=args.threshold,
         hyperparameters=study.agent_settings(args.set or [], agents),
         env=flags.env_config(args),
+        training=study.training_settings(args),
     )
     return study.run_study(args, spec, "compare")

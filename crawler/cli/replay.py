@@ -8,6 +8,7 @@ from typing import Any
 
 from crawler.cli import flags, viewer
 from crawler.cli.console import installed_command
+from crawler.envs import EnvConfig
 
 
 def add_parser(commands: Any) -> None:
@@ -21,7 +22,12 @@ def add_parser(commands: Any) -> None:
         "--video", metavar="FILE", type=flags.text, default=None, help="also write an .mp4 (or .gif) of the gait"
     )
     viewer.add_viewer_flags(parser, "the replay")
+    group = parser.add_argument_group("a variant of the run's robot to replay on (default: the run's own)")
+    flags.add_dataclass_flags(group, EnvConfig, list(VARIANT_FIELDS))
     parser.set_defaults(handler=run)
+
+
+VARIANT_FIELDS = ("friction_scale", "mass_scale", "control_period", "settle_limit")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -32,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
     live = viewer.live_view(args)  # ports and display checked before simulating
     folder = RunFolder.open(Path(args.run_dir), write=False)
     output = Path(args.output) if args.output else None
-    result = replay(folder, args.decisions, output, Path(args.video) if args.video else None)
+    changes = {name: getattr(args, name) for name in VARIANT_FIELDS if getattr(args, name) is not None}
+    result = replay(folder, args.decisions, output, Path(args.video) if args.video else None, robot_changes=changes)
     unit, scale = result.env.shown_unit
     speed = f"{result.speed * scale:+.2f} {unit} per decision"
     if result.env.robot == "physics":  # the classic robot has no time

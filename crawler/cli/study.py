@@ -17,6 +17,7 @@ from crawler.cli import flags
 from crawler.cli.console import phase_progress
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
+from crawler.runs.config import RunConfig
 from crawler.studies.backends import BACKENDS, Backend
 
 
@@ -55,6 +56,16 @@ def add_cell_flags(parser: argparse.ArgumentParser, what: str, outputs: str) -> 
     )
     parser.add_argument("--log-x", action="store_true", help="decisions on a log axis in curves.png")
     flags.add_env_flags(parser)
+    training = parser.add_argument_group("domain randomisation of every cell's training (as crawler train)")
+    flags.add_dataclass_flags(training, RunConfig, list(TRAINING_FIELDS))
+
+
+TRAINING_FIELDS = ("randomise_friction", "randomise_mass", "randomise_block")
+
+
+def training_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The `RunConfig` fields beside agent, seed and budget that were given (domain randomisation)."""
+    return {name: getattr(args, name) for name in TRAINING_FIELDS if getattr(args, name) is not None}
 
 
 def agent_settings(items: list[str], agents: list[str]) -> dict[str, dict[str, object]]:

@@ -92,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
         threshold=given["threshold"],
         hyperparameters=study.agent_settings(args.set or [], agents),
         env=flags.env_config(args),
+        training=study.training_settings(args),
     )
     if args.sensitivity is not None:
         args.sensitivity = tuple(a.strip() for a in args.sensitivity.split(",") if a.strip())

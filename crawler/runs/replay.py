@@ -4,6 +4,7 @@ a video).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -44,8 +45,10 @@ def replay(
     video: Path | None = None,
     width: int = 480,
     height: int = 360,
+    robot_changes: dict[str, Any] | None = None,
 ) -> ReplayResult:
-    """Run the checkpoint's greedy policy for `decisions` from the settled middle state and record it.
+    """Run the checkpoint's greedy policy for `decisions` from the settled middle state and record it;
+    `robot_changes` (EnvConfig fields, e.g. friction_scale) replay it on a variant of the run's robot.
 
     A replay keeps every physics step in memory until it writes them (about `REPLAY_BYTES_PER_DECISION`), so
     its length is bounded by the memory budget; the output folder is checked before any simulating.
@@ -58,7 +61,8 @@ def replay(
     run = folder.load_run()
     policy = run.greedy_policy()
     run.close()
-    env = run.config.env.make(render_mode="rgb_array" if video else None, width=width, height=height)
+    env_config = dataclasses.replace(run.config.env, **(robot_changes or {}))
+    env = env_config.make(render_mode="rgb_array" if video else None, width=width, height=height)
     try:
         recording_id = f"replay-{folder.path.name}"
         return _replay(env, policy, decisions, output, video, recording_id, run.config.env.unit)

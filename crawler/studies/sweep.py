@@ -67,6 +67,7 @@ class SweepSpec:
         threshold: the fraction of the yardstick that counts as learnt.
         hyperparameters: fixed settings per agent, beneath the grid's values.
         env: the environment the axes change.
+        training: other `RunConfig` fields every cell takes (domain randomisation: randomise_friction, …).
     """
 
     axes: dict[str, list[Any]]
@@ -76,6 +77,7 @@ class SweepSpec:
     threshold: float = 0.9
     hyperparameters: dict[str, dict[str, Any]] = field(default_factory=dict)
     env: EnvConfig = field(default_factory=EnvConfig)
+    training: dict[str, Any] = field(default_factory=dict)
 
     @property
     def agents(self) -> list[str]:
@@ -100,6 +102,7 @@ class Configuration:
             eval_interval=spec.eval_interval,
             hyperparameters=dict(self.hyperparameters),
             env=dataclasses.replace(self.env),
+            **spec.training,
         )
 
 
