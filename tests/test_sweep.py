@@ -71,7 +71,7 @@ def test_the_grid_applies_each_axis_to_the_agents_that_take_it() -> None:
 @pytest.mark.parametrize(
     ("axes", "message"),
     [
-        ({"gamma": [0.9]}, "give the agents"),
+        ({"gamma": [0.9]}, "give at least one agent"),
         ({"agent": ["nope"]}, "unknown agent"),
         ({"agent": ["rmax"], "epsilon": [0.1]}, "no environment field nor a hyperparameter of rmax"),
         ({"agent": ["rmax"], "qlearning.epsilon": [0.1]}, "not among the agents"),
@@ -268,6 +268,8 @@ def test_sweep_tune_from_the_command_line_writes_its_reports(tmp_path: Path) -> 
         (["--grid", "agent"], "--grid takes NAME=V1,V2"),
         (["--grid", "agent=rmax", "--grid", "epsilon=0.1"], "no environment field nor a hyperparameter"),
         (["--grid", "agent=rmax", "--address", "auto"], "--address joins a Ray cluster"),
+        (["--grid", "agent=rmax", "--backend", "ray", "--address", "127.0.0.1:9"], "no Ray cluster answers"),
+        (["--grid", "agent=rmax", "--backend", "ray", "--address", "head"], "--address takes auto"),
         (["--grid", "agent=qlearning", "--grid", "epsilon=2"], "epsilon"),
         (["--grid-file", "missing.toml"], "cannot read"),
         (["--grid", "agent=qlearning,rmax", "--grid", "epsilon=0.1,0.2", "--tune"], "same number of configurations"),
@@ -280,3 +282,19 @@ def test_bad_sweep_input_is_one_line_and_exit_2(
     error = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(error) == 1 and message in error[0], error
     assert not (tmp_path / "o").exists()  # refused before the folder
+
+
+def test_one_writer_per_sweep_folder(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from crawler.runs.folder import FolderLock
+
+    output = tmp_path / "sweep"
+    output.mkdir()
+    ResultsTable(output / "results.csv")  # a folder to resume
+    held = FolderLock.take(output)
+    try:
+        code = main(
+            ["sweep", "--grid", "agent=rmax", "--seeds", "1", "--decisions", "100", *SMALL, "--output-dir", str(output)]
+        )
+    finally:
+        held.release()
+    assert code == 2 and "in use by another crawler" in capsys.readouterr().err

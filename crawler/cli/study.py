@@ -91,15 +91,19 @@ def backend_of(args: argparse.Namespace) -> Backend:
     return backend
 
 
-def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any]:
-    """The study's folder and its results table: a folder holding a table is resumed, else created empty."""
+def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any, Any]:
+    """The study's folder, its results table and the folder's lock (one writer at a time, held until the
+    process ends): a folder holding a table is resumed, else created empty."""
     from crawler.runs import RunFolder
+    from crawler.runs.folder import FolderLock
     from crawler.studies.table import TABLE_FILE, ResultsTable
 
     output = Path(output_dir) if output_dir else Path("logs") / f"{what}-{time.strftime('%Y%m%d-%H%M%S')}"
-    if not (output / TABLE_FILE).is_file():
-        RunFolder.create(output, hint="pick another --output-dir")
-    return output, ResultsTable(output / TABLE_FILE)
+    if (output / TABLE_FILE).is_file():
+        lock = FolderLock.take(output)
+    else:
+        lock = RunFolder.create(output, hint="pick another --output-dir").lock
+    return output, ResultsTable(output / TABLE_FILE), lock
 
 
 def yardstick_solver(console: Any, base: EnvConfig) -> Callable[[EnvConfig], float]:
@@ -228,7 +232,7 @@ def run_study(args: argparse.Namespace, spec: Any, what: str, tuning_seeds: list
     if tuning_seeds is not None:
         check_equal_budget(found)
     check_configurations(found, spec)  # before the folder or the oracle: bad input costs nothing
-    output, table = open_folder(args.output_dir, what)
+    output, table, _lock = open_folder(args.output_dir, what)
     if table.results:
         console.print(f"resuming: {len(table.results)} finished cell(s) in {output / 'results.csv'} are not run again")
     yardstick_of = yardstick_solver(console, spec.env)

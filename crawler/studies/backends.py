@@ -11,6 +11,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import socket
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -49,6 +50,22 @@ class Backend:
                 import ray  # noqa: F401
             except ImportError:
                 raise CrawlerError('the ray backend needs Ray: pip install "crawler[ray]"') from None
+        if self.address not in (None, "auto"):
+            _check_reachable(self.address)
+
+
+def _check_reachable(address: str) -> None:
+    """Fail fast on a cluster address nothing answers at: `ray.init` retries such an address for minutes."""
+    host, colon, port = address.removeprefix("ray://").rpartition(":")
+    if not colon or not port.isdigit():
+        raise CrawlerError(f"--address takes auto, HOST:PORT or ray://HOST:PORT, got {address!r}")
+    try:
+        socket.create_connection((host, int(port)), timeout=ADDRESS_TIMEOUT).close()
+    except OSError as exc:
+        raise CrawlerError(f"no Ray cluster answers at {address} ({exc.strerror or exc})") from None
+
+
+ADDRESS_TIMEOUT = 5.0  # seconds to wait for a cluster's port to answer
 
 
 Task = Callable[..., Any]

@@ -155,7 +155,7 @@ def check_spec(spec: SweepSpec) -> None:
     """Names, repeats and the agents' reach of every axis; values are checked by `configurations`."""
     agents = spec.agents
     if not agents:
-        raise CrawlerError("give the agents: --grid agent=qlearning,explore (or agent = [...] in the file)")
+        raise CrawlerError("give at least one agent (in a sweep: --grid agent=qlearning,explore)")
     unknown = [a for a in agents if a not in learners.AGENTS]
     if unknown:
         raise CrawlerError(f"unknown agent(s) {', '.join(map(str, unknown))}; choose from {', '.join(learners.AGENTS)}")

@@ -32,7 +32,8 @@ def plot_sensitivity(result: SweepResult, path: Path | str, axes: tuple[str, ...
     budget = result.spec.decisions
     for panel, agent in zip(panels, agents, strict=True):
         varying = varying_axes(result, agent)
-        shown = [a for a in (axes or ()) if a in varying] or varying[:2]
+        # An axis is named as in the grid ("qlearning.epsilon") or by its parameter alone ("epsilon").
+        shown = [v for a in (axes or ()) for v in varying if a in (v, v.rpartition(".")[2])] or varying[:2]
         x_name = shown[0] if shown else None
         y_name = shown[1] if len(shown) > 1 else None
         mine = [c for c in result.configurations if c.agent == agent]
