@@ -15,6 +15,7 @@ from crawler.errors import CrawlerError
 
 HISTORY_BYTES_PER_DECISION = 48  # one float64 reward and five float64 joint positions
 MAX_BUCKETS = 1000  # per joint: finer than a tenth of a degree over the arm's range is not a crawler
+MAX_SEEDS = 100_000  # per configuration of a study: each is a training run, and the seed lists are built up front
 
 
 def physical_memory() -> int:

@@ -19,6 +19,7 @@ import numpy as np
 from crawler.envs import EnvConfig
 from crawler.envs.gaits import Gait
 from crawler.oracle import solve_oracle
+from crawler.runs import RunConfig
 from crawler.studies import Backend, ResultsTable, SweepSpec, run_sweep
 from crawler.studies.transfer import DEFAULT_FRICTIONS, DEFAULT_MASSES, oracle_yardstick, transfer_table
 
@@ -57,7 +58,7 @@ def main() -> None:
     )
     print(
         f"median % of each variant's optimum over seeds: nominal / randomised (friction × U{args.randomise_friction}, "
-        f"mass × U{args.randomise_mass}, per 500-decision block)\n"
+        f"mass × U{args.randomise_mass}, per {RunConfig().randomise_block}-decision block)\n"
     )
     print("| friction \\ mass | " + " | ".join(f"× {m:g}" for m in DEFAULT_MASSES) + " |")
     print("|---|" + "---:|" * len(DEFAULT_MASSES))

@@ -77,6 +77,7 @@ def test_the_grid_applies_each_axis_to_the_agents_that_take_it() -> None:
         ({"agent": ["rmax"], "qlearning.epsilon": [0.1]}, "not among the agents"),
         ({"agent": ["qlearning"], "epsilon": [0.1, 0.1]}, "repeats a value"),
         ({"agent": ["qlearning"], "epsilon": [0.1], "qlearning.epsilon": [0.2]}, "two grid axes"),
+        ({"agent": ["qlearning"], "friction_scale": [1, 1.0]}, "are the same configuration"),
     ],
 )
 def test_a_bad_grid_is_refused_before_any_cell_runs(axes: dict, message: str) -> None:
@@ -89,9 +90,16 @@ def test_a_grid_file_gives_axes_and_settings(tmp_path: Path) -> None:
     path.write_text('seeds = 3\ndecisions = 500\n[grid]\nagent = ["qlearning"]\nepsilon = [0.1, 0.3]\n')
     axes, settings = read_grid_file(path)
     assert axes == {"agent": ["qlearning"], "epsilon": [0.1, 0.3]} and settings == {"seeds": 3, "decisions": 500}
-    path.write_text("budget = 3\n")
-    with pytest.raises(CrawlerError, match="unknown key"):
-        read_grid_file(path)
+    for text, message in (
+        ("budget = 3\n", "unknown key"),
+        ("[grid]\nqlearning.epsilon = [0.1]\n", "quote a dotted name"),
+        ("[grid]\nfriction_scale = [true]\n", "a number or a name"),
+        ("[grid]\nepsilon = [1979-05-27]\n", "a number or a name"),
+        ("[grid\n", "not valid TOML"),
+    ):
+        path.write_text(text)
+        with pytest.raises(CrawlerError, match=message):
+            read_grid_file(path)
 
 
 # --- the table and resume ---
@@ -144,6 +152,22 @@ def test_the_local_pool_and_ray_give_identical_cells() -> None:
     assert {r.yardstick for r in serial.results} == {0.8 * YARDSTICK, YARDSTICK}  # each robot its own
 
 
+def test_sigterm_stops_a_ray_sweep_with_143_and_keeps_the_table(tmp_path: Path) -> None:
+    # ray.init installs a SIGTERM handler of its own (exit 15): the backend puts ours back.
+    output = tmp_path / "sweep"
+    endless = [*SLOW_CELLS, "--decisions", "1000000"]  # still training when the signal comes, however fast
+    process = _sweep_process(*endless, "--backend", "ray", "--jobs", "2", "--output-dir", str(output), cwd=tmp_path)
+    try:
+        _wait(lambda: (output / "results.csv").exists(), 120, process, "the results table")
+        time.sleep(6.0)  # ray.init, then into the first cells
+        process.send_signal(signal.SIGTERM)
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 143, stderr
+    assert "Traceback" not in stderr and "rerun the same command to go on" in stderr
+
+
 def _table() -> ResultsTable:
     import tempfile
 
@@ -186,8 +210,8 @@ def _wait(condition: object, seconds: float, process: subprocess.Popen, what: st
         time.sleep(0.05)
 
 
-# Two cells of a few seconds each: long enough to be killed or stopped mid-cell.
-SLOW_CELLS = ["--grid", "agent=qlearning", "--seeds", "2", "--decisions", "3000", "--eval-interval", "1000", *SMALL]
+# Two cells of a few seconds each (3 s at 2,000 decisions/s): long enough to be killed or stopped mid-cell.
+SLOW_CELLS = ["--grid", "agent=qlearning", "--seeds", "2", "--decisions", "6000", "--eval-interval", "1000", *SMALL]
 
 
 def test_a_killed_worker_is_retried_and_the_table_holds_each_cell_once(tmp_path: Path) -> None:
@@ -206,7 +230,7 @@ def test_a_killed_worker_is_retried_and_the_table_holds_each_cell_once(tmp_path:
     assert sorted(int(row["seed"]) for row in rows) == [0, 1]  # each cell once, none lost
     # A retried cell gives what an undisturbed run gives: the physics and the agent are deterministic.
     reference = run_sweep(
-        SweepSpec({"agent": ["qlearning"]}, [0, 1], 3000, 1000, env=SMALL_ENV),
+        SweepSpec({"agent": ["qlearning"]}, [0, 1], 6000, 1000, env=SMALL_ENV),
         _table(),
         Backend(),
         lambda env: float(rows[0]["yardstick_m_per_decision"]),
@@ -247,6 +271,8 @@ def test_tuning_chooses_on_tuning_seeds_and_reports_on_fresh_ones(tmp_path: Path
     assert [c.label for c in outcome.fresh.configurations] == [c.label for c in outcome.chosen.values()]
     with pytest.raises(CrawlerError, match="same number of configurations per agent"):
         tune(_spec(axes={"agent": ["qlearning", "rmax"], "epsilon": [0.1, 0.2]}), [5], _table(), Backend(), _yardstick)
+    with pytest.raises(CrawlerError, match="on one robot"):
+        tune(_spec(axes={"agent": ["rmax"], "friction_scale": [0.8, 1.0]}), [5], _table(), Backend(), _yardstick)
     with pytest.raises(CrawlerError, match="must not include tuning seeds"):
         tune(spec, [2], _table(), Backend(), _yardstick)
 
@@ -273,6 +299,11 @@ def test_sweep_tune_from_the_command_line_writes_its_reports(tmp_path: Path) -> 
         (["--grid", "agent=qlearning", "--grid", "epsilon=2"], "epsilon"),
         (["--grid-file", "missing.toml"], "cannot read"),
         (["--grid", "agent=qlearning,rmax", "--grid", "epsilon=0.1,0.2", "--tune"], "same number of configurations"),
+        (
+            ["--grid", "agent=qlearning,rmax", "--grid", "mass_scale=1,2", "--tune"],
+            "--tune compares agents on one robot",
+        ),
+        (["--grid", "agent=qlearning", "--sensitivity", "gama"], "--sensitivity takes one or two grid axes"),
     ],
 )
 def test_bad_sweep_input_is_one_line_and_exit_2(

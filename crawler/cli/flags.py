@@ -18,7 +18,7 @@ import learners
 from crawler.cli.console import EXIT_USAGE
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
-from crawler.limits import check_decisions
+from crawler.limits import MAX_SEEDS, check_decisions
 from crawler.runs.config import DERIVED_DEFAULTS, RunConfig
 
 
@@ -162,7 +162,7 @@ MAX_JOBS_PER_CPU = 4  # each worker is a MuJoCo process; more than this only con
 
 def add_study_flags(parser: argparse.ArgumentParser, first_seed: int, outputs: str, default_folder: str) -> None:
     """--seeds, --first-seed, --jobs and --output-dir, for commands that run many seeds."""
-    parser.add_argument("--seeds", type=count(1), default=20, help="seeds per agent (default 20)")
+    parser.add_argument("--seeds", type=bounded_int(1, MAX_SEEDS), default=20, help="seeds per agent (default 20)")
     parser.add_argument(
         "--first-seed",
         type=count(0),

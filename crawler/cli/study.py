@@ -13,6 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from crawler.atomic import write_text_atomically
 from crawler.cli import flags
 from crawler.cli.console import phase_progress
 from crawler.envs import EnvConfig
@@ -149,11 +150,18 @@ class CellProgress:
         columns += (TimeElapsedColumn(), TimeRemainingColumn())
         self.progress = Progress(*columns, console=console, disable=not sys.stderr.isatty())
         self.threshold = threshold
+        self.name = "cells"
         self.task: Any = None
         self.done = self.total = 0
 
-    def start(self, stage: str, cells: int) -> None:
-        self.task = self.progress.add_task(stage, total=cells)
+    def stage(self, name: str) -> None:
+        self.name = name
+
+    def start(self, cells: int, in_table: int) -> None:
+        """A stage's bar over the `cells` still to run (`in_table` more are finished already)."""
+        if in_table:
+            self.progress.console.print(f"{self.name}: {in_table} of {cells + in_table} cells are in the table already")
+        self.task = self.progress.add_task(self.name, total=cells)
         self.done, self.total = 0, cells
 
     def on_cell(self, result: Any) -> None:
@@ -192,7 +200,7 @@ def write_reports(comparison: Any, output: Path, log_x: bool, console: Any, curv
         write_above_yardstick,
     )
 
-    (output / "summary.md").write_text(summary_markdown(comparison))
+    write_text_atomically(output / "summary.md", summary_markdown(comparison))
     if curves:
         plot_curves(comparison, output / "curves.png", log_x=log_x)
     Console().print(summary_table(comparison))
@@ -230,11 +238,9 @@ def run_study(args: argparse.Namespace, spec: Any, what: str, tuning_seeds: list
         raise CrawlerError(f"--decisions ({spec.decisions}) must be at least --eval-interval ({spec.eval_interval})")
     found = configurations(spec)
     if tuning_seeds is not None:
-        check_equal_budget(found)
+        check_equal_budget(found, spec)
     check_configurations(found, spec)  # before the folder or the oracle: bad input costs nothing
     output, table, _lock = open_folder(args.output_dir, what)
-    if table.results:
-        console.print(f"resuming: {len(table.results)} finished cell(s) in {output / 'results.csv'} are not run again")
     yardstick_of = yardstick_solver(console, spec.env)
     try:
         with CellProgress(console, spec.threshold) as progress:
@@ -245,18 +251,21 @@ def run_study(args: argparse.Namespace, spec: Any, what: str, tuning_seeds: list
                     table,
                     backend,
                     yardstick_of,
-                    progress.on_cell,
-                    progress.start,
-                    progress.on_retry,
+                    on_result=progress.on_cell,
+                    on_stage=progress.stage,
+                    on_retry=progress.on_retry,
+                    on_start=progress.start,
                 )
             else:
-                progress.start(what, len(found) * len(spec.seeds))
-                result = run_sweep(spec, table, backend, yardstick_of, found, progress.on_cell, progress.on_retry)
+                progress.stage(what)
+                result = run_sweep(
+                    spec, table, backend, yardstick_of, found, progress.on_cell, progress.on_retry, progress.start
+                )
     except (Stopped, KeyboardInterrupt):
         console.print(stopped_hint(table, output))
         raise
     if tuning_seeds is not None:
-        (output / "tuning.md").write_text(tuning_markdown(outcome))
+        write_text_atomically(output / "tuning.md", tuning_markdown(outcome))
         plot_sensitivity(outcome.tuning, output / "sensitivity.png", getattr(args, "sensitivity", None))
         write_reports(outcome.fresh.comparison(), output, args.log_x, console)
         for agent, configuration in outcome.chosen.items():

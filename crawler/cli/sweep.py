@@ -10,7 +10,7 @@ from typing import Any
 
 from crawler.cli import flags, study
 from crawler.errors import CrawlerError
-from crawler.limits import check_decisions
+from crawler.limits import MAX_SEEDS, check_decisions
 
 
 def add_parser(commands: Any) -> None:
@@ -40,7 +40,7 @@ def add_parser(commands: Any) -> None:
     )
     parser.add_argument(
         "--tune-seeds",
-        type=flags.count(1),
+        type=flags.bounded_int(1, MAX_SEEDS),
         default=5,
         help="with --tune: tuning seeds, first-seed onwards; the fresh seeds follow them (default 5)",
     )
@@ -96,6 +96,12 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.sensitivity is not None:
         args.sensitivity = tuple(a.strip() for a in args.sensitivity.split(",") if a.strip())
+        names = {n for name in axes for n in (name, name.rpartition(".")[2])}
+        unknown = [a for a in args.sensitivity if a not in names]
+        if unknown or not 1 <= len(args.sensitivity) <= 2:
+            raise CrawlerError(
+                f"--sensitivity takes one or two grid axes ({', '.join(sorted(axes))}), got {args.sensitivity}"
+            )
     return study.run_study(args, spec, "sweep", tuning_seeds)
 
 
@@ -107,5 +113,7 @@ def _check_file_settings(given: dict[str, Any]) -> None:
     if not isinstance(given["first_seed"], int) or isinstance(given["first_seed"], bool) or given["first_seed"] < 0:
         raise CrawlerError(f"first_seed must be a non-negative integer, got {given['first_seed']!r}")
     check_decisions("decisions", given["decisions"])
+    if given["seeds"] > MAX_SEEDS:
+        raise CrawlerError(f"seeds must be at most {MAX_SEEDS:,}, got {given['seeds']:,}")
     if not isinstance(given["threshold"], int | float) or isinstance(given["threshold"], bool):
         raise CrawlerError(f"threshold must be a number, got {given['threshold']!r}")

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from crawler.atomic import write_text_atomically
 from crawler.cli import flags
 from crawler.cli.console import phase_progress
 from crawler.envs import EnvConfig
@@ -112,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
             )
         )
     write_csv(tables, output / "transfer.csv")
-    (output / "transfer.md").write_text(transfer_markdown(tables))
+    write_text_atomically(output / "transfer.md", transfer_markdown(tables))
     transfer_figure(tables).savefig(output / "transfer.png", dpi=110)
     Console().print(transfer_rich_table(tables))
     for line in above_yardstick_lines(tables):  # one line each, never wrapped, so a log shows it whole
@@ -174,8 +175,10 @@ def _learned_gait(path: Path, given: list[str]) -> LearnedGait:
             if bounds is not None
         ]
         trained = f"randomised ({', '.join(ranges)}, drawn per {config.randomise_block:,}-decision block)"
-    else:
+    elif (robot.friction_scale, robot.mass_scale) == (1.0, 1.0):
         trained = "on the nominal robot"
+    else:
+        trained = "on one robot"
     if (robot.friction_scale, robot.mass_scale) != (1.0, 1.0):
         trained += f" (its scales: friction × {robot.friction_scale:g}, mass × {robot.mass_scale:g})"
     description = f"{config.agent}, {decision:,} decisions, seed {config.seed}, trained {trained}"

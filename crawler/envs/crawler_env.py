@@ -385,5 +385,5 @@ class CrawlerEnv(BucketGrid, gym.Env):
 
 
 def _check_positive(name: str, value: object) -> None:
-    if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
         raise CrawlerError(f"{name} must be a positive number, got {value!r}")

@@ -93,10 +93,20 @@ def run_tasks(
 
 
 # --- local: a process pool that survives a dead worker ---
-def _start_worker() -> None:
+_started: Any = None  # in a worker: the pool's shared flags, one per cell, set when the cell starts
+
+
+def _start_worker(started: Any) -> None:
+    global _started
+    _started = started
     # Stop signals are the parent's to handle (it cancels the queue and kills the workers), not each worker's.
     for stop_signal in (signal.SIGINT, signal.SIGTERM):
         signal.signal(stop_signal, signal.SIG_IGN)
+
+
+def _run_marked(index: int, task: Task, values: tuple) -> Any:
+    _started[index] = 1  # so that a dead worker charges the cells it had begun, and only those
+    return task(*values)
 
 
 def _run_pool(
@@ -107,13 +117,16 @@ def _run_pool(
     on_retry: Callable[[int], None] | None,
 ) -> None:
     """A dead worker breaks the whole pool: every cell not finished by then is queued again on a new pool
-    (counted as an attempt for the cells that were running), so each cell's result arrives exactly once."""
+    (an attempt is charged to each cell that had started), so each cell's result arrives exactly once."""
     attempts = [0] * len(arguments)
     waiting = list(range(len(arguments)))
-    while waiting:
+    for _ in range(MAX_ATTEMPTS * len(arguments)):  # every round that fails charges some cell an attempt
         waiting = _pool_round(task, arguments, jobs, waiting, attempts, on_result)
-        if waiting and on_retry is not None:
+        if not waiting:
+            return
+        if on_retry is not None:
             on_retry(len(waiting))
+    raise CrawlerError("the worker processes keep dying before any cell starts; the finished cells are kept")
 
 
 def _pool_round(
@@ -127,14 +140,15 @@ def _pool_round(
     """Run `waiting` on one pool; the cells to run again if a worker died, else []."""
     # Spawned workers: a forked MuJoCo/BLAS state is not safe.
     context = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(min(jobs, len(waiting)), mp_context=context, initializer=_start_worker)
+    started = context.Array("b", len(arguments), lock=False)
+    pool = ProcessPoolExecutor(
+        min(jobs, len(waiting)), mp_context=context, initializer=_start_worker, initargs=(started,)
+    )
     futures: dict[Future, int] = {}
-    started: set[int] = set()  # handed to a worker (polled each second): a dead pool charges only these
     try:
-        futures = {pool.submit(task, *arguments[index]): index for index in waiting}
+        futures = {pool.submit(_run_marked, index, task, arguments[index]): index for index in waiting}
         pending = set(futures)
         while pending:
-            started.update(futures[future] for future in pending if future.running())
             done, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
             for future in done:
                 try:
@@ -150,11 +164,11 @@ def _pool_round(
     pool.shutdown(wait=True, cancel_futures=True)
     again = sorted(futures.values())  # a worker died: these did not finish
     for index in again:
-        attempts[index] += index in started
+        attempts[index] += started[index]
         if attempts[index] >= MAX_ATTEMPTS:
             raise CrawlerError(
-                f"cell {index + 1}'s worker died {attempts[index]} times (killed, or out of memory); the cells "
-                "finished so far are kept: rerun the same command to go on"
+                f"cell {index + 1} was running when a worker died, {attempts[index]} times (killed, or out of "
+                "memory); the cells finished so far are kept: rerun the same command to go on"
             )
     return again
 
@@ -176,28 +190,27 @@ def _run_ray(task: Task, arguments: Sequence[tuple], backend: Backend, on_result
         options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "logging_level": "ERROR"}
         if backend.address is None:
             options["num_cpus"] = backend.jobs
+        # ray.init installs its own SIGTERM handler (sys.exit(15)): ours must stay, so a stop exits 143.
+        handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             ray.init(address=backend.address, **options)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             where = backend.address or "a local Ray"
             raise CrawlerError(f"could not start or join {where}: {str(exc).splitlines()[0]}") from None
-    remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1, retry_exceptions=False)(task)
-    references = {remote.remote(*values): index for index, values in enumerate(arguments)}
-    pending = list(references)
+        finally:
+            for signum, handler in handlers.items():
+                if handler is not None:
+                    signal.signal(signum, handler)
+    pending: list[Any] = []
     try:
+        remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1, retry_exceptions=False)(task)
+        references = {remote.remote(*values): index for index, values in enumerate(arguments)}
+        pending = list(references)
         while pending:
-            done, pending = ray.wait(pending, num_returns=1)
+            # A short timeout, so a stop signal's handler runs here, in Python, within half a second.
+            done, pending = ray.wait(pending, num_returns=1, timeout=0.5)
             for reference in done:
-                try:
-                    result = ray.get(reference)
-                except ray.exceptions.WorkerCrashedError:
-                    raise CrawlerError(
-                        f"cell {references[reference] + 1}'s Ray worker died {MAX_ATTEMPTS} times; the cells "
-                        "finished so far are kept: rerun the same command to go on"
-                    ) from None
-                except ray.exceptions.RayTaskError as exc:
-                    raise exc.as_instanceof_cause() from None
-                on_result(references[reference], result)
+                on_result(references[reference], _ray_result(ray, reference, references[reference]))
     except BaseException:
         for reference in pending:
             ray.cancel(reference, force=True)
@@ -205,3 +218,20 @@ def _run_ray(task: Task, arguments: Sequence[tuple], backend: Backend, on_result
     finally:
         if started_here:
             ray.shutdown()
+
+
+def _ray_result(ray: Any, reference: Any, index: int) -> Any:
+    try:
+        return ray.get(reference)
+    except ray.exceptions.RayTaskError as exc:  # the cell itself failed: its own error (a CrawlerError, …)
+        raise exc.as_instanceof_cause() from None
+    except ray.exceptions.WorkerCrashedError:
+        raise CrawlerError(
+            f"cell {index + 1}'s Ray worker died {MAX_ATTEMPTS} times; the cells finished so far are kept: rerun "
+            "the same command to go on"
+        ) from None
+    except ray.exceptions.RayError as exc:  # out of memory, a lost node or object, …
+        raise CrawlerError(
+            f"cell {index + 1} failed on Ray ({type(exc).__name__}: {str(exc).splitlines()[0][:200]}); the cells "
+            "finished so far are kept: rerun the same command to go on"
+        ) from None

@@ -278,8 +278,9 @@ def _size(path: Path) -> int:
 
 @dataclass(frozen=True)
 class SweepScaling:
-    """One grid of fixed work timed on the local pool with 1 and 2 workers and on a local Ray with 2 CPUs,
-    start-up (pool spawn, `ray.init`) included: what a user waits for."""
+    """One grid of fixed work timed on the local backend with 1 worker (which runs in this process, as
+    `--jobs 1` does) and 2 (a pool), and on a local Ray with 2 CPUs, start-up (pool spawn, `ray.init`)
+    included: what a user waits for."""
 
     cells: int
     decisions: int

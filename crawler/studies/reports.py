@@ -64,10 +64,11 @@ def summary_markdown(comparison: Comparison) -> str:
     lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(["---"] + ["---:"] * (len(headers) - 1)) + "|"]
     lines += ["| " + " | ".join(row) + " |" for row in _rows(comparison)]
     seeds = ", ".join(sorted({str(s.seeds) for s in comparison.summaries}))
+    per = "agent" if all(s.label == s.agent for s in comparison.summaries) else "configuration"
     budgets = ", ".join(f"{s.label} {s.budget:,}" for s in comparison.summaries)
     lines += [
         "",
-        f'{seeds} seeds per agent; budgets (decisions): {budgets}. "Stable" = the greedy policy stays at or '
+        f'{seeds} seeds per {per}; budgets (decisions): {budgets}. "Stable" = the greedy policy stays at or '
         f"above {100 * comparison.threshold:.0f} % of the yardstick ({yardstick_text(comparison, 2)}) at "
         "every later evaluation. Seeds that never get there count as the budget, so the medians are "
         "conservative (≥ marks a capped median). Intervals: percentile bootstrap of the median, Wilson for "

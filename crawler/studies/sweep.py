@@ -144,9 +144,11 @@ def read_grid_file(path: Path) -> tuple[dict[str, list[Any]], dict[str, Any]]:
         )
     axes = {}
     for name, values in grid.items():
+        if isinstance(values, dict):  # TOML reads an unquoted a.b = … as a table
+            raise CrawlerError(f'{path}: grid.{name} is a table; quote a dotted name: "{name}.NAME" = [values]')
         values = values if isinstance(values, list) else [values]
-        if not values or any(isinstance(v, list | dict) for v in values):
-            raise CrawlerError(f"{path}: grid.{name} must be a value or a list of values")
+        if not values or any(isinstance(v, bool) or not isinstance(v, int | float | str) for v in values):
+            raise CrawlerError(f"{path}: grid.{name} must be a number or a name, or a list of them")
         axes[name] = values
     return axes, document
 
@@ -186,21 +188,46 @@ def configurations(spec: SweepSpec) -> list[Configuration]:
         names = [n for n in spec.axes if n != AGENT_AXIS and _applies(n, agent)]
         for values in itertools.product(*(spec.axes[n] for n in names)):
             settings = tuple(zip(names, values, strict=True))
-            hyperparameters = dict(spec.hyperparameters.get(agent, {}))
+            types = _hyperparameter_types(agent)
+            fixed = spec.hyperparameters.get(agent, {})
+            hyperparameters = {n: _typed(v, types.get(n, "")) for n, v in fixed.items()}
             env_fields = {}
             for name, value in settings:
                 if name in ENV_AXES:
                     env_fields[name] = _typed(value, _ENV_TYPES[name])
                     continue
                 parameter = name.rpartition(".")[2]
-                value = _typed(value, _hyperparameter_types(agent)[parameter])
+                value = _typed(value, types[parameter])
                 if any(other.rpartition(".")[2] == parameter for other, _ in settings if other != name):
                     raise CrawlerError(f"two grid axes set {agent}'s {parameter}: keep one")
                 hyperparameters[parameter] = value
             env = dataclasses.replace(spec.env, **env_fields)
             shown = " ".join(f"{n.rpartition('.')[2]}={_shown(v)}" for n, v in settings if len(spec.axes[n]) > 1)
             found.append(Configuration(f"{agent} {shown}".strip(), agent, settings, hyperparameters, env))
+    _check_distinct(found)
     return found
+
+
+def _check_distinct(found: list[Configuration]) -> None:
+    """Two configurations that would run the same cells (1 and 1.0 of a float), or that share a label."""
+    seen: dict[str, str] = {}
+    labels: set[str] = set()
+    for configuration in found:
+        key = json.dumps(
+            [configuration.agent, configuration.hyperparameters, configuration.env.identity()],
+            sort_keys=True,
+            default=list,
+        )
+        if key in seen:
+            raise CrawlerError(
+                f"{configuration.label} and {seen[key]} are the same configuration: a grid axis repeats a value"
+            )
+        if configuration.label in labels:
+            raise CrawlerError(
+                f"two configurations are both labelled {configuration.label!r}: their values differ beyond 6 digits"
+            )
+        seen[key] = configuration.label
+        labels.add(configuration.label)
 
 
 def _applies(name: str, agent: str) -> bool:
@@ -269,23 +296,27 @@ def run_sweep(
     found: Sequence[Configuration] | None = None,
     on_result: Callable[[SeedResult], None] | None = None,
     on_retry: Callable[[int], None] | None = None,
+    on_start: Callable[[int, int], None] | None = None,
 ) -> SweepResult:
     """Run every cell of `found` (default: the grid's configurations) × `spec.seeds` not in `table` yet.
 
     Each finished cell is appended to `table` here, in the parent, as it arrives; a stop or a failure leaves
     every finished cell in the table, so the same call goes on where it stopped. `yardstick_of(env)` gives
-    each robot's optimal speed (the oracle), asked once per distinct robot.
+    each robot's optimal speed (the oracle), asked once per distinct robot. `on_start(to_run, in_table)` is
+    called once the cells still to run are known.
     """
     found = list(found) if found is not None else configurations(spec)
     check_configurations(found, spec)
     cells = [(c, c.run_config(spec, seed)) for c in found for seed in spec.seeds]
     yardsticks: dict[str, float] = {}
     for _, config in cells:
-        key = json.dumps(config.env.identity(), sort_keys=True, default=list)
-        if key not in yardsticks:
-            yardsticks[key] = yardstick_of(config.env)
-    ids = [cell_id(config, spec.threshold) for _, config in cells]
+        if _robot_key(config.env) not in yardsticks:
+            yardsticks[_robot_key(config.env)] = yardstick_of(config.env)
+    cell_yardsticks = [yardsticks[_robot_key(config.env)] for _, config in cells]
+    ids = [cell_id(config, spec.threshold, y) for (_, config), y in zip(cells, cell_yardsticks, strict=True)]
     waiting = [i for i, key in enumerate(ids) if key not in table.results]
+    if on_start is not None:
+        on_start(len(waiting), len(cells) - len(waiting))
 
     def keep(position: int, result: SeedResult) -> None:
         result.label = cells[waiting[position]][0].label
@@ -293,16 +324,16 @@ def run_sweep(
         if on_result is not None:
             on_result(result)
 
-    arguments = []
-    for i in waiting:
-        config = cells[i][1]
-        yardstick = yardsticks[json.dumps(config.env.identity(), sort_keys=True, default=list)]
-        arguments.append((config, yardstick, spec.threshold))
+    arguments = [(cells[i][1], cell_yardsticks[i], spec.threshold) for i in waiting]
     run_tasks(run_cell, arguments, backend, keep, on_retry)
     results = [table.results[key] for key in ids]
     for (configuration, _), result in zip(cells, results, strict=True):
         result.label = configuration.label  # a table row keeps the label of the sweep that ran it
     return SweepResult(spec, found, results, resumed=len(cells) - len(waiting))
+
+
+def _robot_key(env: EnvConfig) -> str:
+    return json.dumps(env.identity(), sort_keys=True, default=list)
 
 
 # --- tuning ---
@@ -321,7 +352,14 @@ def tuning_score(summary: AgentSummary) -> tuple[float, float]:
     return (summary.stable_median, summary.regret_median)
 
 
-def check_equal_budget(found: Sequence[Configuration]) -> dict[str, int]:
+def check_equal_budget(found: Sequence[Configuration], spec: SweepSpec) -> dict[str, int]:
+    """Each agent's number of configurations, which --tune needs equal, on one robot; else a `CrawlerError`."""
+    robots = [name for name, values in spec.axes.items() if name in ENV_AXES and len(values) > 1]
+    if robots:
+        raise CrawlerError(
+            f"--tune compares agents on one robot, but the grid varies {', '.join(robots)}: tune once per robot "
+            "(each with its --output-dir), or sweep the robots without --tune"
+        )
     counts: dict[str, int] = {}
     for configuration in found:
         counts[configuration.agent] = counts.get(configuration.agent, 0) + 1
@@ -341,22 +379,23 @@ def tune(
     backend: Backend,
     yardstick_of: YardstickOf,
     on_result: Callable[[SeedResult], None] | None = None,
-    on_stage: Callable[[str, int], None] | None = None,
+    on_stage: Callable[[str], None] | None = None,
     on_retry: Callable[[int], None] | None = None,
+    on_start: Callable[[int, int], None] | None = None,
 ) -> TuneResult:
     """Sweep the grid on `tuning_seeds`, choose each agent's best configuration (`tuning_score`), then run the
-    chosen ones on `spec.seeds`, which must not overlap the tuning seeds. `on_stage(name, cells)` announces
-    each stage."""
+    chosen ones on `spec.seeds`, which must not overlap the tuning seeds. `on_stage(name)` announces each
+    stage; the other callbacks are `run_sweep`'s."""
     overlap = sorted(set(tuning_seeds) & set(spec.seeds))
     if overlap:
         raise CrawlerError(f"the fresh seeds must not include tuning seeds (both have {overlap[:5]})")
     tuning_spec = dataclasses.replace(spec, seeds=list(tuning_seeds))
     found = configurations(tuning_spec)
-    counts = check_equal_budget(found)
+    counts = check_equal_budget(found, spec)
     check_configurations(found, spec)
     if on_stage:
-        on_stage("tuning", len(found) * len(tuning_seeds))
-    tuning = run_sweep(tuning_spec, table, backend, yardstick_of, found, on_result, on_retry)
+        on_stage("tuning")
+    tuning = run_sweep(tuning_spec, table, backend, yardstick_of, found, on_result, on_retry, on_start)
     summaries = {s.label: s for s in tuning.comparison().summaries}
     chosen: dict[str, Configuration] = {}
     for configuration in found:  # the first of equal scores wins: the grid's order decides ties
@@ -364,7 +403,7 @@ def tune(
         if best is None or tuning_score(summaries[configuration.label]) < tuning_score(summaries[best.label]):
             chosen[configuration.agent] = configuration
     if on_stage:
-        on_stage("fresh seeds", len(chosen) * len(spec.seeds))
-    fresh = run_sweep(spec, table, backend, yardstick_of, list(chosen.values()), on_result, on_retry)
+        on_stage("fresh seeds")
+    fresh = run_sweep(spec, table, backend, yardstick_of, list(chosen.values()), on_result, on_retry, on_start)
     budget = {agent: n * len(tuning_seeds) * spec.decisions for agent, n in counts.items()}
     return TuneResult(tuning, chosen, fresh, budget)

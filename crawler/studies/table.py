@@ -28,7 +28,7 @@ from crawler.studies.cells import SeedResult
 
 TABLE_FILE = "results.csv"
 COLUMNS = [
-    "cell_id",  # hash of the configuration, seed and threshold: what makes two rows the same cell
+    "cell_id",  # hash of the configuration, seed, threshold and yardstick: what makes two rows the same cell
     "label",
     "agent",
     "seed",
@@ -54,10 +54,12 @@ COLUMNS = [
 ]
 
 
-def cell_id(config: RunConfig, threshold: float) -> str:
-    """The cell's identity: every field of its run and the threshold its stability is measured at. Fields at
-    their defaults are left out, so a field added later (at its default) keeps the ids of a table's cells."""
-    text = json.dumps({"run": _changed_fields(config), "threshold": threshold}, sort_keys=True, default=list)
+def cell_id(config: RunConfig, threshold: float, yardstick: float) -> str:
+    """The cell's identity: every field of its run, and the threshold and yardstick it is measured against (a
+    yardstick the oracle has since improved makes new cells). Fields at their defaults are left out, so a field
+    added later (at its default) keeps the ids of a table's cells; a changed default reuses the old rows."""
+    identity = {"run": _changed_fields(config), "threshold": float(threshold), "yardstick": float(yardstick)}
+    text = json.dumps(identity, sort_keys=True, default=list)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -92,7 +94,7 @@ def table_row(result: SeedResult, threshold: float, worker: str = "") -> list[st
         "reward": result.curve_reward.tolist(),
     }
     return [
-        cell_id(config, threshold),
+        cell_id(config, threshold, result.yardstick),
         result.label,
         result.agent,
         str(result.seed),
@@ -177,7 +179,7 @@ class ResultsTable:
 
     def append(self, result: SeedResult, threshold: float) -> bool:
         """Add a finished cell (one fsynced write); False, and nothing written, if the table holds it already."""
-        key = cell_id(result.config, threshold)  # type: ignore[arg-type]
+        key = cell_id(result.config, threshold, result.yardstick)  # type: ignore[arg-type]
         if key in self.results:
             return False
         append_text(self.path, _csv_text([table_row(result, threshold, self.worker)], header=False))
@@ -214,7 +216,7 @@ def _result_of(row: dict[str, str], where: str) -> tuple[str, SeedResult]:
             label=row["label"],
             config=config,
         )
-        key = cell_id(config, float(row["threshold_fraction"]))
+        key = cell_id(config, float(row["threshold_fraction"]), result.yardstick)
     except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
         raise CrawlerError(f"{where}: a damaged row ({type(exc).__name__}: {exc}); mend or remove it") from None
     if key != row["cell_id"] or (result.agent, result.seed, result.decisions) != (
