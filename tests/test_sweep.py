@@ -152,19 +152,21 @@ def test_the_local_pool_and_ray_give_identical_cells() -> None:
     assert {r.yardstick for r in serial.results} == {0.8 * YARDSTICK, YARDSTICK}  # each robot its own
 
 
-def test_sigterm_stops_a_ray_sweep_with_143_and_keeps_the_table(tmp_path: Path) -> None:
-    # ray.init installs a SIGTERM handler of its own (exit 15): the backend puts ours back.
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_stop_ends_a_ray_sweep_with_130_or_143_and_keeps_the_table(tmp_path: Path, signum: int, code: int) -> None:
+    # ray.init installs a SIGTERM handler of its own (exit 15), and Ray calls Python's handlers inside its C++
+    # wait, where an exception breaks it (a SystemError traceback): the backend defers stops around both.
     output = tmp_path / "sweep"
     endless = [*SLOW_CELLS, "--decisions", "1000000"]  # still training when the signal comes, however fast
     process = _sweep_process(*endless, "--backend", "ray", "--jobs", "2", "--output-dir", str(output), cwd=tmp_path)
     try:
         _wait(lambda: (output / "results.csv").exists(), 120, process, "the results table")
         time.sleep(6.0)  # ray.init, then into the first cells
-        process.send_signal(signal.SIGTERM)
+        process.send_signal(signum)
         _, stderr = process.communicate(timeout=60)
     finally:
         process.kill()
-    assert process.returncode == 143, stderr
+    assert process.returncode == code, stderr
     assert "Traceback" not in stderr and "rerun the same command to go on" in stderr
 
 

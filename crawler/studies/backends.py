@@ -18,6 +18,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
 
+from crawler import stopping
 from crawler.errors import CrawlerError
 
 BACKENDS = ("local", "ray")
@@ -190,27 +191,31 @@ def _run_ray(task: Task, arguments: Sequence[tuple], backend: Backend, on_result
         options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "logging_level": "ERROR"}
         if backend.address is None:
             options["num_cpus"] = backend.jobs
-        # ray.init installs its own SIGTERM handler (sys.exit(15)): ours must stay, so a stop exits 143.
-        handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        # ray.init installs its own SIGTERM handler (sys.exit(15)); leaving `stops_deferred` puts ours back, so a
+        # stop exits 143. A stop during start-up is raised once Ray is up (and then shut down).
         try:
-            ray.init(address=backend.address, **options)
+            with stopping.stops_deferred():
+                ray.init(address=backend.address, **options)
+        except SystemExit:  # Ray's own SIGTERM handler, while it starts: stop what it started, then as ours
+            ray.shutdown()
+            raise stopping.Stopped(signal.SIGTERM) from None
         except (ConnectionError, RuntimeError, ValueError) as exc:
             where = backend.address or "a local Ray"
             raise CrawlerError(f"could not start or join {where}: {str(exc).splitlines()[0]}") from None
-        finally:
-            for signum, handler in handlers.items():
-                if handler is not None:
-                    signal.signal(signum, handler)
     pending: list[Any] = []
     try:
+        stopping.raise_if_stopped()
         remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1, retry_exceptions=False)(task)
         references = {remote.remote(*values): index for index, values in enumerate(arguments)}
         pending = list(references)
-        while pending:
-            # A short timeout, so a stop signal's handler runs here, in Python, within half a second.
-            done, pending = ray.wait(pending, num_returns=1, timeout=0.5)
-            for reference in done:
-                on_result(references[reference], _ray_result(ray, reference, references[reference]))
+        # Ray runs Python signal handlers inside its C++ wait, where an exception of ours breaks it: a stop only
+        # sets a flag there, read between short waits.
+        with stopping.stops_deferred():
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1, timeout=0.5)
+                stopping.raise_if_stopped()
+                for reference in done:
+                    on_result(references[reference], _ray_result(ray, reference, references[reference]))
     except BaseException:
         for reference in pending:
             ray.cancel(reference, force=True)
