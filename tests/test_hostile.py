@@ -5,13 +5,14 @@ with a timeout, and expects exit code 2 (130 / 143 when it was sent SIGINT / SIG
 at most 3 non-empty lines on stderr, never a "Traceback", and a run folder's previous checkpoint byte-identical.
 One small base run is trained per module; a case that changes a run folder works on a copy of it.
 
-The cases, by section (what is hostile):
+The 168 cases, by section (what is hostile):
 
 - A (46) checkpoint metadata and arrays that lie: 23 rewritten checkpoints × (`train --resume`, `replay`), 7 of
   them values that pass the schema (NaN counters, 1e308 values, negative or overflowing counts, no legal action,
   a 1e100 RNG state, 100k-deep JSON), 3 a history chunk that does not fit (an unaligned or negative start, a
   NaN sum).
-- B (20) config.json that lies: 12 documents under `train --resume`, 8 of them also under `replay`.
+- B (34) config.json that lies: 12 documents under `train --resume`, 8 of them also under `replay`, and 14
+  damaged files given to `train --config` (a lying `effective` among them).
 - C (10) sizes that cannot be allocated or run: decisions, eval warm-up / decisions, walk length, bucket counts,
   a 2.5e11-step decision, 1e12 demo cycles.
 - D (4) hyperparameters whose products overflow float64.

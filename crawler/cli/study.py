@@ -107,25 +107,33 @@ def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any, Any]:
     return output, ResultsTable(output / TABLE_FILE), lock
 
 
-def yardstick_solver(console: Any, base: EnvConfig) -> Callable[[EnvConfig], float]:
-    """The oracle's yardstick of each robot, solved once (and cached on disk), printed as it is found."""
+def yardstick_solver(console: Any, base: EnvConfig, announce: bool = True) -> Callable[[EnvConfig], float]:
+    """The oracle's yardstick of each robot (solved once and cached on disk), with a progress bar while it is
+    solved, named by how the robot differs from `base`; `announce` prints each one as it is found."""
     from crawler.oracle import solve_oracle
 
     unit, scale = base.shown_unit
 
     def yardstick_of(env: EnvConfig) -> float:
         changed = [
-            f"{f.name}={getattr(env, f.name)}"
+            f"{f.name}={_shown(getattr(env, f.name))}"
             for f in dataclasses.fields(env)
             if getattr(env, f.name) != getattr(base, f.name)
         ]
         where = f" ({', '.join(changed)})" if changed else ""
         with phase_progress(f"solving the optimal gait{where}") as on_progress:
             oracle = solve_oracle(env, on_progress=on_progress)
-        console.print(f"yardstick{where} (optimal gait, executed): {oracle.yardstick * scale:.3f} {unit} per decision")
+        if announce:
+            console.print(
+                f"yardstick{where} (optimal gait, executed): {oracle.yardstick * scale:.3f} {unit} per decision"
+            )
         return oracle.yardstick
 
     return yardstick_of
+
+
+def _shown(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 class CellProgress:

@@ -15,8 +15,7 @@ from typing import Any
 import numpy as np
 
 from crawler.atomic import write_text_atomically
-from crawler.cli import flags
-from crawler.cli.console import phase_progress
+from crawler.cli import flags, study
 from crawler.envs import EnvConfig
 from crawler.studies.transfer import DEFAULT_FRICTIONS, DEFAULT_MASSES
 
@@ -108,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
                 args.friction,
                 args.mass,
                 description=walker.description,
-                yardstick_of=_solved_yardstick,
+                yardstick_of=study.yardstick_solver(None, EnvConfig(), announce=False),
                 on_cell=partial(_print_cell, walker),
             )
         )
@@ -124,14 +123,6 @@ def run(args: argparse.Namespace) -> int:
     if write_above_yardstick(tables, output / "above_yardstick.json"):
         print(f"gaits above a yardstick: {output / 'above_yardstick.json'}")
     return 0
-
-
-def _solved_yardstick(env: Any) -> float:
-    from crawler.oracle import solve_oracle
-
-    what = f"friction × {env.friction_scale:g}, mass × {env.mass_scale:g}"
-    with phase_progress(f"solving the optimal gait for {what}") as on_progress:
-        return solve_oracle(env, on_progress=on_progress).yardstick
 
 
 @dataclass(frozen=True)
