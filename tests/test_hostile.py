@@ -5,7 +5,7 @@ with a timeout, and expects exit code 2 (130 / 143 when it was sent SIGINT / SIG
 at most 3 non-empty lines on stderr, never a "Traceback", and a run folder's previous checkpoint byte-identical.
 One small base run is trained per module; a case that changes a run folder works on a copy of it.
 
-The 168 cases, by section (what is hostile):
+The 169 cases, by section (what is hostile):
 
 - A (46) checkpoint metadata and arrays that lie: 23 rewritten checkpoints × (`train --resume`, `replay`), 7 of
   them values that pass the schema (NaN counters, 1e308 values, negative or overflowing counts, no legal action,
@@ -23,8 +23,8 @@ The 168 cases, by section (what is hostile):
   damaged oracle cache (7 kinds, must re-solve: exit 0), an orphan temporary checkpoint (exit 0, removed).
 - H (8) two writers on one run folder: 5 races of two new runs, 3 races of two resumes; one wins, one exits 2.
 - I (8) empty strings for names and paths, and an existing system folder as an output folder.
-- J (11) `transfer` of what is no run (no folder, no config.json, a junk checkpoint), scales that are no
-  positive numbers or no list, and output folders it cannot make.
+- J (12) `transfer` of what is no run (no folder, no config.json, a junk checkpoint, a study without finished
+  cells), scales that are no positive numbers or no list, and output folders it cannot make.
 - review (5) found by a reviewer: a planted `.lock` symlink, replay bounds and output folder, `--jobs 100000`,
   a config that disagrees with its checkpoint, SIGTERM to a serial compare.
 """
@@ -873,7 +873,16 @@ def _junk_checkpoint(run: Path) -> Path:
     return run
 
 
+def _empty_study(tmp: Path) -> Path:
+    from crawler.studies.table import ResultsTable
+
+    (tmp / "study").mkdir()
+    ResultsTable(tmp / "study" / "results.csv")  # a header, no finished cell
+    return tmp / "study"
+
+
 TRANSFER_CASES: dict[str, Callable[[Path, Path], list[object]]] = {
+    "empty-study": lambda run, tmp: ["transfer", _empty_study(tmp)],
     "not-a-run-folder": lambda run, tmp: ["transfer", tmp],
     "no-such-folder": lambda run, tmp: ["transfer", tmp / "missing"],
     "corrupt-checkpoint": lambda run, tmp: ["transfer", _junk_checkpoint(run)],

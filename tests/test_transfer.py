@@ -161,3 +161,23 @@ def test_transfer_command_compares_two_runs_against_the_oracle_on_each_variant(
         assert main(["replay", str(runs["nominal"]), "--decisions", "30", "--output", str(recording), *variant]) == 0
         speeds.append(next(line for line in capsys.readouterr().out.splitlines() if line.startswith("replayed")))
     assert speeds[0] != speeds[1]
+
+
+def test_transfer_of_a_study_shows_each_configuration_as_the_median_over_its_seeds(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    study = tmp_path / "study"
+    args = ["compare", "--agents", "qlearning", "--seeds", "3", "--decisions", "300", "--jobs", "1"]
+    assert main([*args, "--arm-buckets", "5", "--hand-buckets", "7", "--output-dir", str(study)]) == 0
+    output = tmp_path / "out"
+    code = main(["transfer", str(study), "--friction", "0.75,1", "--mass", "1", "--output-dir", str(output)])
+    assert code == 0, capsys.readouterr().err
+    with open(output / "transfer.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert sorted({row["run"] for row in rows}) == ["study seed 0", "study seed 1", "study seed 2"]
+    markdown = (output / "transfer.md").read_text()
+    assert "the median over 3 seeds (0–2) of qlearning" in markdown
+    for friction in ("0.75", "1.0"):
+        fractions = sorted(float(row["fraction_of_optimal"]) for row in rows if row["friction_scale"] == friction)
+        shown = f"| × {float(friction):g} | {round(100 * fractions[1])} % |"  # the middle one of three seeds
+        assert shown in markdown, markdown

@@ -1,5 +1,6 @@
 """`crawler transfer`: learned gaits on friction × mass variants of their robot, each against that variant's
-optimum; writes transfer.csv, transfer.md and transfer.png."""
+optimum; writes transfer.csv (every run and seed), transfer.md and transfer.png (a study's configurations as the
+median over their seeds)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import numpy as np
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags, study
 from crawler.envs import EnvConfig
+from crawler.envs.gaits import Gait
 from crawler.studies.transfer import DEFAULT_FRICTIONS, DEFAULT_MASSES
 
 
@@ -51,8 +53,9 @@ def add_parser(commands: Any) -> None:
         metavar="RUN_DIR",
         nargs="+",
         type=flags.text,
-        help="run folders written by crawler train, side by side in the tables (e.g. one trained on the nominal "
-        "robot, one with --randomise-friction / --randomise-mass)",
+        help="run folders written by crawler train, or study folders of crawler compare / sweep (each of their "
+        "configurations shown as the median over its seeds), side by side in the tables (e.g. one trained on "
+        "the nominal robot, one with --randomise-friction / --randomise-mass)",
     )
     for name, default, what in (
         ("--friction", DEFAULT_FRICTIONS, "friction scales (rows)"),
@@ -81,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from crawler.runs import RunFolder
-    from crawler.studies.transfer import check_grid, transfer_table
+    from crawler.studies.transfer import check_grid, median_table, transfer_table
     from crawler.studies.transfer_reports import (
         above_yardstick_lines,
         transfer_figure,
@@ -91,30 +94,34 @@ def run(args: argparse.Namespace) -> int:
         write_csv,
     )
 
-    walkers = [_learned_gait(Path(path), args.run_dirs) for path in args.run_dirs]
-    for walker in walkers:  # every error a user can make, before a folder is made or an oracle solved
-        check_grid(walker.env, args.friction, args.mass)
+    groups = [group for path in args.run_dirs for group in _learned_gaits(Path(path), args.run_dirs)]
+    for group in groups:  # every error a user can make, before a folder is made or an oracle solved
+        check_grid(group.walkers[0].env, args.friction, args.mass)
     output = Path(args.output_dir) if args.output_dir else Path("logs") / f"transfer-{time.strftime('%Y%m%d-%H%M%S')}"
     RunFolder.create(output, hint="pick another --output-dir")
 
-    tables = []
-    for walker in walkers:
-        tables.append(
+    yardstick_of = study.yardstick_solver(None, EnvConfig(), announce=False)
+    tables, shown = [], []  # every run's (or seed's) table; what the reports show (a study's medians)
+    for group in groups:
+        mine = [
             transfer_table(
                 walker.label,
                 walker.env,
-                walker.policy,
+                walker.walker,
                 args.friction,
                 args.mass,
                 description=walker.description,
-                yardstick_of=study.yardstick_solver(None, EnvConfig(), announce=False),
+                yardstick_of=yardstick_of,
                 on_cell=partial(_print_cell, walker),
             )
-        )
+            for walker in group.walkers
+        ]
+        tables += mine
+        shown.append(mine[0] if len(mine) == 1 else median_table(group.label, group.description, mine))
     write_csv(tables, output / "transfer.csv")
-    write_text_atomically(output / "transfer.md", transfer_markdown(tables))
-    transfer_figure(tables).savefig(output / "transfer.png", dpi=110)
-    Console().print(transfer_rich_table(tables))
+    write_text_atomically(output / "transfer.md", transfer_markdown(shown, tables))
+    transfer_figure(shown).savefig(output / "transfer.png", dpi=110)
+    Console().print(transfer_rich_table(shown))
     for line in above_yardstick_lines(tables):  # one line each, never wrapped, so a log shows it whole
         print(f"warning: {line.replace('`', '')}", file=sys.stderr)
     print(f"per-variant results: {output / 'transfer.csv'}")
@@ -127,12 +134,22 @@ def run(args: argparse.Namespace) -> int:
 
 @dataclass(frozen=True)
 class LearnedGait:
-    """A run folder's final greedy policy and its robot, with a label and a description for the tables."""
+    """A run's final greedy policy (or a study cell's final gait) and its robot, with a label and a description
+    for the tables."""
 
     label: str
     description: str
     env: EnvConfig
-    policy: np.ndarray
+    walker: np.ndarray | Gait
+
+
+@dataclass(frozen=True)
+class GaitGroup:
+    """What one row of the reports shows: one run, or every seed of one configuration of a study (its median)."""
+
+    label: str
+    description: str
+    walkers: list[LearnedGait]
 
 
 def _print_cell(walker: LearnedGait, cell: Any, done: int, total: int) -> None:
@@ -147,17 +164,61 @@ def _print_cell(walker: LearnedGait, cell: Any, done: int, total: int) -> None:
     )
 
 
-def _learned_gait(path: Path, given: list[str]) -> LearnedGait:
-    """The run in `path` as the tables show it (labelled by its folder's name, its path if names repeat)."""
+def _learned_gaits(path: Path, given: list[str]) -> list[GaitGroup]:
+    """The run in `path`, or every configuration of the study (`crawler compare` or `sweep`) in `path`,
+    labelled by the folder's name (its path if names repeat)."""
     from crawler.runs import load_run
+    from crawler.studies.table import TABLE_FILE, ResultsTable
 
+    names = [Path(other).name for other in given]
+    label = path.name if path.name and names.count(path.name) == 1 else str(path)
+    if (path / TABLE_FILE).is_file() and not (path / "config.json").exists():
+        return _study_groups(label, ResultsTable(path / TABLE_FILE), path)
     run = load_run(path)
     try:
         policy, config, decision = run.greedy_policy(), run.config, run.decision
     finally:
         run.close()
-    names = [Path(other).name for other in given]
-    label = path.name if path.name and names.count(path.name) == 1 else str(path)
+    description = f"{config.agent}, {decision:,} decisions, seed {config.seed}, trained {_training_text(config)}"
+    walker = LearnedGait(label, description, config.env, policy)
+    return [GaitGroup(label, description, [walker])]
+
+
+def _study_groups(label: str, table: Any, path: Path) -> list[GaitGroup]:
+    """One group per configuration of a study's table: each seed's final gait (the loop its greedy policy
+    settled into, which is the same on every variant of the robot)."""
+    from crawler.errors import CrawlerError
+
+    by_configuration: dict[str, list[Any]] = {}
+    for result in table.results.values():
+        by_configuration.setdefault(result.label, []).append(result)
+    if not by_configuration:
+        raise CrawlerError(f"{path} holds a results table without finished cells: nothing to transfer")
+    groups = []
+    for configuration, results in by_configuration.items():
+        results.sort(key=lambda r: r.seed)
+        name = label if len(by_configuration) == 1 else f"{label}: {configuration}"
+        walkers = [
+            LearnedGait(
+                f"{name} seed {r.seed}",
+                f"{r.agent}, {r.decisions:,} decisions, seed {r.seed}, trained {_training_text(r.config)}",
+                r.config.env,
+                Gait.from_json(r.final_gait, f"{path}: {configuration} seed {r.seed}'s final gait"),
+            )
+            for r in results
+        ]
+        seeds = [r.seed for r in results]
+        first = results[0]
+        description = (
+            f"the median over {len(results)} seeds ({seeds[0]}–{seeds[-1]}) of {first.agent}, {first.decisions:,} "
+            f"decisions, trained {_training_text(first.config)}"
+        )
+        groups.append(GaitGroup(name, description, walkers))
+    return groups
+
+
+def _training_text(config: Any) -> str:
+    """How a run was trained: on which robot, and the randomisation of its friction and mass."""
     robot = config.env
     if config.randomised:
         ranges = [
@@ -172,5 +233,4 @@ def _learned_gait(path: Path, given: list[str]) -> LearnedGait:
         trained = "on one robot"
     if (robot.friction_scale, robot.mass_scale) != (1.0, 1.0):
         trained += f" (its scales: friction × {robot.friction_scale:g}, mass × {robot.mass_scale:g})"
-    description = f"{config.agent}, {decision:,} decisions, seed {config.seed}, trained {trained}"
-    return LearnedGait(label, description, robot, policy)
+    return trained

@@ -168,3 +168,17 @@ def transfer_table(
             if on_cell is not None:
                 on_cell(cells[-1], len(cells), len(frictions) * len(masses))
     return TransferTable(label, description, env, frictions, masses, cells)
+
+
+def median_table(label: str, description: str, tables: Sequence[TransferTable]) -> TransferTable:
+    """Many seeds' tables as one: on each variant, the seed whose gait speed is the median (the lower of the
+    two middle ones for an even count), so every cell is a gait that ran. A cell is above its yardstick only if
+    that seed's is; the seeds' own tables say which of them were."""
+    if not tables:
+        raise CrawlerError(f"{label}: no seeds to take the median of")
+    first = tables[0]
+    cells = []
+    for index in range(len(first.cells)):
+        ranked = sorted((table.cells[index] for table in tables), key=lambda cell: cell.gait_speed)
+        cells.append(ranked[(len(ranked) - 1) // 2])
+    return TransferTable(label, description, first.env, first.frictions, first.masses, cells)

@@ -101,8 +101,9 @@ def above_yardstick_lines(tables: Sequence[TransferTable]) -> list[str]:
     return lines
 
 
-def transfer_markdown(tables: Sequence[TransferTable]) -> str:
-    """The tables as Markdown: % of each variant's optimum, the yardsticks, what was run, and any warning."""
+def transfer_markdown(tables: Sequence[TransferTable], seed_tables: Sequence[TransferTable] | None = None) -> str:
+    """The tables as Markdown: % of each variant's optimum, the yardsticks, what was run, and any warning
+    (from `seed_tables`, every seed's own, when `tables` hold medians over seeds)."""
     headers = _headers(tables)
     rule = "|" + "|".join(["---"] + ["---:"] * (len(headers) - 1)) + "|"
 
@@ -120,7 +121,7 @@ def transfer_markdown(tables: Sequence[TransferTable]) -> str:
         "loop the greedy policy settles into from the middle state, run on each variant over the yardstick's "
         "steady window.",
     ]
-    warnings = above_yardstick_lines(tables)
+    warnings = above_yardstick_lines(seed_tables or tables)
     if warnings:
         lines[-1] += f" {ABOVE_MARK} marks a gait faster than the variant's yardstick."
         lines += ["", *(f"**Warning: {line}**" for line in warnings)]
