@@ -176,7 +176,7 @@ def test_transfer_of_a_study_shows_each_configuration_as_the_median_over_its_see
         rows = list(csv.DictReader(handle))
     assert sorted({row["run"] for row in rows}) == ["study seed 0", "study seed 1", "study seed 2"]
     markdown = (output / "transfer.md").read_text()
-    assert "the median over 3 seeds (0–2) of qlearning" in markdown
+    assert "`study, median of 3 seeds`: the median over 3 seeds (0–2) of qlearning" in markdown
     for friction in ("0.75", "1.0"):
         fractions = sorted(float(row["fraction_of_optimal"]) for row in rows if row["friction_scale"] == friction)
         shown = f"| × {float(friction):g} | {round(100 * fractions[1])} % |"  # the middle one of three seeds

@@ -213,7 +213,7 @@ def _study_groups(label: str, table: Any, path: Path) -> list[GaitGroup]:
             f"the median over {len(results)} seeds ({seeds[0]}–{seeds[-1]}) of {first.agent}, {first.decisions:,} "
             f"decisions, trained {_training_text(first.config)}"
         )
-        groups.append(GaitGroup(name, description, walkers))
+        groups.append(GaitGroup(f"{name}, median of {len(results)} seeds", description, walkers))
     return groups
 
 
