@@ -138,3 +138,22 @@ def test_the_readme_python_example_runs_as_written(tmp_path: Path) -> None:
     run, policy = namespace["run"], namespace["policy"]
     assert run.decision == 500 and run.evaluations[-1].greedy_speed > 0.005  # rmax crawls within 500 decisions
     assert policy.shape == (117,) and isinstance(namespace["finished"], crawler.runs.TrainingRun)
+
+
+def test_the_readme_study_example_runs_as_written(tmp_path: Path) -> None:
+    readme = (ROOT / "README.md").read_text()
+    code = readme.split("Studies from Python", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    small = "seeds=list(range(5)), decisions=5000"
+    assert small in code
+    script = tmp_path / "study.py"
+    script.write_text(code.replace(small, "seeds=[0], decisions=200"))  # the same calls, a smaller study
+    result = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    labels = [line.split(" ")[:2] for line in result.stdout.splitlines()]
+    assert labels == [
+        ["qlearning", "gamma=0.9"],
+        ["qlearning", "gamma=0.99"],
+        ["explore", "gamma=0.9"],
+        ["explore", "gamma=0.99"],
+    ]
+    assert (tmp_path / "logs" / "my-sweep" / "results.csv").is_file()

@@ -331,3 +331,16 @@ def test_one_writer_per_sweep_folder(tmp_path: Path, capsys: pytest.CaptureFixtu
     finally:
         held.release()
     assert code == 2 and "in use by another crawler" in capsys.readouterr().err
+
+
+def test_a_script_without_a_main_guard_gets_told_why_its_workers_die(tmp_path: Path) -> None:
+    # Spawned workers import the script again, which starts the pool again inside them: they die at once.
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        "from crawler.envs import EnvConfig\n"
+        "from crawler.studies import Backend, ResultsTable, SweepSpec, run_sweep\n"
+        "spec = SweepSpec({'agent': ['qlearning']}, [0, 1], 100, env=EnvConfig(arm_buckets=5, hand_buckets=7))\n"
+        "run_sweep(spec, ResultsTable('t/results.csv'), Backend('local', 2), lambda env: 0.01)\n"
+    )
+    result = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert result.returncode != 0 and 'if __name__ == "__main__"' in result.stderr.splitlines()[-1]

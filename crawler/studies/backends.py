@@ -121,13 +121,20 @@ def _run_pool(
     (an attempt is charged to each cell that had started), so each cell's result arrives exactly once."""
     attempts = [0] * len(arguments)
     waiting = list(range(len(arguments)))
-    for _ in range(MAX_ATTEMPTS * len(arguments)):  # every round that fails charges some cell an attempt
+    idle_rounds = 0  # pools in a row whose workers died before any cell started
+    while waiting:
+        charged = sum(attempts)
         waiting = _pool_round(task, arguments, jobs, waiting, attempts, on_result)
         if not waiting:
             return
+        idle_rounds = idle_rounds + 1 if sum(attempts) == charged else 0
+        if idle_rounds >= MAX_ATTEMPTS:
+            raise CrawlerError(
+                "the worker processes die before any cell starts (a script that runs a study must start it under "
+                'if __name__ == "__main__":, since the workers are spawned); the finished cells are kept'
+            )
         if on_retry is not None:
             on_retry(len(waiting))
-    raise CrawlerError("the worker processes keep dying before any cell starts; the finished cells are kept")
 
 
 def _pool_round(

@@ -142,14 +142,18 @@ class ResultsTable:
     """The append-only table of one study folder.
 
     Args:
-        path: the CSV file; created with its header if missing. A partial last line (a crash mid-append) is
-            cut off when the table is opened, since that cell's result never counted.
+        path: the CSV file; created with its header (and its folder) if missing. A partial last line (a crash
+            mid-append) is cut off when the table is opened, since that cell's result never counted.
     """
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         self.worker = f"{platform.node()}:{os.getpid()}"
         if not self.path.exists():
+            try:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise CrawlerError(f"cannot write {self.path}: {exc.strerror or exc}") from None
             write_text_atomically(self.path, _csv_text([], header=True))
         self._cut_partial_line()
         self.results: dict[str, SeedResult] = self._read()
