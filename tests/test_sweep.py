@@ -19,8 +19,9 @@ from crawler.cli import main
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 from crawler.studies.backends import Backend
-from crawler.studies.sweep import SweepSpec, configurations, read_grid_file, run_sweep, tune
+from crawler.studies.sweep import SweepSpec, configurations, read_grid_file, run_sweep
 from crawler.studies.table import ResultsTable
+from crawler.studies.tuning import tune
 
 SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)
 SMALL = ["--arm-buckets", "5", "--hand-buckets", "7"]

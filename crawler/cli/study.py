@@ -235,8 +235,9 @@ def run_study(args: argparse.Namespace, spec: Any, what: str, tuning_seeds: list
     from rich.console import Console
 
     from crawler.stopping import Stopped
-    from crawler.studies.sweep import check_configurations, check_equal_budget, configurations, run_sweep, tune
+    from crawler.studies.sweep import check_configurations, configurations, run_sweep
     from crawler.studies.sweep_reports import plot_sensitivity, tuning_markdown, varying_axes
+    from crawler.studies.tuning import check_equal_budget, tune
 
     console = Console(stderr=True)
     backend = backend_of(args)

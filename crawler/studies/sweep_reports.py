@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from crawler.studies.reports import summary_markdown
-from crawler.studies.sweep import SweepResult, TuneResult
+from crawler.studies.sweep import SweepResult
+from crawler.studies.tuning import TuneResult
 
 
 def varying_axes(result: SweepResult, agent: str) -> list[str]:
