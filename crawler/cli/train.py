@@ -114,7 +114,7 @@ def _yardstick(config: Any) -> float:
 
 def summary_lines(result: Any) -> list[str]:
     """What a finished or stopped session tells the user: speed, first gait, regret, files, what to do next."""
-    from crawler.envs.gaits import SPEED_RESOLUTION
+    from crawler.envs.gaits import beats_yardstick
     from crawler.runs import decisions_to_forward
 
     run, folder = result.run, result.folder
@@ -129,7 +129,7 @@ def summary_lines(result: Any) -> list[str]:
         unit, scale = run.config.env.shown_unit
         lines.append(f"  greedy speed: {last.greedy_speed * scale:+.2f} {unit} per decision")
         yardstick = run.optimal_speed
-        if yardstick is not None and np.isfinite(yardstick) and last.greedy_speed > yardstick + SPEED_RESOLUTION:
+        if yardstick is not None and np.isfinite(yardstick) and beats_yardstick(last.greedy_speed, yardstick):
             lines.append(
                 f"  that is above the yardstick ({yardstick * scale:.3f} {unit}): the oracle missed this gait; feed it "
                 f"back with: {installed_command('crawler')} optimal --candidate {folder.path} (and the run's "

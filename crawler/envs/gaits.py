@@ -31,6 +31,11 @@ STEADY_DECISIONS, STEADY_CYCLES = 300, 10
 SPEED_RESOLUTION = 1e-9
 
 
+def beats_yardstick(speed: float, yardstick: float) -> bool:
+    """A speed faster than the yardstick by more than rounding: the oracle missed that gait."""
+    return speed > yardstick + SPEED_RESOLUTION
+
+
 @dataclass(frozen=True)
 class Gait:
     """A cycle of moves from a start: the buckets it visits return to `start` and none is visited twice, so a

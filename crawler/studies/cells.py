@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from crawler.envs.gaits import policy_gait, steady_speed
+from crawler.envs.gaits import beats_yardstick, policy_gait, steady_speed
 from crawler.runs import RunConfig, TrainingRun, decisions_to_forward, decisions_to_stable
 from crawler.stopping import Stopped
 from crawler.studies.backends import Backend, run_tasks
@@ -46,6 +46,12 @@ class SeedResult:
 
     def __post_init__(self) -> None:
         self.label = self.label or self.agent
+
+    @property
+    def above_yardstick(self) -> bool:
+        """The final gait, over the yardstick's steady window, is faster than the yardstick: the oracle missed
+        it, and `crawler optimal --candidate` can take it."""
+        return beats_yardstick(self.final_gait_speed, self.yardstick)
 
 
 def run_cell(config: RunConfig, yardstick: float, threshold: float = 0.9) -> SeedResult:

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from crawler.envs import EnvConfig
-from crawler.envs.gaits import SPEED_RESOLUTION
 from crawler.errors import CrawlerError
 from crawler.runs import RunConfig, prepare
 from crawler.studies.backends import Backend
@@ -96,7 +95,7 @@ class Comparison:
     def above_yardstick(self) -> list[SeedResult]:
         """Runs whose final gait, over the yardstick's steady window, is faster than the yardstick: the
         oracle missed that gait, and `crawler optimal --candidate` can take it."""
-        return [r for r in self.results if r.final_gait_speed > r.yardstick + SPEED_RESOLUTION]
+        return [r for r in self.results if r.above_yardstick]
 
     @property
     def yardsticks(self) -> list[float]:

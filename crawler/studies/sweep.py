@@ -35,7 +35,7 @@ SPEC_KEYS = ("seeds", "first_seed", "decisions", "eval_interval", "threshold")  
 
 
 def hyperparameter_names(agent: str) -> set[str]:
-    return set(_hyperparameter_types(agent))
+    return set(learners.hyperparameter_names(learners.AGENTS[agent])) - {"seed"}
 
 
 def _hyperparameter_types(agent: str) -> dict[str, str]:
@@ -298,15 +298,18 @@ def run_sweep(
     on_retry: Callable[[int], None] | None = None,
     on_start: Callable[[int, int], None] | None = None,
 ) -> SweepResult:
-    """Run every cell of `found` (default: the grid's configurations) × `spec.seeds` not in `table` yet.
+    """Run every cell of `found` (default: the grid's configurations, checked here; a caller that gives
+    `found` has checked it with `check_configurations`) × `spec.seeds` not in `table` yet.
 
     Each finished cell is appended to `table` here, in the parent, as it arrives; a stop or a failure leaves
     every finished cell in the table, so the same call goes on where it stopped. `yardstick_of(env)` gives
     each robot's optimal speed (the oracle), asked once per distinct robot. `on_start(to_run, in_table)` is
     called once the cells still to run are known.
     """
-    found = list(found) if found is not None else configurations(spec)
-    check_configurations(found, spec)
+    if found is None:
+        found = configurations(spec)
+        check_configurations(found, spec)
+    found = list(found)
     cells = [(c, c.run_config(spec, seed)) for c in found for seed in spec.seeds]
     yardsticks: dict[str, float] = {}
     for _, config in cells:

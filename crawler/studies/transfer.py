@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from crawler.envs import EnvConfig
-from crawler.envs.gaits import SPEED_RESOLUTION, Gait, policy_gait, steady_speed
+from crawler.envs.gaits import Gait, beats_yardstick, policy_gait, steady_speed
 from crawler.errors import CrawlerError
 
 # The default grid: 20 variants, each an oracle solve (15-30 s on the default grid, cached) the first time.
@@ -51,7 +51,7 @@ class TransferCell:
     @property
     def above_yardstick(self) -> bool:
         """The gait beats the variant's yardstick: the oracle missed it, so the fraction is too high."""
-        return self.gait_speed > self.yardstick + SPEED_RESOLUTION
+        return beats_yardstick(self.gait_speed, self.yardstick)
 
 
 @dataclass

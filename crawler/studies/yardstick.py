@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from crawler.envs import EnvConfig
-from crawler.envs.gaits import SPEED_RESOLUTION
+from crawler.envs.gaits import beats_yardstick
 from crawler.errors import CrawlerError
 from crawler.oracle import solve_oracle
 from crawler.runs import RunConfig, prepare
@@ -86,13 +86,13 @@ def measure_variant(
         outcomes.append(AgentOutcome(agent))
         configs += [dataclasses.replace(config, seed=seed, env=env) for seed in seeds]
     results = run_cells(configs, oracle.yardstick, jobs=jobs, on_result=on_result)
-    above = [r for r in results if r.final_gait_speed > oracle.yardstick + SPEED_RESOLUTION]
+    above = [r for r in results if r.above_yardstick]
     for outcome in outcomes:
         speeds = [r.final_gait_speed for r in results if r.agent == outcome.agent]
         if speeds:
             outcome.runs = len(speeds)
             outcome.best_speed, outcome.median_speed = float(np.max(speeds)), float(np.median(speeds))
-            outcome.above_yardstick = sum(s > oracle.yardstick + SPEED_RESOLUTION for s in speeds)
+            outcome.above_yardstick = sum(beats_yardstick(s, oracle.yardstick) for s in speeds)
     return VariantRow(
         variant=name,
         env=env,
