@@ -27,17 +27,26 @@ def load(cls: type[T], data: Any, where: str, field: str = "") -> T:
         raise CrawlerError(f"{where}: {label} must be a JSON object, got {_kind(data)}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
-    unknown = sorted(set(data) - set(fields))
+    keys = {f.metadata.get("key", name): name for name, f in fields.items()}
+    unknown = sorted(set(data) - set(keys))
     if unknown:
         raise CrawlerError(f"{where}: {label} has unknown field(s) {', '.join(map(str, unknown))}")
     values = {}
-    for name, item in fields.items():
-        path = f"{field}.{name}" if field else name
-        if name in data:
-            values[name] = check(data[name], hints[name], where, path)
+    for key, name in keys.items():
+        item = fields[name]
+        path = f"{field}.{key}" if field else key
+        if key in data:
+            values[name] = check(data[key], hints[name], where, path)
         elif item.default is dataclasses.MISSING and item.default_factory is dataclasses.MISSING:
-            raise CrawlerError(f"{where}: {label} lacks the field {name!r}")
+            raise CrawlerError(f"{where}: {label} lacks the field {key!r}")
     return cls(**values)
+
+
+def dump(instance: Any) -> dict[str, Any]:
+    """The dataclass `instance` as JSON-able data, each field under its file key (`metadata["key"]`, default its
+    name): the inverse of `load`."""
+    data = dataclasses.asdict(instance)
+    return {f.metadata.get("key", f.name): data[f.name] for f in dataclasses.fields(instance)}
 
 
 def check(value: Any, hint: Any, where: str, field: str) -> Any:

@@ -28,14 +28,14 @@ def main() -> None:
     parser.add_argument("--learn-decisions", type=int, default=1000)
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
-    env = EnvConfig()
-    yardstick = solve_oracle(env).yardstick
+    env_config = EnvConfig()
+    yardstick = solve_oracle(env_config).yardstick
     configs = [
         RunConfig(
             agent="search",
             decisions=args.decisions,
             seed=seed,
-            env=env,
+            env_config=env_config,
             hyperparameters={"learn_decisions": args.learn_decisions},
         )
         for seed in range(args.first_seed, args.first_seed + args.seeds)

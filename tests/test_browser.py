@@ -87,7 +87,9 @@ def test_the_torso_test_sees_no_torso_in_the_sky_or_the_floor() -> None:
 
 def test_the_web_viewer_shows_the_replayed_robot(tmp_path: Path) -> None:
     env = EnvConfig(arm_buckets=5, hand_buckets=7)
-    start_session(RunConfig(agent="rmax", decisions=200, eval_interval=100, env=env), tmp_path / "run", record=False)
+    start_session(
+        RunConfig(agent="rmax", decisions=200, eval_interval=100, env_config=env), tmp_path / "run", record=False
+    )
     port = free_port()
     command = [sys.executable, "-m", "crawler.cli", "replay", str(tmp_path / "run"), "--decisions", "6"]
     process = subprocess.Popen(

@@ -66,7 +66,7 @@ def test_every_command_takes_the_classic_robot(tmp_path: Path, capsys: pytest.Ca
 
 def test_the_replay_records_every_frame_of_the_classic_gait(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
-    start_session(RunConfig(agent="rmax", decisions=400, env=CLASSIC), run_dir, record=True)
+    start_session(RunConfig(agent="rmax", decisions=400, env_config=CLASSIC), run_dir, record=True)
     assert main(["replay", str(run_dir), "--decisions", "12"]) == 0
     recording = RrdReader(run_dir / "replay.rrd")  # a complete file, which rerun can open
     entities = {str(path) for path in recording.store().schema().entity_paths()}
@@ -100,7 +100,7 @@ def test_a_classic_resume_across_history_chunks_is_bit_identical(tmp_path: Path)
     total = 2 * HISTORY_CHUNK + 3_210
 
     def config(decisions: int) -> RunConfig:
-        return RunConfig(agent="qlearning", decisions=decisions, seed=3, eval_interval=500, env=CLASSIC)
+        return RunConfig(agent="qlearning", decisions=decisions, seed=3, eval_interval=500, env_config=CLASSIC)
 
     start_session(config(total), tmp_path / "straight", record=True)
     start_session(config(HISTORY_CHUNK + 1_234), tmp_path / "resumed", record=True)
@@ -155,8 +155,8 @@ def test_agents_learn_the_classic_gait_at_their_measured_speed() -> None:
     # gait stays at 50.7 %). Thresholds leave 2x margin; rmax runs 2,000 decisions here, which its measured
     # worst case fits 6 times over.
     seeds = list(range(50, 60))
-    (rmax,) = compare(["rmax"], seeds, 2_000, 3.4659, env=CLASSIC, jobs=2).summaries
-    (qlearning,) = compare(["qlearning"], seeds, 20_000, 3.4659, env=CLASSIC, jobs=2).summaries
+    (rmax,) = compare(["rmax"], seeds, 2_000, 3.4659, env_config=CLASSIC, jobs=2).summaries
+    (qlearning,) = compare(["qlearning"], seeds, 20_000, 3.4659, env_config=CLASSIC, jobs=2).summaries
     assert rmax.reached == 10 and rmax.stable_median <= 400, rmax
     assert qlearning.reached == 10 and qlearning.stable_median <= 10_000, qlearning
 
@@ -165,7 +165,7 @@ def test_a_failed_history_write_leaves_a_resumable_checkpoint(tmp_path: Path, mo
     def full_disk(self: RunFolder, first_decision: int, rewards: np.ndarray, poses: np.ndarray) -> None:
         raise CrawlerError("cannot write the run's history: no space left on device")
 
-    config = RunConfig(agent="qlearning", decisions=HISTORY_CHUNK + 500, eval_interval=500, env=CLASSIC)
+    config = RunConfig(agent="qlearning", decisions=HISTORY_CHUNK + 500, eval_interval=500, env_config=CLASSIC)
     with monkeypatch.context() as patch:
         patch.setattr(RunFolder, "write_history_chunk", full_disk)
         with pytest.raises(CrawlerError, match="no space left"):

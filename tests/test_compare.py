@@ -171,7 +171,7 @@ AGENTS, SEEDS, DECISIONS = ["rmax", "qlearning"], [0, 1], 500
 @pytest.fixture(scope="module")
 def serial() -> tuple[Comparison, list[SeedResult]]:
     seen: list[SeedResult] = []
-    return compare(AGENTS, SEEDS, DECISIONS, YARDSTICK, env=SMALL_ENV, on_result=seen.append), seen
+    return compare(AGENTS, SEEDS, DECISIONS, YARDSTICK, env_config=SMALL_ENV, on_result=seen.append), seen
 
 
 def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path: Path) -> None:
@@ -226,7 +226,7 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path
 
 def test_parallel_gives_the_same_numbers(serial: tuple[Comparison, list[SeedResult]]) -> None:
     before = os.environ.get("OMP_NUM_THREADS")
-    parallel = compare(AGENTS, SEEDS, DECISIONS, YARDSTICK, env=SMALL_ENV, jobs=2)
+    parallel = compare(AGENTS, SEEDS, DECISIONS, YARDSTICK, env_config=SMALL_ENV, jobs=2)
     assert os.environ.get("OMP_NUM_THREADS") == before
     for one, two in zip(serial[0].results, parallel.results, strict=True):
         for f in dataclasses.fields(SeedResult):

@@ -130,7 +130,7 @@ def test_the_readme_python_example_runs_as_written(tmp_path: Path) -> None:
     code = readme.split("## Python API", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
     statements = [line for line in code.splitlines() if line.strip() and not line.lstrip().startswith("#")]
     assert len(statements) <= 10, statements
-    folder = start_session(RunConfig(decisions=100, env=EnvConfig()), tmp_path / "run", record=False).folder
+    folder = start_session(RunConfig(decisions=100, env_config=EnvConfig()), tmp_path / "run", record=False).folder
     written = re.search(r'load_run\("([^"]+)"\)', code)
     assert written is not None
     namespace: dict[str, object] = {}

@@ -25,7 +25,13 @@ SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)
 def _config(decisions: int, **fields: object) -> RunConfig:
     settings: dict[str, object] = {"randomise_friction": (0.5, 1.5), "randomise_mass": (0.5, 2.0), **fields}
     return RunConfig(
-        agent="rmax", decisions=decisions, seed=3, eval_interval=50, randomise_block=100, env=SMALL_ENV, **settings
+        agent="rmax",
+        decisions=decisions,
+        seed=3,
+        eval_interval=50,
+        randomise_block=100,
+        env_config=SMALL_ENV,
+        **settings,
     )
 
 
@@ -49,7 +55,7 @@ def test_block_scales_lie_in_their_ranges_change_per_block_and_depend_on_seed_an
     assert block_scales(dataclasses.replace(config, decisions=7, eval_interval=3), 4) == scales[4]
     assert block_scales(dataclasses.replace(config, seed=4), 4) != scales[4]
     # Factors of the robot's own scales; a scale not randomised stays, and the other's draws do not move.
-    heavy = dataclasses.replace(config, env=dataclasses.replace(SMALL_ENV, friction_scale=0.8, mass_scale=1.5))
+    heavy = dataclasses.replace(config, env_config=dataclasses.replace(SMALL_ENV, friction_scale=0.8, mass_scale=1.5))
     assert block_scales(heavy, 4) == (0.8 * scales[4][0], 1.5 * scales[4][1])
     mass_only = dataclasses.replace(heavy, randomise_friction=None)
     assert block_scales(mass_only, 4) == (0.8, 1.5 * scales[4][1])
@@ -83,7 +89,7 @@ def test_randomised_training_is_deterministic_and_evaluates_on_the_configured_ro
         assert first.agent.state_dict()["rng"] == second.agent.state_dict()["rng"]
         rows = [np.array([dataclasses.astuple(row) for row in run.evaluations]) for run in runs]
         np.testing.assert_array_equal(*rows)  # NaN regret (no yardstick) compares equal here
-        assert (first.env.friction_scale, first.env.mass_scale) == block_scales(first.config, 2)
+        assert (first.env_config.friction_scale, first.env_config.mass_scale) == block_scales(first.config, 2)
         assert (first.eval_env.friction_scale, first.eval_env.mass_scale) == (1.0, 1.0)
         # The first block already trains on a drawn robot, so the rewards differ from the nominal run's at once.
         assert not np.array_equal(first.recent_rewards()[:100], nominal.recent_rewards()[:100])
@@ -103,7 +109,7 @@ def test_a_resumed_randomised_run_is_bit_identical_to_an_uninterrupted_one(tmp_p
 
 
 def test_a_run_folder_from_before_randomisation_still_resumes(tmp_path: Path) -> None:
-    nominal = RunConfig(agent="rmax", decisions=100, seed=3, eval_interval=50, env=SMALL_ENV)
+    nominal = RunConfig(agent="rmax", decisions=100, seed=3, eval_interval=50, env_config=SMALL_ENV)
     start_session(nominal, tmp_path / "run", record=False)
     new_keys = ("randomise_friction", "randomise_mass", "randomise_block")
     document = json.loads((tmp_path / "run" / "config.json").read_text())

@@ -27,7 +27,7 @@ SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)
 
 
 def _config(decisions: int = 150, agent: str = "rmax") -> RunConfig:
-    return RunConfig(agent=agent, decisions=decisions, eval_interval=50, env=SMALL_ENV)
+    return RunConfig(agent=agent, decisions=decisions, eval_interval=50, env_config=SMALL_ENV)
 
 
 # --- the scene ---

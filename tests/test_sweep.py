@@ -34,7 +34,7 @@ def _spec(**changes: object) -> SweepSpec:
         seeds=[0, 1],
         decisions=300,
         eval_interval=100,
-        env=SMALL_ENV,
+        env_config=SMALL_ENV,
     )
     return dataclasses.replace(spec, **changes)
 
@@ -63,7 +63,7 @@ def test_the_grid_applies_each_axis_to_the_agents_that_take_it() -> None:
         "rmax friction_scale=0.5",
         "rmax friction_scale=1",
     ]
-    assert found[1].env == SMALL_ENV and isinstance(found[1].env.friction_scale, float)
+    assert found[1].env_config == SMALL_ENV and isinstance(found[1].env_config.friction_scale, float)
     assert found[2].hyperparameters == {"epsilon": 0.5}
     one = configurations(_spec(axes={"agent": ["qlearning", "explore"], "qlearning.alpha": [0.2, 0.4]}))
     assert [c.label for c in one] == ["qlearning alpha=0.2", "qlearning alpha=0.4", "explore"]
@@ -233,7 +233,7 @@ def test_a_killed_worker_is_retried_and_the_table_holds_each_cell_once(tmp_path:
     assert sorted(int(row["seed"]) for row in rows) == [0, 1]  # each cell once, none lost
     # A retried cell gives what an undisturbed run gives: the physics and the agent are deterministic.
     reference = run_sweep(
-        SweepSpec({"agent": ["qlearning"]}, [0, 1], 6000, 1000, env=SMALL_ENV),
+        SweepSpec({"agent": ["qlearning"]}, [0, 1], 6000, 1000, env_config=SMALL_ENV),
         _table(),
         Backend(),
         lambda env: float(rows[0]["yardstick_m_per_decision"]),
@@ -340,7 +340,7 @@ def test_a_script_without_a_main_guard_gets_told_why_its_workers_die(tmp_path: P
     script.write_text(
         "from crawler.envs import EnvConfig\n"
         "from crawler.studies import Backend, ResultsTable, SweepSpec, run_sweep\n"
-        "spec = SweepSpec({'agent': ['qlearning']}, [0, 1], 100, env=EnvConfig(arm_buckets=5, hand_buckets=7))\n"
+        "spec = SweepSpec({'agent': ['qlearning']}, [0, 1], 100, env_config=EnvConfig(arm_buckets=5, hand_buckets=7))\n"
         "run_sweep(spec, ResultsTable('t/results.csv'), Backend('local', 2), lambda env: 0.01)\n"
     )
     result = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120)

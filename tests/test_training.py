@@ -22,7 +22,7 @@ SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)
 
 
 def _config(agent: str, decisions: int, seed: int = 0) -> RunConfig:
-    return RunConfig(agent=agent, decisions=decisions, seed=seed, eval_interval=50, env=SMALL_ENV)
+    return RunConfig(agent=agent, decisions=decisions, seed=seed, eval_interval=50, env_config=SMALL_ENV)
 
 
 def _assert_same_run(first: Path, second: Path) -> None:
@@ -297,7 +297,9 @@ def test_checkpoints_follow_the_checkpoint_interval(tmp_path: Path, monkeypatch:
         original(self, path)
 
     monkeypatch.setattr(TrainingRun, "save_checkpoint", spy)
-    config = RunConfig(agent="qlearning", decisions=250, eval_interval=300, env=SMALL_ENV)  # no evaluation at all
+    config = RunConfig(
+        agent="qlearning", decisions=250, eval_interval=300, env_config=SMALL_ENV
+    )  # no evaluation at all
     start_session(config, tmp_path / "run", record=False, checkpoint_interval=100)
     assert saved_at == [0, 100, 200, 250]
 

@@ -120,7 +120,7 @@ def test_transfer_command_compares_two_runs_against_the_oracle_on_each_variant(
     # Two small runs (nominal, randomised) and two variants: two oracle solves of the 5 × 7 grid (~20 s each).
     runs = {}
     for name, randomise in (("nominal", {}), ("random", {"randomise_friction": (0.5, 1.5)})):
-        config = RunConfig(agent="rmax", decisions=300, seed=1, eval_interval=100, env=SMALL_ENV, **randomise)
+        config = RunConfig(agent="rmax", decisions=300, seed=1, eval_interval=100, env_config=SMALL_ENV, **randomise)
         runs[name] = start_session(config, tmp_path / name, record=False).folder.path
     output = tmp_path / "out"
     code = main(

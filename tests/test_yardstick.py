@@ -41,7 +41,8 @@ def test_no_rmax_run_ends_above_the_yardstick(variant: str) -> None:
     env, decisions, median_floor = VARIANTS[variant]
     yardstick = solve_oracle(env).yardstick
     configs = [
-        RunConfig(agent="rmax", decisions=decisions, seed=seed, eval_interval=decisions // 5, env=env) for seed in SEEDS
+        RunConfig(agent="rmax", decisions=decisions, seed=seed, eval_interval=decisions // 5, env_config=env)
+        for seed in SEEDS
     ]
     speeds = [r.final_gait_speed for r in run_cells(configs, yardstick, jobs=2)]
     assert max(speeds) <= yardstick + SPEED_RESOLUTION, f"a learned gait beat the yardstick: {speeds} > {yardstick}"

@@ -43,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
         eval_interval=args.eval_interval,
         threshold=args.threshold,
         hyperparameters=study.agent_settings(args.set or [], agents),
-        env=flags.env_config(args),
+        env_config=flags.env_config(args),
         training=study.training_settings(args),
     )
     return study.run_study(args, spec, "compare")

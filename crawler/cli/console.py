@@ -78,7 +78,7 @@ class TrainingProgress:
             self._progress.__enter__()
         if self._task is None:
             self._task = self._progress.add_task(run.config.agent, total=run.config.decisions, speed="-")
-        unit, scale = run.config.env.shown_unit
+        unit, scale = run.config.env_config.shown_unit
         speed = f"{row.greedy_speed * scale:+.2f} {unit}/decision" if row is not None else "-"
         self._progress.update(self._task, completed=run.decision, speed=speed)
 
@@ -87,14 +87,14 @@ class TrainingProgress:
         now = time.perf_counter()
         if self._began is None:
             self._began, self._first_decision = now, run.decision
-        unit, scale = run.config.env.shown_unit
+        unit, scale = run.config.env_config.shown_unit
         parts = [
             f"decision {run.decision}/{run.config.decisions}",
             f"greedy speed {row.greedy_speed * scale:+.2f} {unit}/decision",
             f"exploration {row.exploration:.2f}",
         ]
         if math.isfinite(row.cumulative_regret):
-            parts.append(f"regret {row.cumulative_regret:.3f} {run.config.env.unit}")
+            parts.append(f"regret {row.cumulative_regret:.3f} {run.config.env_config.unit}")
         if now > self._began:
             parts.append(f"{(run.decision - self._first_decision) / (now - self._began):.0f} decisions/s")
         return "  ".join(parts)

@@ -21,9 +21,9 @@ def run(args: argparse.Namespace) -> int:
     from crawler.envs.gaits import handwritten_gait, reverse_gait
     from crawler.envs.rollout import gait_speed
 
-    config = flags.env_config(args)
-    unit, scale = config.shown_unit
-    env = config.make()
+    env_config = flags.env_config(args)
+    unit, scale = env_config.shown_unit
+    env = env_config.make()
     try:
         start, actions = handwritten_gait(env)
         check_decisions("--cycles × the gait's moves", args.cycles * len(actions))

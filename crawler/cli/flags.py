@@ -259,12 +259,14 @@ def run_config(args: argparse.Namespace, base: RunConfig | None = None) -> RunCo
     `RunConfig`'s default. Checked later, once."""
     run = {name: value for name, value in given_fields(args, RunConfig).items() if name in RUN_FLAGS}
     if base is None:
-        return RunConfig(**run, hyperparameters=given_hyperparameters(args), env=env_config(args))
+        return RunConfig(**run, hyperparameters=given_hyperparameters(args), env_config=env_config(args))
     hyperparameters = given_hyperparameters(args)
     if "agent" in run and run["agent"] != base.agent:
         base = dataclasses.replace(base, hyperparameters={})  # another agent's settings do not apply
-    env = dataclasses.replace(base.env, **given_env_fields(args))
-    return dataclasses.replace(base, **run, hyperparameters={**base.hyperparameters, **hyperparameters}, env=env)
+    changed = dataclasses.replace(base.env_config, **given_env_fields(args))
+    return dataclasses.replace(
+        base, **run, hyperparameters={**base.hyperparameters, **hyperparameters}, env_config=changed
+    )
 
 
 def given_run_flags(args: argparse.Namespace) -> list[str]:

@@ -17,8 +17,8 @@ def add_parser(commands: Any) -> None:
     from crawler.studies.lecture import PLANS
 
     budgets = "; ".join(
-        f"{robot}: " + ", ".join(f"{agent} {budget:,}" for agent, budget in plan.budgets.items())
-        for robot, plan in PLANS.items()
+        f"{robot_kind}: " + ", ".join(f"{agent} {budget:,}" for agent, budget in plan.budgets.items())
+        for robot_kind, plan in PLANS.items()
     )
     parser = commands.add_parser(
         "lecture", help="the lecture's demo: ε = 0.8 vs the exploration function, measured", description=run.__doc__
@@ -52,21 +52,21 @@ def run(args: argparse.Namespace) -> int:
         write_seed_csv,
     )
 
-    env = flags.env_config(args)
-    plan = PLANS[env.check_robot()]
+    env_config = flags.env_config(args)
+    plan = PLANS[env_config.check_robot()]
     if args.decisions is not None:
         plan = dataclasses.replace(plan, budgets={agent: args.decisions for agent in plan.budgets})
     plan.check()
     flags.check_jobs(args.jobs)
-    env.make().close()  # every environment flag checked before the folder and the oracle
+    env_config.make().close()  # every environment flag checked before the folder and the oracle
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    output = Path(args.output_dir) if args.output_dir else Path("logs") / f"lecture-{env.robot}-{stamp}"
+    output = Path(args.output_dir) if args.output_dir else Path("logs") / f"lecture-{env_config.robot}-{stamp}"
     RunFolder.create(output, hint="pick another --output-dir")
     with phase_progress("solving the optimal gait (the yardstick)") as on_progress:
-        yardstick = solve_oracle(env, on_progress=on_progress).yardstick
+        yardstick = solve_oracle(env_config, on_progress=on_progress).yardstick
     console = Console(stderr=True)
-    unit, scale = env.shown_unit
+    unit, scale = env_config.shown_unit
     console.print(f"optimum (best executed gait): {yardstick * scale:.3f} {unit} per decision")
     total, done = len(plan.budgets) * len(seeds), 0
 
@@ -80,12 +80,14 @@ def run(args: argparse.Namespace) -> int:
             f"{'never' if stable is None else stable} ({result.decisions_per_second:,.0f} decisions/s)"
         )
 
-    results = run_lecture(env, seeds, plan, yardstick, args.jobs, on_result)
+    results = run_lecture(env_config, seeds, plan, yardstick, args.jobs, on_result)
     rows = lecture_rows(results, yardstick, plan)
-    text = lecture_markdown(rows, env, plan, yardstick, len(seeds))
+    text = lecture_markdown(rows, env_config, plan, yardstick, len(seeds))
     (output / "lecture.md").write_text(text)
     write_seed_csv(results, yardstick, plan, output / "lecture.csv")
-    plot_lecture(results, yardstick, plan, f"the lecture's demo on the {env.robot} robot", output / "lecture.png")
+    plot_lecture(
+        results, yardstick, plan, f"the lecture's demo on the {env_config.robot} robot", output / "lecture.png"
+    )
     print(text)
     print(f"table and verdicts: {output / 'lecture.md'}")
     print(f"per-seed results  : {output / 'lecture.csv'}")

@@ -52,14 +52,16 @@ def run(args: argparse.Namespace) -> int:
     """Find the crawler's best gait by executing candidates in the simulator, and report how it was found."""
     from crawler import oracle
 
-    env = flags.env_config(args)
+    env_config = flags.env_config(args)
     settings: dict[str, Any] = {"walk_decisions": args.walk_decisions, "seed": args.seed}
     if args.search_evaluations is not None:
         settings["search_evaluations"] = args.search_evaluations
     method = oracle.OracleMethod(**settings)
-    fed = [gait for path in args.candidate for gait in candidate_gaits(Path(path), env)]
+    fed = [gait for path in args.candidate for gait in candidate_gaits(Path(path), env_config)]
     with phase_progress("solving the best gait") as on_progress:
-        result = oracle.solve_oracle(env, method, fed_gaits=fed, use_cache=not args.no_cache, on_progress=on_progress)
+        result = oracle.solve_oracle(
+            env_config, method, fed_gaits=fed, use_cache=not args.no_cache, on_progress=on_progress
+        )
     if args.json:
         print(json.dumps(result.to_json(), indent=2))
         return 0
@@ -68,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def candidate_gaits(path: Path, env: Any) -> list[tuple[str, Any]]:
+def candidate_gaits(path: Path, env_config: Any) -> list[tuple[str, Any]]:
     """(source, gait) pairs from a run folder (its greedy gait) or a JSON file of gaits."""
     from crawler.envs.gaits import Gait, policy_gait
     from crawler.runs import load_run
@@ -76,7 +78,7 @@ def candidate_gaits(path: Path, env: Any) -> list[tuple[str, Any]]:
     if path.is_dir():
         run = load_run(path)
         try:
-            if run.config.env != env:
+            if run.config.env_config != env_config:
                 raise CrawlerError(
                     f"{path}: the run was trained on another robot or grid; give `crawler optimal` the same "
                     "environment flags as the run (see its config.json)"

@@ -40,9 +40,9 @@ def run(args: argparse.Namespace) -> int:
     output = Path(args.output) if args.output else None
     changes = {name: getattr(args, name) for name in VARIANT_FIELDS if getattr(args, name) is not None}
     result = replay(folder, args.decisions, output, Path(args.video) if args.video else None, robot_changes=changes)
-    unit, scale = result.env.shown_unit
+    unit, scale = result.env_config.shown_unit
     speed = f"{result.speed * scale:+.2f} {unit} per decision"
-    if result.env.robot == "physics":  # the classic robot has no time
+    if result.env_config.robot == "physics":  # the classic robot has no time
         speed += f", {result.speed_per_second * scale:+.2f} mm/s"
     print(f"replayed {result.decisions} greedy decisions ({result.frames} frames): {speed}")
     print(f"  recording: {result.recording}")

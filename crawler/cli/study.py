@@ -114,15 +114,15 @@ def yardstick_solver(console: Any, base: EnvConfig, announce: bool = True) -> Ca
 
     unit, scale = base.shown_unit
 
-    def yardstick_of(env: EnvConfig) -> float:
+    def yardstick_of(env_config: EnvConfig) -> float:
         changed = [
-            f"{f.name}={_shown(getattr(env, f.name))}"
-            for f in dataclasses.fields(env)
-            if getattr(env, f.name) != getattr(base, f.name)
+            f"{f.name}={_shown(getattr(env_config, f.name))}"
+            for f in dataclasses.fields(env_config)
+            if getattr(env_config, f.name) != getattr(base, f.name)
         ]
         where = f" ({', '.join(changed)})" if changed else ""
         with phase_progress(f"solving the optimal gait{where}") as on_progress:
-            oracle = solve_oracle(env, on_progress=on_progress)
+            oracle = solve_oracle(env_config, on_progress=on_progress)
         if announce:
             console.print(
                 f"yardstick{where} (optimal gait, executed): {oracle.yardstick * scale:.3f} {unit} per decision"
@@ -250,7 +250,7 @@ def run_study(args: argparse.Namespace, spec: Any, what: str, tuning_seeds: list
         check_equal_budget(found, spec)
     check_configurations(found, spec)  # before the folder or the oracle: bad input costs nothing
     output, table, _lock = open_folder(args.output_dir, what)
-    yardstick_of = yardstick_solver(console, spec.env)
+    yardstick_of = yardstick_solver(console, spec.env_config)
     try:
         with CellProgress(console, spec.threshold) as progress:
             if tuning_seeds is not None:

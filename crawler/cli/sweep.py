@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
         eval_interval=given["eval_interval"],
         threshold=given["threshold"],
         hyperparameters=study.agent_settings(args.set or [], agents),
-        env=flags.env_config(args),
+        env_config=flags.env_config(args),
         training=study.training_settings(args),
     )
     if args.sensitivity is not None:

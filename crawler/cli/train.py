@@ -105,9 +105,9 @@ def _yardstick(config: Any) -> float:
     from crawler.oracle import solve_oracle
 
     with phase_progress("solving the optimal gait (the yardstick for regret)") as on_progress:
-        oracle = solve_oracle(config.env, on_progress=on_progress)
+        oracle = solve_oracle(config.env_config, on_progress=on_progress)
     origin = "cached" if oracle.from_cache else f"solved in {oracle.solve_seconds:.0f} s, now cached"
-    unit, scale = config.env.shown_unit
+    unit, scale = config.env_config.shown_unit
     print(f"optimal gait (for regret): {oracle.yardstick * scale:.2f} {unit} per decision ({origin})")
     return oracle.yardstick
 
@@ -126,7 +126,7 @@ def summary_lines(result: Any) -> list[str]:
     else:
         lines.append(f"stopped at decision {run.decision} of {run.config.decisions}; checkpoint written")
     if last is not None:
-        unit, scale = run.config.env.shown_unit
+        unit, scale = run.config.env_config.shown_unit
         lines.append(f"  greedy speed: {last.greedy_speed * scale:+.2f} {unit} per decision")
         yardstick = run.optimal_speed
         if yardstick is not None and np.isfinite(yardstick) and beats_yardstick(last.greedy_speed, yardstick):
@@ -140,7 +140,7 @@ def summary_lines(result: Any) -> list[str]:
     )
     lines.append(f"  first forward gait at decision {first}" if first else "  no forward gait yet")
     if last is not None and np.isfinite(last.cumulative_regret):
-        lines.append(f"  cumulative regret: {last.cumulative_regret:.3f} {run.config.env.unit}")
+        lines.append(f"  cumulative regret: {last.cumulative_regret:.3f} {run.config.env_config.unit}")
     if run.env.divergences:
         lines.append(f"  physics divergences recovered: {run.env.divergences}")
     lines.append(f"  run folder: {folder.path}")

@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
 
     groups = [group for path in args.run_dirs for group in _learned_gaits(Path(path), args.run_dirs)]
     for group in groups:  # every error a user can make, before a folder is made or an oracle solved
-        check_grid(group.walkers[0].env, args.friction, args.mass)
+        check_grid(group.walkers[0].env_config, args.friction, args.mass)
     output = Path(args.output_dir) if args.output_dir else Path("logs") / f"transfer-{time.strftime('%Y%m%d-%H%M%S')}"
     RunFolder.create(output, hint="pick another --output-dir")
 
@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         mine = [
             transfer_table(
                 walker.label,
-                walker.env,
+                walker.env_config,
                 walker.walker,
                 args.friction,
                 args.mass,
@@ -139,7 +139,7 @@ class LearnedGait:
 
     label: str
     description: str
-    env: EnvConfig
+    env_config: EnvConfig
     walker: np.ndarray | Gait
 
 
@@ -155,7 +155,7 @@ class GaitGroup:
 def _print_cell(walker: LearnedGait, cell: Any, done: int, total: int) -> None:
     from crawler.studies.transfer_reports import percent_text
 
-    unit, scale = walker.env.shown_unit
+    unit, scale = walker.env_config.shown_unit
     print(
         f"{walker.label} [{done}/{total}] friction × {cell.friction_scale:g}, mass × {cell.mass_scale:g}: "
         f"{percent_text(cell)} of {scale * cell.yardstick:.2f} {unit} per decision",
@@ -180,7 +180,7 @@ def _learned_gaits(path: Path, given: list[str]) -> list[GaitGroup]:
     finally:
         run.close()
     description = f"{config.agent}, {decision:,} decisions, seed {config.seed}, trained {_training_text(config)}"
-    walker = LearnedGait(label, description, config.env, policy)
+    walker = LearnedGait(label, description, config.env_config, policy)
     return [GaitGroup(label, description, [walker])]
 
 
@@ -202,7 +202,7 @@ def _study_groups(label: str, table: Any, path: Path) -> list[GaitGroup]:
             LearnedGait(
                 f"{name} seed {r.seed}",
                 f"{r.agent}, {r.decisions:,} decisions, seed {r.seed}, trained {_training_text(r.config)}",
-                r.config.env,
+                r.config.env_config,
                 Gait.from_json(r.final_gait, f"{path}: {configuration} seed {r.seed}'s final gait"),
             )
             for r in results
@@ -219,7 +219,7 @@ def _study_groups(label: str, table: Any, path: Path) -> list[GaitGroup]:
 
 def _training_text(config: Any) -> str:
     """How a run was trained: on which robot, and the randomisation of its friction and mass."""
-    robot = config.env
+    env_config = config.env_config
     if config.randomised:
         ranges = [
             f"{what} × U[{bounds[0]:g}, {bounds[1]:g}]"
@@ -227,10 +227,10 @@ def _training_text(config: Any) -> str:
             if bounds is not None
         ]
         trained = f"randomised ({', '.join(ranges)}, drawn per {config.randomise_block:,}-decision block)"
-    elif (robot.friction_scale, robot.mass_scale) == (1.0, 1.0):
+    elif (env_config.friction_scale, env_config.mass_scale) == (1.0, 1.0):
         trained = "on the nominal robot"
     else:
         trained = "on one robot"
-    if (robot.friction_scale, robot.mass_scale) != (1.0, 1.0):
-        trained += f" (its scales: friction × {robot.friction_scale:g}, mass × {robot.mass_scale:g})"
+    if (env_config.friction_scale, env_config.mass_scale) != (1.0, 1.0):
+        trained += f" (its scales: friction × {env_config.friction_scale:g}, mass × {env_config.mass_scale:g})"
     return trained

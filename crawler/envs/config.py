@@ -120,14 +120,14 @@ def signature_mismatches() -> list[str]:
     return problems + _mismatches(ClassicCrawlerEnv, list(CLASSIC_FIELDS))
 
 
-def _mismatches(robot: type, names: list[str]) -> list[str]:
+def _mismatches(robot_class: type, names: list[str]) -> list[str]:
     parameters = {
         name: parameter.default
-        for name, parameter in inspect.signature(robot.__init__).parameters.items()
+        for name, parameter in inspect.signature(robot_class.__init__).parameters.items()
         if name != "self" and name not in RENDER_ARGUMENTS
     }
     fields = {f.name: f.default for f in dataclasses.fields(EnvConfig) if f.name in names}
-    robot_name = robot.__name__
+    robot_name = robot_class.__name__
     problems = [f"{robot_name} argument {name} has no EnvConfig field" for name in parameters.keys() - fields.keys()]
     problems += [f"EnvConfig field {name} is no {robot_name} argument" for name in fields.keys() - parameters.keys()]
     problems += [
@@ -138,7 +138,7 @@ def _mismatches(robot: type, names: list[str]) -> list[str]:
     return problems
 
 
-# The fields only the physics robot takes; the classic robot takes the rest (its bucket grid).
+# The fields only the physics robot_class takes; the classic robot_class takes the rest (its bucket grid).
 PHYSICS_FIELDS = ("xml_file", "control_period", "settle_limit", "rest_speed", "friction_scale", "mass_scale")
 CLASSIC_FIELDS = tuple(f.name for f in dataclasses.fields(EnvConfig) if f.name not in (*PHYSICS_FIELDS, "robot"))
 # Every field but the robot and the model file is kept by CrawlerEnv under its own name.

@@ -80,7 +80,8 @@ class RunConfig:
         metadata={"help": "decisions per block of randomised friction and mass", "min": 1, "decisions": True},
     )
     hyperparameters: dict[str, Any] = field(default_factory=dict, metadata={"help": "agent hyperparameters"})
-    env: EnvConfig = field(default_factory=EnvConfig)
+    # A configuration of the robot (`env` is a live one); in files it is the `env` table, as before.
+    env_config: EnvConfig = field(default_factory=EnvConfig, metadata={"key": "env"})
 
     def __post_init__(self) -> None:
         # JSON and TOML give ranges back as lists; keep one form so that configurations compare equal.
@@ -109,8 +110,8 @@ class RunConfig:
             raise CrawlerError(f"unknown agent {self.agent!r}; choose one of {', '.join(learners.AGENTS)}")
         if not isinstance(self.hyperparameters, dict):
             raise CrawlerError(f"hyperparameters must be a mapping of names to values, got {self.hyperparameters!r}")
-        if not isinstance(self.env, EnvConfig):
-            raise CrawlerError(f"env must be an EnvConfig, got {type(self.env).__name__}")
+        if not isinstance(self.env_config, EnvConfig):
+            raise CrawlerError(f"env must be an EnvConfig, got {type(self.env_config).__name__}")
         self._check_randomisation()
         # The seed is the run's own field, not a hyperparameter.
         accepted = [name for name in learners.hyperparameter_names(learners.AGENTS[self.agent]) if name != "seed"]
@@ -130,13 +131,13 @@ class RunConfig:
             numbers = numbers and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
             if not numbers or not (math.isfinite(value[0]) and math.isfinite(value[1]) and 0 < value[0] <= value[1]):
                 raise CrawlerError(f"{name} must be LOW,HIGH with 0 < LOW ≤ HIGH (factors of the scale), got {value!r}")
-        if self.randomised and self.env.robot != "physics":
+        if self.randomised and self.env_config.robot != "physics":
             raise CrawlerError(
-                f"domain randomisation needs the physics robot; the {self.env.robot} robot has no physics"
+                f"domain randomisation needs the physics robot; the {self.env_config.robot} robot has no physics"
             )
 
     def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        return schema.dump(self)
 
     @classmethod
     def from_json(cls, data: Any, where: str = "config", field: str = "") -> RunConfig:
@@ -220,7 +221,7 @@ def prepare(config: RunConfig) -> tuple[CrawlerRobot, learners.Agent]:
     environment argument, a model file) surfaces here as one `CrawlerError`, before any training.
     """
     config.check()
-    env = config.env.make()
+    env = config.env_config.make()
     try:
         return env, agent_for(env, config.agent, config.seed, **config.hyperparameters)
     except BaseException:

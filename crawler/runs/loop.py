@@ -97,7 +97,7 @@ class TrainingRun:
         self.config = config
         self.optimal_speed = optimal_speed
         self.env = env
-        self.eval_env = config.env.make()
+        self.eval_env = config.env_config.make()
         self.agent = agent
         self.decision = 0
         self.state, info = self.env.reset(seed=config.seed)
@@ -139,7 +139,7 @@ class TrainingRun:
             decisions=decisions,
             seed=agent.seed,
             hyperparameters=agent.hyperparameters(),
-            env=EnvConfig.of(unwrapped),
+            env_config=EnvConfig.of(unwrapped),
             **run,
         )
         config.check()

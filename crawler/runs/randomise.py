@@ -19,7 +19,7 @@ def block_scales(config: RunConfig, block: int) -> tuple[float, float]:
     draws = np.random.default_rng([config.seed, BLOCK_STREAM, block]).random(2)
     scales = []
     for scale, bounds, draw in zip(
-        (config.env.friction_scale, config.env.mass_scale),
+        (config.env_config.friction_scale, config.env_config.mass_scale),
         (config.randomise_friction, config.randomise_mass),
         draws,
         strict=True,

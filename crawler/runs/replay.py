@@ -35,7 +35,7 @@ class ReplayResult:
     speed_per_second: float  # metres per second (classic: pixels per tick, the same as per decision)
     recording: Path
     video: Path | None
-    env: EnvConfig  # the robot replayed (its units: metres and seconds, or pixels and ticks)
+    env_config: EnvConfig  # the robot replayed (its units: metres and seconds, or pixels and ticks)
 
 
 def replay(
@@ -61,11 +61,11 @@ def replay(
     run = folder.load_run()
     policy = run.greedy_policy()
     run.close()
-    env_config = dataclasses.replace(run.config.env, **(robot_changes or {}))
+    env_config = dataclasses.replace(run.config.env_config, **(robot_changes or {}))
     env = env_config.make(render_mode="rgb_array" if video else None, width=width, height=height)
     try:
         recording_id = f"replay-{folder.path.name}"
-        return _replay(env, policy, decisions, output, video, recording_id, run.config.env.unit)
+        return _replay(env, policy, decisions, output, video, recording_id, run.config.env_config.unit)
     finally:
         env.close()
 

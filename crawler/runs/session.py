@@ -186,11 +186,11 @@ def _train(
             recording_id = folder.read_document().get("recording_id", str(uuid.uuid4()))
             try:
                 path = folder.recording_file(run.decision)
-                shown_unit, scale = run.config.env.shown_unit
+                shown_unit, scale = run.config.env_config.shown_unit
                 blueprint = partial(
                     training_blueprint,
                     feature_weights=isinstance(run.agent, learners.FeatureAgent),
-                    unit=run.config.env.unit,
+                    unit=run.config.env_config.unit,
                     shown_unit=shown_unit,
                 )
                 recording = Recording(

@@ -121,7 +121,7 @@ def measure_recording_overhead(
     decisions: int = 2000, agent: str = "qlearning", rounds: int = 3, env: EnvConfig | None = None
 ) -> RecordingOverhead:
     """Wall time of the same training run with and without the rerun recording (best of `rounds` each)."""
-    config = RunConfig(agent=agent, decisions=decisions, env=env or EnvConfig())
+    config = RunConfig(agent=agent, decisions=decisions, env_config=env or EnvConfig())
     best = {True: np.inf, False: np.inf}
     with tempfile.TemporaryDirectory() as folder:
         for round_ in range(rounds):
@@ -138,7 +138,7 @@ def measure_live_overhead(
 ) -> RecordingOverhead:
     """Wall time of the same recorded training run without and with the live web viewer's stream (the gRPC
     server `crawler train --web` starts, no browser attached), best of `rounds` each."""
-    config = RunConfig(agent=agent, decisions=decisions, env=env or EnvConfig())
+    config = RunConfig(agent=agent, decisions=decisions, env_config=env or EnvConfig())
     best = {True: np.inf, False: np.inf}
     with tempfile.TemporaryDirectory() as folder:
         for round_ in range(rounds):
@@ -254,7 +254,7 @@ def measure_long_run(
 
     if decisions < 2 * window or decisions % window or window % 10:
         raise CrawlerError(f"a long run is whole windows of {window:,} decisions (a multiple of 10), at least two")
-    config = RunConfig(agent=agent, decisions=decisions, seed=seed, eval_interval=window // 10, env=env)
+    config = RunConfig(agent=agent, decisions=decisions, seed=seed, eval_interval=window // 10, env_config=env)
     marks = [time.perf_counter()]
     memory = []
 
@@ -309,7 +309,7 @@ def measure_sweep_scaling(
 
     env = env or EnvConfig()
     yardstick = solve_oracle(env).yardstick  # before the clocks start (cached after the first solve)
-    spec = SweepSpec({"agent": [agent]}, list(range(cells)), decisions, env=env)
+    spec = SweepSpec({"agent": [agent]}, list(range(cells)), decisions, env_config=env)
     backends = {"local 1": Backend("local", 1), "local 2": Backend("local", 2), "ray 2": Backend("ray", 2)}
     seconds, results = {}, {}
     for name, backend in backends.items():

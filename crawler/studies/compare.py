@@ -87,7 +87,7 @@ class Comparison:
     summaries: list[AgentSummary]
     yardstick: float
     threshold: float
-    env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
+    env_config: EnvConfig = dataclasses.field(default_factory=EnvConfig)
     # Each agent's hyperparameters as they ran, defaults resolved (for the figure's title and the table's note).
     hyperparameters: dict[str, dict] = dataclasses.field(default_factory=dict)
 
@@ -111,7 +111,7 @@ def validate_comparison(
     threshold: float,
     jobs: int,
     yardstick: float | None = None,
-    env: EnvConfig | None = None,
+    env_config: EnvConfig | None = None,
 ) -> None:
     """Catch what a user can get wrong, before any worker starts (and, from the CLI, before the oracle runs).
 
@@ -144,10 +144,10 @@ def validate_comparison(
             decisions=decisions,
             eval_interval=eval_interval,
             hyperparameters=dict(hyperparameters.get(agent, {})),
-            env=env or EnvConfig(),
+            env_config=env_config or EnvConfig(),
         )
-        environment, _ = prepare(config)
-        environment.close()
+        env_config, _ = prepare(config)
+        env_config.close()
 
 
 def compare(
@@ -155,7 +155,7 @@ def compare(
     seeds: list[int],
     decisions: int,
     yardstick: float,
-    env: EnvConfig | None = None,
+    env_config: EnvConfig | None = None,
     hyperparameters: dict[str, dict] | None = None,
     eval_interval: int = 100,
     threshold: float = 0.9,
@@ -169,9 +169,11 @@ def compare(
     Each seed is deterministic, so the results do not depend on `jobs`. `on_result` is called in this process as
     each seed finishes (in completion order); the returned results are ordered by (agent, seed) as given.
     """
-    env = EnvConfig() if env is None else env
+    env_config = EnvConfig() if env_config is None else env_config
     hyperparameters = hyperparameters or {}
-    validate_comparison(agents, seeds, decisions, hyperparameters, eval_interval, threshold, jobs, yardstick, env)
+    validate_comparison(
+        agents, seeds, decisions, hyperparameters, eval_interval, threshold, jobs, yardstick, env_config
+    )
     configs = [
         RunConfig(
             agent=agent,
@@ -179,7 +181,7 @@ def compare(
             seed=seed,
             eval_interval=eval_interval,
             hyperparameters=dict(hyperparameters.get(agent, {})),
-            env=dataclasses.replace(env),
+            env_config=dataclasses.replace(env_config),
         )
         for agent in agents
         for seed in seeds
@@ -192,7 +194,7 @@ def compare(
         summaries=summaries,
         yardstick=yardstick,
         threshold=threshold,
-        env=env,
+        env_config=env_config,
         hyperparameters=effective,
     )
 

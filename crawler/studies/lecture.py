@@ -153,14 +153,14 @@ def lecture_rows(results: list[SeedResult], yardstick: float, plan: LecturePlan)
 
 
 def run_lecture(
-    env: EnvConfig,
+    env_config: EnvConfig,
     seeds: list[int],
     plan: LecturePlan,
     yardstick: float,
     jobs: int = 1,
     on_result: Callable[[SeedResult], None] | None = None,
 ) -> list[SeedResult]:
-    """Every lecture agent with every seed on `env`, in (agent, seed) order."""
+    """Every lecture agent with every seed on `env_config`, in (agent, seed) order."""
     plan.check()
     if not seeds:
         raise CrawlerError("give at least one seed")
@@ -172,7 +172,7 @@ def run_lecture(
             decisions=budget,
             seed=seed,
             eval_interval=plan.eval_interval,
-            env=dataclasses.replace(env),
+            env_config=dataclasses.replace(env_config),
         )
         for agent, budget in plan.budgets.items()
         for seed in seeds
@@ -182,17 +182,19 @@ def run_lecture(
     return run_cells(configs, yardstick, GREEDY_TARGET, jobs, on_result)
 
 
-def lecture_markdown(rows: list[LectureRow], env: EnvConfig, plan: LecturePlan, yardstick: float, seeds: int) -> str:
+def lecture_markdown(
+    rows: list[LectureRow], env_config: EnvConfig, plan: LecturePlan, yardstick: float, seeds: int
+) -> str:
     """The table, and what it says of the lecture's two claims, from the numbers."""
-    unit, scale = env.shown_unit
+    unit, scale = env_config.shown_unit
     online, greedy = f"{ONLINE_TARGET:.0%}", f"{GREEDY_TARGET:.0%}"
     lines = [
-        f"Robot: {env.robot}; optimum {yardstick * scale:.3f} {unit}/decision; {seeds} seeds; online speed = mean "
-        f"reward over the last {plan.window:,} decisions; medians with 95 % bootstrap intervals; a seed that never "
-        "reaches a milestone counts as its budget (≥: a lower bound).",
+        f"Robot: {env_config.robot}; optimum {yardstick * scale:.3f} {unit}/decision; {seeds} seeds; online speed = "
+        f"mean reward over the last {plan.window:,} decisions; medians with 95 % bootstrap intervals; a seed that "
+        "never reaches a milestone counts as its budget (≥: a lower bound).",
         "",
         f"| agent | budget | online ≥ {online} (seeds) | decisions to online ≥ {online} | stable greedy ≥ {greedy} "
-        f"(seeds) | decisions to stable greedy ≥ {greedy} | regret ({env.unit}) | final online | final greedy |",
+        f"(seeds) | decisions to stable greedy ≥ {greedy} | regret ({env_config.unit}) | final online | final greedy |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:

@@ -92,7 +92,7 @@ def above_yardstick_line(comparison: Comparison) -> str:
         )
     best = max(above, key=lambda r: r.final_gait_speed)
     runs = ", ".join(f"{r.label} seed {r.seed}" for r in above)
-    unit, scale = comparison.env.shown_unit
+    unit, scale = comparison.env_config.shown_unit
     return (
         f"**{len(above)} run(s) ended above the yardstick** ({runs}; best {scale * best.final_gait_speed:.3f} "
         f"against {scale * best.yardstick:.3f} {unit}/decision): the oracle missed their gaits, so the "
@@ -178,7 +178,9 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
         label=f"{100 * comparison.threshold:.0f} % threshold",
     )
     speed_axis.set(xlabel="decisions", ylabel="greedy speed / optimal", title="Fraction of optimal speed")
-    regret_axis.set(xlabel="decisions", ylabel=f"cumulative regret ({comparison.env.unit})", title="Cumulative regret")
+    regret_axis.set(
+        xlabel="decisions", ylabel=f"cumulative regret ({comparison.env_config.unit})", title="Cumulative regret"
+    )
     for axis in (speed_axis, regret_axis):
         if log_x:
             axis.set_xscale("log")
@@ -204,7 +206,7 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
 
 def yardstick_text(comparison: Comparison, digits: int) -> str:
     """The yardstick with its unit, or the range of them when the configurations run on different robots."""
-    unit, scale = comparison.env.shown_unit
+    unit, scale = comparison.env_config.shown_unit
     low, high = comparison.yardsticks[0], comparison.yardsticks[-1]
     if low == high:
         return f"{scale * low:.{digits}f} {unit}/decision"

@@ -66,7 +66,7 @@ class SweepSpec:
         eval_interval: decisions between greedy evaluations.
         threshold: the fraction of the yardstick that counts as learnt.
         hyperparameters: fixed settings per agent, beneath the grid's values.
-        env: the environment the axes change.
+        env_config: the robot the axes change.
         training: other `RunConfig` fields every cell takes (domain randomisation: randomise_friction, …).
     """
 
@@ -76,7 +76,7 @@ class SweepSpec:
     eval_interval: int = 100
     threshold: float = 0.9
     hyperparameters: dict[str, dict[str, Any]] = field(default_factory=dict)
-    env: EnvConfig = field(default_factory=EnvConfig)
+    env_config: EnvConfig = field(default_factory=EnvConfig)
     training: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -92,7 +92,7 @@ class Configuration:
     agent: str
     settings: tuple[tuple[str, Any], ...]  # (axis, value) of every axis applied, in the grid's order
     hyperparameters: dict[str, Any]
-    env: EnvConfig
+    env_config: EnvConfig
 
     def run_config(self, spec: SweepSpec, seed: int) -> RunConfig:
         return RunConfig(
@@ -101,7 +101,7 @@ class Configuration:
             seed=seed,
             eval_interval=spec.eval_interval,
             hyperparameters=dict(self.hyperparameters),
-            env=dataclasses.replace(self.env),
+            env_config=dataclasses.replace(self.env_config),
             **spec.training,
         )
 
@@ -201,9 +201,9 @@ def configurations(spec: SweepSpec) -> list[Configuration]:
                 if any(other.rpartition(".")[2] == parameter for other, _ in settings if other != name):
                     raise CrawlerError(f"two grid axes set {agent}'s {parameter}: keep one")
                 hyperparameters[parameter] = value
-            env = dataclasses.replace(spec.env, **env_fields)
+            env_config = dataclasses.replace(spec.env_config, **env_fields)
             shown = " ".join(f"{n.rpartition('.')[2]}={_shown(v)}" for n, v in settings if len(spec.axes[n]) > 1)
-            found.append(Configuration(f"{agent} {shown}".strip(), agent, settings, hyperparameters, env))
+            found.append(Configuration(f"{agent} {shown}".strip(), agent, settings, hyperparameters, env_config))
     _check_distinct(found)
     return found
 
@@ -214,7 +214,7 @@ def _check_distinct(found: list[Configuration]) -> None:
     labels: set[str] = set()
     for configuration in found:
         key = json.dumps(
-            [configuration.agent, configuration.hyperparameters, configuration.env.identity()],
+            [configuration.agent, configuration.hyperparameters, configuration.env_config.identity()],
             sort_keys=True,
             default=list,
         )
@@ -245,10 +245,10 @@ def check_configurations(found: Sequence[Configuration], spec: SweepSpec) -> Non
     """Build each configuration's environment and agent once, so a bad value fails before any worker starts."""
     for configuration in found:
         try:
-            environment, _ = prepare(configuration.run_config(spec, spec.seeds[0]))
+            env, _ = prepare(configuration.run_config(spec, spec.seeds[0]))
         except CrawlerError as exc:
             raise CrawlerError(f"{configuration.label}: {exc}") from None
-        environment.close()
+        env.close()
 
 
 # --- running ---
@@ -280,7 +280,7 @@ class SweepResult:
             summaries=summaries,
             yardstick=yardsticks.pop() if len(yardsticks) == 1 else math.nan,
             threshold=self.spec.threshold,
-            env=self.spec.env,
+            env_config=self.spec.env_config,
             hyperparameters=hyperparameters,
         )
 
@@ -302,7 +302,7 @@ def run_sweep(
     `found` has checked it with `check_configurations`) × `spec.seeds` not in `table` yet.
 
     Each finished cell is appended to `table` here, in the parent, as it arrives; a stop or a failure leaves
-    every finished cell in the table, so the same call goes on where it stopped. `yardstick_of(env)` gives
+    every finished cell in the table, so the same call goes on where it stopped. `yardstick_of(env_config)` gives
     each robot's optimal speed (the oracle), asked once per distinct robot. `on_start(to_run, in_table)` is
     called once the cells still to run are known.
     """
@@ -313,9 +313,9 @@ def run_sweep(
     cells = [(c, c.run_config(spec, seed)) for c in found for seed in spec.seeds]
     yardsticks: dict[str, float] = {}
     for _, config in cells:
-        if _robot_key(config.env) not in yardsticks:
-            yardsticks[_robot_key(config.env)] = yardstick_of(config.env)
-    cell_yardsticks = [yardsticks[_robot_key(config.env)] for _, config in cells]
+        if _robot_key(config.env_config) not in yardsticks:
+            yardsticks[_robot_key(config.env_config)] = yardstick_of(config.env_config)
+    cell_yardsticks = [yardsticks[_robot_key(config.env_config)] for _, config in cells]
     ids = [cell_id(config, spec.threshold, y) for (_, config), y in zip(cells, cell_yardsticks, strict=True)]
     waiting = [i for i, key in enumerate(ids) if key not in table.results]
     if on_start is not None:
@@ -335,5 +335,5 @@ def run_sweep(
     return SweepResult(spec, found, results, resumed=len(cells) - len(waiting))
 
 
-def _robot_key(env: EnvConfig) -> str:
-    return json.dumps(env.identity(), sort_keys=True, default=list)
+def _robot_key(env_config: EnvConfig) -> str:
+    return json.dumps(env_config.identity(), sort_keys=True, default=list)

@@ -86,7 +86,7 @@ def table_row(result: SeedResult, threshold: float, worker: str = "") -> list[st
     config = result.config
     if config is None:
         raise CrawlerError("a result without its run configuration cannot enter a table")
-    run = {k: v for k, v in dataclasses.asdict(config).items() if k not in ("hyperparameters", "env")}
+    run = {k: v for k, v in dataclasses.asdict(config).items() if k not in ("hyperparameters", "env_config")}
     curve = {
         "decisions": result.curve_decisions.tolist(),
         "speeds": result.curve_speeds.tolist(),
@@ -111,7 +111,7 @@ def table_row(result: SeedResult, threshold: float, worker: str = "") -> list[st
         repr(result.decisions_per_second),
         str(result.divergences),
         _json(config.hyperparameters),
-        _json(dataclasses.asdict(config.env)),
+        _json(dataclasses.asdict(config.env_config)),
         _json(run),
         _json(result.final_gait),
         _json(curve),
@@ -195,7 +195,7 @@ def _result_of(row: dict[str, str], where: str) -> tuple[str, SeedResult]:
     try:
         run = json.loads(row["run"])
         config = RunConfig(
-            **run, hyperparameters=json.loads(row["hyperparameters"]), env=EnvConfig(**json.loads(row["env"]))
+            **run, hyperparameters=json.loads(row["hyperparameters"]), env_config=EnvConfig(**json.loads(row["env"]))
         )
         curve = json.loads(row["curve"])
         result = SeedResult(

@@ -61,7 +61,7 @@ class TransferTable:
     Attributes:
         label: what was transferred (a run folder's name, "hand-written gait").
         description: how it was made (agent, decisions, seed, randomisation), for the tables' notes.
-        env: the robot it came from; each variant is it with both scales replaced.
+        env_config: the robot it came from; each variant is it with both scales replaced.
         frictions: the friction scales of the grid's rows.
         masses: the mass scales of the grid's columns.
         cells: one per variant, row by row (friction-major).
@@ -69,7 +69,7 @@ class TransferTable:
 
     label: str
     description: str
-    env: EnvConfig
+    env_config: EnvConfig
     frictions: tuple[float, ...]
     masses: tuple[float, ...]
     cells: list[TransferCell]
@@ -100,22 +100,22 @@ def check_scales(name: str, values: Sequence[float]) -> tuple[float, ...]:
     return tuple(float(value) for value in scales)
 
 
-def variant_config(env: EnvConfig, friction_scale: float, mass_scale: float) -> EnvConfig:
-    """`env` with its friction and mass scales replaced by these (absolute, not multiplied)."""
-    return dataclasses.replace(env, friction_scale=friction_scale, mass_scale=mass_scale)
+def variant_config(env_config: EnvConfig, friction_scale: float, mass_scale: float) -> EnvConfig:
+    """`env_config` with its friction and mass scales replaced by these (absolute, not multiplied)."""
+    return dataclasses.replace(env_config, friction_scale=friction_scale, mass_scale=mass_scale)
 
 
-def oracle_yardstick(env: EnvConfig) -> float:
-    """The oracle's yardstick of `env`, solved once and cached on disk (`crawler.oracle.solve_oracle`)."""
+def oracle_yardstick(env_config: EnvConfig) -> float:
+    """The oracle's yardstick of `env_config`, solved once and cached on disk (`crawler.oracle.solve_oracle`)."""
     from crawler.oracle import solve_oracle
 
-    return solve_oracle(env).yardstick
+    return solve_oracle(env_config).yardstick
 
 
-def check_grid(env: EnvConfig, frictions: Sequence[float], masses: Sequence[float]) -> tuple[tuple, tuple]:
+def check_grid(env_config: EnvConfig, frictions: Sequence[float], masses: Sequence[float]) -> tuple[tuple, tuple]:
     """The grid's scales, checked, for a robot that has friction and mass; else a `CrawlerError`."""
-    if env.check_robot() != "physics":
-        raise CrawlerError(f"transfer varies friction and mass: the {env.robot} robot has neither")
+    if env_config.check_robot() != "physics":
+        raise CrawlerError(f"transfer varies friction and mass: the {env_config.robot} robot has neither")
     frictions, masses = check_scales("friction", frictions), check_scales("mass", masses)
     if len(frictions) * len(masses) > MAX_VARIANTS:
         raise CrawlerError(
@@ -126,7 +126,7 @@ def check_grid(env: EnvConfig, frictions: Sequence[float], masses: Sequence[floa
 
 def transfer_table(
     label: str,
-    env: EnvConfig,
+    env_config: EnvConfig,
     walker: np.ndarray | Gait,
     frictions: Sequence[float] = DEFAULT_FRICTIONS,
     masses: Sequence[float] = DEFAULT_MASSES,
@@ -135,11 +135,11 @@ def transfer_table(
     yardstick_of: YardstickOf = oracle_yardstick,
     on_cell: CellCallback | None = None,
 ) -> TransferTable:
-    """Run `walker` on every friction × mass variant of `env` and measure it against that variant's optimum.
+    """Run `walker` on every friction × mass variant of `env_config` and measure it against that variant's optimum.
 
     Args:
         label: what is transferred, for the tables.
-        env: the robot `walker` belongs to; each variant is it with both scales replaced.
+        env_config: the robot `walker` belongs to; each variant is it with both scales replaced.
         walker: a greedy policy (one action per state), whose loop from the middle state is derived on each
             variant, or a `Gait` run as it is.
         frictions: the grid's friction scales (rows).
@@ -148,26 +148,28 @@ def transfer_table(
         yardstick_of: a variant's optimal speed (m/decision); the oracle's by default.
         on_cell: called with each cell as it is measured, its number (from 1) and the number of variants.
     """
-    frictions, masses = check_grid(env, frictions, masses)
-    if isinstance(walker, Gait) and not walker.fits(env.arm_buckets, env.hand_buckets):
-        raise CrawlerError(f"{label}: the gait is no cycle on the {env.arm_buckets} × {env.hand_buckets} grid")
-    if not isinstance(walker, Gait) and np.shape(walker) != (env.arm_buckets * env.hand_buckets,):
+    frictions, masses = check_grid(env_config, frictions, masses)
+    if isinstance(walker, Gait) and not walker.fits(env_config.arm_buckets, env_config.hand_buckets):
+        raise CrawlerError(
+            f"{label}: the gait is no cycle on the {env_config.arm_buckets} × {env_config.hand_buckets} grid"
+        )
+    if not isinstance(walker, Gait) and np.shape(walker) != (env_config.arm_buckets * env_config.hand_buckets,):
         raise CrawlerError(f"{label}: a policy needs one action per state of the grid, got shape {np.shape(walker)}")
     cells = []
     for friction_scale in frictions:
         for mass_scale in masses:
-            variant = variant_config(env, friction_scale, mass_scale)
+            variant = variant_config(env_config, friction_scale, mass_scale)
             yardstick = float(yardstick_of(variant))
-            robot = variant.make()
+            env = variant.make()
             try:
-                gait = walker if isinstance(walker, Gait) else policy_gait(robot, walker)
-                speed = steady_speed(robot, gait)
+                gait = walker if isinstance(walker, Gait) else policy_gait(env, walker)
+                speed = steady_speed(env, gait)
             finally:
-                robot.close()
+                env.close()
             cells.append(TransferCell(friction_scale, mass_scale, yardstick, gait, speed))
             if on_cell is not None:
                 on_cell(cells[-1], len(cells), len(frictions) * len(masses))
-    return TransferTable(label, description, env, frictions, masses, cells)
+    return TransferTable(label, description, env_config, frictions, masses, cells)
 
 
 def median_table(label: str, description: str, tables: Sequence[TransferTable]) -> TransferTable:
@@ -181,4 +183,4 @@ def median_table(label: str, description: str, tables: Sequence[TransferTable]) 
     for index in range(len(first.cells)):
         ranked = sorted((table.cells[index] for table in tables), key=lambda cell: cell.gait_speed)
         cells.append(ranked[(len(ranked) - 1) // 2])
-    return TransferTable(label, description, first.env, first.frictions, first.masses, cells)
+    return TransferTable(label, description, first.env_config, first.frictions, first.masses, cells)

@@ -76,8 +76,8 @@ def _headers(tables: Sequence[TransferTable]) -> list[str]:
 
 def _yardstick_rows(tables: Sequence[TransferTable]) -> list[list[str]]:
     """The variants' yardsticks in the grid: once when every table comes from the same robot, else per table."""
-    unit, scale = tables[0].env.shown_unit
-    same_robot = all(table.env == tables[0].env for table in tables)
+    unit, scale = tables[0].env_config.shown_unit
+    same_robot = all(table.env_config == tables[0].env_config for table in tables)
     return _grid(tables[:1] if same_robot else tables, lambda _, cell: f"{scale * cell.yardstick:.2f} {unit}")
 
 
@@ -88,7 +88,7 @@ def above_yardstick_lines(tables: Sequence[TransferTable]) -> list[str]:
         above = table.above_yardstick
         if not above:
             continue
-        unit, scale = table.env.shown_unit
+        unit, scale = table.env_config.shown_unit
         worst = max(above, key=lambda cell: cell.fraction)
         variants = "; ".join(f"friction × {c.friction_scale:g}, mass × {c.mass_scale:g}" for c in above[:4])
         more = f" and {len(above) - 4} more" if len(above) > 4 else ""

@@ -53,7 +53,7 @@ class VariantRow:
     """One line of the table: the oracle's yardstick with its cost, and every agent's outcome."""
 
     variant: str
-    env: EnvConfig
+    env_config: EnvConfig
     decisions: int
     yardstick: float
     found_by: str
@@ -65,26 +65,26 @@ class VariantRow:
 
 def measure_variant(
     name: str,
-    env: EnvConfig,
+    env_config: EnvConfig,
     decisions: int,
     seeds: Sequence[int],
     agents: Sequence[str] = AGENTS,
     jobs: int = 1,
     on_result: Callable[[SeedResult], None] | None = None,
 ) -> VariantRow:
-    """Solve `env`'s oracle (from the cache if solved before) and train each agent with each seed."""
-    oracle = solve_oracle(env)
+    """Solve `env_config`'s oracle (from the cache if solved before) and train each agent with each seed."""
+    oracle = solve_oracle(env_config)
     outcomes, configs = [], []
     for agent in agents:
         config = RunConfig(agent=agent, decisions=decisions, eval_interval=max(1, decisions // EVALUATIONS_PER_RUN))
         try:
-            environment, _ = prepare(dataclasses.replace(config, env=env))
-            environment.close()
+            env, _ = prepare(dataclasses.replace(config, env_config=env_config))
+            env.close()
         except CrawlerError as refusal:  # e.g. rmax's dense model of a 33 × 49 grid
             outcomes.append(AgentOutcome(agent, refused=str(refusal)))
             continue
         outcomes.append(AgentOutcome(agent))
-        configs += [dataclasses.replace(config, seed=seed, env=env) for seed in seeds]
+        configs += [dataclasses.replace(config, seed=seed, env_config=env_config) for seed in seeds]
     results = run_cells(configs, oracle.yardstick, jobs=jobs, on_result=on_result)
     above = [r for r in results if r.above_yardstick]
     for outcome in outcomes:
@@ -95,7 +95,7 @@ def measure_variant(
             outcome.above_yardstick = sum(beats_yardstick(s, oracle.yardstick) for s in speeds)
     return VariantRow(
         variant=name,
-        env=env,
+        env_config=env_config,
         decisions=decisions,
         yardstick=oracle.yardstick,
         found_by=oracle.found_by,
