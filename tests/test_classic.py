@@ -22,7 +22,7 @@ START = (4, 6)
 
 
 def _model(env: ClassicCrawlerEnv) -> DeterministicModel:
-    next_states, rewards = env.exact_model()
+    next_states, rewards = env.known_model()
     return DeterministicModel(reward=rewards, next_state=next_states)
 
 

@@ -33,7 +33,7 @@ def _own_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 def test_the_oracle_is_exact_on_the_classic_robot() -> None:
     result = solve_oracle(CLASSIC)
     env = ClassicCrawlerEnv()
-    next_states, rewards = env.exact_model()
+    next_states, rewards = env.known_model()
     weights, _ = DeterministicModel(reward=rewards, next_state=next_states).edge_weights()
     exact, _ = max_mean_cycle(weights)
     assert result.yardstick == pytest.approx(exact, abs=1e-12)

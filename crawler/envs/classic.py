@@ -14,6 +14,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from crawler.envs import grid
 from crawler.envs.actions import N_ACTIONS
 from crawler.envs.grid import BucketGrid, check_bucket_count, check_frame_settings
 from crawler.errors import CrawlerError
@@ -131,13 +132,16 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
+    robot_kind: ClassVar[str] = "classic"
+    unit: ClassVar[str] = "px"
+    shown_unit: ClassVar[tuple[str, float]] = ("px", 1.0)
 
     def __init__(
         self,
-        arm_buckets: int = 9,
-        hand_buckets: int = 13,
-        arm_range: tuple[float, float] = (-30.0, 30.0),
-        hand_range: tuple[float, float] = (-150.0, 0.0),
+        arm_buckets: int = grid.DEFAULT_ARM_BUCKETS,
+        hand_buckets: int = grid.DEFAULT_HAND_BUCKETS,
+        arm_range: tuple[float, float] = grid.DEFAULT_ARM_RANGE,
+        hand_range: tuple[float, float] = grid.DEFAULT_HAND_RANGE,
         render_mode: str | None = None,
         width: int = 320,
         height: int = 240,
@@ -167,7 +171,7 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
         self.divergences = 0
         self.unsettled_decisions = 0
         self.frame_callback = None
-        self.arm_bucket, self.hand_bucket = self.arm_buckets // 2, self.hand_buckets // 2
+        self.arm_bucket, self.hand_bucket = self.middle_buckets
         self.x_position = 0.0
         self.decisions = 0
         self._reset_done = False
@@ -191,9 +195,13 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
                     rewards[state, action] = displacement(before, after)
         return next_states, rewards
 
-    def exact_model(self) -> tuple[np.ndarray, np.ndarray]:
+    def known_model(self) -> tuple[np.ndarray, np.ndarray]:
         """(S, A) next states and rewards (px), -inf reward on illegal pairs: the robot's model, exactly."""
         return self.next_states.copy(), np.where(self.action_masks != 0, self.rewards, -np.inf)
+
+    def model_file(self) -> None:
+        """None: the classic robot's geometry is code, not a model file."""
+        return None
 
     # --- Gymnasium API ---
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]:

@@ -8,17 +8,17 @@ from __future__ import annotations
 import dataclasses
 import inspect
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
+from crawler.envs import grid
 from crawler.envs.classic import ClassicCrawlerEnv
 from crawler.envs.crawler_env import CrawlerEnv
 from crawler.envs.physics import default_xml_file
+from crawler.envs.robot import CrawlerRobot
 from crawler.errors import CrawlerError
 
-# Either crawler robot: the same grid, actions, info keys and checkpoint state; units differ (m or px).
-CrawlerRobot = CrawlerEnv | ClassicCrawlerEnv
-ROBOTS = {"physics": CrawlerEnv, "classic": ClassicCrawlerEnv}
+# The robots by kind (`EnvConfig.robot`, the CLI's --robot); each satisfies the `CrawlerRobot` protocol.
+ROBOTS: dict[str, type[CrawlerRobot]] = {robot.robot_kind: robot for robot in (CrawlerEnv, ClassicCrawlerEnv)}
 
 # CrawlerEnv arguments that say how to draw, not what the robot is: not part of a run's identity.
 RENDER_ARGUMENTS = ("render_mode", "width", "height")
@@ -38,13 +38,15 @@ class EnvConfig:
     xml_file: str | None = field(
         default=None, metadata={"help": "MJCF model file (default: the packaged crawler)", "flag": "--xml"}
     )
-    arm_buckets: int = field(default=9, metadata={"help": "number of arm angle buckets (≥ 2)"})
-    hand_buckets: int = field(default=13, metadata={"help": "number of hand angle buckets (≥ 2)"})
+    arm_buckets: int = field(default=grid.DEFAULT_ARM_BUCKETS, metadata={"help": "number of arm angle buckets (≥ 2)"})
+    hand_buckets: int = field(
+        default=grid.DEFAULT_HAND_BUCKETS, metadata={"help": "number of hand angle buckets (≥ 2)"}
+    )
     arm_range: tuple[float, float] = field(
-        default=(-30.0, 30.0), metadata={"help": "arm angles of the first and last bucket, degrees"}
+        default=grid.DEFAULT_ARM_RANGE, metadata={"help": "arm angles of the first and last bucket, degrees"}
     )
     hand_range: tuple[float, float] = field(
-        default=(-150.0, 0.0), metadata={"help": "hand angles of the first and last bucket, degrees"}
+        default=grid.DEFAULT_HAND_RANGE, metadata={"help": "hand angles of the first and last bucket, degrees"}
     )
     control_period: float = field(default=0.3, metadata={"help": "minimum simulated seconds per decision"})
     settle_limit: float = field(default=1.0, metadata={"help": "maximum simulated seconds per decision"})
@@ -61,7 +63,7 @@ class EnvConfig:
 
     def make(self, **render: Any) -> CrawlerRobot:
         """A new robot with these settings; `render` takes render_mode, width and height."""
-        return ROBOTS[self.check_robot()](**self.arguments(), **render)
+        return ROBOTS[self.check_robot()](**self.arguments(), **render)  # type: ignore[call-arg]
 
     def check_robot(self) -> str:
         """The robot's name, or a `CrawlerError` if it is unknown or a field it does not take is set."""
@@ -95,20 +97,22 @@ class EnvConfig:
     @property
     def unit(self) -> str:
         """The robot's unit of distance: rewards are in it, speeds in it per decision."""
-        return "m" if self.robot == "physics" else "px"
+        return ROBOTS[self.check_robot()].unit
 
     @property
     def shown_unit(self) -> tuple[str, float]:
         """The unit speeds are printed in and its factor from `unit`: mm for the physics robot, px for classic."""
-        return ("mm", 1000.0) if self.robot == "physics" else ("px", 1.0)
+        return ROBOTS[self.check_robot()].shown_unit
 
     @classmethod
     def of(cls, env: CrawlerRobot) -> EnvConfig:
         """The settings `env` was made with (the packaged model stays `None`, so the config stays portable)."""
-        if isinstance(env, ClassicCrawlerEnv):
-            return cls(robot="classic", **{name: getattr(env, name) for name in CLASSIC_FIELDS})
-        xml_file = Path(env.physics.xml_file).resolve()
+        model_file = env.model_file()
+        if model_file is None:  # geometry in code: the robot takes the bucket fields only
+            return cls(robot=env.robot_kind, **{name: getattr(env, name) for name in CLASSIC_FIELDS})
+        xml_file = model_file.resolve()
         return cls(
+            robot=env.robot_kind,
             xml_file=None if xml_file == default_xml_file().resolve() else str(xml_file),
             **{name: getattr(env, name) for name in _ENV_ATTRIBUTES},
         )

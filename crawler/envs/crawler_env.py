@@ -15,8 +15,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from crawler.envs import grid
 from crawler.envs.actions import N_ACTIONS
-from crawler.envs.grid import BucketGrid, check_bucket_count, check_frame_settings
+from crawler.envs.grid import BucketGrid, check_bucket_count, check_frame_settings, check_positive
 from crawler.envs.physics import CrawlerPhysics, default_xml_file, mujoco_warnings
 from crawler.errors import CrawlerError
 
@@ -141,14 +142,17 @@ class CrawlerEnv(BucketGrid, gym.Env):
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
+    robot_kind: ClassVar[str] = "physics"
+    unit: ClassVar[str] = "m"
+    shown_unit: ClassVar[tuple[str, float]] = ("mm", 1000.0)
 
     def __init__(
         self,
         xml_file: str | Path | None = None,
-        arm_buckets: int = 9,
-        hand_buckets: int = 13,
-        arm_range: tuple[float, float] = (-30.0, 30.0),
-        hand_range: tuple[float, float] = (-150.0, 0.0),
+        arm_buckets: int = grid.DEFAULT_ARM_BUCKETS,
+        hand_buckets: int = grid.DEFAULT_HAND_BUCKETS,
+        arm_range: tuple[float, float] = grid.DEFAULT_ARM_RANGE,
+        hand_range: tuple[float, float] = grid.DEFAULT_HAND_RANGE,
         control_period: float = 0.3,
         settle_limit: float = 1.0,
         rest_speed: float = 0.02,
@@ -167,7 +171,7 @@ class CrawlerEnv(BucketGrid, gym.Env):
             ("friction_scale", friction_scale),
             ("mass_scale", mass_scale),
         ):
-            _check_positive(name, value)
+            check_positive(name, value)
         if settle_limit < control_period:
             raise CrawlerError(
                 f"settle_limit ({settle_limit}) must be ≥ control_period ({control_period}): it caps the decision"
@@ -206,7 +210,7 @@ class CrawlerEnv(BucketGrid, gym.Env):
         self.divergences = 0
         self._divergences_in_a_row = 0
         self.unsettled_decisions = 0
-        self.arm_bucket, self.hand_bucket = self.arm_buckets // 2, self.hand_buckets // 2
+        self.arm_bucket, self.hand_bucket = self.middle_buckets
         self._settled_state: np.ndarray | None = None
         # Called with the MjData every few physics steps during step() when set (replays, videos).
         self.frame_callback: Callable[[Any], None] | None = None
@@ -327,6 +331,14 @@ class CrawlerEnv(BucketGrid, gym.Env):
         height = tips[:, 1] + float(self.physics.model.body("torso").pos[2])  # the MJCF sets the torso on the floor
         return tips[:, 0], height, height < PLANTED_HEIGHT
 
+    def known_model(self) -> None:
+        """None: the physics robot's model is not known; the oracle measures it by a walk."""
+        return None
+
+    def model_file(self) -> Path:
+        """The MJCF file simulated."""
+        return Path(self.physics.xml_file)
+
     def body_x(self) -> float:
         """The torso's x (m), at any moment of a decision (replays read it from `frame_callback`)."""
         return self.physics.torso_x()
@@ -343,8 +355,8 @@ class CrawlerEnv(BucketGrid, gym.Env):
     def set_scales(self, friction_scale: float, mass_scale: float) -> None:
         """Make this the robot with these `friction_scale` and `mass_scale` from the next step on (domain
         randomisation), keeping the pose: the same robot as one made with them. The attributes follow."""
-        _check_positive("friction_scale", friction_scale)
-        _check_positive("mass_scale", mass_scale)
+        check_positive("friction_scale", friction_scale)
+        check_positive("mass_scale", mass_scale)
         self.physics.set_scales(friction_scale, mass_scale)
         self.friction_scale, self.mass_scale = friction_scale, mass_scale
 
@@ -382,8 +394,3 @@ class CrawlerEnv(BucketGrid, gym.Env):
 
     def close(self) -> None:
         self.physics.close()
-
-
-def _check_positive(name: str, value: object) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise CrawlerError(f"{name} must be a positive number, got {value!r}")

@@ -97,7 +97,7 @@ def policy_loop(env: CrawlerRobot, policy: np.ndarray, start: tuple[int, int] | 
     """(decisions before the loop, the loop as a gait) that a state -> action `policy` settles into from
     `start` (default: the middle state, where greedy evaluations start). Bucket moves are deterministic, so
     no simulation is needed."""
-    arm, hand = start if start is not None else (env.arm_buckets // 2, env.hand_buckets // 2)
+    arm, hand = start if start is not None else env.middle_buckets
     position: dict[tuple[int, int], int] = {}
     path: list[tuple[int, int]] = []
     taken: list[int] = []
@@ -163,7 +163,7 @@ def handwritten_gait(env: CrawlerRobot) -> tuple[tuple[int, int], list[int]]:
     hand_steps = max(1, round(env.hand_buckets * 5 / 13))
     # Just above the middle arm bucket, hand one bucket above fully folded; clipped to fit the cycle.
     start = (
-        max(0, min(env.arm_buckets // 2 + 1, env.arm_buckets - 1 - arm_steps)),
+        max(0, min(env.middle_buckets[0] + 1, env.arm_buckets - 1 - arm_steps)),
         max(0, min(1, env.hand_buckets - 1 - hand_steps)),
     )
     actions = [ARM_UP] * arm_steps + [HAND_UP] * hand_steps + [ARM_DOWN] * arm_steps + [HAND_DOWN] * hand_steps

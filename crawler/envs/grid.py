@@ -4,6 +4,7 @@ counts and frame settings every robot takes."""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -12,12 +13,22 @@ from crawler.envs.actions import ACTION_MOVES, N_ACTIONS
 from crawler.errors import CrawlerError
 from crawler.limits import MAX_BUCKETS
 
+# The default grid of every robot (CS188's crawler): `EnvConfig` and the robots' arguments refer to these.
+DEFAULT_ARM_BUCKETS, DEFAULT_HAND_BUCKETS = 9, 13
+DEFAULT_ARM_RANGE, DEFAULT_HAND_RANGE = (-30.0, 30.0), (-150.0, 0.0)
+
 
 def check_bucket_count(name: str, count: Any) -> int:
     """`count` as an int bucket count in [2, MAX_BUCKETS], or a CrawlerError naming `name`."""
     if not isinstance(count, (int, np.integer)) or isinstance(count, bool) or not 2 <= count <= MAX_BUCKETS:
         raise CrawlerError(f"{name} must be an integer in [2, {MAX_BUCKETS}], got {count!r}")
     return int(count)
+
+
+def check_positive(name: str, value: object) -> None:
+    """A CrawlerError unless `value` is a positive finite number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise CrawlerError(f"{name} must be a positive number, got {value!r}")
 
 
 def check_frame_settings(render_mode: Any, render_modes: list[str], width: Any, height: Any) -> None:
@@ -44,6 +55,11 @@ class BucketGrid:
     def _init_grid(self) -> None:
         self.n_states = self.arm_buckets * self.hand_buckets
         self.action_masks = self._all_action_masks()
+
+    @property
+    def middle_buckets(self) -> tuple[int, int]:
+        """(arm, hand) buckets of the middle state, where a reset and every greedy evaluation start."""
+        return self.arm_buckets // 2, self.hand_buckets // 2
 
     def state_index(self, arm_bucket: int, hand_bucket: int) -> int:
         """Observation index of (arm_bucket, hand_bucket)."""
@@ -81,8 +97,9 @@ class BucketGrid:
         unknown = set(options) - {"arm_bucket", "hand_bucket"}
         if unknown:
             raise CrawlerError(f"unknown reset option(s) {sorted(unknown)}; use arm_bucket and hand_bucket")
-        arm_bucket = options.get("arm_bucket", self.arm_buckets // 2)
-        hand_bucket = options.get("hand_bucket", self.hand_buckets // 2)
+        middle_arm, middle_hand = self.middle_buckets
+        arm_bucket = options.get("arm_bucket", middle_arm)
+        hand_bucket = options.get("hand_bucket", middle_hand)
         for name, value, count in (
             ("arm_bucket", arm_bucket, self.arm_buckets),
             ("hand_bucket", hand_bucket, self.hand_buckets),

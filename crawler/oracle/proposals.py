@@ -49,7 +49,7 @@ def discounted_table(
     """Each discount's greedy policy as a learner would run it: the loop it settles into from the middle
     state, measured like every candidate (it is one)."""
     env = judge.env
-    middle = env.state_index(env.arm_buckets // 2, env.hand_buckets // 2)
+    middle = env.state_index(*env.middle_buckets)
     table: dict[str, dict[str, Any]] = {}
     for gamma, policy in policies.items():
         _, loop = follow_policy(model, policy, middle)

@@ -152,10 +152,11 @@ def oracle_cache_key(env_config: EnvConfig, method: OracleMethod | None = None) 
 
     env = env_config.make()  # also checks the settings and finds the model file
     try:
+        model_file = env.model_file()
         identity = {
             "oracle_version": ORACLE_VERSION,
             # The classic robot is geometry in code, which ORACLE_VERSION covers.
-            "mjcf_sha256": _model_file_digest(Path(env.physics.xml_file)) if hasattr(env, "physics") else None,
+            "mjcf_sha256": None if model_file is None else _model_file_digest(model_file),
             "env_config": env_config.identity(),  # every field, defaults included
             "mujoco": mujoco.__version__,
             "method": (method or OracleMethod()).to_json(),

@@ -103,9 +103,10 @@ def _solve(
 ) -> OracleResult:
     walk_started = time.perf_counter()
     walk: WalkModel | None = None
-    if hasattr(env, "exact_model"):  # the classic robot is deterministic: its model is known, not walked
+    known = env.known_model()
+    if known is not None:  # the classic robot is deterministic: its model is known, not walked
         walk_decisions = 0
-        model = DeterministicModel(*reversed(env.exact_model()))
+        model = DeterministicModel(*reversed(known))
     else:
         walk_decisions = method.walk_decisions if method.walk_decisions is not None else default_walk_decisions(env)
         walk = walk_model(env, walk_decisions, method.seed, on_progress)

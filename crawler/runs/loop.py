@@ -26,7 +26,7 @@ from threadpoolctl import threadpool_limits
 
 import learners
 from crawler import schema
-from crawler.envs import ClassicCrawlerEnv, CrawlerEnv, CrawlerRobot, EnvConfig
+from crawler.envs import CrawlerEnv, CrawlerRobot, EnvConfig
 from crawler.envs.gaits import whole_cycle_window
 from crawler.envs.rollout import policy_rollout
 from crawler.errors import CrawlerError
@@ -130,7 +130,7 @@ class TrainingRun:
         The agent needs an integer seed, so that the run's configuration repeats it.
         """
         unwrapped = getattr(env, "unwrapped", env)
-        if not isinstance(unwrapped, CrawlerEnv | ClassicCrawlerEnv):
+        if not isinstance(unwrapped, CrawlerRobot):
             raise CrawlerError(f"env must be a crawler environment, got {type(unwrapped).__name__}")
         if not isinstance(agent.seed, int):
             raise CrawlerError("give the agent an integer seed, so that the run can be repeated")

@@ -59,7 +59,7 @@ def measure_step_rate(env_config: EnvConfig, decisions: int = 2000, seed: int = 
 def _random_walk(env: Any, decisions: int, seed: int) -> list[int]:
     """`decisions` random legal actions from the middle state, drawn up front so a timed loop holds only steps."""
     rng = np.random.default_rng(seed)
-    arm, hand = env.arm_buckets // 2, env.hand_buckets // 2
+    arm, hand = env.middle_buckets
     actions = []
     for _ in range(decisions):
         action = int(rng.choice(np.flatnonzero(env.action_masks[env.state_index(arm, hand)])))
@@ -173,7 +173,7 @@ def measure_agent_throughput(
     )
     masks = env.action_masks
     learner = agent_for(env, agent, seed)
-    state = env.state_index(env.arm_buckets // 2, env.hand_buckets // 2)
+    state = env.state_index(*env.middle_buckets)
     with one_blas_thread() if one_thread else contextlib.nullcontext():
         began = time.perf_counter()
         for _ in range(decisions):
