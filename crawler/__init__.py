@@ -26,6 +26,7 @@ _LAZY = {
     "start_session": "crawler.runs",
     "resume_session": "crawler.runs",
     "solve_oracle": "crawler.oracle",
+    "yardstick": "crawler.oracle",
 }
 
 __all__ = ["CrawlerEnv", "CrawlerError", "EnvConfig", *_LAZY]

@@ -15,7 +15,7 @@ import argparse
 import numpy as np
 
 from crawler.envs import EnvConfig
-from crawler.oracle import solve_oracle
+from crawler.oracle import yardstick as solve_yardstick
 from crawler.runs import RunConfig
 from crawler.studies import run_cells
 
@@ -29,7 +29,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
     env_config = EnvConfig()
-    yardstick = solve_oracle(env_config).yardstick
+    yardstick = solve_yardstick(env_config)
     configs = [
         RunConfig(
             agent="search",

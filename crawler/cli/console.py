@@ -43,6 +43,25 @@ def phase_progress(description: str) -> Iterator[Callable[[int, int], None] | No
         yield update
 
 
+def solve_yardstick(env_config: Any, description: str) -> tuple[float, float | None]:
+    """The robot's yardstick (`crawler.oracle.yardstick`) with a progress bar titled `description` while it
+    is solved: (speed, seconds it took to solve, or None if it came from the cache)."""
+    from crawler.oracle import yardstick
+
+    solved = False
+    began = time.perf_counter()
+    with phase_progress(description) as bar:
+
+        def on_progress(done: int, total: int) -> None:
+            nonlocal solved
+            solved = True
+            if bar is not None:
+                bar(done, total)
+
+        speed = yardstick(env_config, on_progress=on_progress)
+    return speed, time.perf_counter() - began if solved else None
+
+
 class TrainingProgress:
     """A rich progress bar with the live greedy speed on a terminal; elsewhere (a log file, a pipe) one line
     per evaluation on stdout, so a run's progress can be followed; silent when disabled."""

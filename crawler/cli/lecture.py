@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from crawler.cli import flags
-from crawler.cli.console import phase_progress
+from crawler.cli.console import solve_yardstick
 
 
 def add_parser(commands: Any) -> None:
@@ -40,7 +40,6 @@ def run(args: argparse.Namespace) -> int:
     lecture's claims hold."""
     from rich.console import Console
 
-    from crawler.oracle import solve_oracle
     from crawler.runs import RunFolder
     from crawler.studies.lecture import (
         PLANS,
@@ -63,8 +62,7 @@ def run(args: argparse.Namespace) -> int:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     output = Path(args.output_dir) if args.output_dir else Path("logs") / f"lecture-{env_config.robot}-{stamp}"
     RunFolder.create(output, hint="pick another --output-dir")
-    with phase_progress("solving the optimal gait (the yardstick)") as on_progress:
-        yardstick = solve_oracle(env_config, on_progress=on_progress).yardstick
+    yardstick, _ = solve_yardstick(env_config, "solving the optimal gait (the yardstick)")
     console = Console(stderr=True)
     unit, scale = env_config.shown_unit
     console.print(f"optimum (best executed gait): {yardstick * scale:.3f} {unit} per decision")

@@ -15,7 +15,7 @@ from typing import Any
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags
-from crawler.cli.console import phase_progress
+from crawler.cli.console import solve_yardstick
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 from crawler.runs.config import RunConfig
@@ -110,8 +110,6 @@ def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any, Any]:
 def yardstick_solver(console: Any, base: EnvConfig, announce: bool = True) -> Callable[[EnvConfig], float]:
     """The oracle's yardstick of each robot (solved once and cached on disk), with a progress bar while it is
     solved, named by how the robot differs from `base`; `announce` prints each one as it is found."""
-    from crawler.oracle import solve_oracle
-
     unit, scale = base.shown_unit
 
     def yardstick_of(env_config: EnvConfig) -> float:
@@ -121,13 +119,10 @@ def yardstick_solver(console: Any, base: EnvConfig, announce: bool = True) -> Ca
             if getattr(env_config, f.name) != getattr(base, f.name)
         ]
         where = f" ({', '.join(changed)})" if changed else ""
-        with phase_progress(f"solving the optimal gait{where}") as on_progress:
-            oracle = solve_oracle(env_config, on_progress=on_progress)
+        speed, _ = solve_yardstick(env_config, f"solving the optimal gait{where}")
         if announce:
-            console.print(
-                f"yardstick{where} (optimal gait, executed): {oracle.yardstick * scale:.3f} {unit} per decision"
-            )
-        return oracle.yardstick
+            console.print(f"yardstick{where} (optimal gait, executed): {speed * scale:.3f} {unit} per decision")
+        return speed
 
     return yardstick_of
 

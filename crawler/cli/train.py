@@ -11,7 +11,13 @@ from typing import Any
 import numpy as np
 
 from crawler.cli import flags, viewer
-from crawler.cli.console import EXIT_SIGINT, EXIT_SIGTERM, TrainingProgress, installed_command, phase_progress
+from crawler.cli.console import (
+    EXIT_SIGINT,
+    EXIT_SIGTERM,
+    TrainingProgress,
+    installed_command,
+    solve_yardstick,
+)
 from crawler.errors import CrawlerError
 from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL
 
@@ -102,14 +108,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _yardstick(config: Any) -> float:
-    from crawler.oracle import solve_oracle
-
-    with phase_progress("solving the optimal gait (the yardstick for regret)") as on_progress:
-        oracle = solve_oracle(config.env_config, on_progress=on_progress)
-    origin = "cached" if oracle.from_cache else f"solved in {oracle.solve_seconds:.0f} s, now cached"
+    speed, seconds = solve_yardstick(config.env_config, "solving the optimal gait (the yardstick for regret)")
+    origin = "cached" if seconds is None else f"solved in {seconds:.0f} s, now cached"
     unit, scale = config.env_config.shown_unit
-    print(f"optimal gait (for regret): {oracle.yardstick * scale:.2f} {unit} per decision ({origin})")
-    return oracle.yardstick
+    print(f"optimal gait (for regret): {speed * scale:.2f} {unit} per decision ({origin})")
+    return speed
 
 
 def summary_lines(result: Any) -> list[str]:

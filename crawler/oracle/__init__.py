@@ -1,7 +1,7 @@
 """The optimal-gait oracle, the yardstick of every learning figure: the discretised crawler's model measured
 from continuous motion (`model`), solved exactly (`solvers`), its candidate gaits executed in the simulator
 (`solve`), improved by local search (`search`), and the result with its disk cache (`result`).
-`solve_oracle` is its face.
+`yardstick` (the speed) and `solve_oracle` (the speed with its certificate) are its face.
 """
 
 from crawler.oracle.model import DeterministicModel, WalkModel, walk_model
@@ -14,7 +14,7 @@ from crawler.oracle.result import (
     oracle_cache_key,
 )
 from crawler.oracle.search import GaitJudge, local_search, neighbours
-from crawler.oracle.solve import default_walk_decisions, solve_oracle
+from crawler.oracle.solve import default_walk_decisions, solve_oracle, yardstick
 from crawler.oracle.solvers import (
     RviResult,
     best_cycles,
@@ -45,4 +45,5 @@ __all__ = [
     "relative_value_iteration",
     "solve_oracle",
     "walk_model",
+    "yardstick",
 ]

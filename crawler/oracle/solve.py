@@ -92,6 +92,14 @@ def solve_oracle(
     return result
 
 
+def yardstick(env_config: EnvConfig, on_progress: ProgressCallback | None = None) -> float:
+    """The robot's yardstick: the best executed gait's speed (m or px per decision), solved once with the
+    default method and cached on disk; the one call the CLI, the studies, the docs scripts and the Python API
+    make. `on_progress(done, total)` is called only while it is solved (never for a cached result).
+    `solve_oracle` gives the whole certificate (the gait, how it was found, the model's figures)."""
+    return solve_oracle(env_config, on_progress=on_progress).yardstick
+
+
 def default_walk_decisions(env: CrawlerRobot) -> int:
     """Walk length when the method leaves it open: enough for about 12 visits of every legal pair (the
     history model splits them by previous move), and never under 6000."""

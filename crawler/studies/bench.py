@@ -302,13 +302,13 @@ def measure_sweep_scaling(
     cells: int = 40, decisions: int = 2000, agent: str = "qlearning", env: EnvConfig | None = None
 ) -> SweepScaling:
     """`cells` seeds of `agent` for `decisions` each, swept on each backend into a fresh table."""
-    from crawler.oracle import solve_oracle
+    from crawler.oracle import yardstick as yardstick_of
     from crawler.studies.backends import Backend
     from crawler.studies.sweep import SweepSpec, run_sweep
     from crawler.studies.table import ResultsTable
 
     env = env or EnvConfig()
-    yardstick = solve_oracle(env).yardstick  # before the clocks start (cached after the first solve)
+    yardstick = yardstick_of(env)  # before the clocks start (cached after the first solve)
     spec = SweepSpec({"agent": [agent]}, list(range(cells)), decisions, env_config=env)
     backends = {"local 1": Backend("local", 1), "local 2": Backend("local", 2), "ray 2": Backend("ray", 2)}
     seconds, results = {}, {}

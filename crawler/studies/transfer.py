@@ -15,6 +15,7 @@ import numpy as np
 from crawler.envs import EnvConfig
 from crawler.envs.gaits import Gait, beats_yardstick, policy_gait, steady_speed
 from crawler.errors import CrawlerError
+from crawler.oracle import yardstick
 
 # The default grid: 20 variants, each an oracle solve (15-30 s on the default grid, cached) the first time.
 DEFAULT_FRICTIONS = (0.5, 0.75, 1.0, 1.25, 1.5)
@@ -105,13 +106,6 @@ def variant_config(env_config: EnvConfig, friction_scale: float, mass_scale: flo
     return dataclasses.replace(env_config, friction_scale=friction_scale, mass_scale=mass_scale)
 
 
-def oracle_yardstick(env_config: EnvConfig) -> float:
-    """The oracle's yardstick of `env_config`, solved once and cached on disk (`crawler.oracle.solve_oracle`)."""
-    from crawler.oracle import solve_oracle
-
-    return solve_oracle(env_config).yardstick
-
-
 def check_grid(env_config: EnvConfig, frictions: Sequence[float], masses: Sequence[float]) -> tuple[tuple, tuple]:
     """The grid's scales, checked, for a robot that has friction and mass; else a `CrawlerError`."""
     if env_config.check_robot() != "physics":
@@ -132,7 +126,7 @@ def transfer_table(
     masses: Sequence[float] = DEFAULT_MASSES,
     *,
     description: str = "",
-    yardstick_of: YardstickOf = oracle_yardstick,
+    yardstick_of: YardstickOf = yardstick,
     on_cell: CellCallback | None = None,
 ) -> TransferTable:
     """Run `walker` on every friction × mass variant of `env_config` and measure it against that variant's optimum.
