@@ -14,8 +14,7 @@ from gymnasium.utils.env_checker import check_env
 
 from crawler import CrawlerEnv, CrawlerError
 from crawler.envs import ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP
-from crawler.envs.gaits import handwritten_gait, reverse_gait
-from crawler.envs.rollout import gait_speed
+from crawler.envs.gaits import Gait, handwritten_gait, measure_gait, reverse_gait
 from crawler.oracle import walk_model
 
 
@@ -67,7 +66,8 @@ def test_markov_spread_below_target(env: CrawlerEnv) -> None:
     # Measured: 3000 decisions, seed 0 -> median spread 0.23 mm against a 9.56 mm/decision gait (2.4 %);
     # target 10 %. Next states are deterministic (purity 1.0).
     model = walk_model(env, decisions=3000, seed=0)
-    gait = gait_speed(env, *handwritten_gait(env))
+    start, actions = handwritten_gait(env)
+    gait = measure_gait(env, Gait(start, tuple(actions)), cycles=5).speed
     spread = np.nanmedian(model.reward_spread(min_visits=3))
     assert spread / gait <= 0.10, f"median reward spread {spread * 1000:.3f} mm is {spread / gait:.1%} of the gait"
     assert np.nanmin(model.next_state_purity()) == 1.0
@@ -133,8 +133,9 @@ def test_illegal_action_is_a_no_op(env: CrawlerEnv) -> None:
 def test_handwritten_gait_moves_forward_and_its_reverse_backward(env: CrawlerEnv) -> None:
     # Measured: +9.56 mm per decision forward, -9.77 mm reversed (default 9 x 13 buckets).
     start, actions = handwritten_gait(env)
-    forward = gait_speed(env, start, actions)
-    backward = gait_speed(env, *reverse_gait(start, actions))
+    forward = measure_gait(env, Gait(start, tuple(actions)), cycles=5).speed
+    reverse_start, reverse_actions = reverse_gait(start, actions)
+    backward = measure_gait(env, Gait(reverse_start, tuple(reverse_actions)), cycles=5).speed
     assert forward > 0.005
     assert backward < -0.005
 

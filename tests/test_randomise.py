@@ -12,8 +12,7 @@ import pytest
 
 from crawler.cli import main
 from crawler.envs import EnvConfig
-from crawler.envs.gaits import handwritten_gait
-from crawler.envs.rollout import gait_speed
+from crawler.envs.gaits import Gait, handwritten_gait, measure_gait
 from crawler.errors import CrawlerError
 from crawler.runs import RunConfig, TrainingRun, resume_session, start_session
 from crawler.runs.checkpoint import read_checkpoint, write_checkpoint
@@ -66,11 +65,15 @@ def test_scales_set_on_a_live_robot_make_the_robot_made_with_them() -> None:
     live = SMALL_ENV.make()
     try:
         start, actions = handwritten_gait(live)
-        nominal = gait_speed(live, start, actions, cycles=3)
+        nominal = measure_gait(live, Gait(start, tuple(actions)), cycles=3).speed
         live.set_scales(2.0, 0.5)
         live.set_scales(0.6, 1.7)  # from the model file's values, never compounded
         assert (live.friction_scale, live.mass_scale) == (0.6, 1.7)
-        assert gait_speed(live, start, actions, cycles=3) == gait_speed(made, start, actions, cycles=3) != nominal
+        assert (
+            measure_gait(live, Gait(start, tuple(actions)), cycles=3).speed
+            == measure_gait(made, Gait(start, tuple(actions)), cycles=3).speed
+            != nominal
+        )
         with pytest.raises(CrawlerError, match="mass_scale"):
             live.set_scales(1.0, 0.0)
     finally:

@@ -18,8 +18,7 @@ def add_parser(commands: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the hand-written gait and its reverse, print their speeds."""
-    from crawler.envs.gaits import handwritten_gait, reverse_gait
-    from crawler.envs.rollout import gait_speed
+    from crawler.envs.gaits import Gait, handwritten_gait, measure_gait, reverse_gait
 
     env_config = flags.env_config(args)
     unit, scale = env_config.shown_unit
@@ -27,8 +26,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         start, actions = handwritten_gait(env)
         check_decisions("--cycles × the gait's moves", args.cycles * len(actions))
-        forward = gait_speed(env, start, actions, cycles=args.cycles)
-        backward = gait_speed(env, *reverse_gait(start, actions), cycles=args.cycles)
+        forward = measure_gait(env, Gait(start, tuple(actions)), cycles=args.cycles).speed
+        reverse_start, reverse_actions = reverse_gait(start, actions)
+        backward = measure_gait(env, Gait(reverse_start, tuple(reverse_actions)), cycles=args.cycles).speed
     finally:
         env.close()
     print(f"hand-written gait: {len(actions)} moves per cycle from buckets {start}")

@@ -1,6 +1,6 @@
-"""Gaits: closed walks on the bucket lattice (`Gait`), the gait a policy settles into (`policy_gait`), the two
-measuring windows every gait is judged by (`screen_speed`, `steady_speed`), and hand-written gaits for any
-crawler discretisation.
+"""Gaits: closed walks on the bucket lattice (`Gait`), the gait a policy settles into (`policy_gait`), the one
+measurement of a gait's executed speed over whole loops (`measure_gait`) and its steady window (`steady_speed`),
+and hand-written gaits for any crawler discretisation.
 
 The forward gait reaches forward with the arm raised, plants the hand, and drags the body while the hand
 folds; `reverse_gait` plays the same bucket cycle backwards.
@@ -9,7 +9,7 @@ folds; `reverse_gait` plays the same bucket cycle backwards.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from crawler.envs.actions import ACTION_MOVES, ACTION_NAMES, ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP, INVERSE_ACTION
 from crawler.envs.config import CrawlerRobot
-from crawler.envs.rollout import gait_speed
+from crawler.envs.rollout import Rollout, rollout
 from crawler.errors import CrawlerError
 
 # The two windows a gait is measured over, after one unmeasured warm-up cycle from a settled start: at least
@@ -118,39 +118,52 @@ def policy_gait(env: CrawlerRobot, policy: np.ndarray, start: tuple[int, int] | 
     return policy_loop(env, policy, start)[1].canonical(env.hand_buckets)
 
 
-def whole_cycle_window(env: CrawlerRobot, policy: np.ndarray, decisions: int, warmup: int) -> tuple[int, int]:
-    """(warm-up, measured) decisions for running `policy` from the middle state such that the warm-up reaches
-    its loop and the measured window holds whole loops, at least `warmup` and `decisions` of them.
+def whole_cycle_window(
+    env: CrawlerRobot, walker: Gait | np.ndarray, decisions: int, warmup: int = 0, cycles: int = 1
+) -> tuple[int, int]:
+    """(warm-up, measured) decisions of running `walker` such that the warm-up reaches its loop and the
+    measured window holds whole loops, at least `warmup` decisions and at least `decisions` decisions and
+    `cycles` loops. A `Gait` runs from its own start and warms up for whole cycles (at least one); a policy
+    (state -> action) runs from the middle state and warms up until it is on its loop.
 
     A gait's rewards repeat with its loop; a window that cuts a loop counts some of its moves once more than
     others, which misstates the speed by up to a loop's swing divided by the window (17 % on a 16-move loop
-    over 56 decisions).
+    over 56 decisions; a classic replay of 56 decisions read 3.71 px against the optimum's 3.466).
     """
-    transient, gait = policy_loop(env, policy)
-    length = len(gait.actions)
-    return max(warmup, transient), length * math.ceil(decisions / length)
+    if isinstance(walker, Gait):
+        length = len(walker.actions)
+        warmup = length * max(1, math.ceil(warmup / length))
+    else:
+        transient, loop = policy_loop(env, walker)
+        length = len(loop.actions)
+        warmup = max(warmup, transient)
+    return warmup, length * max(cycles, math.ceil(decisions / length))
 
 
-def measured_cycles(length: int, decisions: int, cycles: int) -> int:
-    """Whole cycles of `length` moves that cover at least `decisions` decisions and `cycles` cycles."""
-    return max(cycles, math.ceil(decisions / length))
-
-
-def measure_gait(env: CrawlerRobot, gait: Gait, decisions: int, cycles: int) -> float:
-    """Speed (m/decision) of `gait` from its settled start: one warm-up cycle, then at least `decisions`
-    decisions and `cycles` whole cycles."""
-    measured = measured_cycles(len(gait.actions), decisions, cycles)
-    return gait_speed(env, gait.start, list(gait.actions), cycles=measured, warmup_cycles=1)
-
-
-def screen_speed(env: CrawlerRobot, gait: Gait) -> float:
-    """The cheap window that ranks candidate gaits."""
-    return measure_gait(env, gait, SCREEN_DECISIONS, SCREEN_CYCLES)
+def measure_gait(
+    env: CrawlerRobot,
+    walker: Gait | np.ndarray,
+    decisions: int = 0,
+    cycles: int = 1,
+    warmup: int = 0,
+    on_reset: Callable[[], None] | None = None,
+) -> Rollout:
+    """The one measurement of a gait's executed speed (`.speed`, m or px per decision): `walker` (a `Gait`,
+    or a policy whose loop from the middle state is the gait) run from a settled start over the window of
+    `whole_cycle_window`, so only whole loops are measured. Training's evaluations, replays, the demo, the
+    oracle's screening and the steady window all measure through it. `on_reset` is called once the robot
+    stands settled, before the first action (a replay starts recording there)."""
+    warmup, measured = whole_cycle_window(env, walker, decisions, warmup, cycles)
+    if isinstance(walker, Gait):
+        actions, length = walker.actions, len(walker.actions)
+        return rollout(env, lambda _, i: actions[i % length], measured, warmup, walker.start, on_reset)
+    policy = walker
+    return rollout(env, lambda state, _: policy[state], measured, warmup, None, on_reset)
 
 
 def steady_speed(env: CrawlerRobot, gait: Gait) -> float:
     """The window a gait's speed is reported over (the yardstick, and learned gaits compared with it)."""
-    return measure_gait(env, gait, STEADY_DECISIONS, STEADY_CYCLES)
+    return measure_gait(env, gait, STEADY_DECISIONS, STEADY_CYCLES).speed
 
 
 def handwritten_gait(env: CrawlerRobot) -> tuple[tuple[int, int], list[int]]:

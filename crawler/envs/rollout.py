@@ -1,12 +1,10 @@
-"""The one way to run a fixed behaviour on a crawler env and measure it: a policy (state -> action) or a gait
-(a cycle of actions), from a settled start, with warm-up decisions that are not measured.
-
-Used by the training loop's greedy evaluation, the oracle, the hand-written gaits and replay.
+"""The runner underneath the one gait measurement (`crawler.envs.gaits.measure_gait`): a fixed behaviour on a
+crawler env from a settled start, with warm-up decisions that are not measured.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,10 +15,14 @@ from crawler.stopping import raise_if_stopped
 
 @dataclass(frozen=True)
 class Rollout:
-    """What a rollout measured: the rewards after the warm-up (metres) and every state acted in."""
+    """What a rollout measured: the rewards after the warm-up (metres), every state acted in and action taken
+    (the warm-up's first), and the simulated seconds of the measured decisions (0 on the classic robot)."""
 
     rewards: np.ndarray
     states: np.ndarray
+    actions: np.ndarray
+    warmup: int
+    seconds: float
 
     @property
     def speed(self) -> float:
@@ -45,31 +47,15 @@ def rollout(
     if on_reset is not None:
         on_reset()
     states = np.empty(warmup + decisions, dtype=np.int64)
+    actions = np.empty(warmup + decisions, dtype=np.int64)
     rewards = np.empty(decisions)
+    seconds = 0.0
     for i in range(warmup + decisions):
         states[i] = state
-        state, reward, _, _, _ = env.step(int(choose(state, i)))
+        actions[i] = int(choose(state, i))
+        state, reward, _, _, info = env.step(actions[i])
         raise_if_stopped()  # a long evaluation or replay still stops within one decision
         if i >= warmup:
             rewards[i - warmup] = reward
-    return Rollout(rewards, states)
-
-
-def policy_rollout(env: Any, policy: np.ndarray, decisions: int, warmup: int = 0) -> Rollout:
-    """A state -> action `policy` from the settled middle state."""
-    return rollout(env, lambda state, _: policy[state], decisions, warmup)
-
-
-def gait_rollout(
-    env: Any, start: tuple[int, int], actions: Sequence[int], cycles: int = 5, warmup_cycles: int = 1
-) -> Rollout:
-    """`actions` repeated from a settled `start`: `warmup_cycles` unmeasured cycles, then `cycles` measured."""
-    length = len(actions)
-    return rollout(env, lambda _, i: actions[i % length], cycles * length, warmup_cycles * length, start)
-
-
-def gait_speed(
-    env: Any, start: tuple[int, int], actions: Sequence[int], cycles: int = 5, warmup_cycles: int = 1
-) -> float:
-    """Mean reward per decision (metres) of repeating `actions` from a settled `start`, after warm-up cycles."""
-    return gait_rollout(env, start, actions, cycles, warmup_cycles).speed
+            seconds += info["decision_seconds"]
+    return Rollout(rewards, states, actions, warmup, seconds)

@@ -15,15 +15,7 @@ import numpy as np
 
 from crawler.envs import CrawlerRobot
 from crawler.envs.actions import ACTION_MOVES, INVERSE_ACTION, N_ACTIONS
-from crawler.envs.gaits import (
-    SCREEN_CYCLES,
-    SCREEN_DECISIONS,
-    STEADY_CYCLES,
-    STEADY_DECISIONS,
-    Gait,
-    measured_cycles,
-)
-from crawler.envs.rollout import gait_rollout
+from crawler.envs.gaits import SCREEN_CYCLES, SCREEN_DECISIONS, STEADY_CYCLES, STEADY_DECISIONS, Gait, measure_gait
 
 
 @dataclass
@@ -92,14 +84,12 @@ class GaitJudge:
 
     def _measure(self, gait: Gait, decisions: int, cycles: int) -> tuple[float, bool]:
         """(speed, whether every measured cycle moved the body by the same distance)."""
-        length = len(gait.actions)
-        measured = measured_cycles(length, decisions, cycles)
-        rollout = gait_rollout(self.env, gait.start, list(gait.actions), cycles=measured, warmup_cycles=1)
-        self.decisions += length * (1 + measured)
-        actions = np.tile(np.array(gait.actions), measured)
-        np.add.at(self.in_gait_reward_sum, (rollout.states[length:], actions), rollout.rewards)
-        np.add.at(self.in_gait_visits, (rollout.states[length:], actions), 1)
-        per_cycle = rollout.rewards.reshape(measured, length).sum(axis=1)
+        rollout = measure_gait(self.env, gait, decisions, cycles)
+        self.decisions += len(rollout.states)
+        pairs = (rollout.states[rollout.warmup :], rollout.actions[rollout.warmup :])
+        np.add.at(self.in_gait_reward_sum, pairs, rollout.rewards)
+        np.add.at(self.in_gait_visits, pairs, 1)
+        per_cycle = rollout.rewards.reshape(-1, len(gait.actions)).sum(axis=1)
         return rollout.speed, bool(np.ptp(per_cycle) <= PERIODIC_TOLERANCE)
 
     def in_gait_rewards(self, walk_rewards: np.ndarray) -> np.ndarray:

@@ -27,8 +27,7 @@ from threadpoolctl import threadpool_limits
 import learners
 from crawler import schema
 from crawler.envs import CrawlerEnv, CrawlerRobot, EnvConfig
-from crawler.envs.gaits import whole_cycle_window
-from crawler.envs.rollout import policy_rollout
+from crawler.envs.gaits import measure_gait
 from crawler.errors import CrawlerError
 from crawler.limits import check_decisions
 from crawler.runs.checkpoint import read_checkpoint, write_checkpoint
@@ -261,10 +260,7 @@ class TrainingRun:
             visited, actions, speed = self._last_rollout
             if np.array_equal(policy[visited], actions):
                 return speed
-        warmup, decisions = whole_cycle_window(
-            self.eval_env, policy, self.config.eval_decisions, self.config.eval_warmup
-        )
-        rollout = policy_rollout(self.eval_env, policy, decisions, warmup)
+        rollout = measure_gait(self.eval_env, policy, self.config.eval_decisions, warmup=self.config.eval_warmup)
         visited = np.unique(rollout.states)
         self._last_rollout = (visited, policy[visited], rollout.speed)
         return rollout.speed

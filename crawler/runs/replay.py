@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from crawler.envs import CrawlerRobot, EnvConfig, scene
-from crawler.envs.rollout import rollout
+from crawler.envs.gaits import measure_gait, whole_cycle_window
 from crawler.errors import CrawlerError, first_line
 from crawler.limits import check_allocation
 from crawler.record import Recording, replay_blueprint
@@ -27,11 +27,12 @@ REPLAY_BYTES_PER_DECISION = 32_000
 
 @dataclass(frozen=True)
 class ReplayResult:
-    """What a replay did: decisions and physics frames recorded, the gait's speed, the files written."""
+    """What a replay did: decisions and physics frames recorded, the gait's speed over its whole loops after
+    the warm-up, the files written."""
 
-    decisions: int
+    decisions: int  # recorded: the warm-up from the middle state onto the loop, then whole loops
     frames: int
-    speed: float  # metres (classic: pixels) per decision
+    speed: float  # metres (classic: pixels) per decision, over the whole loops
     speed_per_second: float  # metres per second (classic: pixels per tick, the same as per decision)
     recording: Path
     video: Path | None
@@ -47,8 +48,9 @@ def replay(
     height: int = 360,
     robot_changes: dict[str, Any] | None = None,
 ) -> ReplayResult:
-    """Run the checkpoint's greedy policy for `decisions` from the settled middle state and record it;
-    `robot_changes` (EnvConfig fields, e.g. friction_scale) replay it on a variant of the run's robot.
+    """Run the checkpoint's greedy policy from the settled middle state onto its loop, then for whole loops
+    covering at least `decisions` decisions, and record it; `robot_changes` (EnvConfig fields, e.g.
+    friction_scale) replay it on a variant of the run's robot.
 
     A replay keeps every physics step in memory until it writes them (about `REPLAY_BYTES_PER_DECISION`), so
     its length is bounded by the memory budget; the output folder is checked before any simulating.
@@ -64,6 +66,10 @@ def replay(
     env_config = dataclasses.replace(run.config.env_config, **(robot_changes or {}))
     env = env_config.make(render_mode="rgb_array" if video else None, width=width, height=height)
     try:
+        warmup, measured = whole_cycle_window(env, policy, decisions)  # onto the loop, then whole loops
+        check_allocation(
+            f"a replay of {warmup + measured:,} decisions", (warmup + measured) * REPLAY_BYTES_PER_DECISION
+        )
         recording_id = f"replay-{folder.path.name}"
         return _replay(env, policy, decisions, output, video, recording_id, run.config.env_config.unit)
     finally:
@@ -110,7 +116,7 @@ def _replay(
         env.frame_callback = on_frame
 
     try:
-        rewards = rollout(env, lambda state, _: policy[state], decisions, on_reset=begin).rewards
+        measured = measure_gait(env, policy, decisions, on_reset=begin)
     except (OSError, RuntimeError) as exc:  # the video encoder died: a full disk, a closed pipe
         raise CrawlerError(f"cannot write the video {video}: {first_line(exc, limit=200)}") from None
     finally:
@@ -120,8 +126,6 @@ def _replay(
     if video is not None:
         _check_video(video, video_frames[0])
     x_start, t_start = start
-    distance = float(np.sum(rewards))
-    seconds = env.sim_time() - t_start
     t = np.asarray(times) - t_start
     with np.errstate(invalid="ignore", divide="ignore"):
         mean_speed = np.where(t > 0, (np.asarray(torso_x) - x_start) / t, 0.0)
@@ -138,9 +142,11 @@ def _replay(
     )
     recording.log_replay(t, np.asarray(poses), np.asarray(x_velocity), mean_speed)
     recording.close()
-    return ReplayResult(
-        decisions, len(times), distance / decisions, distance / seconds, output, video, EnvConfig.of(env)
-    )
+    # The classic robot has no time (a move is a tick): its speed per tick is its speed per decision.
+    distance = float(np.sum(measured.rewards))
+    per_second = distance / measured.seconds if measured.seconds > 0 else measured.speed
+    decisions_run = len(measured.states)
+    return ReplayResult(decisions_run, len(times), measured.speed, per_second, output, video, EnvConfig.of(env))
 
 
 def _close_video(writer: Any, path: Path) -> None:
