@@ -7,6 +7,7 @@ import dataclasses
 import io
 import os
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,17 @@ from scipy.stats import binomtest
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 from crawler.runs import decisions_to_forward, decisions_to_stable
-from crawler.studies import AgentSummary, Comparison, SeedResult, compare, median_ci, wilson_interval
+from crawler.studies import (
+    AgentSummary,
+    Backend,
+    Comparison,
+    ResultsTable,
+    SeedResult,
+    SweepSpec,
+    median_ci,
+    run_sweep,
+    wilson_interval,
+)
 from crawler.studies.reports import (
     few_seeds_warning,
     plot_curves,
@@ -25,7 +36,8 @@ from crawler.studies.reports import (
     summary_markdown,
     summary_table,
 )
-from crawler.studies.table import COLUMNS, ResultsTable, write_table
+from crawler.studies.sweep import AGENT_AXIS
+from crawler.studies.table import COLUMNS, write_table
 
 YARDSTICK = 0.0096
 SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)  # 5 × 7 buckets learn in a few hundred decisions
@@ -140,21 +152,47 @@ def test_summary_counts_capped_seeds_as_the_budget() -> None:
     assert single.stable_ci == (1000, 1000) and single.reached_ci[0] == 0.0
 
 
-def test_user_errors_are_crawler_errors() -> None:
+def compare(
+    folder: Path,
+    agents: list[str],
+    seeds: list[int],
+    decisions: int,
+    yardstick: float,
+    *,
+    hyperparameters: dict[str, dict] | None = None,
+    eval_interval: int = 100,
+    jobs: int = 1,
+    env_config: EnvConfig | None = None,
+    on_result: Callable[[SeedResult], None] | None = None,
+) -> Comparison:
+    """agents × seeds the one way a comparison runs: a sweep whose only axis is the agent, as `crawler compare`."""
+    spec = SweepSpec(
+        {AGENT_AXIS: agents},
+        seeds,
+        decisions,
+        eval_interval,
+        hyperparameters=hyperparameters or {},
+        env_config=env_config or EnvConfig(),
+    )
+    table = ResultsTable(folder / "results.csv")
+    return run_sweep(spec, table, Backend("local", jobs), lambda _: yardstick, on_result=on_result).comparison()
+
+
+def test_user_errors_are_crawler_errors(tmp_path: Path) -> None:
     with pytest.raises(CrawlerError, match="unknown agent"):
-        compare(["nope"], [0], 100, YARDSTICK)
+        compare(tmp_path, ["nope"], [0], 100, YARDSTICK)
     with pytest.raises(CrawlerError, match="unknown hyperparameter"):
-        compare(["rmax"], [0], 100, YARDSTICK, hyperparameters={"rmax": {"gamma_typo": 0.9}})
+        compare(tmp_path, ["rmax"], [0], 100, YARDSTICK, hyperparameters={"rmax": {"gamma_typo": 0.9}})
     with pytest.raises(CrawlerError, match="not compared"):
-        compare(["rmax"], [0], 100, YARDSTICK, hyperparameters={"qlearning": {}})
+        compare(tmp_path, ["rmax"], [0], 100, YARDSTICK, hyperparameters={"qlearning": {}})
     with pytest.raises(CrawlerError, match="jobs"):
-        compare(["rmax"], [0], 100, YARDSTICK, jobs=0)
+        compare(tmp_path, ["rmax"], [0], 100, YARDSTICK, jobs=0)
     with pytest.raises(CrawlerError, match="yardstick"):
-        compare(["rmax"], [0], 100, 0.0)
+        compare(tmp_path, ["rmax"], [0], 100, 0.0)
     with pytest.raises(CrawlerError, match="repeat"):
-        compare(["rmax"], [0, 0], 100, YARDSTICK)
+        compare(tmp_path, ["rmax"], [0, 0], 100, YARDSTICK)
     with pytest.raises(CrawlerError, match="at least eval_interval"):
-        compare(["rmax"], [0], 50, YARDSTICK, eval_interval=100)
+        compare(tmp_path, ["rmax"], [0], 50, YARDSTICK, eval_interval=100)
 
 
 def test_a_slightly_negative_final_speed_prints_as_zero_percent() -> None:
@@ -169,9 +207,10 @@ AGENTS, SEEDS, DECISIONS = ["rmax", "qlearning"], [0, 1], 500
 
 
 @pytest.fixture(scope="module")
-def serial() -> tuple[Comparison, list[SeedResult]]:
+def serial(tmp_path_factory: pytest.TempPathFactory) -> tuple[Comparison, list[SeedResult]]:
     seen: list[SeedResult] = []
-    return compare(AGENTS, SEEDS, DECISIONS, YARDSTICK, env_config=SMALL_ENV, on_result=seen.append), seen
+    folder = tmp_path_factory.mktemp("serial")
+    return compare(folder, AGENTS, SEEDS, DECISIONS, YARDSTICK, env_config=SMALL_ENV, on_result=seen.append), seen
 
 
 def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path: Path) -> None:
@@ -224,9 +263,9 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path
     assert "warning: fewer than 5 seeds" in text
 
 
-def test_parallel_gives_the_same_numbers(serial: tuple[Comparison, list[SeedResult]]) -> None:
+def test_parallel_gives_the_same_numbers(serial: tuple[Comparison, list[SeedResult]], tmp_path: Path) -> None:
     before = os.environ.get("OMP_NUM_THREADS")
-    parallel = compare(AGENTS, SEEDS, DECISIONS, YARDSTICK, env_config=SMALL_ENV, jobs=2)
+    parallel = compare(tmp_path, AGENTS, SEEDS, DECISIONS, YARDSTICK, env_config=SMALL_ENV, jobs=2)
     assert os.environ.get("OMP_NUM_THREADS") == before
     for one, two in zip(serial[0].results, parallel.results, strict=True):
         for f in dataclasses.fields(SeedResult):

@@ -1,18 +1,20 @@
 """Learning-speed regression tests on Crawler-v0 (default 9 x 13 buckets), against the oracle's yardstick.
 
 Fixed seeds (0-9 for rmax, 0-5 for the slower 10,000-decision model-free runs), default hyperparameters, the one
-training loop (through `crawler.studies.compare`). Thresholds sit at a margin from the figures measured on this
-machine, quoted per test.
+training loop (through the sweep engine, as `crawler compare`). Thresholds sit at a margin from the figures
+measured on this machine, quoted per test.
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from crawler.envs import EnvConfig
 from crawler.oracle import solve_oracle
-from crawler.studies import Comparison, compare
+from crawler.studies import Backend, Comparison, ResultsTable, SweepSpec, run_sweep
 
 SEEDS = list(range(10))
 MODEL_FREE_SEEDS = list(range(6))  # 10,000 decisions each: the suite's largest cost
@@ -24,14 +26,20 @@ def yardstick() -> float:
     return solve_oracle(EnvConfig()).yardstick
 
 
-@pytest.fixture(scope="module")
-def rmax(yardstick: float) -> Comparison:
-    return compare(["rmax"], SEEDS, 1500, yardstick, jobs=2)
+def _compare(folder: Path, agents: list[str], seeds: list[int], decisions: int, yardstick: float) -> Comparison:
+    """agents × seeds as `crawler compare` runs them: a sweep whose only axis is the agent, on 2 workers."""
+    spec = SweepSpec({"agent": agents}, seeds, decisions)
+    return run_sweep(spec, ResultsTable(folder / "results.csv"), Backend("local", 2), lambda _: yardstick).comparison()
 
 
 @pytest.fixture(scope="module")
-def model_free(yardstick: float) -> Comparison:
-    return compare(["explore", "qlearning"], MODEL_FREE_SEEDS, 10000, yardstick, jobs=2)
+def rmax(yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparison:
+    return _compare(tmp_path_factory.mktemp("rmax"), ["rmax"], SEEDS, 1500, yardstick)
+
+
+@pytest.fixture(scope="module")
+def model_free(yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparison:
+    return _compare(tmp_path_factory.mktemp("model_free"), ["explore", "qlearning"], MODEL_FREE_SEEDS, 10000, yardstick)
 
 
 def _per_seed(comparison: Comparison, agent: str, field: str) -> np.ndarray:

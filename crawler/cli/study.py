@@ -236,11 +236,7 @@ def run_study(args: argparse.Namespace, spec: Any, what: str, tuning_seeds: list
 
     console = Console(stderr=True)
     backend = backend_of(args)
-    if not 0 < spec.threshold <= 1:
-        raise CrawlerError(f"--threshold is a fraction of the optimal speed in (0, 1], got {spec.threshold!r}")
-    if spec.decisions < spec.eval_interval:
-        raise CrawlerError(f"--decisions ({spec.decisions}) must be at least --eval-interval ({spec.eval_interval})")
-    found = configurations(spec)
+    found = configurations(spec)  # the spec's own checks first (threshold, budget, names)
     if tuning_seeds is not None:
         check_equal_budget(found, spec)
     check_configurations(found, spec)  # before the folder or the oracle: bad input costs nothing

@@ -1,12 +1,12 @@
 """Studies over many runs: the engine that runs (configuration, seed) cells (`cells`) on a backend
 (`backends`: a local pool or Ray), sweeps over a grid (`sweep`) and their tuning protocol (`tuning`) kept in a
-resumable table (`table`), agents × seeds comparisons (`compare`), statistics over seeds (`stats`), their
+resumable table (`table`), what a comparison reports (`compare`), statistics over seeds (`stats`), their
 reports (`reports`, `sweep_reports`), transfer across robots (`transfer`) and throughput benchmarks (`bench`).
 """
 
 from crawler.studies.backends import Backend
 from crawler.studies.cells import SeedResult, run_cell, run_cells
-from crawler.studies.compare import AgentSummary, Comparison, compare, validate_comparison
+from crawler.studies.compare import AgentSummary, Comparison
 from crawler.studies.stats import median_ci, wilson_interval
 from crawler.studies.sweep import SweepResult, SweepSpec, configurations, run_sweep
 from crawler.studies.table import ResultsTable
@@ -21,13 +21,11 @@ __all__ = [
     "SweepResult",
     "SweepSpec",
     "TuneResult",
-    "compare",
     "configurations",
     "median_ci",
     "run_cell",
     "run_cells",
     "run_sweep",
     "tune",
-    "validate_comparison",
     "wilson_interval",
 ]

@@ -1,21 +1,18 @@
-"""Agents × seeds comparisons, the study behind `crawler compare`: every (agent, seed) is one cell of the
-engine (`cells`), summarised per agent with medians and intervals (`stats`); `reports` writes them out.
+"""What a comparison reports: one configuration's summary over its seeds (`AgentSummary`, medians and
+intervals from `stats`) and the whole comparison (`Comparison`), which `SweepResult.comparison` builds and
+`reports` writes out. A comparison is a sweep whose one axis is the agent (`crawler.studies.sweep`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from crawler.envs import EnvConfig
-from crawler.errors import CrawlerError
 from crawler.runs import RunConfig, prepare
-from crawler.studies.backends import Backend
-from crawler.studies.cells import SeedResult, run_cells
+from crawler.studies.cells import SeedResult
 from crawler.studies.stats import median_ci, wilson_interval
 
 
@@ -100,103 +97,6 @@ class Comparison:
     @property
     def yardsticks(self) -> list[float]:
         return sorted({r.yardstick for r in self.results})
-
-
-def validate_comparison(
-    agents: list[str],
-    seeds: list[int],
-    decisions: int,
-    hyperparameters: dict[str, dict],
-    eval_interval: int,
-    threshold: float,
-    jobs: int,
-    yardstick: float | None = None,
-    env_config: EnvConfig | None = None,
-) -> None:
-    """Catch what a user can get wrong, before any worker starts (and, from the CLI, before the oracle runs).
-
-    `yardstick=None` skips its check, for callers that have not solved the oracle yet.
-    """
-    if not agents:
-        raise CrawlerError("give at least one agent to compare")
-    if not seeds:
-        raise CrawlerError("give at least one seed")
-    if len(set(agents)) != len(agents) or len(set(seeds)) != len(seeds):
-        raise CrawlerError("agents and seeds must not repeat")
-    if yardstick is not None and not (
-        isinstance(yardstick, int | float) and math.isfinite(yardstick) and yardstick > 0
-    ):
-        raise CrawlerError(f"the yardstick (optimal speed) must be a positive speed, got {yardstick!r}")
-    if not 0 < threshold <= 1:
-        raise CrawlerError(f"threshold is a fraction of the optimal speed in (0, 1], got {threshold!r}")
-    if not isinstance(jobs, int) or jobs < 1:
-        raise CrawlerError(f"jobs must be a positive integer, got {jobs!r}")
-    strays = sorted(set(hyperparameters) - set(agents))
-    if strays:
-        raise CrawlerError(f"hyperparameters given for agent(s) not compared: {', '.join(strays)}")
-    if isinstance(decisions, int) and isinstance(eval_interval, int) and 0 < decisions < eval_interval:
-        raise CrawlerError(
-            f"decisions ({decisions}) must be at least eval_interval ({eval_interval}) to measure a gait"
-        )
-    for agent in agents:  # the one check of a run: names, values, the environment, table sizes
-        config = RunConfig(
-            agent=agent,
-            decisions=decisions,
-            eval_interval=eval_interval,
-            hyperparameters=dict(hyperparameters.get(agent, {})),
-            env_config=env_config or EnvConfig(),
-        )
-        env_config, _ = prepare(config)
-        env_config.close()
-
-
-def compare(
-    agents: list[str],
-    seeds: list[int],
-    decisions: int,
-    yardstick: float,
-    env_config: EnvConfig | None = None,
-    hyperparameters: dict[str, dict] | None = None,
-    eval_interval: int = 100,
-    threshold: float = 0.9,
-    jobs: int = 1,
-    on_result: Callable[[SeedResult], None] | None = None,
-    backend: Backend | None = None,
-) -> Comparison:
-    """Train every agent with every seed and summarise; `jobs` > 1 runs seeds in parallel worker processes,
-    `backend` (which then sets the jobs) on Ray.
-
-    Each seed is deterministic, so the results do not depend on `jobs`. `on_result` is called in this process as
-    each seed finishes (in completion order); the returned results are ordered by (agent, seed) as given.
-    """
-    env_config = EnvConfig() if env_config is None else env_config
-    hyperparameters = hyperparameters or {}
-    validate_comparison(
-        agents, seeds, decisions, hyperparameters, eval_interval, threshold, jobs, yardstick, env_config
-    )
-    configs = [
-        RunConfig(
-            agent=agent,
-            decisions=decisions,
-            seed=seed,
-            eval_interval=eval_interval,
-            hyperparameters=dict(hyperparameters.get(agent, {})),
-            env_config=dataclasses.replace(env_config),
-        )
-        for agent in agents
-        for seed in seeds
-    ]
-    ordered = run_cells(configs, yardstick, threshold, jobs, on_result, backend)
-    summaries = [AgentSummary.of(agent, [r for r in ordered if r.agent == agent], threshold) for agent in agents]
-    effective = {agent: effective_hyperparameters(configs[agents.index(agent) * len(seeds)]) for agent in agents}
-    return Comparison(
-        results=ordered,
-        summaries=summaries,
-        yardstick=yardstick,
-        threshold=threshold,
-        env_config=env_config,
-        hyperparameters=effective,
-    )
 
 
 def effective_hyperparameters(config: RunConfig) -> dict:

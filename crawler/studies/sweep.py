@@ -154,7 +154,8 @@ def read_grid_file(path: Path) -> tuple[dict[str, list[Any]], dict[str, Any]]:
 
 
 def check_spec(spec: SweepSpec) -> None:
-    """Names, repeats and the agents' reach of every axis; values are checked by `configurations`."""
+    """Names, repeats and the agents' reach of every axis, the threshold, and a budget that holds an
+    evaluation; values are checked by `configurations`."""
     agents = spec.agents
     if not agents:
         raise CrawlerError("give at least one agent (in a sweep: --grid agent=qlearning,explore)")
@@ -163,6 +164,15 @@ def check_spec(spec: SweepSpec) -> None:
         raise CrawlerError(f"unknown agent(s) {', '.join(map(str, unknown))}; choose from {', '.join(learners.AGENTS)}")
     if not spec.seeds or len(set(spec.seeds)) != len(spec.seeds):
         raise CrawlerError("give at least one seed, none repeated")
+    strays = sorted(set(spec.hyperparameters) - set(agents))
+    if strays:
+        raise CrawlerError(f"hyperparameters given for agent(s) not compared: {', '.join(strays)}")
+    if not (isinstance(spec.threshold, int | float) and 0 < spec.threshold <= 1):
+        raise CrawlerError(f"threshold is a fraction of the optimal speed in (0, 1], got {spec.threshold!r}")
+    if isinstance(spec.decisions, int) and isinstance(spec.eval_interval, int) and spec.decisions < spec.eval_interval:
+        raise CrawlerError(
+            f"decisions ({spec.decisions}) must be at least eval_interval ({spec.eval_interval}) to measure a gait"
+        )
     for name, values in spec.axes.items():
         if len({json.dumps(v) for v in values}) != len(values):
             raise CrawlerError(f"grid axis {name} repeats a value")
@@ -314,7 +324,10 @@ def run_sweep(
     yardsticks: dict[str, float] = {}
     for _, config in cells:
         if _robot_key(config.env_config) not in yardsticks:
-            yardsticks[_robot_key(config.env_config)] = yardstick_of(config.env_config)
+            speed = yardstick_of(config.env_config)
+            if not (isinstance(speed, int | float) and math.isfinite(speed) and speed > 0):
+                raise CrawlerError(f"the yardstick (optimal speed) must be a positive speed, got {speed!r}")
+            yardsticks[_robot_key(config.env_config)] = speed
     cell_yardsticks = [yardsticks[_robot_key(config.env_config)] for _, config in cells]
     ids = [cell_id(config, spec.threshold, y) for (_, config), y in zip(cells, cell_yardsticks, strict=True)]
     waiting = [i for i, key in enumerate(ids) if key not in table.results]
