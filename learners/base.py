@@ -83,7 +83,6 @@ VALUE_LIMIT = 1e12
 # counts far below int64 overflow.
 MAX_TABLE_VALUE = 1e30
 MAX_COUNT = 2**62
-POSITIVE: Checker = partial(check_real, low=0.0, low_open=True)
 DISCOUNT: Checker = partial(check_real, low=0.0, high=1.0, high_open=True)
 SCALE: Checker = partial(check_real, low=0.0, high=VALUE_LIMIT, low_open=True)
 BONUS: Checker = partial(check_real, low=0.0, high=VALUE_LIMIT)

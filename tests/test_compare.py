@@ -37,7 +37,7 @@ from crawler.studies.reports import (
     summary_table,
 )
 from crawler.studies.sweep import AGENT_AXIS
-from crawler.studies.table import COLUMNS, write_table
+from crawler.studies.table import COLUMNS
 
 YARDSTICK = 0.0096
 SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)  # 5 × 7 buckets learn in a few hundred decisions
@@ -207,14 +207,15 @@ AGENTS, SEEDS, DECISIONS = ["rmax", "qlearning"], [0, 1], 500
 
 
 @pytest.fixture(scope="module")
-def serial(tmp_path_factory: pytest.TempPathFactory) -> tuple[Comparison, list[SeedResult]]:
+def serial(tmp_path_factory: pytest.TempPathFactory) -> tuple[Comparison, list[SeedResult], Path]:
     seen: list[SeedResult] = []
     folder = tmp_path_factory.mktemp("serial")
-    return compare(folder, AGENTS, SEEDS, DECISIONS, YARDSTICK, env_config=SMALL_ENV, on_result=seen.append), seen
+    comparison = compare(folder, AGENTS, SEEDS, DECISIONS, YARDSTICK, env_config=SMALL_ENV, on_result=seen.append)
+    return comparison, seen, folder
 
 
-def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path: Path) -> None:
-    comparison, seen = serial
+def test_serial_comparison(serial: tuple[Comparison, list[SeedResult], Path], tmp_path: Path) -> None:
+    comparison, seen, folder = serial
     assert [(r.agent, r.seed) for r in comparison.results] == [(a, s) for a in AGENTS for s in SEEDS]
     assert len(seen) == 4
     for r in comparison.results:
@@ -225,8 +226,7 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path
     rmax = [r for r in comparison.results if r.agent == "rmax"]
     assert all(r.reached and r.decisions_to_forward is not None for r in rmax)  # 5 × 7 is easy for R-max
 
-    path = tmp_path / "seeds.csv"
-    write_table(path, comparison.results, comparison.threshold)
+    path = folder / "results.csv"  # the table the sweep wrote as each cell finished
     with open(path, newline="") as handle:
         rows = list(csv.DictReader(handle))
     assert list(rows[0]) == COLUMNS
@@ -263,7 +263,7 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path
     assert "warning: fewer than 5 seeds" in text
 
 
-def test_parallel_gives_the_same_numbers(serial: tuple[Comparison, list[SeedResult]], tmp_path: Path) -> None:
+def test_parallel_gives_the_same_numbers(serial: tuple[Comparison, list[SeedResult], Path], tmp_path: Path) -> None:
     before = os.environ.get("OMP_NUM_THREADS")
     parallel = compare(tmp_path, AGENTS, SEEDS, DECISIONS, YARDSTICK, env_config=SMALL_ENV, jobs=2)
     assert os.environ.get("OMP_NUM_THREADS") == before

@@ -172,9 +172,12 @@ def add_study_flags(parser: argparse.ArgumentParser, first_seed: int, outputs: s
     parser.add_argument(
         "--jobs", type=count(1), default=os.cpu_count() or 1, help="worker processes (default: one per CPU)"
     )
-    parser.add_argument(
-        "--output-dir", type=text, default=None, help=f"folder for {outputs} (default {default_folder})"
-    )
+    add_text_option(parser, "--output-dir", f"folder for {outputs} (default {default_folder})")
+
+
+def add_text_option(parser: Any, flag: str, help: str, metavar: str | None = None) -> None:
+    """An option taking one piece of text (a path, an address, names), None when not given."""
+    parser.add_argument(flag, type=text, default=None, metavar=metavar, help=help)
 
 
 def check_jobs(jobs: int) -> None:

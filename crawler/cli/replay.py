@@ -15,12 +15,14 @@ def add_parser(commands: Any) -> None:
     parser = commands.add_parser("replay", help="replay a learned gait into a rerun recording", description=run.__doc__)
     parser.add_argument("run_dir", metavar="RUN_DIR", type=flags.text, help="a run folder written by crawler train")
     parser.add_argument(
-        "--decisions", type=flags.decision_count(1), default=56, help="greedy decisions to replay (default 56)"
+        "--decisions",
+        type=flags.decision_count(1),
+        default=56,
+        help="greedy decisions to replay, at least (default 56): from the middle state onto the gait's loop, then "
+        "whole loops, over which its speed is measured",
     )
-    parser.add_argument("--output", type=flags.text, default=None, help="recording file (default RUN_DIR/replay.rrd)")
-    parser.add_argument(
-        "--video", metavar="FILE", type=flags.text, default=None, help="also write an .mp4 (or .gif) of the gait"
-    )
+    flags.add_text_option(parser, "--output", "recording file (default RUN_DIR/replay.rrd)")
+    flags.add_text_option(parser, "--video", "also write an .mp4 (or .gif) of the gait", "FILE")
     viewer.add_viewer_flags(parser, "the replay")
     group = parser.add_argument_group("a variant of the run's robot to replay on (default: the run's own)")
     flags.add_dataclass_flags(group, EnvConfig, list(VARIANT_FIELDS))

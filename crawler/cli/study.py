@@ -49,11 +49,10 @@ def add_cell_flags(parser: argparse.ArgumentParser, what: str, outputs: str) -> 
         default="local",
         help='where cells run: local (a process pool of --jobs) or ray (pip install "crawler[ray]")',
     )
-    parser.add_argument(
+    flags.add_text_option(
+        parser,
         "--address",
-        type=flags.text,
-        default=None,
-        help="with --backend ray: join this Ray cluster (auto, or ray://HOST:10001); default: start a local Ray",
+        "with --backend ray: join this Ray cluster (auto, or ray://HOST:10001); default: start a local Ray",
     )
     parser.add_argument("--log-x", action="store_true", help="decisions on a log axis in curves.png")
     flags.add_env_flags(parser)

@@ -32,7 +32,7 @@ def add_parser(commands: Any) -> None:
         metavar="NAME=V1,V2",
         help="an axis of the grid, e.g. --grid agent=qlearning,explore --grid epsilon=0.05,0.1 (repeatable)",
     )
-    parser.add_argument("--grid-file", type=flags.text, default=None, help="a TOML file with the grid (see below)")
+    flags.add_text_option(parser, "--grid-file", "a TOML file with the grid (see below)")
     parser.add_argument(
         "--tune",
         action="store_true",
@@ -44,12 +44,8 @@ def add_parser(commands: Any) -> None:
         default=5,
         help="with --tune: tuning seeds, first-seed onwards; the fresh seeds follow them (default 5)",
     )
-    parser.add_argument(
-        "--sensitivity",
-        type=flags.text,
-        default=None,
-        metavar="X,Y",
-        help="the two axes of sensitivity.png (default: each agent's first two that vary)",
+    flags.add_text_option(
+        parser, "--sensitivity", "the two axes of sensitivity.png (default: each agent's first two that vary)", "X,Y"
     )
     study.add_cell_flags(parser, "sweep", "results.csv, summary.md, sensitivity.png, curves.png")
     # None = not given, so a --grid-file's value holds; the defaults shown in --help apply otherwise.

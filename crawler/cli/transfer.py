@@ -69,11 +69,8 @@ def add_parser(commands: Any) -> None:
             help=f"{what}, comma-separated; each replaces the run's own scale, 1 = the model file's values "
             f"(default {_shown(default)})",
         )
-    parser.add_argument(
-        "--output-dir",
-        type=flags.text,
-        default=None,
-        help="folder for transfer.csv, transfer.md, transfer.png (default logs/transfer-<time>/)",
+    flags.add_text_option(
+        parser, "--output-dir", "folder for transfer.csv, transfer.md, transfer.png (default logs/transfer-<time>/)"
     )
     parser.set_defaults(handler=run)
 

@@ -22,7 +22,6 @@ from crawler.runs import RunConfig, decisions_to_stable
 from crawler.studies.cells import SeedResult, run_cells
 from crawler.studies.stats import median_ci, wilson_interval
 
-LECTURE_AGENTS = ("qlearning", "explore", "rmax")  # qlearning's defaults are the lecture's: ε = 0.8, constant
 ONLINE_TARGET = 0.5  # the online speed "crawls" from half the optimum
 GREEDY_TARGET = 0.9  # the greedy policy crawls once it stays at 90 % of the optimum
 

@@ -133,11 +133,6 @@ def _csv_text(rows: Iterable[list[str]], header: bool) -> str:
     return buffer.getvalue()
 
 
-def write_table(path: Path, results: Iterable[SeedResult], threshold: float) -> None:
-    """A whole table at once (a comparison run in memory), written atomically."""
-    write_text_atomically(Path(path), _csv_text((table_row(r, threshold) for r in results), header=True))
-
-
 class ResultsTable:
     """The append-only table of one study folder.
 
