@@ -110,6 +110,7 @@ class OptimisticModelAgent(Agent):
         self._values = np.full(self.n_states, self.optimistic_value)
         self._policy = np.zeros(self.n_states, dtype=np.int64)
         self._exploit_q = np.zeros(shape, dtype=np.float64)
+        self._exploit_values = np.zeros(self.n_states, dtype=np.float64)
         self._exploit_policy = np.zeros(self.n_states, dtype=np.int64)
         self.exploit_stale = True
         self._after_load()
@@ -195,7 +196,7 @@ class OptimisticModelAgent(Agent):
 
     def _greedy_table(self) -> np.ndarray:
         if self.exploit_stale:
-            self._exploit_q, _, self._exploit_policy = self._policy_iteration(
+            self._exploit_q, self._exploit_values, self._exploit_policy = self._policy_iteration(
                 self._exploit_policy, -self.optimistic_value, with_bonus=False
             )
             self.exploit_stale = False

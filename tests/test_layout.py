@@ -157,3 +157,71 @@ def test_the_readme_study_example_runs_as_written(tmp_path: Path) -> None:
         ["explore", "gamma=0.99"],
     ]
     assert (tmp_path / "logs" / "my-sweep" / "results.csv").is_file()
+
+
+# --- one name per concept, the robot protocol, one implementation per job ---
+def _sources(*folders: str) -> dict[Path, str]:
+    """The Python files under `folders` (relative to the checkout), with their text."""
+    return {path: path.read_text() for folder in folders for path in sorted((ROOT / folder).rglob("*.py"))}
+
+
+def test_every_robot_satisfies_the_robot_protocol() -> None:
+    from crawler.envs import ROBOTS, CrawlerRobot, EnvConfig
+
+    for robot_kind, robot_class in ROBOTS.items():
+        assert robot_class.robot_kind == robot_kind
+        env = EnvConfig(robot=robot_kind).make()
+        try:
+            assert isinstance(env, CrawlerRobot), robot_class.__name__
+            assert env.middle_buckets == (env.arm_buckets // 2, env.hand_buckets // 2)
+            assert EnvConfig.of(env) == EnvConfig(robot=robot_kind)
+            assert (env.known_model() is None) == (env.model_file() is not None)  # a model is known or simulated
+        finally:
+            env.close()
+
+
+def test_the_code_asks_the_robot_protocol_not_hasattr_or_the_robot_classes() -> None:
+    robot_classes = re.compile(r"isinstance\([^)]*\b(CrawlerEnv|ClassicCrawlerEnv)\b")
+    for path, text in _sources("crawler", "docs").items():
+        assert "hasattr(" not in text, f"{path.relative_to(ROOT)}: ask the CrawlerRobot protocol instead of hasattr"
+        assert not robot_classes.search(text), f"{path.relative_to(ROOT)}: ask the protocol, not the robot's class"
+    middle = re.compile(r"\.(arm|hand)_buckets\s*//\s*2")  # in code; the manuals state it in words
+    for path, text in _sources("crawler").items():  # the middle state is BucketGrid.middle_buckets
+        if path.name != "grid.py":
+            assert not middle.search(text), f"{path.relative_to(ROOT)} recomputes the middle state"
+
+
+def test_one_yardstick_function_which_everything_calls() -> None:
+    sources = _sources("crawler", "docs")
+    defined = [path for path, text in sources.items() if re.search(r"^def yardstick\(", text, re.M)]
+    assert defined == [ROOT / "crawler" / "oracle" / "solve.py"]
+    # The speed alone comes from `yardstick`; `solve_oracle` is for what reports the whole certificate.
+    certificate_readers = {ROOT / "crawler" / "cli" / "optimal.py", ROOT / "crawler" / "studies" / "yardstick.py"}
+    for path, text in sources.items():
+        if path.parent.name == "oracle":
+            continue
+        relative = path.relative_to(ROOT)
+        assert not re.search(r"solve_oracle\([^()]*\)\.yardstick", text), f"{relative}: call crawler.oracle.yardstick"
+        assert "solve_oracle(" not in text or path in certificate_readers, f"{relative}: call crawler.oracle.yardstick"
+    callers = [
+        "crawler/cli/console.py",
+        "crawler/studies/transfer.py",
+        "crawler/studies/bench.py",
+        "docs/policy_search.py",
+    ]
+    for caller in callers:
+        assert re.search(r"from crawler\.oracle import .*\byardstick\b", (ROOT / caller).read_text()), caller
+
+
+def test_one_gait_speed_measurement_which_everything_calls() -> None:
+    sources = _sources("crawler")
+    for name in ("measure_gait", "whole_cycle_window", "rollout"):
+        defined = [path.relative_to(ROOT) for path, text in sources.items() if re.search(rf"^def {name}\(", text, re.M)]
+        assert len(defined) == 1, (name, defined)
+    for retired in ("gait_speed", "policy_rollout", "gait_rollout", "screen_speed", "measured_cycles"):
+        assert not any(re.search(rf"^\s*def {retired}\(", text, re.M) for text in sources.values()), retired
+    # Only the one measurement runs the rollout underneath it.
+    runners = [path.relative_to(ROOT) for path, text in sources.items() if "crawler.envs.rollout import" in text]
+    assert runners == [Path("crawler/envs/gaits.py")], runners
+    for user in ("runs/loop.py", "runs/replay.py", "cli/demo.py", "oracle/search.py"):  # training, replay, demo, oracle
+        assert "measure_gait(" in (ROOT / "crawler" / user).read_text(), user

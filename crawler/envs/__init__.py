@@ -9,7 +9,7 @@ from crawler.envs.classic import ClassicCrawlerEnv
 from crawler.envs.config import ROBOTS, EnvConfig
 from crawler.envs.crawler_env import CrawlerEnv
 from crawler.envs.physics import CrawlerPhysics, default_xml_file
-from crawler.envs.robot import CrawlerRobot
+from crawler.envs.robot import CrawlerRobot, ScalableRobot
 
 __all__ = [
     "ACTION_MOVES",
@@ -25,5 +25,6 @@ __all__ = [
     "CrawlerPhysics",
     "CrawlerRobot",
     "EnvConfig",
+    "ScalableRobot",
     "default_xml_file",
 ]

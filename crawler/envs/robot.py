@@ -91,3 +91,13 @@ class CrawlerRobot(Protocol):
     def get_state(self) -> dict[str, np.ndarray]: ...
 
     def set_state(self, state: dict[str, np.ndarray]) -> None: ...
+
+
+@runtime_checkable
+class ScalableRobot(CrawlerRobot, Protocol):
+    """A robot whose friction and mass can change while it lives (the physics one): domain randomisation."""
+
+    friction_scale: float
+    mass_scale: float
+
+    def set_scales(self, friction_scale: float, mass_scale: float) -> None: ...

@@ -26,7 +26,7 @@ from threadpoolctl import threadpool_limits
 
 import learners
 from crawler import schema
-from crawler.envs import CrawlerEnv, CrawlerRobot, EnvConfig
+from crawler.envs import CrawlerRobot, EnvConfig, ScalableRobot
 from crawler.envs.gaits import measure_gait
 from crawler.errors import CrawlerError
 from crawler.limits import check_decisions
@@ -221,7 +221,7 @@ class TrainingRun:
         first decision of the next block, or -1 when the run is not randomised."""
         if not self.config.randomised:
             return -1
-        assert isinstance(self.env, CrawlerEnv)  # RunConfig.check: randomisation needs the physics robot
+        assert isinstance(self.env, ScalableRobot)  # RunConfig.check: randomisation needs the physics robot
         block = self.decision // self.config.randomise_block
         self.env.set_scales(*block_scales(self.config, block))
         return (block + 1) * self.config.randomise_block
