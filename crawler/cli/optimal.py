@@ -108,7 +108,7 @@ def candidate_gaits(path: Path, env_config: Any) -> list[tuple[str, Any]]:
 
 def report_lines(result: Any) -> list[str]:
     """The oracle's result as a person reads it (mm per decision on the physics robot, px on the classic)."""
-    classic = result.env.get("robot") == "classic"
+    classic = result.env_config.get("robot") == "classic"
     unit, mm = ("px", 1.0) if classic else ("mm", 1000.0)
     gait = result.best_gait
     search = result.search

@@ -106,14 +106,14 @@ class OracleResult:
     search: dict[str, int | float]
     fed: list[dict[str, Any]]
     method: dict[str, Any]
-    env: dict[str, Any]
+    env_config: dict[str, Any] = field(metadata={"key": "env"})  # the EnvConfig solved, as JSON
     solve_seconds: float
     oracle_version: int = ORACLE_VERSION
     cache_key: str = ""
     from_cache: bool = field(default=False, compare=False)  # set on load; not part of the stored result
 
     def to_json(self) -> dict[str, Any]:
-        data = dataclasses.asdict(self)
+        data = schema.dump(self)
         data.pop("from_cache")
         return data
 
@@ -179,7 +179,7 @@ def read_cache(path: Path, key: str) -> OracleResult | None:
         result = OracleResult.from_json(json.loads(path.read_text()), str(path))
     except (OSError, ValueError, RecursionError, MemoryError):  # missing, unreadable or damaged: solve again
         return None
-    bound = MAX_YARDSTICK.get(str(result.env.get("robot", "physics")), 0.0)
+    bound = MAX_YARDSTICK.get(str(result.env_config.get("robot", "physics")), 0.0)
     if not (math.isfinite(result.yardstick) and abs(result.yardstick) <= bound):
         return None
     if result.cache_key != key or result.oracle_version != ORACLE_VERSION:

@@ -177,7 +177,7 @@ def _solve(
         },
         fed=[],
         method=method.to_json(),
-        env=dataclasses.asdict(env_config),
+        env_config=dataclasses.asdict(env_config),
         solve_seconds=0.0,
         cache_key=key,
     )
