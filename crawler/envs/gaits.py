@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from crawler.envs.actions import ACTION_MOVES, ACTION_NAMES, ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP, INVERSE_ACTION
-from crawler.envs.config import CrawlerRobot
+from crawler.envs.robot import CrawlerRobot
 from crawler.envs.rollout import Rollout, rollout
 from crawler.errors import CrawlerError
 
