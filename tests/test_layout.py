@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ast
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -121,28 +122,34 @@ def test_version() -> None:
     assert result.returncode == 0 and re.fullmatch(r"crawler \d+\.\d+\.\d+\n", result.stdout), result
 
 
-def test_the_readme_python_example_runs_as_written(tmp_path: Path) -> None:
-    import crawler
-    from crawler.envs import EnvConfig
-    from crawler.runs import RunConfig, start_session
+def _python_block(page: Path, heading: str) -> str:
+    """The first Python code block after `heading` on a Markdown page."""
+    text = page.read_text()
+    assert heading in text, f"{page.name} has no {heading!r}"
+    return text.split(heading, 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
 
-    readme = (ROOT / "README.md").read_text()
-    code = readme.split("## Python API", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+
+def test_the_readme_python_example_runs_as_written() -> None:
+    import crawler
+
+    code = _python_block(ROOT / "README.md", "## Python API")
     statements = [line for line in code.splitlines() if line.strip() and not line.lstrip().startswith("#")]
     assert len(statements) <= 10, statements
-    folder = start_session(RunConfig(decisions=100, env=EnvConfig()), tmp_path / "run", record=False).folder
-    written = re.search(r'load_run\("([^"]+)"\)', code)
-    assert written is not None
     namespace: dict[str, object] = {}
-    exec(compile(code.replace(written.group(1), str(folder.path)), "README.md", "exec"), namespace)
-    run, policy = namespace["run"], namespace["policy"]
-    assert run.decision == 500 and run.evaluations[-1].greedy_speed > 0.005  # rmax crawls within 500 decisions
-    assert policy.shape == (117,) and isinstance(namespace["finished"], crawler.runs.TrainingRun)
+    try:
+        exec(compile(code, "README.md", "exec"), namespace)  # exactly as written: it makes its own run folder
+        run, policy = namespace["run"], namespace["policy"]
+        assert run.decision == 500 and run.evaluations[-1].greedy_speed > 0.005  # rmax crawls within 500 decisions
+        assert policy.shape == (117,)
+        finished = crawler.load_run(namespace["folder"])
+        assert isinstance(finished, crawler.TrainingRun) and finished.decision == 300
+    finally:
+        if isinstance(namespace.get("folder"), Path):
+            shutil.rmtree(namespace["folder"], ignore_errors=True)
 
 
-def test_the_readme_study_example_runs_as_written(tmp_path: Path) -> None:
-    readme = (ROOT / "README.md").read_text()
-    code = readme.split("Studies from Python", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+def test_the_study_example_runs_as_written(tmp_path: Path) -> None:
+    code = _python_block(ROOT / "docs" / "studies.md", "## Studies from Python")
     small = "seeds=list(range(5)), decisions=5000"
     assert small in code
     script = tmp_path / "study.py"
@@ -157,3 +164,79 @@ def test_the_readme_study_example_runs_as_written(tmp_path: Path) -> None:
         ["explore", "gamma=0.99"],
     ]
     assert (tmp_path / "logs" / "my-sweep" / "results.csv").is_file()
+
+
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+# A Markdown link or image, `[text](target)` / `![alt](target)`, and an HTML image.
+LINK = re.compile(r"!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)|<img\s[^>]*src=\"([^\"]+)\"")
+
+
+def _without_code_blocks(text: str) -> str:
+    return re.sub(r"^```.*?^```", "", text, flags=re.MULTILINE | re.DOTALL)
+
+
+def _prose(text: str) -> str:
+    """A page without its fenced code blocks and inline code, where a bracket is not a link."""
+    return re.sub(r"`[^`\n]*`", "", _without_code_blocks(text))
+
+
+def _anchor(heading: str) -> str:
+    """The anchor GitHub-style forges give a heading: lower case, punctuation dropped, spaces to hyphens."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def _anchors(page: Path) -> set[str]:
+    text = _without_code_blocks(page.read_text())
+    headings = re.findall(r"^#{1,6}\s+(.+?)\s*#*\s*$", text, flags=re.MULTILINE)
+    return {_anchor(re.sub(r"[*`]", "", heading)) for heading in headings}
+
+
+def _links(page: Path) -> list[str]:
+    return [a or b for a, b in LINK.findall(_prose(page.read_text()))]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda page: page.name)
+def test_every_relative_link_and_figure_of_the_docs_exists(page: Path) -> None:
+    links = _links(page)
+    assert links or page.name != "README.md"
+    for link in links:
+        if re.match(r"[a-z][a-z0-9+.-]*:", link):  # http(s), mailto: not fetched
+            continue
+        path_part, _, anchor = link.partition("#")
+        target = (page.parent / path_part).resolve() if path_part else page
+        assert target.exists(), f"{page.relative_to(ROOT)} links to {link}, which does not exist"
+        if anchor and target.suffix == ".md":
+            assert anchor in _anchors(target), f"{page.relative_to(ROOT)} links to {link}: no such heading"
+
+
+def test_the_readme_opens_with_a_picture_and_the_two_commands() -> None:
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 200
+    first_block = text.split("```", 2)[1].splitlines()[1:]
+    assert [line for line in first_block if line.strip()] == [
+        "python3.11 -m venv .venv && .venv/bin/pip install . && .venv/bin/crawler train",
+        'python3.11 -m venv .venv && .venv/bin/pip install ".[dev,ray]" && .venv/bin/pytest',
+    ]
+    assert text.index("![") < text.index("```")  # the picture comes first
+
+
+def test_every_figure_in_docs_is_shown_and_redrawn_by_make_figures() -> None:
+    shown = {Path(link).name for page in PAGES for link in _links(page) if link.endswith(".png")}
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "docs" / "make_figures.py"), "--list"], capture_output=True, text=True, check=True
+    )
+    drawn = set(re.findall(r"docs/(\S+\.png)", result.stdout))
+    for figure in sorted((ROOT / "docs").glob("*.png")):
+        assert figure.name in shown, f"docs/{figure.name} is on no page"
+        assert figure.name in drawn, f"docs/make_figures.py does not draw docs/{figure.name}"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda page: page.name)
+def test_every_figure_carries_its_date_and_command(page: Path) -> None:
+    lines = page.read_text().splitlines()
+    for number, line in enumerate(lines):
+        if re.match(r"\s*(\|.*)?!\[", line):  # an image, alone or in a table row
+            caption = next((later for later in lines[number + 1 :] if later.strip() and "![" not in later), "")
+            assert re.search(r"\d{4}-\d{2}-\d{2}", caption) and "`" in caption, (
+                f"{page.name}: the figure on line {number + 1} needs a caption with its date and command"
+            )
