@@ -55,7 +55,9 @@ FIGURES = (
         ("python docs/pictures.py --run-dir {scratch}/pictures",),
         "not timed: a default crawler train, a replay, then 60 s for the web viewer to load in Chromium",
     ),
-    Figure("overfitting", ("overfitting.png",), ("python docs/overfitting.py",), "not timed: seconds"),
+    Figure(
+        "overfitting", ("overfitting.png",), ("python docs/overfitting.py",), "13 s (2026-12-18, --only overfitting)"
+    ),
     Figure(
         "compare",
         ("compare.png",),
