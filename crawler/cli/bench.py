@@ -1,5 +1,5 @@
 """`crawler bench`: decisions per second of env.step against the bare physics loop, of each learner alone,
-and what the recording costs."""
+what the recording costs, and how a sweep scales with its workers."""
 
 from __future__ import annotations
 
@@ -58,8 +58,8 @@ def add_parser(commands: Any) -> None:
         type=flags.count(2),
         default=None,
         metavar="CELLS",
-        help="instead, time a sweep of CELLS qlearning cells of --decisions each on 1 and 2 local workers and on Ray "
-        "with 2 CPUs (e.g. 40; needs the ray extra)",
+        help="instead, time a sweep of CELLS cells of --decisions each (qlearning and rmax, CELLS/2 seeds each) on "
+        "1 and 2 local workers and on Ray with 2 CPUs, and where each one's time went (e.g. 16; needs the ray extra)",
     )
     parser.add_argument("--seeds", type=flags.count(1), default=5, help="with --yardstick: seeds per agent (default 5)")
     parser.add_argument("--jobs", type=flags.count(1), default=1, help="with --yardstick: worker processes (default 1)")
@@ -124,18 +124,46 @@ def run(args: argparse.Namespace) -> int:
 
 
 def sweep_scaling(args: argparse.Namespace) -> int:
-    """The sweep engine's scaling and Ray's overhead, printed as ratios."""
+    """The sweep engine's scaling, where each backend's time went, and Ray's overhead."""
     from crawler.studies.backends import Backend
     from crawler.studies.bench import measure_sweep_scaling
 
     Backend("ray").check()  # one line if Ray is missing, before minutes of local timing
-    result = measure_sweep_scaling(args.sweep, args.decisions, env=flags.env_config(args))
-    print(f"a sweep of {result.cells} qlearning cells x {result.decisions:,} decisions, wall time with start-up:")
-    for name, seconds in result.seconds.items():
-        print(f"  {name} worker(s): {seconds:7.1f} s")
+    env = flags.env_config(args)
+    result = measure_sweep_scaling(args.sweep, args.decisions, env=env)
+    seeds = result.cells // len(result.agents)
+    print(
+        f"a sweep of {result.cells} cells ({' and '.join(result.agents)}, {seeds} seed{'s' * (seeds > 1)} each) "
+        f"x {result.decisions:,} decisions on {env.arm_buckets} x {env.hand_buckets} buckets:"
+    )
+    print("                     wall   start-up   in cells  (training)  CPU share  row write  overhead per cell")
+    for name, run in result.runs.items():
+        kind, workers = name.split()
+        label = f"{kind}, {workers} {'CPUs' if kind == 'ray' else 'worker' if workers == '1' else 'workers'}"
+        print(
+            f"  {label:<16}: {run.seconds:6.1f} s  {run.start_up:6.2f} s  {run.cell_seconds:7.1f} s  "
+            f"({run.training_seconds:6.1f} s)  {run.cpu_share:8.0%}  {run.row_seconds * 1000:6.1f} ms  "
+            f"{run.overhead_per_cell:8.2f} s"
+        )
+    one, two = result.runs["local 1"], result.runs["local 2"]
     print(f"  2 workers vs 1      : {result.speedup:5.2f}x  (target ≥ 1.8x)")
+    print(
+        f"    = 2 x {two.busy / one.busy:.3f} (the engine: the share of wall x workers spent in cells, 2 vs 1)\n"
+        f"     x {result.side_by_side:.3f} (the machine: the cells' own time on 1 worker / on 2, side by side)"
+    )
     print(f"  Ray vs local, 2 each: {result.ray_overhead:+6.1%}  (target ≤ +15 %)")
     print(f"  same per-cell results on every backend: {'yes' if result.identical else 'NO'}")
+    print(
+        "  wall: the whole sweep, start-up included; start-up: until the first cell began; in cells: Σ of the\n"
+        "  cells' own time in their workers (set-up, training, the final gait's measure); CPU share: their CPU time\n"
+        "  over that; row write: the parent's time per result; overhead per cell: (wall x workers - in cells) / cells"
+    )
+    shared = min(run.cpu_share for run in result.runs.values())
+    if shared < 0.9:
+        print(
+            f"  note: the cells had only {shared:.0%} of a core while they ran: other processes share this machine,\n"
+            "  so the wall times and the ratios measure them, not the engine; measure on a quiet machine"
+        )
     return 0 if result.identical else 1
 
 

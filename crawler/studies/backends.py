@@ -12,6 +12,7 @@ import multiprocessing
 import os
 import signal
 import socket
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -72,25 +73,57 @@ ADDRESS_TIMEOUT = 5.0  # seconds to wait for a cluster's port to answer
 Task = Callable[..., Any]
 
 
+@dataclass(frozen=True)
+class TaskTimes:
+    """Where one task's time went, for `crawler bench --sweep`: instants on `time.monotonic`, which is one clock
+    for every process of a machine (so not comparable across the nodes of a Ray cluster)."""
+
+    worker: int  # pid of the process that ran the task
+    began: float  # the task started, in the worker
+    ended: float  # the task returned, in the worker
+    cpu: float  # CPU seconds of the worker (all its threads) during the task
+    received: float  # its result arrived in this process
+    kept: float  # `on_result` returned (a study's row is written)
+
+
+Outcome = tuple[Any, tuple[int, float, float, float]]  # a task's result, and (worker, began, ended, cpu)
+
+
+def _timed(task: Task, values: tuple) -> Outcome:
+    began, cpu = time.monotonic(), time.process_time()
+    result = task(*values)
+    return result, (os.getpid(), began, time.monotonic(), time.process_time() - cpu)
+
+
 def run_tasks(
     task: Task,
     arguments: Sequence[tuple],
     backend: Backend,
     on_result: Callable[[int, Any], None],
     on_retry: Callable[[int], None] | None = None,
+    on_times: Callable[[int, TaskTimes], None] | None = None,
 ) -> None:
     """Call `task(*arguments[i])` for every i on `backend`; `on_result(i, result)` runs here as each finishes,
-    `on_retry(cells)` when a dead worker sends that many unfinished cells round again (local pool)."""
+    `on_retry(cells)` when a dead worker sends that many unfinished cells round again (local pool), and
+    `on_times(i, times)` after `on_result`, with where the task's time went."""
     backend.check()
     if not arguments:
         return
+
+    def deliver(index: int, outcome: Outcome) -> None:
+        received = time.monotonic()
+        result, (worker, began, ended, cpu) = outcome
+        on_result(index, result)
+        if on_times is not None:
+            on_times(index, TaskTimes(worker, began, ended, cpu, received, time.monotonic()))
+
     if backend.name == "ray":
-        _run_ray(task, arguments, backend, on_result)
+        _run_ray(task, arguments, backend, deliver)
     elif backend.jobs == 1:
         for index, values in enumerate(arguments):
-            on_result(index, task(*values))
+            deliver(index, _timed(task, values))
     else:
-        _run_pool(task, arguments, backend.jobs, on_result, on_retry)
+        _run_pool(task, arguments, backend.jobs, deliver, on_retry)
 
 
 # --- local: a process pool that survives a dead worker ---
@@ -105,16 +138,16 @@ def _start_worker(started: Any) -> None:
         signal.signal(stop_signal, signal.SIG_IGN)
 
 
-def _run_marked(index: int, task: Task, values: tuple) -> Any:
+def _run_marked(index: int, task: Task, values: tuple) -> Outcome:
     _started[index] = 1  # so that a dead worker charges the cells it had begun, and only those
-    return task(*values)
+    return _timed(task, values)
 
 
 def _run_pool(
     task: Task,
     arguments: Sequence[tuple],
     jobs: int,
-    on_result: Callable[[int, Any], None],
+    on_result: Callable[[int, Outcome], None],
     on_retry: Callable[[int], None] | None,
 ) -> None:
     """A dead worker breaks the whole pool: every cell not finished by then is queued again on a new pool
@@ -143,7 +176,7 @@ def _pool_round(
     jobs: int,
     waiting: list[int],
     attempts: list[int],
-    on_result: Callable[[int, Any], None],
+    on_result: Callable[[int, Outcome], None],
 ) -> list[int]:
     """Run `waiting` on one pool; the cells to run again if a worker died, else []."""
     # Spawned workers: a forked MuJoCo/BLAS state is not safe.
@@ -189,7 +222,9 @@ def _kill_workers(pool: ProcessPoolExecutor) -> None:
 
 
 # --- ray: plain tasks, retried by Ray when their worker dies ---
-def _run_ray(task: Task, arguments: Sequence[tuple], backend: Backend, on_result: Callable[[int, Any], None]) -> None:
+def _run_ray(
+    task: Task, arguments: Sequence[tuple], backend: Backend, on_result: Callable[[int, Outcome], None]
+) -> None:
     import ray
 
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
@@ -212,8 +247,8 @@ def _run_ray(task: Task, arguments: Sequence[tuple], backend: Backend, on_result
     pending: list[Any] = []
     try:
         stopping.raise_if_stopped()
-        remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1, retry_exceptions=False)(task)
-        references = {remote.remote(*values): index for index, values in enumerate(arguments)}
+        remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1, retry_exceptions=False)(_timed)
+        references = {remote.remote(task, values): index for index, values in enumerate(arguments)}
         pending = list(references)
         # Ray runs Python signal handlers inside its C++ wait, where an exception of ours breaks it: a stop only
         # sets a flag there, read between short waits.

@@ -1,5 +1,6 @@
 """Throughput benchmarks: decisions per second of `CrawlerEnv.step` against a bare `mj_step(nstep=...)` loop,
-of the classic robot's step, of each learner alone, and what the recording costs.
+of the classic robot's step, of each learner alone, what the recording costs, and how a sweep scales with
+its workers (and where each backend's time goes).
 
 The bare loop replays exactly the physics work the environment did (same targets, same number of steps per
 decision), so the ratio is the cost of everything the environment adds: buckets, settling checks, info.
@@ -14,7 +15,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -24,6 +25,10 @@ from crawler.errors import CrawlerError
 from crawler.record import LiveView, free_port
 from crawler.runs import RunConfig, agent_for, one_blas_thread, start_session
 from crawler.stopping import Stopped
+from crawler.studies.backends import Backend, TaskTimes
+
+if TYPE_CHECKING:
+    from crawler.studies.sweep import SweepResult, SweepSpec
 
 # The spread of the agent benchmark's random rewards, per unit of distance: about one move's reward.
 REWARD_SCALE = {"m": 0.01, "px": 3.0}
@@ -277,15 +282,63 @@ def _size(path: Path) -> int:
 
 
 @dataclass(frozen=True)
+class BackendRun:
+    """One backend's run of the benchmark sweep: its wall time and where each cell's time went."""
+
+    workers: int
+    seconds: float  # wall, from the call until the sweep returned: start-up (pool spawn, `ray.init`) included
+    started: float  # time.monotonic() when the sweep was called
+    cells: list[TaskTimes]  # one per cell, in the order they finished
+    training_seconds: float  # Σ of the cells' training loops (their evaluations included)
+
+    @property
+    def start_up(self) -> float:
+        """Seconds from the call until the first cell began in a worker (spawn and imports, or `ray.init`)."""
+        return min(cell.began for cell in self.cells) - self.started
+
+    @property
+    def cell_seconds(self) -> float:
+        """Σ of the cells' own wall time in their workers: set-up, training and the final gait's measure."""
+        return sum(cell.ended - cell.began for cell in self.cells)
+
+    @property
+    def cpu_share(self) -> float:
+        """The cells' CPU time over their wall time: 1 when each running cell had a core to itself, less when
+        other processes took the cores (then the wall times measure them, not the engine)."""
+        return sum(cell.cpu for cell in self.cells) / self.cell_seconds
+
+    @property
+    def row_seconds(self) -> float:
+        """Mean seconds the parent spent on a cell's result once it arrived (its table row, fsynced)."""
+        return float(np.mean([cell.kept - cell.received for cell in self.cells]))
+
+    @property
+    def busy(self) -> float:
+        """The fraction of wall × workers that the workers spent in cells (1 − overhead)."""
+        return self.cell_seconds / (self.seconds * self.workers)
+
+    @property
+    def overhead_per_cell(self) -> float:
+        """Seconds per cell that the workers held no cell: (wall × workers − Σ cell time) / cells. It holds the
+        start-up, the parent's bookkeeping, the hand-over of cells and results, and an uneven tail."""
+        return (self.seconds * self.workers - self.cell_seconds) / len(self.cells)
+
+
+@dataclass(frozen=True)
 class SweepScaling:
     """One grid of fixed work timed on the local backend with 1 worker (which runs in this process, as
     `--jobs 1` does) and 2 (a pool), and on a local Ray with 2 CPUs, start-up (pool spawn, `ray.init`)
     included: what a user waits for."""
 
+    agents: tuple[str, ...]
     cells: int
     decisions: int
-    seconds: dict[str, float]  # wall seconds per backend: "local 1", "local 2", "ray 2"
+    runs: dict[str, BackendRun]  # "local 1", "local 2", "ray 2"
     identical: bool  # every backend gave the same per-cell results
+
+    @property
+    def seconds(self) -> dict[str, float]:
+        return {name: run.seconds for name, run in self.runs.items()}
 
     @property
     def speedup(self) -> float:
@@ -293,31 +346,56 @@ class SweepScaling:
         return self.seconds["local 1"] / self.seconds["local 2"]
 
     @property
+    def side_by_side(self) -> float:
+        """Σ of the cells' own time on 1 worker over that on 2: below 1 when cells run slower side by side (shared
+        caches and memory, a host's hyperthreads, other processes). `speedup` is 2 × the ratio of the two pools'
+        `busy` (what the engine loses) × this (what the machine loses)."""
+        return self.runs["local 1"].cell_seconds / self.runs["local 2"].cell_seconds
+
+    @property
     def ray_overhead(self) -> float:
         """Ray's extra wall time over the local pool with as many workers (target ≤ 15 %)."""
         return self.seconds["ray 2"] / self.seconds["local 2"] - 1
 
 
-def measure_sweep_scaling(
-    cells: int = 40, decisions: int = 2000, agent: str = "qlearning", env: EnvConfig | None = None
-) -> SweepScaling:
-    """`cells` seeds of `agent` for `decisions` each, swept on each backend into a fresh table."""
-    from crawler.oracle import solve_oracle
-    from crawler.studies.backends import Backend
-    from crawler.studies.sweep import SweepSpec, run_sweep
-    from crawler.studies.table import ResultsTable
+SWEEP_AGENTS = ("qlearning", "rmax")  # a model-free agent and a planning one (whose linear algebra uses BLAS)
 
+
+def measure_sweep_scaling(
+    cells: int = 40, decisions: int = 2000, agents: tuple[str, ...] = SWEEP_AGENTS, env: EnvConfig | None = None
+) -> SweepScaling:
+    """`cells` cells, `agents` on `cells / len(agents)` seeds each, of `decisions` each, swept on each backend
+    into a fresh table, with each cell's times (`TaskTimes`)."""
+    from crawler.oracle import solve_oracle
+    from crawler.studies.sweep import SweepSpec
+
+    if cells % len(agents):
+        raise CrawlerError(
+            f"--sweep runs {' and '.join(agents)} on the same seeds: give a multiple of {len(agents)} cells, "
+            f"not {cells}"
+        )
     env = env or EnvConfig()
     yardstick = solve_oracle(env).yardstick  # before the clocks start (cached after the first solve)
-    spec = SweepSpec({"agent": [agent]}, list(range(cells)), decisions, env=env)
+    spec = SweepSpec({"agent": list(agents)}, list(range(cells // len(agents))), decisions, env=env)
     backends = {"local 1": Backend("local", 1), "local 2": Backend("local", 2), "ray 2": Backend("ray", 2)}
-    seconds, results = {}, {}
+    runs, results = {}, {}
     for name, backend in backends.items():
-        with tempfile.TemporaryDirectory() as folder:
-            table = ResultsTable(Path(folder) / "results.csv")
-            began = time.perf_counter()
-            swept = run_sweep(spec, table, backend, lambda _: yardstick)
-            seconds[name] = time.perf_counter() - began
+        runs[name], swept = _timed_sweep(spec, backend, yardstick)
         results[name] = [(r.cumulative_regret, r.curve_speeds.tolist()) for r in swept.results]
     identical = all(value == results["local 1"] for value in results.values())
-    return SweepScaling(cells, decisions, seconds, identical)
+    return SweepScaling(tuple(agents), cells, decisions, runs, identical)
+
+
+def _timed_sweep(spec: SweepSpec, backend: Backend, yardstick: float) -> tuple[BackendRun, SweepResult]:
+    """`spec` swept on `backend` into a fresh table, and where its time went."""
+    from crawler.studies.sweep import run_sweep
+    from crawler.studies.table import ResultsTable
+
+    times: list[TaskTimes] = []
+    with tempfile.TemporaryDirectory() as folder:
+        table = ResultsTable(Path(folder) / "results.csv")
+        began = time.monotonic()
+        swept = run_sweep(spec, table, backend, lambda _: yardstick, on_times=lambda _, cell: times.append(cell))
+        seconds = time.monotonic() - began
+    training = sum(r.decisions / r.decisions_per_second for r in swept.results)
+    return BackendRun(backend.jobs, seconds, began, times, training), swept

@@ -21,7 +21,7 @@ import learners
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 from crawler.runs import RunConfig, prepare
-from crawler.studies.backends import Backend, run_tasks
+from crawler.studies.backends import Backend, TaskTimes, run_tasks
 from crawler.studies.cells import SeedResult, run_cell
 from crawler.studies.compare import AgentSummary, Comparison, effective_hyperparameters
 from crawler.studies.table import ResultsTable, cell_id
@@ -297,6 +297,7 @@ def run_sweep(
     on_result: Callable[[SeedResult], None] | None = None,
     on_retry: Callable[[int], None] | None = None,
     on_start: Callable[[int, int], None] | None = None,
+    on_times: Callable[[int, TaskTimes], None] | None = None,
 ) -> SweepResult:
     """Run every cell of `found` (default: the grid's configurations, checked here; a caller that gives
     `found` has checked it with `check_configurations`) × `spec.seeds` not in `table` yet.
@@ -304,7 +305,7 @@ def run_sweep(
     Each finished cell is appended to `table` here, in the parent, as it arrives; a stop or a failure leaves
     every finished cell in the table, so the same call goes on where it stopped. `yardstick_of(env)` gives
     each robot's optimal speed (the oracle), asked once per distinct robot. `on_start(to_run, in_table)` is
-    called once the cells still to run are known.
+    called once the cells still to run are known; `on_times(i, times)` after the i-th of those cells is kept.
     """
     if found is None:
         found = configurations(spec)
@@ -328,7 +329,7 @@ def run_sweep(
             on_result(result)
 
     arguments = [(cells[i][1], cell_yardsticks[i], spec.threshold) for i in waiting]
-    run_tasks(run_cell, arguments, backend, keep, on_retry)
+    run_tasks(run_cell, arguments, backend, keep, on_retry, on_times)
     results = [table.results[key] for key in ids]
     for (configuration, _), result in zip(cells, results, strict=True):
         result.label = configuration.label  # a table row keeps the label of the sweep that ran it
