@@ -18,7 +18,7 @@ import pytest
 from crawler.cli import main
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
-from crawler.studies.backends import Backend
+from crawler.studies.backends import Backend, TaskTimes
 from crawler.studies.sweep import SweepSpec, configurations, read_grid_file, run_sweep
 from crawler.studies.table import ResultsTable
 from crawler.studies.tuning import tune
@@ -345,3 +345,16 @@ def test_a_script_without_a_main_guard_gets_told_why_its_workers_die(tmp_path: P
     )
     result = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert result.returncode != 0 and 'if __name__ == "__main__"' in result.stderr.splitlines()[-1]
+
+
+def test_each_cell_reports_where_its_time_went() -> None:
+    # What `crawler bench --sweep` splits a backend's wall time with: each cell in its worker, then here.
+    spec = _spec(axes={"agent": ["qlearning", "rmax"]}, seeds=[0])
+    for backend in (Backend(), Backend("local", jobs=2)):
+        times: dict[int, TaskTimes] = {}
+        began = time.monotonic()
+        run_sweep(spec, _table(), backend, _yardstick, on_times=times.__setitem__)
+        assert sorted(times) == [0, 1]
+        for cell in times.values():
+            assert began < cell.began < cell.ended <= cell.received <= cell.kept < time.monotonic()
+            assert cell.cpu > 0 and (cell.worker == os.getpid()) == (backend.jobs == 1)

@@ -161,8 +161,9 @@ def sweep_scaling(args: argparse.Namespace) -> int:
     shared = min(run.cpu_share for run in result.runs.values())
     if shared < 0.9:
         print(
-            f"  note: the cells had only {shared:.0%} of a core while they ran: other processes share this machine,\n"
-            "  so the wall times and the ratios measure them, not the engine; measure on a quiet machine"
+            f"  note: the cells had only {shared:.0%} of a core while they ran: other processes share this machine\n"
+            "  (and Linux shares the cores between sessions, not processes, so a second worker may add little): the\n"
+            "  wall times and the ratios measure them, not the engine; measure on a quiet machine"
         )
     return 0 if result.identical else 1
 
