@@ -92,7 +92,7 @@ def test_randomised_training_is_deterministic_and_evaluates_on_the_configured_ro
         assert first.agent.state_dict()["rng"] == second.agent.state_dict()["rng"]
         rows = [np.array([dataclasses.astuple(row) for row in run.evaluations]) for run in runs]
         np.testing.assert_array_equal(*rows)  # NaN regret (no yardstick) compares equal here
-        assert (first.env_config.friction_scale, first.env_config.mass_scale) == block_scales(first.config, 2)
+        assert (first.env.friction_scale, first.env.mass_scale) == block_scales(first.config, 2)
         assert (first.eval_env.friction_scale, first.eval_env.mass_scale) == (1.0, 1.0)
         # The first block already trains on a drawn robot, so the rewards differ from the nominal run's at once.
         assert not np.array_equal(first.recent_rewards()[:100], nominal.recent_rewards()[:100])
