@@ -190,9 +190,11 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
     budgets = ", ".join(f"{s.label} {s.budget:,}" for s in comparison.summaries)
     seed_text = f"seeds {seeds[0]}–{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else f"seeds {seeds}"
     # One robot for every run: name it and its grid, so a figure of a finer grid says so.
-    env = comparison.env
+    env_config = comparison.env_config
     one_robot = bool(np.isfinite(comparison.yardstick))
-    robot_text = f"{env.robot} robot, {env.arm_buckets} × {env.hand_buckets} buckets; " if one_robot else ""
+    robot_text = (
+        f"{env_config.robot} robot, {env_config.arm_buckets} × {env_config.hand_buckets} buckets; " if one_robot else ""
+    )
     title = (
         f"{robot_text}{seed_text}; budget (decisions) {budgets}; yardstick {yardstick_text(comparison, 2)}\n"
         "thin lines: seeds; thick: median; band: 25th-75th percentile over seeds\n"
