@@ -1,6 +1,6 @@
-"""Training runs: their configuration and its one check (`config`), the one training loop (`loop`),
-checkpoint files, run folders, sessions with signals and recordings (`session`), learning-curve measures
-(`curves`) and replays of a learned gait (`replay`).
+"""Training runs: their configuration and its one check (`config`), the one training loop (`loop`), what
+watches a run (`observer`), checkpoint files, run folders, sessions with signals and recordings (`session`),
+learning-curve measures (`curves`) and replays of a learned gait (`replay`).
 
 Names load on first use, so that reading a configuration does not import rerun (0.5 s of every command).
 """
@@ -23,7 +23,9 @@ _FACE = {
     "EvaluationRow": "loop",
     "TrainingRun": "loop",
     "one_blas_thread": "loop",
+    "RunObserver": "observer",
     "SessionResult": "session",
+    "TrainingSession": "session",
     "resume_session": "session",
     "start_session": "session",
 }

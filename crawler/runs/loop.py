@@ -5,9 +5,9 @@ differ only in what they do with its history. Its state (agent, environment, his
 checkpoint, so a resumed run is bit-identical to one that was never interrupted.
 
 The per-decision history (rewards, poses) is kept in chunks of HISTORY_CHUNK decisions: the run holds the
-current chunk and the sum of the completed ones, hands each completed chunk to `on_chunk` (a session writes
-it to the run folder, once), and a checkpoint holds only the current chunk. So a decision costs the same at
-the millionth as at the first, memory stays bounded, and a checkpoint's size does not grow with the run.
+current chunk and the sum of the completed ones, hands each completed chunk to its observer's `on_chunk` (a
+session writes it to the run folder, once), and a checkpoint holds only the current chunk. So a decision costs
+the same at the millionth as at the first, memory stays bounded, and a checkpoint's size does not grow.
 
 Over 400 lines because restoring a checkpoint checks every array against the run (shapes, counts, the history
 chunk) before it touches the run's state; that belongs beside the state `save_checkpoint` writes.
@@ -16,7 +16,6 @@ chunk) before it touches the run's state; that belongs beside the state `save_ch
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,12 +32,13 @@ from crawler.errors import CrawlerError
 from crawler.limits import check_decisions
 from crawler.runs.checkpoint import read_checkpoint, write_checkpoint
 from crawler.runs.config import RunConfig, check_count, prepare
+from crawler.runs.observer import RunObserver
 from crawler.runs.randomise import block_scales
 from crawler.stopping import Stopped
 
 # Decisions per history chunk: a checkpoint holds at most this many rows of rewards and poses.
 HISTORY_CHUNK = 10_000
-ChunkCallback = Callable[[int, np.ndarray, np.ndarray], None]
+_NO_OBSERVER = RunObserver()  # what a run without observers gets: every hook does nothing
 
 
 @dataclass
@@ -146,44 +146,32 @@ class TrainingRun:
         return cls(config, unwrapped, agent, optimal_speed)
 
     # --- the loop ---
-    def run(
-        self,
-        until: int | None = None,
-        should_stop: Callable[[], bool] = lambda: False,
-        on_evaluation: Callable[[EvaluationRow], None] | None = None,
-        on_checkpoint: Callable[[], None] | None = None,
-        checkpoint_interval: int = 0,
-        on_chunk: ChunkCallback | None = None,
-    ) -> bool:
-        """Train up to decision `until` (default: the config's total). False if `should_stop()` cut it short.
+    def run(self, until: int | None = None, observer: RunObserver | None = None) -> bool:
+        """Train up to decision `until` (default: the config's total). False if `observer.should_stop()` cut it
+        short; it is asked between decisions, so a stop always leaves a consistent state.
 
-        `should_stop` is checked between decisions, so a stop always leaves a consistent state.
-        `on_checkpoint` is called after every `checkpoint_interval`-th decision (0: never).
-        `on_chunk(first_decision, rewards, poses)` gets each completed history chunk, before the evaluation
-        or checkpoint of that decision; the arrays are reused afterwards, so copy or write them there.
+        The `observer` (`crawler.runs.observer`) hears of the start, each completed history chunk, each
+        evaluation, each checkpoint due and the end, whatever ended the run.
         """
         until = self.config.decisions if until is None else until
-        with one_blas_thread():
-            return self._run(until, should_stop, on_evaluation, on_checkpoint, checkpoint_interval, on_chunk)
+        observer = _NO_OBSERVER if observer is None else observer
+        try:
+            observer.on_start(self)
+            with one_blas_thread():
+                return self._run(until, observer)
+        finally:
+            observer.on_end(self)
 
-    def _run(
-        self,
-        until: int,
-        should_stop: Callable[[], bool],
-        on_evaluation: Callable[[EvaluationRow], None] | None,
-        on_checkpoint: Callable[[], None] | None,
-        checkpoint_interval: int,
-        on_chunk: ChunkCallback | None,
-    ) -> bool:
+    def _run(self, until: int, observer: RunObserver) -> bool:
         env, agent, interval = self.env, self.agent, self.config.eval_interval
         state, mask = self.state, self.mask
         rewards, poses = self.rewards, self.poses
+        should_stop, checkpoint_interval = observer.should_stop, observer.checkpoint_interval
         if self.pending_evaluation:  # resumed after a stop inside an evaluation: finish it first
             row = self._evaluate_or_defer()
             if row is None:
                 return False
-            if on_evaluation is not None:
-                on_evaluation(row)
+            observer.on_evaluation(self, row)
         redraw = self._randomise()  # where the next block of randomised scales begins; -1 if none
         try:
             while self.decision < until:
@@ -200,17 +188,16 @@ class TrainingRun:
                 state = next_state
                 self.decision += 1
                 if index + 1 == HISTORY_CHUNK:
-                    self._complete_chunk(on_chunk)
+                    self._complete_chunk(observer)
                 if self.decision % interval == 0:
                     self.state, self.mask = state, mask
                     row = self._evaluate_or_defer()
                     if row is None:
                         break
-                    if on_evaluation is not None:
-                        on_evaluation(row)
-                if on_checkpoint is not None and checkpoint_interval and self.decision % checkpoint_interval == 0:
+                    observer.on_evaluation(self, row)
+                if checkpoint_interval and self.decision % checkpoint_interval == 0:
                     self.state, self.mask = state, mask
-                    on_checkpoint()
+                    observer.on_checkpoint_due(self)
                 if should_stop():
                     break
         finally:
@@ -227,14 +214,13 @@ class TrainingRun:
         self.env.set_scales(*block_scales(self.config, block))
         return (block + 1) * self.config.randomise_block
 
-    def _complete_chunk(self, on_chunk: ChunkCallback | None) -> None:
+    def _complete_chunk(self, observer: RunObserver) -> None:
         # The run moves on to the next chunk first, so that if `on_chunk` fails (a full disk) the final
         # checkpoint is still one a run can resume from; only that chunk's file is then missing.
         first = self.history_start
         self.earlier_reward += float(self.rewards.sum())
         self.history_start += HISTORY_CHUNK
-        if on_chunk is not None:
-            on_chunk(first, self.rewards, self.poses)
+        observer.on_chunk(first, self.rewards, self.poses)
 
     def recent_rewards(self) -> np.ndarray:
         """The rewards of the current history chunk so far (a view)."""

@@ -1,8 +1,9 @@
-"""A training session as `crawler train` runs it: run folder, recording, checkpoints and signals.
+"""A training session as `crawler train` runs it: a run in its folder, watched by its observers (the folder's
+files and checkpoints, the recording and its live view, progress), with the stop signals deferred.
 
-`start_session` begins a new run in a new folder, `resume_session` continues one; both train with the one loop
-(`TrainingRun.run`). Ctrl-C or SIGTERM stop between decisions, write a final checkpoint, flush metrics and
-recording, and leave a resumable folder.
+`TrainingSession` is the session; `start_session` begins a new run in a new folder, `resume_session` continues
+one. Both train with the one loop (`TrainingRun.run`). Ctrl-C or SIGTERM stop between decisions, write a final
+checkpoint, flush metrics and recording, and leave a resumable folder.
 """
 
 from __future__ import annotations
@@ -11,10 +12,11 @@ import contextlib
 import dataclasses
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
+from typing import TypedDict, Unpack
 
 import numpy as np
 
@@ -27,6 +29,7 @@ from crawler.record import LiveView, Recording, training_blueprint
 from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL, RunConfig
 from crawler.runs.folder import RunFolder
 from crawler.runs.loop import EvaluationRow, TrainingRun
+from crawler.runs.observer import RunObserver
 
 
 @dataclass
@@ -43,12 +46,14 @@ class SessionResult:
     recordings: list[Path]
 
 
-class _RecordingSink:
-    """Feeds a `Recording` from the run's history in batches: one per evaluation, and the rest of a history
-    chunk as it completes.
+class RecordingObserver(RunObserver):
+    """Feeds a `Recording` (and so a live view streaming it) from the run's history in batches: one per
+    evaluation, and the rest of a history chunk as it completes.
 
     The tables (Q, visits, greedy action) go in at every `TABLE_EVERY`-th evaluation and at the end: each
-    snapshot costs about a millisecond in rerun's tensor encoding, the per-decision data much less.
+    snapshot costs about a millisecond in rerun's tensor encoding, the per-decision data much less. A live
+    view is a second sink of the same stream, not an observer of its own, so it shows exactly what the file
+    holds without encoding anything twice.
     """
 
     TABLE_EVERY = 5
@@ -59,16 +64,37 @@ class _RecordingSink:
         self.evaluations = 0
         self.tables_at = -1
 
+    @classmethod
+    def open(cls, run: TrainingRun, folder: RunFolder, live: LiveView | None) -> RecordingObserver:
+        """The recording of this session's segment of the run (a resumed run adds one), streaming to `live`."""
+        recording_id = folder.read_document().get("recording_id", str(uuid.uuid4()))
+        shown_unit, scale = run.config.env.shown_unit
+        blueprint = partial(
+            training_blueprint,
+            feature_weights=isinstance(run.agent, learners.FeatureAgent),
+            unit=run.config.env.unit,
+            shown_unit=shown_unit,
+        )
+        recording = Recording(
+            folder.recording_file(run.decision),
+            run.env.visual_model(),
+            recording_id,
+            blueprint,
+            distance_scale=scale,
+            live=live,
+            floor_marks=scene.floor_marks(),
+        )
+        return cls(recording, run)
+
     def on_chunk(self, first_decision: int, rewards: np.ndarray, poses: np.ndarray) -> None:
         """Log what is not logged yet of a history chunk starting at `first_decision` (a chunk that never
-        reached the sink, when writing it failed, stays a gap)."""
+        reached the recording, when writing it failed, stays a gap)."""
         done = max(0, self.logged_decisions - first_decision)
         if done < len(rewards):
             self.recording.log_decisions(first_decision + done, rewards[done:], poses[done:])
         self.logged_decisions = first_decision + len(rewards)
 
-    def on_evaluation(self, row: EvaluationRow) -> None:
-        run = self.run
+    def on_evaluation(self, run: TrainingRun, row: EvaluationRow) -> None:
         self.on_chunk(run.history_start, run.recent_rewards(), run.recent_poses())
         self.recording.log_evaluations(
             [row.decision],
@@ -83,6 +109,9 @@ class _RecordingSink:
         if self.evaluations % self.TABLE_EVERY == 0:
             self._log_tables()
 
+    def on_checkpoint_due(self, run: TrainingRun) -> None:
+        self.recording.flush_tables()
+
     def _log_tables(self) -> None:
         run, env = self.run, self.run.env
         policy = run.last_policy if run.last_policy is not None else run.greedy_policy()
@@ -93,15 +122,213 @@ class _RecordingSink:
         )
         self.tables_at = run.decision
 
-    def close(self) -> None:
-        run = self.run
+    def on_end(self, run: TrainingRun) -> None:
+        """The rest of the current chunk, the last tables, and a complete file."""
         self.on_chunk(run.history_start, run.recent_rewards(), run.recent_poses())
         if self.tables_at != run.decision:
             self._log_tables()
         self.recording.close()
 
 
+class FolderObserver(RunObserver):
+    """Keeps the run folder up to date: each history chunk once, and at each checkpoint and at the end the
+    checkpoint and the new metrics rows.
+
+    metrics.csv is written whole once, at the start (a resumed run's drops rows a crash left after its
+    checkpoint), then appended to: a save costs the same at the end of a long run as at its start.
+    """
+
+    def __init__(self, folder: RunFolder) -> None:
+        self.folder = folder
+        self.metrics_rows = 0  # the evaluations metrics.csv holds
+
+    def on_start(self, run: TrainingRun) -> None:
+        write_text_atomically(self.folder.metrics_file, run.metrics_csv())
+        self.metrics_rows = len(run.evaluations)
+
+    def on_chunk(self, first_decision: int, rewards: np.ndarray, poses: np.ndarray) -> None:
+        self.folder.write_history_chunk(first_decision, rewards, poses)
+
+    def on_checkpoint_due(self, run: TrainingRun) -> None:
+        run.save_checkpoint(self.folder.checkpoint_file)
+        append_text(self.folder.metrics_file, run.metrics_rows(self.metrics_rows))
+        self.metrics_rows = len(run.evaluations)
+
+    def on_end(self, run: TrainingRun) -> None:
+        self.on_checkpoint_due(run)
+
+
 ProgressCallback = Callable[[TrainingRun, EvaluationRow | None], None]
+
+
+class ProgressObserver(RunObserver):
+    """Tells `on_progress` (the CLI's progress bar or log lines) of every evaluation."""
+
+    def __init__(self, on_progress: ProgressCallback) -> None:
+        self.on_progress = on_progress
+
+    def on_evaluation(self, run: TrainingRun, row: EvaluationRow) -> None:
+        self.on_progress(run, row)
+
+
+class SessionOptions(TypedDict, total=False):
+    """What a session does besides training (`TrainingSession`'s keyword arguments)."""
+
+    record: bool
+    live: LiveView | None
+    checkpoint_interval: int
+    observers: Sequence[RunObserver]
+
+
+class TrainingSession(RunObserver):
+    """One session of a run in its folder: trains the run with the stop signals deferred, and passes what
+    the loop reports on to its observers, in order: the folder's files (`FolderObserver`), the recording
+    (`RecordingObserver`, with its live view) when `record`, then `observers` (progress, or your own).
+
+    Build one with `start` (a new run) or `resume`, then `train()` once. Ctrl-C or SIGTERM stop it between
+    decisions; every observer then ends (a final checkpoint, metrics, a complete recording) and the folder
+    is left resumable.
+    """
+
+    def __init__(
+        self,
+        run: TrainingRun,
+        folder: RunFolder,
+        *,
+        record: bool = True,
+        live: LiveView | None = None,
+        checkpoint_interval: int = DEFAULT_CHECKPOINT_INTERVAL,
+        observers: Sequence[RunObserver] = (),
+    ) -> None:
+        self.run, self.folder = run, folder
+        self.record, self.live = record, live
+        self.checkpoint_interval = checkpoint_interval
+        self.extra_observers = list(observers)
+        self.observers: list[RunObserver] = []  # filled by `train`, where the recording opens
+        # Members with a stop rule of their own; the stop signals are the session's (asked between decisions).
+        self._stoppers = [o for o in self.extra_observers if type(o).should_stop is not RunObserver.should_stop]
+
+    @classmethod
+    def start(
+        cls,
+        config: RunConfig,
+        folder_path: Path,
+        *,
+        optimal_speed_for: Callable[[RunConfig], float | None] | None = None,
+        **options: Unpack[SessionOptions],
+    ) -> TrainingSession:
+        """A new run of `config` in a new (or empty) folder, its first checkpoint written; `options` are the
+        constructor's.
+
+        The configuration is checked in full and the folder made before `optimal_speed_for` (the yardstick for
+        regret, which may take seconds to solve) is asked.
+        """
+        run = TrainingRun.from_config(config)
+        folder = None
+        try:
+            folder = RunFolder.create(folder_path)
+            run.optimal_speed = optimal_speed_for(config) if optimal_speed_for is not None else None
+            # What ran, defaults resolved (a derived reward bound, a feature set): `train --config` repeats it.
+            effective = {"hyperparameters": run.agent.hyperparameters()}
+            folder.write_config(config, {"recording_id": str(uuid.uuid4()), "effective": effective})
+            run.save_checkpoint(folder.checkpoint_file)
+        except BaseException:
+            run.close()
+            if folder is not None:
+                folder.release()
+            raise
+        return cls(run, folder, **options)
+
+    @classmethod
+    def resume(
+        cls, folder_path: Path, *, decisions: int | None = None, **options: Unpack[SessionOptions]
+    ) -> TrainingSession:
+        """The run in `folder_path` from its checkpoint, to `decisions` in all (default: its own total); it keeps
+        the yardstick of its checkpoint. `options` are the constructor's."""
+        folder = RunFolder.open(folder_path)
+        run = None
+        try:
+            config = folder.read_config()
+            if decisions is not None:
+                config = dataclasses.replace(config, decisions=decisions)
+            run = TrainingRun.from_checkpoint(folder.checkpoint_file, config)
+            if run.decision >= config.decisions and not run.pending_evaluation:
+                raise CrawlerError(
+                    f"the run is already at decision {run.decision} of {config.decisions}; "
+                    "pass --decisions above that to continue it"
+                )
+            folder.update_config(config)  # the new total, so a later plain --resume continues to it
+        except BaseException:
+            if run is not None:
+                run.close()
+            folder.release()
+            raise
+        return cls(run, folder, **options)
+
+    def train(self) -> SessionResult:
+        """Train the run to its total or to a stop signal, then close it and let go of the folder."""
+        run, folder = self.run, self.folder
+        # Deferred from before the recording opens through the final save: a signal while the recording opens
+        # stops the run at its first decision with the resume line, and a second Ctrl-C cannot cut the save short.
+        with stopping.stops_deferred():
+            observers: list[RunObserver] = [FolderObserver(folder)]
+            if self.record:
+                try:
+                    observers.append(RecordingObserver.open(run, folder, self.live))
+                except BaseException:
+                    run.close()
+                    folder.release()
+                    raise
+            self.observers = observers + self.extra_observers
+            start_decision = run.decision
+            began = time.perf_counter()
+            try:
+                completed = run.run(observer=self)
+            finally:
+                with contextlib.ExitStack() as cleanup:  # both, even if the other fails
+                    cleanup.callback(folder.release)
+                    cleanup.callback(run.close)
+            stop_signal = stopping.stop_requested()
+        seconds = time.perf_counter() - began
+        return SessionResult(
+            run,
+            folder,
+            completed,
+            stop_signal,
+            run.decision - start_decision,
+            seconds,
+            folder.recordings() if self.record else [],
+        )
+
+    # --- the run's hooks, passed on to the observers in order ---
+    def on_start(self, run: TrainingRun) -> None:
+        for observer in self.observers:
+            observer.on_start(run)
+
+    def on_chunk(self, first_decision: int, rewards: np.ndarray, poses: np.ndarray) -> None:
+        for observer in self.observers:
+            observer.on_chunk(first_decision, rewards, poses)
+
+    def on_evaluation(self, run: TrainingRun, row: EvaluationRow) -> None:
+        for observer in self.observers:
+            observer.on_evaluation(run, row)
+
+    def on_checkpoint_due(self, run: TrainingRun) -> None:
+        for observer in self.observers:
+            observer.on_checkpoint_due(run)
+
+    def should_stop(self) -> bool:
+        if stopping.stop_requested() is not None:
+            return True
+        if not self._stoppers:  # the usual case: a flag check, as cheap as a bare stop check
+            return False
+        return any(observer.should_stop() for observer in self._stoppers)
+
+    def on_end(self, run: TrainingRun) -> None:
+        # Every observer ends, even after another failed (the first error is raised, the others chained).
+        with contextlib.ExitStack() as ending:
+            for observer in reversed(self.observers):
+                ending.callback(observer.on_end, run)
 
 
 def start_session(
@@ -113,27 +340,23 @@ def start_session(
     checkpoint_interval: int = DEFAULT_CHECKPOINT_INTERVAL,
     optimal_speed_for: Callable[[RunConfig], float | None] | None = None,
     on_progress: ProgressCallback | None = None,
+    observers: Sequence[RunObserver] = (),
 ) -> SessionResult:
-    """Start a new run of `config` in a new (or empty) folder, train it to its total, save everything on the way.
+    """Start a new run of `config` in a new (or empty) folder, train it to its total, save everything on the way
+    (`TrainingSession.start(...).train()`); `on_progress(run, row)` hears of every evaluation.
 
     The configuration is checked in full and the folder made before `optimal_speed_for` (the yardstick for
     regret, which may take seconds to solve) is asked.
     """
-    run = TrainingRun.from_config(config)
-    folder = None
-    try:
-        folder = RunFolder.create(folder_path)
-        run.optimal_speed = optimal_speed_for(config) if optimal_speed_for is not None else None
-        # What ran, defaults resolved (a derived reward bound, a feature set): `train --config` repeats it.
-        effective = {"hyperparameters": run.agent.hyperparameters()}
-        folder.write_config(config, {"recording_id": str(uuid.uuid4()), "effective": effective})
-        run.save_checkpoint(folder.checkpoint_file)
-    except BaseException:
-        run.close()
-        if folder is not None:
-            folder.release()
-        raise
-    return _train(run, folder, record, live, checkpoint_interval, on_progress)
+    return TrainingSession.start(
+        config,
+        folder_path,
+        optimal_speed_for=optimal_speed_for,
+        record=record,
+        live=live,
+        checkpoint_interval=checkpoint_interval,
+        observers=_with_progress(observers, on_progress),
+    ).train()
 
 
 def resume_session(
@@ -144,119 +367,22 @@ def resume_session(
     live: LiveView | None = None,
     checkpoint_interval: int = DEFAULT_CHECKPOINT_INTERVAL,
     on_progress: ProgressCallback | None = None,
+    observers: Sequence[RunObserver] = (),
 ) -> SessionResult:
-    """Continue the run in `folder_path` from its checkpoint, to `decisions` in all (default: its own total).
+    """Continue the run in `folder_path` from its checkpoint, to `decisions` in all (default: its own total)
+    (`TrainingSession.resume(...).train()`).
 
     A resumed run keeps the yardstick of its checkpoint.
     """
-    folder = RunFolder.open(folder_path)
-    run = None
-    try:
-        config = folder.read_config()
-        if decisions is not None:
-            config = dataclasses.replace(config, decisions=decisions)
-        run = TrainingRun.from_checkpoint(folder.checkpoint_file, config)
-        if run.decision >= config.decisions and not run.pending_evaluation:
-            raise CrawlerError(
-                f"the run is already at decision {run.decision} of {config.decisions}; "
-                "pass --decisions above that to continue it"
-            )
-        folder.update_config(config)  # the new total, so a later plain --resume continues to it
-    except BaseException:
-        if run is not None:
-            run.close()
-        folder.release()
-        raise
-    return _train(run, folder, record, live, checkpoint_interval, on_progress)
+    return TrainingSession.resume(
+        folder_path,
+        decisions=decisions,
+        record=record,
+        live=live,
+        checkpoint_interval=checkpoint_interval,
+        observers=_with_progress(observers, on_progress),
+    ).train()
 
 
-def _train(
-    run: TrainingRun,
-    folder: RunFolder,
-    record: bool,
-    live: LiveView | None,
-    checkpoint_interval: int,
-    on_progress: ProgressCallback | None,
-) -> SessionResult:
-    # Deferred from before the recording opens through the final save: a signal while the recording opens
-    # stops the run at its first decision with the resume line, and a second Ctrl-C cannot cut the save short.
-    with stopping.stops_deferred():
-        sink = None
-        if record:
-            recording_id = folder.read_document().get("recording_id", str(uuid.uuid4()))
-            try:
-                path = folder.recording_file(run.decision)
-                shown_unit, scale = run.config.env.shown_unit
-                blueprint = partial(
-                    training_blueprint,
-                    feature_weights=isinstance(run.agent, learners.FeatureAgent),
-                    unit=run.config.env.unit,
-                    shown_unit=shown_unit,
-                )
-                recording = Recording(
-                    path,
-                    run.env.visual_model(),
-                    recording_id,
-                    blueprint,
-                    distance_scale=scale,
-                    live=live,
-                    floor_marks=scene.floor_marks(),
-                )
-            except BaseException:
-                run.close()
-                folder.release()
-                raise
-            sink = _RecordingSink(recording, run)
-
-        # metrics.csv is written whole once (a resumed run's drops rows a crash left after its checkpoint),
-        # then appended to: a save costs the same at the end of a long run as at its start.
-        metrics_rows = [len(run.evaluations)]
-
-        def save() -> None:
-            if sink is not None:
-                sink.recording.flush_tables()
-            run.save_checkpoint(folder.checkpoint_file)
-            append_text(folder.metrics_file, run.metrics_rows(metrics_rows[0]))
-            metrics_rows[0] = len(run.evaluations)
-
-        def on_chunk(first_decision: int, rewards: np.ndarray, poses: np.ndarray) -> None:
-            folder.write_history_chunk(first_decision, rewards, poses)
-            if sink is not None:
-                sink.on_chunk(first_decision, rewards, poses)
-
-        def on_evaluation(row: EvaluationRow) -> None:
-            if sink is not None:
-                sink.on_evaluation(row)
-            if on_progress is not None:
-                on_progress(run, row)
-
-        start_decision = run.decision
-        began = time.perf_counter()
-        try:
-            write_text_atomically(folder.metrics_file, run.metrics_csv())
-            completed = run.run(
-                should_stop=lambda: stopping.stop_requested() is not None,
-                on_evaluation=on_evaluation,
-                on_checkpoint=save,
-                checkpoint_interval=checkpoint_interval,
-                on_chunk=on_chunk,
-            )
-        finally:
-            # Whatever ended the loop (done, a signal, an error), keep what was learnt, then let go of it all.
-            with contextlib.ExitStack() as cleanup:
-                cleanup.callback(folder.release)
-                cleanup.callback(run.close)
-                if sink is not None:
-                    cleanup.callback(sink.close)
-                save()
-        stop_signal = stopping.stop_requested()
-    seconds = time.perf_counter() - began
-    return SessionResult(
-        run,
-        folder,
-        completed,
-        stop_signal,
-        run.decision - start_decision,
-        seconds,
-        folder.recordings() if record else [],
-    )
+def _with_progress(observers: Sequence[RunObserver], on_progress: ProgressCallback | None) -> list[RunObserver]:
+    return [*observers, *([] if on_progress is None else [ProgressObserver(on_progress)])]
