@@ -1,6 +1,6 @@
 """Sizes the project refuses before allocating or running: one place, derived from this machine's memory.
 
-A run keeps its per-decision history in chunks (`crawler.runs.loop.HISTORY_CHUNK`), but at the shortest
+A run keeps its per-decision history in chunks (`crawler.runs.history.HISTORY_CHUNK`), but at the shortest
 evaluation interval (1) it keeps an evaluation row for every decision, and a study's curves hold them all:
 48 bytes a decision is the budget, so the decision limit is what that fits in a quarter of physical memory,
 capped at 10⁹ (about a week of training at 1,500 decisions per second). Tables and models are refused when

@@ -1,6 +1,7 @@
-"""Training runs: their configuration and its one check (`config`), the one training loop (`loop`), what
-watches a run (`observer`), checkpoint files, run folders, sessions with signals and recordings (`session`),
-learning-curve measures (`curves`) and replays of a learned gait (`replay`).
+"""Training runs: their configuration and its one check (`config`), the one training loop (`loop`) and the
+history it keeps (`history`), what watches a run (`observer`), the checkpoint format (`checkpoint`), run
+folders, sessions with signals and recordings (`session`), learning-curve measures (`curves`) and replays of
+a learned gait (`replay`).
 
 Names load on first use, so that reading a configuration does not import rerun (0.5 s of every command).
 """
@@ -19,8 +20,8 @@ _FACE = {
     "decisions_to_stable": "curves",
     "RunFolder": "folder",
     "load_run": "folder",
-    "METRIC_COLUMNS": "loop",
-    "EvaluationRow": "loop",
+    "METRIC_COLUMNS": "history",
+    "EvaluationRow": "history",
     "TrainingRun": "loop",
     "one_blas_thread": "loop",
     "RunObserver": "observer",

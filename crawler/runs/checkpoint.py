@@ -1,23 +1,175 @@
-"""Checkpoint files: numpy arrays in one uncompressed `.npz` (no pickle) with the JSON metadata as a 0-d string
-array, written atomically. Reading checks every array's header (name, dtype, shape, and that the file really
-holds that many bytes) before loading anything, so a damaged or hostile file is refused, not allocated.
+"""The checkpoint format, in one place: what a run's checkpoint holds (`CheckpointMeta` and the arrays), saving
+a run (`save`), reading one back with every check (`load`, `restore`), and the file itself.
+
+The file is numpy arrays in one uncompressed `.npz` (no pickle) with the JSON metadata as a 0-d string array,
+written atomically. Reading checks every array's header (name, dtype, shape, and that the file really holds that
+many bytes) before loading anything, so a damaged or hostile file is refused, not allocated; restoring checks
+every array against the run (shapes, counts, the history chunk) before it touches the run's state.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+import learners
+from crawler import schema
 from crawler.atomic import write_atomically
 from crawler.errors import CrawlerError
-from crawler.limits import memory_budget
+from crawler.limits import check_decisions, memory_budget
+from crawler.runs.config import RunConfig, check_count
+from crawler.runs.history import HISTORY_CHUNK, METRIC_COLUMNS, EvaluationRow
+
+if TYPE_CHECKING:
+    from crawler.runs.loop import TrainingRun
 
 CHECKPOINT_FORMAT = 1
 MAX_META_BYTES = 64 << 20  # the JSON metadata: hyperparameters, counters, the RNG state; never near this
+
+
+@dataclass
+class CheckpointMeta:
+    """The JSON part of a checkpoint; its type hints are the schema a checkpoint is checked against."""
+
+    format: int
+    config: dict[str, Any]
+    decision: int
+    optimal_speed: float | None
+    agent: dict[str, Any]
+    pending_evaluation: bool = False  # stopped during the evaluation due at `decision`: resume runs it first
+    history_start: int = 0  # the first decision of the current chunk (the arrays hold it on)
+    earlier_reward: float = 0.0  # the sum of the rewards of the completed chunks, chunk by chunk
+
+
+@dataclass
+class LoadedCheckpoint:
+    """A checkpoint read and checked on its own: its metadata, its arrays, and the configuration to rebuild
+    the run with (the saved one, or the given one that has its identity); `where` names it in errors."""
+
+    where: str
+    meta: CheckpointMeta
+    arrays: dict[str, np.ndarray]
+    config: RunConfig
+
+
+def save(run: TrainingRun, path: Path) -> None:
+    """Write the run's whole state atomically (a temporary file in the same folder, then a rename)."""
+    agent_state = run.agent.state_dict()
+    meta = {
+        "config": run.config.to_json(),
+        "decision": run.decision,
+        "optimal_speed": run.optimal_speed,
+        "agent": {k: v for k, v in agent_state.items() if k != "arrays"},
+        "pending_evaluation": run.pending_evaluation,
+        "history_start": run.history_start,
+        "earlier_reward": run.earlier_reward,
+    }
+    arrays = {f"agent.{k}": v for k, v in agent_state["arrays"].items()}
+    arrays.update({f"env.{k}": v for k, v in run.env.get_state().items()})
+    arrays["history.rewards"] = run.recent_rewards()
+    arrays["history.qpos"] = run.recent_poses()
+    arrays["history.evaluations"] = np.array(
+        [dataclasses.astuple(row) for row in run.evaluations], dtype=np.float64
+    ).reshape(-1, len(METRIC_COLUMNS))
+    write_checkpoint(path, meta, arrays)
+
+
+def load(path: Path, config: RunConfig | None = None) -> LoadedCheckpoint:
+    """Read `save`'s file and check its metadata; `config` (which may raise the decision total) must have the
+    saved configuration's identity."""
+    arrays, raw = read_checkpoint(path)
+    where = f"checkpoint {path}"
+    meta = schema.load(CheckpointMeta, raw, where)
+    saved = RunConfig.from_json(meta.config, where, "config")
+    check_decisions(f"{where}: decision", check_count(f"{where}: decision", meta.decision, 0))
+    start = check_count(f"{where}: history_start", meta.history_start, 0)
+    if start % HISTORY_CHUNK or not 0 <= meta.decision - start < HISTORY_CHUNK:
+        raise CrawlerError(f"{where}: history_start {start} is no history chunk of decision {meta.decision}")
+    schema.finite(meta.earlier_reward, where, "earlier_reward")
+    if meta.optimal_speed is not None:
+        schema.finite(meta.optimal_speed, where, "optimal_speed")
+    if config is None:
+        config = saved
+    elif config.identity() != saved.identity():
+        differences = _differences(config.identity(), saved.identity())
+        raise CrawlerError(f"checkpoint {path} was made by a different run configuration: {'; '.join(differences[:3])}")
+    return LoadedCheckpoint(where, meta, arrays, config)
+
+
+def restore(run: TrainingRun, checkpoint: LoadedCheckpoint) -> None:
+    """Give `run` (new, built from `checkpoint.config`) the checkpoint's state, every array checked first."""
+    where, arrays, meta = checkpoint.where, checkpoint.arrays, checkpoint.meta
+    decision, start = meta.decision, meta.history_start
+    held = decision - start  # the decisions of the current history chunk
+    strays = sorted(k for k in arrays if not k.startswith(("agent.", "env.", "history.")))
+    if strays:
+        raise CrawlerError(f"{where} holds arrays no crawler checkpoint has: {', '.join(strays[:5])}")
+    try:
+        rewards, poses = arrays["history.rewards"], arrays["history.qpos"]
+        evaluations = arrays["history.evaluations"]
+    except KeyError as exc:
+        raise CrawlerError(f"{where} lacks its history ({exc})") from None
+    expected = {
+        "history.rewards": ((held,), "f"),
+        "history.qpos": ((held, run.env.pose_size), "f"),
+        "history.evaluations": ((len(evaluations), len(METRIC_COLUMNS)), "f"),
+    }
+    for name, (shape, kind) in expected.items():
+        array = arrays[name]
+        if array.shape != shape or array.dtype.kind != kind:
+            raise CrawlerError(f"{where}: {name} has shape {array.shape} ({array.dtype}), expected {shape} floats")
+    if len(evaluations) > decision // run.config.eval_interval:
+        raise CrawlerError(f"{where}: {len(evaluations)} evaluations for decision {decision} do not fit its run")
+    if not (np.isfinite(rewards).all() and np.isfinite(poses).all()):
+        raise CrawlerError(f"{where}: the history holds NaN or inf")
+    counters = evaluations[:, [METRIC_COLUMNS.index("decision"), METRIC_COLUMNS.index("divergences")]]
+    if not (np.isfinite(counters).all() and (counters >= 0).all() and (counters == np.round(counters)).all()):
+        raise CrawlerError(f"{where}: history.evaluations holds decisions or divergences that are not counts")
+    if len(evaluations) and evaluations[:, 0].max() > decision:
+        raise CrawlerError(f"{where}: history.evaluations has an evaluation after decision {decision}")
+    agent_state = dict(meta.agent)
+    agent_state["arrays"] = {k[6:]: v for k, v in arrays.items() if k.startswith("agent.")}
+    try:
+        run.agent.load_state_dict(agent_state)
+    except (learners.LearnerConfigError, TypeError, ValueError, KeyError, OverflowError, ArithmeticError) as exc:
+        raise CrawlerError(f"{where} does not fit this agent: {exc}") from None
+    except np.linalg.LinAlgError as exc:  # a model whose counts do not add up cannot be planned on
+        raise CrawlerError(f"{where} holds an inconsistent model: {exc}") from None
+    run.env.set_state({k[4:]: v for k, v in arrays.items() if k.startswith("env.")})
+    run.decision = decision
+    run.pending_evaluation = meta.pending_evaluation
+    run.history_start, run.earlier_reward = start, float(meta.earlier_reward)
+    run.rewards[:held] = rewards
+    run.poses[:held] = poses
+    run.evaluations = [_row(values) for values in evaluations]
+    run.state = run.env.state_index(run.env.arm_bucket, run.env.hand_bucket)
+    run.mask = run.env.action_mask()
+
+
+def _differences(given: dict[str, Any], saved: dict[str, Any], prefix: str = "") -> list[str]:
+    """The fields where two configurations differ, as "name: given vs saved in the checkpoint"."""
+    found = []
+    for key in sorted(set(given) | set(saved)):
+        mine, theirs = given.get(key), saved.get(key)
+        if isinstance(mine, dict) and isinstance(theirs, dict):
+            found += _differences(mine, theirs, f"{prefix}{key}.")
+        elif mine != theirs:
+            found.append(f"{prefix}{key} is {mine!r} here, {theirs!r} in the checkpoint")
+    return found
+
+
+def _row(values: np.ndarray) -> EvaluationRow:
+    kinds = [f.type for f in dataclasses.fields(EvaluationRow)]
+    return EvaluationRow(*(int(v) if kind == "int" else float(v) for v, kind in zip(values, kinds, strict=True)))
+
+
+# --- the file ---
 
 
 def write_checkpoint(path: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
@@ -29,7 +181,7 @@ def write_checkpoint(path: Path, meta: dict[str, Any], arrays: dict[str, np.ndar
 def read_checkpoint(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Load a checkpoint's arrays (no pickle) and its JSON metadata; a bad file is a `CrawlerError`.
 
-    What the arrays must hold (names, shapes against the run) is `TrainingRun`'s to check; here every member
+    What the arrays must hold (names, shapes against the run) is `restore`'s to check; here every member
     must be a plain numeric or string array whose header matches the bytes stored.
     """
     if not path.is_file():

@@ -8,15 +8,11 @@ The per-decision history (rewards, poses) is kept in chunks of HISTORY_CHUNK dec
 current chunk and the sum of the completed ones, hands each completed chunk to its observer's `on_chunk` (a
 session writes it to the run folder, once), and a checkpoint holds only the current chunk. So a decision costs
 the same at the millionth as at the first, memory stays bounded, and a checkpoint's size does not grow.
-
-Over 400 lines because restoring a checkpoint checks every array against the run (shapes, counts, the history
-chunk) before it touches the run's state; that belongs beside the state `save_checkpoint` writes.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,54 +20,21 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 import learners
-from crawler import schema
 from crawler.envs import ClassicCrawlerEnv, CrawlerEnv, CrawlerRobot, EnvConfig
 from crawler.envs.gaits import whole_cycle_window
 from crawler.envs.rollout import policy_rollout
 from crawler.errors import CrawlerError
-from crawler.limits import check_decisions
-from crawler.runs.checkpoint import read_checkpoint, write_checkpoint
-from crawler.runs.config import RunConfig, check_count, prepare
+from crawler.runs import checkpoint
+from crawler.runs.config import RunConfig, prepare
+from crawler.runs.history import HISTORY_CHUNK, METRIC_COLUMNS, EvaluationRow
 from crawler.runs.observer import RunObserver
 from crawler.runs.randomise import block_scales
 from crawler.stopping import Stopped
 
-# Decisions per history chunk: a checkpoint holds at most this many rows of rewards and poses.
-HISTORY_CHUNK = 10_000
 _NO_OBSERVER = RunObserver()  # what a run without observers gets: every hook does nothing
 
 
-@dataclass
-class EvaluationRow:
-    """One line of metrics.csv: the state of learning at an evaluation point."""
-
-    decision: int
-    greedy_speed: float  # metres per decision
-    exploration: float
-    mean_reward: float  # over the last eval interval, metres per decision
-    cumulative_reward: float
-    cumulative_regret: float  # NaN when the optimal speed is unknown
-    divergences: int
-
-
-METRIC_COLUMNS = [f.name for f in dataclasses.fields(EvaluationRow)]
-
-
-@dataclass
-class CheckpointMeta:
-    """The JSON part of a checkpoint; its type hints are the schema a checkpoint is checked against."""
-
-    format: int
-    config: dict[str, Any]
-    decision: int
-    optimal_speed: float | None
-    agent: dict[str, Any]
-    pending_evaluation: bool = False  # stopped during the evaluation due at `decision`: resume runs it first
-    history_start: int = 0  # the first decision of the current chunk (the arrays hold it on)
-    earlier_reward: float = 0.0  # the sum of the rewards of the completed chunks, chunk by chunk
-
-
-def one_blas_thread() -> Any:
+def one_blas_thread() -> threadpool_limits:
     """A context in which BLAS uses one thread: the learners' linear algebra is tiny, so more threads only
     contend for the cores (measured 10x slower under load)."""
     return threadpool_limits(limits=1, user_api="blas")
@@ -291,103 +254,22 @@ class TrainingRun:
         self.evaluations.append(row)
         return row
 
-    # --- checkpoints ---
+    # --- checkpoints (the format and its checks: `crawler.runs.checkpoint`) ---
     def save_checkpoint(self, path: Path) -> None:
         """Write the run's whole state atomically (a temporary file in the same folder, then a rename)."""
-        agent_state = self.agent.state_dict()
-        meta = {
-            "config": self.config.to_json(),
-            "decision": self.decision,
-            "optimal_speed": self.optimal_speed,
-            "agent": {k: v for k, v in agent_state.items() if k != "arrays"},
-            "pending_evaluation": self.pending_evaluation,
-            "history_start": self.history_start,
-            "earlier_reward": self.earlier_reward,
-        }
-        arrays = {f"agent.{k}": v for k, v in agent_state["arrays"].items()}
-        arrays.update({f"env.{k}": v for k, v in self.env.get_state().items()})
-        arrays["history.rewards"] = self.recent_rewards()
-        arrays["history.qpos"] = self.recent_poses()
-        arrays["history.evaluations"] = np.array(
-            [dataclasses.astuple(row) for row in self.evaluations], dtype=np.float64
-        ).reshape(-1, len(METRIC_COLUMNS))
-        write_checkpoint(path, meta, arrays)
+        checkpoint.save(self, path)
 
     @classmethod
     def from_checkpoint(cls, path: Path, config: RunConfig | None = None) -> TrainingRun:
         """Rebuild a run from `save_checkpoint`'s file; `config` may raise the decision total."""
-        arrays, raw = read_checkpoint(path)
-        where = f"checkpoint {path}"
-        meta = schema.load(CheckpointMeta, raw, where)
-        saved = RunConfig.from_json(meta.config, where, "config")
-        check_decisions(f"{where}: decision", check_count(f"{where}: decision", meta.decision, 0))
-        start = check_count(f"{where}: history_start", meta.history_start, 0)
-        if start % HISTORY_CHUNK or not 0 <= meta.decision - start < HISTORY_CHUNK:
-            raise CrawlerError(f"{where}: history_start {start} is no history chunk of decision {meta.decision}")
-        schema.finite(meta.earlier_reward, where, "earlier_reward")
-        if meta.optimal_speed is not None:
-            schema.finite(meta.optimal_speed, where, "optimal_speed")
-        if config is None:
-            config = saved
-        elif config.identity() != saved.identity():
-            differences = _differences(config.identity(), saved.identity())
-            raise CrawlerError(
-                f"checkpoint {path} was made by a different run configuration: {'; '.join(differences[:3])}"
-            )
-        run = cls.from_config(config, optimal_speed=meta.optimal_speed)  # checks `config` in full
+        saved = checkpoint.load(path, config)
+        run = cls.from_config(saved.config, optimal_speed=saved.meta.optimal_speed)  # checks the config in full
         try:
-            run._restore(where, arrays, meta)
+            checkpoint.restore(run, saved)
         except BaseException:
             run.close()
             raise
         return run
-
-    def _restore(self, where: str, arrays: dict[str, np.ndarray], meta: CheckpointMeta) -> None:
-        decision, start = meta.decision, meta.history_start
-        held = decision - start  # the decisions of the current history chunk
-        strays = sorted(k for k in arrays if not k.startswith(("agent.", "env.", "history.")))
-        if strays:
-            raise CrawlerError(f"{where} holds arrays no crawler checkpoint has: {', '.join(strays[:5])}")
-        try:
-            rewards, poses = arrays["history.rewards"], arrays["history.qpos"]
-            evaluations = arrays["history.evaluations"]
-        except KeyError as exc:
-            raise CrawlerError(f"{where} lacks its history ({exc})") from None
-        expected = {
-            "history.rewards": ((held,), "f"),
-            "history.qpos": ((held, self.env.pose_size), "f"),
-            "history.evaluations": ((len(evaluations), len(METRIC_COLUMNS)), "f"),
-        }
-        for name, (shape, kind) in expected.items():
-            array = arrays[name]
-            if array.shape != shape or array.dtype.kind != kind:
-                raise CrawlerError(f"{where}: {name} has shape {array.shape} ({array.dtype}), expected {shape} floats")
-        if len(evaluations) > decision // self.config.eval_interval:
-            raise CrawlerError(f"{where}: {len(evaluations)} evaluations for decision {decision} do not fit its run")
-        if not (np.isfinite(rewards).all() and np.isfinite(poses).all()):
-            raise CrawlerError(f"{where}: the history holds NaN or inf")
-        counters = evaluations[:, [METRIC_COLUMNS.index("decision"), METRIC_COLUMNS.index("divergences")]]
-        if not (np.isfinite(counters).all() and (counters >= 0).all() and (counters == np.round(counters)).all()):
-            raise CrawlerError(f"{where}: history.evaluations holds decisions or divergences that are not counts")
-        if len(evaluations) and evaluations[:, 0].max() > decision:
-            raise CrawlerError(f"{where}: history.evaluations has an evaluation after decision {decision}")
-        agent_state = dict(meta.agent)
-        agent_state["arrays"] = {k[6:]: v for k, v in arrays.items() if k.startswith("agent.")}
-        try:
-            self.agent.load_state_dict(agent_state)
-        except (learners.LearnerConfigError, TypeError, ValueError, KeyError, OverflowError, ArithmeticError) as exc:
-            raise CrawlerError(f"{where} does not fit this agent: {exc}") from None
-        except np.linalg.LinAlgError as exc:  # a model whose counts do not add up cannot be planned on
-            raise CrawlerError(f"{where} holds an inconsistent model: {exc}") from None
-        self.env.set_state({k[4:]: v for k, v in arrays.items() if k.startswith("env.")})
-        self.decision = decision
-        self.pending_evaluation = meta.pending_evaluation
-        self.history_start, self.earlier_reward = start, float(meta.earlier_reward)
-        self.rewards[:held] = rewards
-        self.poses[:held] = poses
-        self.evaluations = [_row(values) for values in evaluations]
-        self.state = self.env.state_index(self.env.arm_bucket, self.env.hand_bucket)
-        self.mask = self.env.action_mask()
 
     def metrics_csv(self) -> str:
         return ",".join(METRIC_COLUMNS) + "\n" + self.metrics_rows(0)
@@ -399,20 +281,3 @@ class TrainingRun:
     def close(self) -> None:
         self.env.close()
         self.eval_env.close()
-
-
-def _differences(given: dict[str, Any], saved: dict[str, Any], prefix: str = "") -> list[str]:
-    """The fields where two configurations differ, as "name: given vs saved in the checkpoint"."""
-    found = []
-    for key in sorted(set(given) | set(saved)):
-        mine, theirs = given.get(key), saved.get(key)
-        if isinstance(mine, dict) and isinstance(theirs, dict):
-            found += _differences(mine, theirs, f"{prefix}{key}.")
-        elif mine != theirs:
-            found.append(f"{prefix}{key} is {mine!r} here, {theirs!r} in the checkpoint")
-    return found
-
-
-def _row(values: np.ndarray) -> EvaluationRow:
-    kinds = [f.type for f in dataclasses.fields(EvaluationRow)]
-    return EvaluationRow(*(int(v) if kind == "int" else float(v) for v, kind in zip(values, kinds, strict=True)))

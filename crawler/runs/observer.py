@@ -12,7 +12,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     import numpy as np
 
-    from crawler.runs.loop import EvaluationRow, TrainingRun
+    from crawler.runs.history import EvaluationRow
+    from crawler.runs.loop import TrainingRun
 
 
 class RunObserver:

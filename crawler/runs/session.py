@@ -28,7 +28,8 @@ from crawler.errors import CrawlerError
 from crawler.record import LiveView, Recording, training_blueprint
 from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL, RunConfig
 from crawler.runs.folder import RunFolder
-from crawler.runs.loop import EvaluationRow, TrainingRun
+from crawler.runs.history import EvaluationRow
+from crawler.runs.loop import TrainingRun
 from crawler.runs.observer import RunObserver
 
 
