@@ -90,7 +90,7 @@ def test_learners_import_numpy_only() -> None:
 def test_rerun_is_called_from_the_recorder_only() -> None:
     for path in sorted((ROOT / "crawler").rglob("*.py")):
         uses_rerun = any(name.split(".")[0] in ("rerun", "rerun_loader_mjcf") for name in _imports(path))
-        assert not uses_rerun or path == ROOT / "crawler" / "record.py", path
+        assert not uses_rerun or path.parent == ROOT / "crawler" / "record", path
 
 
 def test_env_config_mirrors_every_environment_argument() -> None:

@@ -1,7 +1,5 @@
-"""All rerun calls of the project: training recordings and gait replays, their layouts and the live view.
-
-Over 400 lines on purpose: rerun is called from this one module (tests/test_layout.py holds it to that), so
-the blueprints, the scene's marks, the tables and the live sinks all live here.
+"""A rerun recording of a crawler model, written to a .rrd file (and streamed to a live view): training runs
+and gait replays.
 
 Geometry comes from the MJCF once (static, via rerun-loader-mjcf); body poses, scalar series and tables are
 sent in batches with `send_columns`, never one `log` call per decision.
@@ -9,26 +7,18 @@ sent in batches with `send_columns`, never one `log` call per decision.
 
 from __future__ import annotations
 
-import os
-import socket
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
-from urllib.parse import quote
 
 import mujoco
 import numpy as np
-
-# rerun's own log lines (one per failed write) would flood stderr; its errors reach us as exceptions, which
-# become one line. A user who wants them sets RUST_LOG.
-os.environ.setdefault("RUST_LOG", "off")
-
 import rerun as rr
 import rerun.blueprint as rrb
 from rerun_loader_mjcf import MJCFLogger
 
 from crawler.errors import CrawlerError, first_line
+from crawler.record.live import LiveView
+from crawler.record.tables import log_action_classes, log_tables, table_grids
 
 APPLICATION_ID = "crawler"
 # A training recording holds the pose of every decision of the first POSES_IN_FULL, then of the last
@@ -42,98 +32,11 @@ def recorded_poses(decisions: np.ndarray) -> np.ndarray:
     return (decisions <= POSES_IN_FULL) | ((decisions - 1) % POSE_PERIOD >= POSE_PERIOD - POSE_WINDOW)
 
 
-# The 3-D view's background, the sky of the video frames (crawler.envs.scene).
-BACKGROUND_RGB = [170, 196, 228]
-# The greedy action's classes: id, label (with the arrow drawn on the grid, arm raised = up, hand raised = right),
-# colour.
-ACTION_CLASSES = (
-    (0, "arm up ↑", (230, 159, 0)),
-    (1, "arm down ↓", (86, 180, 233)),
-    (2, "hand up →", (0, 158, 115)),
-    (3, "hand down ←", (204, 121, 167)),
-)
-ACTION_ARROWS = np.array([(0.0, -0.35), (0.0, 0.35), (0.35, 0.0), (-0.35, 0.0)])  # image coordinates, y down
 DISTANCE_SERIES = ("greedy_speed", "cumulative_reward")  # the regret stays in the robot's unit (m or px)
-MIN_SHOWN_Q = 1e-2  # the log colour scale's floor (mm or px): Q-values at or below it share its colour
 PATH_POINTS = 400  # most points of a torso path row: its rows grow with the run, so they are thinned
 PATH_ROWS_PER_SECOND = 25  # a replay's torso path gets a row per 1/25 s, not per physics step
 # The hand tip counts as touching the floor within 3 mm of it (the tip's capsule end resting on the plane).
 CONTACT_MARGIN = 0.003
-VISITS_TITLE = "visits, log10(1 + n) (arm ↑ × hand →)"
-MAX_Q_TITLE = "max Q over legal actions, log10 of {unit} (arm ↑ × hand →)"
-
-
-def _robot_view(focus: Sequence[float]) -> rrb.Spatial3DView:
-    # The floor is long and the robot small: a fitted view would show a speck, so look at `focus` from 0.8 m.
-    x, _, z = focus
-    return rrb.Spatial3DView(
-        name="crawler",
-        origin="/",
-        contents=["/visual_geometries/**", "/bodies/**", "/scene/**"],
-        background=BACKGROUND_RGB,
-        eye_controls=rrb.EyeControls3D(
-            kind=rrb.Eye3DKind.Orbital,
-            position=[x + 0.1, -0.75, z + 0.35],
-            look_target=[x + 0.1, 0.0, z],
-            eye_up=[0, 0, 1],
-        ),
-    )
-
-
-def _heatmap(name: str, origin: str) -> rrb.TensorView:
-    return rrb.TensorView(name=name, origin=origin, scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"))
-
-
-def training_blueprint(
-    focus: Sequence[float], feature_weights: bool = False, unit: str = "m", shown_unit: str = "mm"
-) -> rrb.Blueprint:
-    """3-D view of the robot (looking at `focus`) beside the learning curves, with the tables underneath and,
-    for a feature agent (`feature_weights`), a bar chart of its weights; distances are in `shown_unit` (mm
-    or px), the regret in the robot's `unit`."""
-    tables: list[rrb.View] = [
-        _heatmap(MAX_Q_TITLE.format(unit=shown_unit), "/tables/max_q"),
-        _heatmap(VISITS_TITLE, "/tables/visits"),
-        rrb.Spatial2DView(name="greedy action (arm ↑ × hand →; hover for the key)", origin="/tables/greedy_action"),
-    ]
-    if feature_weights:
-        tables.append(rrb.BarChartView(name="feature weights w", origin="/tables/feature_weights"))
-    return rrb.Blueprint(
-        rrb.Vertical(
-            rrb.Horizontal(
-                _robot_view(focus),
-                rrb.Vertical(
-                    rrb.TimeSeriesView(name=f"reward ({shown_unit} per decision)", origin="/metrics/reward"),
-                    rrb.TimeSeriesView(
-                        name=f"greedy speed ({shown_unit} per decision)", origin="/metrics/greedy_speed"
-                    ),
-                    rrb.TimeSeriesView(name=f"distance travelled ({shown_unit})", origin="/metrics/cumulative_reward"),
-                    rrb.TimeSeriesView(name=f"cumulative regret ({unit})", origin="/metrics/cumulative_regret"),
-                    rrb.TimeSeriesView(
-                        name="exploration (fraction of non-greedy moves)", origin="/metrics/exploration"
-                    ),
-                ),
-            ),
-            rrb.Horizontal(*tables),
-            row_shares=[3, 2],
-        ),
-        # Open at the end of training (the learnt gait, whole curves); scrub back to watch it learn.
-        rrb.TimePanel(timeline="decision", play_state="following", state="collapsed"),
-        collapse_panels=True,
-    )
-
-
-def replay_blueprint(focus: Sequence[float], unit: str = "m") -> rrb.Blueprint:
-    """3-D view of the robot beside its speed; the classic robot (`unit` px) has ticks, not seconds."""
-    speed = "speed (mm/s)" if unit == "m" else f"speed ({unit} per tick)"
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            _robot_view(focus),
-            rrb.TimeSeriesView(name=speed, origin="/replay"),
-            column_shares=[3, 2],
-        ),
-        rrb.TimePanel(timeline="time", play_state="playing"),
-        collapse_panels=True,
-    )
 
 
 def thinned(count: int, most: int) -> np.ndarray:
@@ -141,55 +44,6 @@ def thinned(count: int, most: int) -> np.ndarray:
     if count <= most:
         return np.arange(count)
     return np.unique(np.linspace(0, count - 1, most).round().astype(np.int64))
-
-
-def table_grids(
-    q_values: np.ndarray,
-    visits: np.ndarray,
-    policy: np.ndarray,
-    legal: np.ndarray,
-    shape: tuple[int, int],
-    distance_scale: float = 1.0,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The three table images of a training recording, as arm x hand grids (raised arm at the top):
-    log10 of the max Q-value over the `legal` actions (in the recorded unit, floored at MIN_SHOWN_Q), log10 of
-    1 + the state's visits, and the greedy action's id."""
-    max_q = np.where(legal.astype(bool), q_values, -np.inf).max(axis=1) * distance_scale
-    # A log colour scale: optimistic values of untried pairs are many times the learnt ones.
-    shown_q = np.log10(np.clip(max_q, MIN_SHOWN_Q, None))
-    shown_visits = np.log10(1 + visits.sum(axis=1))
-    return grid_image(shown_q, shape), grid_image(shown_visits, shape), grid_image(policy, shape)
-
-
-def grid_image(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """Per-state `values` as an arm x hand image with the arm's raised buckets at the top (row 0 = highest arm)."""
-    return np.ascontiguousarray(values.reshape(shape)[::-1])
-
-
-def free_port() -> int:
-    """A port on 127.0.0.1 that nothing listens on now (for a viewer's data stream)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
-@dataclass(frozen=True)
-class LiveView:
-    """Where a recording also streams while it is written: the native viewer (`kind` "spawn") or the web viewer
-    served on localhost (`kind` "web", its page on `web_port`); `grpc_port` is the stream's own port."""
-
-    kind: str
-    grpc_port: int
-    web_port: int | None = None
-
-    @property
-    def grpc_url(self) -> str:
-        return f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
-
-    @property
-    def page_url(self) -> str:
-        """The address a browser opens (web only): the viewer's page, told where the stream is."""
-        return f"http://127.0.0.1:{self.web_port}/?url={quote(self.grpc_url, safe='')}"
 
 
 class Recording:
@@ -264,14 +118,7 @@ class Recording:
                 static=True,
                 recording=self.stream,
             )
-        rr.log(
-            "tables/greedy_action",
-            rr.AnnotationContext(
-                [rr.AnnotationInfo(id=i, label=label, color=colour) for i, label, colour in ACTION_CLASSES]
-            ),
-            static=True,
-            recording=self.stream,
-        )
+        log_action_classes(self.stream)
 
     # --- poses ---
     def _body_poses(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -389,28 +236,7 @@ class Recording:
         """Log the queued table snapshots (every fifth evaluation and the last: a few per run, never per decision)."""
         for decision, max_q, visits, policy, weights in self._tables:
             self.stream.set_time("decision", sequence=decision)
-            if weights is not None:
-                rr.log("tables/feature_weights", rr.BarChart(weights), recording=self.stream)
-            for entity, grid in (("tables/max_q", max_q), ("tables/visits", visits)):
-                low, high = float(grid.min()), float(grid.max())
-                tensor = rr.Tensor(
-                    grid.astype(np.float32),
-                    dim_names=["arm (raised at the top)", "hand"],
-                    value_range=(low, max(high, low + 1e-9)),
-                )
-                rr.log(entity, tensor, recording=self.stream)
-            rr.log("tables/greedy_action", rr.SegmentationImage(policy.astype(np.uint8)), recording=self.stream)
-            rows, columns = np.indices(policy.shape)
-            rr.log(
-                "tables/greedy_action/arrows",
-                rr.Arrows2D(
-                    origins=np.stack([columns.ravel() + 0.5, rows.ravel() + 0.5], axis=1)
-                    - ACTION_ARROWS[policy.ravel()] / 2,
-                    vectors=ACTION_ARROWS[policy.ravel()],
-                    colors=[20, 20, 20],
-                ),
-                recording=self.stream,
-            )
+            log_tables(self.stream, max_q, visits, policy, weights)
         self._tables.clear()
 
     # --- replay ---
@@ -438,7 +264,7 @@ class Recording:
             raise CrawlerError(f"cannot write the recording {self.path}: {first_line(exc)}") from None
 
 
-def _live_sinks(live: LiveView) -> list[Any]:
+def _live_sinks(live: LiveView) -> list[rr.GrpcSink | rr.GrpcServerSink]:
     if live.kind == "spawn":
         rr.spawn(port=live.grpc_port, connect=False, hide_welcome_screen=True)
         return [rr.GrpcSink(live.grpc_url)]
