@@ -2,12 +2,13 @@
 
 Importing the package registers the Gymnasium environment `Crawler-v0`. Layers, each a sub-package:
 `envs` (robots), `oracle` (the optimal gait), `runs` (the training loop, run folders), `studies` (many runs),
-`cli` (the `crawler` command); `record` is the one module that talks to rerun, `learners` (beside this
+`cli` (the `crawler` command); `record` is the one package that talks to rerun, `learners` (beside this
 package) the agents. The names below are the Python API; the training ones load on first use.
 """
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
 from gymnasium.envs.registration import register, registry
@@ -33,8 +34,6 @@ __all__ = ["CrawlerEnv", "CrawlerError", "EnvConfig", *_LAZY]
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
-        import importlib
-
         return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'crawler' has no attribute {name!r}")
 

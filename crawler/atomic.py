@@ -7,12 +7,12 @@ import contextlib
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import BinaryIO
 
 from crawler.errors import CrawlerError
 
 
-def write_atomically(path: Path, write: Callable[[Any], None]) -> None:
+def write_atomically(path: Path, write: Callable[[BinaryIO], None]) -> None:
     """Write via `write(file)` into a temporary sibling, fsync, then rename over `path`.
 
     If anything fails on the way, `path` keeps its previous content and the temporary file is removed; an

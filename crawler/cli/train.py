@@ -6,17 +6,23 @@ import argparse
 import signal
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from crawler.cli import flags, viewer
 from crawler.cli.console import EXIT_SIGINT, EXIT_SIGTERM, TrainingProgress, installed_command, phase_progress
+from crawler.envs.gaits import beats_yardstick
 from crawler.errors import CrawlerError
-from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL
+from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL, RunConfig, load_run_config
+from crawler.runs.curves import decisions_to_forward
+from crawler.runs.folder import RunFolder
+
+if TYPE_CHECKING:
+    from crawler.runs.session import SessionOptions, SessionResult
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser(
         "train", help="train an agent (Ctrl-C saves; --resume continues)", description=run.__doc__
     )
@@ -62,12 +68,13 @@ def add_parser(commands: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Train an agent on the crawler; Ctrl-C stops cleanly and `--resume` continues exactly."""
-    from crawler.runs import RunFolder, load_run_config, resume_session, start_session
+    # Loaded here, not at the top: a session loads rerun (0.5 s), which no other command needs.
+    from crawler.runs.session import resume_session, start_session
 
     live = viewer.live_view(args)
     if live is not None and args.no_record:
         raise CrawlerError("--spawn and --web show the recording: they cannot go with --no-record")
-    options: dict[str, Any] = {
+    options: SessionOptions = {
         "record": not args.no_record,
         "live": live,
         "checkpoint_interval": args.checkpoint_interval,
@@ -101,8 +108,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _yardstick(config: Any) -> float:
-    from crawler.oracle import solve_oracle
+def _yardstick(config: RunConfig) -> float:
+    from crawler.oracle import solve_oracle  # only when a run needs its yardstick: 40 ms of every command else
 
     with phase_progress("solving the optimal gait (the yardstick for regret)") as on_progress:
         oracle = solve_oracle(config.env, on_progress=on_progress)
@@ -112,11 +119,8 @@ def _yardstick(config: Any) -> float:
     return oracle.yardstick
 
 
-def summary_lines(result: Any) -> list[str]:
+def summary_lines(result: SessionResult) -> list[str]:
     """What a finished or stopped session tells the user: speed, first gait, regret, files, what to do next."""
-    from crawler.envs.gaits import beats_yardstick
-    from crawler.runs import decisions_to_forward
-
     run, folder = result.run, result.folder
     last = run.evaluations[-1] if run.evaluations else None
     rate = result.decisions_this_session / result.seconds if result.seconds > 0 else float("nan")

@@ -186,7 +186,7 @@ def load_run_config(path: Path) -> RunConfig:
     return RunConfig.from_json(data, str(path))
 
 
-def check_count(name: str, value: Any, low: int) -> int:
+def check_count(name: str, value: object, low: int) -> int:
     """`value` as an int ≥ `low`, or a `CrawlerError` that names the field."""
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise CrawlerError(f"{name} must be an integer ≥ {low}, got {value!r}")

@@ -15,8 +15,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium
+import mujoco
 import numpy as np
 
+import crawler
 from crawler.atomic import write_atomically, write_text_atomically
 from crawler.errors import CrawlerError
 from crawler.runs.config import MAX_CONFIG_BYTES, RunConfig
@@ -211,11 +214,6 @@ def load_run(path: str | Path) -> TrainingRun:
 
 def software_versions() -> dict[str, str]:
     """Versions that matter for repeating a run."""
-    import gymnasium
-    import mujoco
-
-    import crawler
-
     return {
         "crawler": crawler.__version__,
         "mujoco": mujoco.__version__,

@@ -8,7 +8,7 @@ import dataclasses
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +18,9 @@ from crawler.errors import CrawlerError, first_line
 from crawler.limits import check_allocation
 from crawler.record import Recording, replay_blueprint
 from crawler.runs.folder import RunFolder
+
+if TYPE_CHECKING:
+    from imageio.core.format import Format
 
 VIDEO_FPS = 50  # video frames per simulated second (the recording itself has every physics step)
 # Memory per replayed decision: ~90 physics steps, each a pose, two speeds and their rerun encoding (measured
@@ -88,7 +91,7 @@ def _replay(
     x_velocity: list[float] = []
     next_frame_time = 0.0
 
-    def on_frame(_: Any) -> None:
+    def on_frame(_: object) -> None:
         nonlocal next_frame_time
         now = env.sim_time()
         times.append(now)
@@ -143,7 +146,7 @@ def _replay(
     )
 
 
-def _close_video(writer: Any, path: Path) -> None:
+def _close_video(writer: Format.Writer, path: Path) -> None:
     try:
         writer.close()
     except (OSError, RuntimeError, ValueError) as exc:
@@ -152,7 +155,7 @@ def _close_video(writer: Any, path: Path) -> None:
 
 def _check_video(path: Path, frames: int) -> None:
     """Read the video back: a full disk can leave a file that looks written but holds fewer frames."""
-    import imageio.v2 as imageio
+    import imageio.v2 as imageio  # an optional dependency (the video extra): imported only for a video
 
     try:
         with imageio.get_reader(str(path)) as reader:
@@ -163,9 +166,9 @@ def _check_video(path: Path, frames: int) -> None:
         raise CrawlerError(f"the video {path} holds {found} of its {frames} frames; is the disk full?")
 
 
-def _video_writer(path: Path, fps: int) -> Any:
+def _video_writer(path: Path, fps: int) -> Format.Writer:
     try:
-        import imageio.v2 as imageio
+        import imageio.v2 as imageio  # an optional dependency (the video extra): imported only for a video
     except ImportError:
         raise CrawlerError("--video needs imageio with ffmpeg: from the checkout, pip install '.[video]'") from None
     if path.suffix.lower() not in (".mp4", ".gif"):
