@@ -43,7 +43,7 @@ class Log(RunObserver):
 
 
 def test_the_loop_calls_each_hook_at_its_boundary() -> None:
-    run = TrainingRun.from_config(RunConfig(agent="qlearning", decisions=250, eval_interval=100, env=CLASSIC))
+    run = TrainingRun.from_config(RunConfig(agent="qlearning", decisions=250, eval_interval=100, env_config=CLASSIC))
     log = Log(checkpoint_interval=120)
     try:
         assert run.run(observer=log)
@@ -60,7 +60,7 @@ def test_the_loop_calls_each_hook_at_its_boundary() -> None:
 
 
 def test_a_run_without_observers_trains_the_same() -> None:
-    config = RunConfig(agent="qlearning", decisions=300, eval_interval=100, env=CLASSIC)
+    config = RunConfig(agent="qlearning", decisions=300, eval_interval=100, env_config=CLASSIC)
     runs = [TrainingRun.from_config(config) for _ in range(2)]
     try:
         assert runs[0].run() and runs[1].run(observer=Log(checkpoint_interval=50))
@@ -73,7 +73,7 @@ def test_a_run_without_observers_trains_the_same() -> None:
 
 def test_your_observer_sees_a_session_and_can_stop_it(tmp_path: Path) -> None:
     log = Log(stop_at=150)
-    config = RunConfig(agent="qlearning", decisions=400, eval_interval=100, env=CLASSIC)
+    config = RunConfig(agent="qlearning", decisions=400, eval_interval=100, env_config=CLASSIC)
     result = start_session(config, tmp_path / "run", record=False, checkpoint_interval=1_000, observers=[log])
     assert not result.completed and result.stop_signal is None and result.run.decision == 150
     assert log.calls == [("start", 0), ("evaluation", 100), ("end", 150)]
