@@ -11,10 +11,12 @@ import itertools
 import json
 import shutil
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
+from polling import wait_for, waits_for_lock
 
 from crawler.envs import ACTION_MOVES, EnvConfig, default_xml_file
 from crawler.envs.actions import ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP
@@ -34,7 +36,7 @@ from crawler.oracle import (
     relative_value_iteration,
     solve_oracle,
 )
-from crawler.oracle.result import cache_file, write_cache
+from crawler.oracle.result import cache_file, cache_lock, write_cache
 
 SMALL = EnvConfig(arm_buckets=5, hand_buckets=7)
 SMALL_METHOD = OracleMethod(walk_decisions=2000, search_evaluations=40)  # ≈ 17 visits of each of 116 pairs
@@ -327,6 +329,20 @@ def test_every_config_field_method_field_and_the_model_bytes_change_the_key(tmp_
     copy.write_bytes(copy.read_bytes() + b"\n<!-- edited -->\n")
     assert oracle_cache_key(same_path) != before
     assert oracle_cache_key(same_path) == oracle_cache_key(same_path)
+
+
+def test_a_solve_that_waited_for_the_lock_reads_what_the_holder_wrote(tmp_path: Path) -> None:
+    # Two processes (xdist workers, two studies) miss the same key: the second waits, then solves nothing.
+    method = OracleMethod(walk_decisions=300, gammas=(0.9,), runners_up=0, search_evaluations=5)
+    solved = solve_oracle(SMALL, method, cache_dir=tmp_path / "elsewhere")
+    entry = cache_file(oracle_cache_key(SMALL, method), tmp_path / "cache")
+    with ThreadPoolExecutor(1) as pool:
+        with cache_lock(entry):  # flock: a second open of the lock file waits, even in this process
+            waiting = pool.submit(solve_oracle, SMALL, method, cache_dir=tmp_path / "cache")
+            wait_for(lambda: waits_for_lock(entry.with_suffix(".lock")), 60, "the second solve waiting for the lock")
+            write_cache(entry, solved)  # what the holder solved
+        again = waiting.result(timeout=60)
+    assert again.from_cache and again == solved
 
 
 def test_unwritable_cache_dir_still_solves(tmp_path: Path) -> None:

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import fcntl
 import hashlib
 import json
 import math
 import os
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -192,3 +194,21 @@ def write_cache(path: Path, result: OracleResult) -> None:
     with contextlib.suppress(OSError, CrawlerError):
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomically(path, json.dumps(result.to_json(), indent=1))
+
+
+@contextlib.contextmanager
+def cache_lock(path: Path) -> Iterator[None]:
+    """Hold the cache entry at `path` for this process: an exclusive `flock` on a lock file beside it, so that two
+    processes (xdist workers, two studies) that miss the same key solve it once, the second waiting for the first.
+    The kernel releases the lock when the holder exits, even killed; a folder we cannot write is not locked."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        descriptor = os.open(path.with_suffix(".lock"), os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+    except OSError:
+        yield
+        return
+    try:
+        fcntl.flock(descriptor, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(descriptor)  # releases the lock

@@ -18,6 +18,7 @@ over the steady window, and the yardstick is the best steady speed.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -40,7 +41,15 @@ from crawler.oracle.proposals import (
     propose_policy_loops,
     propose_refits,
 )
-from crawler.oracle.result import OracleMethod, OracleResult, cache_file, oracle_cache_key, read_cache, write_cache
+from crawler.oracle.result import (
+    OracleMethod,
+    OracleResult,
+    cache_file,
+    cache_lock,
+    oracle_cache_key,
+    read_cache,
+    write_cache,
+)
 from crawler.oracle.search import Candidate, GaitJudge, local_search
 from crawler.oracle.solvers import discounted_policy, relative_value_iteration
 
@@ -75,20 +84,25 @@ def solve_oracle(
     if result is not None and not fed_gaits:
         return result
 
-    started = time.perf_counter()
-    env = env_config.make()
-    try:
-        if result is None:
-            result = _solve(env, env_config, method, key, on_progress)
-            result.solve_seconds = time.perf_counter() - started
-        if fed_gaits:
-            result = _try_fed_gaits(env, result, method, fed_gaits)
-    finally:
-        env.close()
-    # Normalise through JSON so a fresh result and one read back from the cache compare equal.
-    result = OracleResult.from_json(json.loads(json.dumps(result.to_json())))
-    if use_cache:
-        write_cache(path, result)
+    # One solve per key across processes: whoever waited for the lock reads what the holder wrote.
+    with cache_lock(path) if use_cache else contextlib.nullcontext():
+        result = read_cache(path, key) if use_cache else None
+        if result is not None and not fed_gaits:
+            return result
+        started = time.perf_counter()
+        env = env_config.make()
+        try:
+            if result is None:
+                result = _solve(env, env_config, method, key, on_progress)
+                result.solve_seconds = time.perf_counter() - started
+            if fed_gaits:
+                result = _try_fed_gaits(env, result, method, fed_gaits)
+        finally:
+            env.close()
+        # Normalise through JSON so a fresh result and one read back from the cache compare equal.
+        result = OracleResult.from_json(json.loads(json.dumps(result.to_json())))
+        if use_cache:
+            write_cache(path, result)
     return result
 
 
