@@ -1,25 +1,46 @@
-"""Test-session set-up: oracle results are cached in a fresh folder, so tests never read a user's cache; tests
-marked slow run only with --run-slow."""
+"""Test-session set-up: oracle results are cached in one fresh folder per session, shared by every xdist worker
+(the oracle's file lock makes each key solved once), so tests never read a user's cache. A test marked
+`needs("ray")` or `needs("chromium")` is skipped, with the install command, where that part is missing; under
+CRAWLER_REQUIRE_ALL=1 (`.ci/run`) it fails instead, so CI never skips it."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import shutil
 import tempfile
+from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 
-# Set before any test runs (and inherited by the CLI subprocesses the tests start).
-os.environ["CRAWLER_CACHE_DIR"] = tempfile.mkdtemp(prefix="crawler-test-cache-")
+# The controller makes the folder; its xdist workers (and the CLI subprocesses the tests start) inherit it.
+_SESSION_CACHE = "CRAWLER_TEST_SESSION_CACHE"
+_made_here = "PYTEST_XDIST_WORKER" not in os.environ or _SESSION_CACHE not in os.environ
+if _made_here:
+    os.environ[_SESSION_CACHE] = tempfile.mkdtemp(prefix="crawler-test-cache-")
+os.environ["CRAWLER_CACHE_DIR"] = os.environ[_SESSION_CACHE]
+
+CHROMIUM = Path("/usr/bin/chromium")
+# What a test may need beyond `pip install -e ".[dev]"`: is it here, and how to install it.
+OPTIONAL_PARTS: dict[str, tuple[Callable[[], bool], str]] = {
+    "ray": (lambda: importlib.util.find_spec("ray") is not None, 'Ray is not installed: pip install "crawler[ray]"'),
+    "chromium": (CHROMIUM.exists, f"{CHROMIUM} is missing: apt-get install -y chromium (Debian's)"),
+}
+REQUIRE_ALL = "CRAWLER_REQUIRE_ALL"
 
 
-def pytest_addoption(parser: pytest.Parser) -> None:
-    parser.addoption("--run-slow", action="store_true", help="also run the tests marked slow (minutes each)")
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    for marker in item.iter_markers("needs"):
+        for part in marker.args:
+            present, missing = OPTIONAL_PARTS[part]
+            if present():
+                continue
+            if os.environ.get(REQUIRE_ALL) == "1":
+                pytest.fail(f"{missing} ({REQUIRE_ALL}=1: CI skips nothing)", pytrace=False)
+            pytest.skip(missing)
 
 
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    if config.getoption("--run-slow"):
-        return
-    skip = pytest.mark.skip(reason="slow: run with --run-slow")
-    for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
+def pytest_unconfigure(config: pytest.Config) -> None:
+    if _made_here:
+        shutil.rmtree(os.environ[_SESSION_CACHE], ignore_errors=True)

@@ -1,7 +1,8 @@
 """The web viewer in a real browser: `crawler replay RUN --web` serves a replay, headless Chromium (Debian's, driven
 by playwright) loads it, and the 3-D view shows the robot's torso.
 
-`.ci/run` installs Chromium; where it is missing the test fails and says so (it is never skipped silently).
+Where Chromium is missing the test is skipped with the install command; `.ci/run` installs it and sets
+CRAWLER_REQUIRE_ALL=1, under which a missing Chromium fails the test instead.
 """
 
 from __future__ import annotations
@@ -18,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from polling import wait_for
 
 from crawler.cli.viewer import free_port
 from crawler.envs import EnvConfig
 from crawler.runs import RunConfig, start_session
 
-CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM = Path("/usr/bin/chromium")  # tests/conftest.py's needs("chromium") checks the same path
 # Software WebGL (no GPU here) and no background connections: this machine's network is closed.
 CHROMIUM_ARGS = [
     "--no-sandbox",
@@ -53,8 +55,6 @@ def _browser():  # type: ignore[no-untyped-def]
         from playwright.sync_api import sync_playwright
     except ImportError:
         pytest.fail("playwright is not installed: pip install -e '.[dev]'")
-    if not CHROMIUM.exists():
-        pytest.fail(f"{CHROMIUM} is missing: install Debian's chromium (apt-get install -y chromium), as .ci/run does")
     return sync_playwright()
 
 
@@ -85,6 +85,7 @@ def test_the_torso_test_sees_no_torso_in_the_sky_or_the_floor() -> None:
     assert torso_pixels(sky) == torso_pixels(floor) == 0 and torso_pixels(torso) == 100
 
 
+@pytest.mark.needs("chromium")
 def test_the_web_viewer_shows_the_replayed_robot(tmp_path: Path) -> None:
     env = EnvConfig(arm_buckets=5, hand_buckets=7)
     start_session(RunConfig(agent="rmax", decisions=200, eval_interval=100, env=env), tmp_path / "run", record=False)
@@ -104,17 +105,16 @@ def test_the_web_viewer_shows_the_replayed_robot(tmp_path: Path) -> None:
             browser = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
             page = browser.new_page(viewport=VIEWPORT)
             page.goto(url)
-            found, deadline = 0, time.monotonic() + LOAD_SECONDS
-            while time.monotonic() < deadline:
-                time.sleep(5)
-                shot = tmp_path / "viewer.png"
+            shot = tmp_path / "viewer.png"
+
+            def torso_shown() -> bool:
                 page.screenshot(path=str(shot))
-                image = _png(shot)
-                found = torso_pixels(image[VIEW_REGION])
-                if found >= TORSO_PIXELS:
-                    break
+                return torso_pixels(_png(shot)[VIEW_REGION]) >= TORSO_PIXELS
+
+            # A screenshot costs the software renderer a frame: look once a second, not as fast as we can.
+            seen = f"{TORSO_PIXELS} torso pixels in the 3-D view (see {shot})"
+            wait_for(torso_shown, LOAD_SECONDS, seen, process, every=1.0)
             browser.close()
-        assert found >= TORSO_PIXELS, f"the 3-D view shows {found} torso pixels after {LOAD_SECONDS} s; see {shot}"
         # The same port again: one line and exit 2, before any simulating.
         taken = subprocess.run([*command, "--web", "--port", str(port)], capture_output=True, text=True, timeout=120)
         assert taken.returncode == 2
@@ -128,10 +128,7 @@ def test_the_web_viewer_shows_the_replayed_robot(tmp_path: Path) -> None:
             raise
     assert code == 0
     # The viewer went with it: nothing serves the port any more (rerun's entry point runs a child binary).
-    deadline = time.monotonic() + 10
-    while _serves(port) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert not _serves(port), f"a web viewer still serves port {port} after the replay stopped"
+    wait_for(lambda: not _serves(port), 10, f"the web viewer leaving port {port} after the replay stopped")
 
 
 def _serves(port: int) -> bool:
