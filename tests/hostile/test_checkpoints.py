@@ -1,0 +1,129 @@
+"""A. Checkpoint metadata and arrays that lie, under `train --resume` and `replay`."""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hostile.commands import (
+    assert_one_line_error,
+    checkpoint_file,
+    crawler,
+    load_checkpoint,
+)
+
+
+def _lying_npy_header() -> bytes:
+    """An .npy member whose header claims 100,000,000,000 × 5 float64 (4 TB), followed by 16 bytes."""
+    buffer = io.BytesIO()
+    header = {"descr": "<f8", "fortran_order": False, "shape": (100_000_000_000, 5)}
+    np.lib.format.write_array_header_1_0(buffer, header)
+    return buffer.getvalue() + b"\0" * 16
+
+
+def _replace_zip_member(path: Path, name: str, content: bytes) -> None:
+    with zipfile.ZipFile(path) as archive:
+        members = {member: archive.read(member) for member in archive.namelist()}
+    assert name in members, sorted(members)
+    members[name] = content
+    with zipfile.ZipFile(path, "w") as archive:
+        for member, data in members.items():
+            archive.writestr(member, data)
+
+
+def _rewrite_checkpoint(path: Path, change: Callable[[dict[str, np.ndarray], dict[str, Any]], Any]) -> None:
+    """np.load the checkpoint, let `change` edit arrays and meta (or return the meta text), np.savez it back."""
+    arrays, meta = load_checkpoint(path)
+    text = change(arrays, meta)
+    arrays["meta"] = np.array(text if isinstance(text, str) else json.dumps(meta))
+    np.savez(path, **arrays)
+
+
+def _set_meta(**values: Any) -> Callable[[dict[str, np.ndarray], dict[str, Any]], None]:
+    return lambda arrays, meta: meta.update(values)
+
+
+def _delete_meta(key: str) -> Callable[[dict[str, np.ndarray], dict[str, Any]], None]:
+    return lambda arrays, meta: meta.pop(key)
+
+
+def _only_format(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+    meta.clear()
+    meta["format"] = 1
+
+
+def _three_evaluation_columns(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+    arrays["history.evaluations"] = arrays["history.evaluations"][:, :3].copy()
+
+
+def _complex_q(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+    arrays["agent.q"] = arrays["agent.q"].astype(np.complex128)
+
+
+def _set_array(
+    name: str, value: Any, row: int | None = None
+) -> Callable[[dict[str, np.ndarray], dict[str, Any]], None]:
+    def change(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+        array = arrays[name].copy()
+        if row is None:
+            array[...] = value
+        else:
+            array[row, 0] = value
+        arrays[name] = array
+
+    return change
+
+
+def _huge_rng_state(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+    meta["agent"]["rng"]["state"]["state"] = 10**100
+
+
+CHECKPOINT_DAMAGE: dict[str, Callable[[Path], None]] = {
+    "meta=format-only": lambda p: _rewrite_checkpoint(p, _only_format),
+    "meta-without-agent": lambda p: _rewrite_checkpoint(p, _delete_meta("agent")),
+    "decision=abc": lambda p: _rewrite_checkpoint(p, _set_meta(decision="abc")),
+    "decision=null": lambda p: _rewrite_checkpoint(p, _set_meta(decision=None)),
+    "decision=-5": lambda p: _rewrite_checkpoint(p, _set_meta(decision=-5)),
+    "decision=1e12": lambda p: _rewrite_checkpoint(p, _set_meta(decision=10**12)),
+    "evaluations-3-columns-of-7": lambda p: _rewrite_checkpoint(p, _three_evaluation_columns),
+    "optimal_speed=fast": lambda p: _rewrite_checkpoint(p, _set_meta(optimal_speed="fast")),
+    "meta-not-json": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: "{not json"),
+    "meta-json-list": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: json.dumps([1, 2, 3])),
+    "agent.q-complex128": lambda p: _rewrite_checkpoint(p, _complex_q),
+    "npy-header-shape=1e11x5": lambda p: _replace_zip_member(p, "history.rewards.npy", _lying_npy_header()),
+    # Values that pass the schema and used to fail later, inside training (found by review).
+    "evaluations-decision=nan": lambda p: _rewrite_checkpoint(p, _set_array("history.evaluations", np.nan, row=0)),
+    "agent.q=1e308": lambda p: _rewrite_checkpoint(p, _set_array("agent.q", 1e308)),
+    "agent.counts=-1": lambda p: _rewrite_checkpoint(p, _set_array("agent.counts", -1)),
+    "agent.counts=int64-max": lambda p: _rewrite_checkpoint(p, _set_array("agent.counts", np.iinfo(np.int64).max)),
+    "agent.legal_masks=0": lambda p: _rewrite_checkpoint(p, _set_array("agent.legal_masks", 0)),
+    "rng-state=1e100": lambda p: _rewrite_checkpoint(p, _huge_rng_state),
+    "meta-nested-100k-deep": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: "[" * 100_000 + "]" * 100_000),
+    "stray-array": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: arrays.update(junk=np.zeros(3))),
+    # The chunked history: the current chunk must start on a chunk boundary and hold what the decision says.
+    "history_start=7": lambda p: _rewrite_checkpoint(p, _set_meta(history_start=7)),
+    "history_start=-10000": lambda p: _rewrite_checkpoint(p, _set_meta(history_start=-10_000)),
+    "earlier_reward=nan": lambda p: _rewrite_checkpoint(p, _set_meta(earlier_reward=float("nan"))),
+}
+
+RUN_COMMANDS: dict[str, Callable[[Path], list[object]]] = {
+    "train-resume": lambda run: ["train", "--resume", run, "--decisions", "400", "--quiet"],
+    "replay": lambda run: ["replay", run, "--decisions", "5"],
+}
+
+
+@pytest.mark.parametrize("command", list(RUN_COMMANDS), ids=[f"{c}-exit2" for c in RUN_COMMANDS])
+@pytest.mark.parametrize("damage", list(CHECKPOINT_DAMAGE))
+def test_a_lying_checkpoint_is_refused_and_kept(run_copy: Path, tmp_path: Path, damage: str, command: str) -> None:
+    CHECKPOINT_DAMAGE[damage](checkpoint_file(run_copy))
+    before = checkpoint_file(run_copy).read_bytes()
+    result = crawler(*RUN_COMMANDS[command](run_copy), cwd=tmp_path)
+    assert_one_line_error(result, 2)
+    assert checkpoint_file(run_copy).read_bytes() == before, "the checkpoint was changed"

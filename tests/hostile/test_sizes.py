@@ -1,0 +1,84 @@
+"""C. Sizes never bounded before allocating, and D. hyperparameters whose products overflow."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from crawler.runs.loop import METRIC_COLUMNS
+from hostile.commands import (
+    QUICK,
+    SMALL,
+    TRAIN_QUIET,
+    assert_empty_or_absent,
+    assert_no_traceback,
+    assert_one_line_error,
+    checkpoint_file,
+    crawler,
+    load_checkpoint,
+)
+
+SIZE_CASES: dict[str, list[object]] = {
+    "train-decisions=1e12": ["train", "--decisions", "1000000000000", *TRAIN_QUIET],
+    "train-decisions=1e18": ["train", "--decisions", str(10**18), *TRAIN_QUIET],
+    "train-eval-warmup=1e12": ["train", "--decisions", "100", "--eval-warmup", "1000000000000", *TRAIN_QUIET],
+    "train-eval-decisions=1e12": ["train", "--decisions", "100", "--eval-decisions", "1000000000000", *TRAIN_QUIET],
+    "bench-decisions=1e12": ["bench", "--decisions", "1000000000000", "--rounds", "1", *SMALL],
+    "compare-decisions=1e12": ["compare", "--decisions", "1000000000000", "--seeds", "1", "--agents", "rmax", *SMALL],
+    "optimal-arm-buckets=10000": ["optimal", "--arm-buckets", "10000", "--hand-buckets", "13"],
+    "optimal-walk-decisions=1e12": ["optimal", "--walk-decisions", "1000000000000", *SMALL],
+    # A decision that would take 2.5e11 physics steps, and a demo of 1e12 gait cycles (found by review).
+    "train-control-period=1e9": [
+        "train", "--decisions", "100", "--control-period", "1e9", "--settle-limit", "1e9", *TRAIN_QUIET,
+    ],
+    "demo-cycles=1e12": ["demo", "--cycles", "1000000000000", *SMALL],
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", list(SIZE_CASES), ids=[f"{case}-exit2" for case in SIZE_CASES])
+def test_c_a_size_beyond_reason_is_refused_quickly(tmp_path: Path, case: str) -> None:
+    args = list(SIZE_CASES[case])
+    output = tmp_path / "out"
+    if args[0] == "train":
+        args += ["--run-dir", output]
+    elif args[0] == "compare":
+        args += ["--jobs", "1", "--output-dir", output]
+    result = crawler(*args, cwd=tmp_path, timeout=QUICK)
+    assert_one_line_error(result, 2)
+    assert_empty_or_absent(output)
+    assert not (tmp_path / "logs").exists(), "a default output folder was made"
+
+
+# --- D. hyperparameters whose products overflow ---
+
+OVERFLOW_CASES: dict[str, tuple[list[str], bool]] = {  # flags, whether only exit 2 will do
+    "rmax-bonus-beta=1e308-exit2": (["--agent", "rmax", "--bonus-beta", "1e308"], True),
+    "explore-k=1e308-gamma=0.999-exit2-or-finite": (["--agent", "explore", "--k", "1e308", "--gamma", "0.999"], False),
+    "qlearning-initial-q=1e308-exit2": (["--agent", "qlearning", "--initial-q", "1e308"], True),
+    "rmax-reward-bound=1e300-gamma=0.999-exit2-or-finite": (
+        ["--agent", "rmax", "--reward-bound", "1e300", "--gamma", "0.999"],
+        False,
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(OVERFLOW_CASES))
+def test_d_overflowing_hyperparameters_are_refused_or_stay_finite(tmp_path: Path, case: str) -> None:
+    flags, must_refuse = OVERFLOW_CASES[case]
+    run = tmp_path / "run"
+    result = crawler(
+        "train", *flags, "--decisions", "200", "--eval-interval", "100", *TRAIN_QUIET, "--run-dir", run, cwd=tmp_path
+    )
+    if must_refuse or result.returncode != 0:
+        assert_one_line_error(result, 2)
+        return
+    assert_no_traceback(result)
+    arrays, meta = load_checkpoint(checkpoint_file(run))
+    assert meta["decision"] == 200
+    regret = METRIC_COLUMNS.index("cumulative_regret")  # NaN by design without a yardstick (--no-regret)
+    arrays["history.evaluations"] = np.delete(arrays["history.evaluations"], regret, axis=1)
+    for name, array in arrays.items():
+        if np.issubdtype(array.dtype, np.inexact):
+            assert np.all(np.isfinite(array)), f"{name} holds inf or NaN"
