@@ -6,12 +6,12 @@ from __future__ import annotations
 import json
 import signal
 import socket
-import time
 import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
+from polling import PrintedLines, wait_for
 from test_browser import torso_pixels
 from test_training import crawler_process, rows_by_entity
 
@@ -244,22 +244,21 @@ def test_train_web_serves_the_viewer_live_and_the_file_gets_the_same_data(tmp_pa
     live = crawler_process(
         "train", *common, "--run-dir", str(tmp_path / "live"), "--web", "--port", str(port), cwd=tmp_path
     )
+    printed = PrintedLines(live.stdout)  # type: ignore[arg-type]
     try:
-        first = live.stdout.readline()  # type: ignore[union-attr]
+        wait_for(lambda: printed.lines, 300, "the viewer's address", live)
+        first = printed.lines[0]
         assert first.startswith(f"web viewer (live): http://127.0.0.1:{port}/?url="), first
-        deadline = time.monotonic() + 300
-        while (
-            not (tmp_path / "live" / "metrics.csv").exists()
-            or "150," not in (tmp_path / "live" / "metrics.csv").read_text()
-        ):
-            assert time.monotonic() < deadline and live.poll() is None
-            time.sleep(0.5)
+        metrics = tmp_path / "live" / "metrics.csv"
+        wait_for(lambda: metrics.exists() and "150," in metrics.read_text(), 300, "decision 150 in metrics.csv", live)
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as page:  # still served after training
             assert page.status == 200
-        time.sleep(1)
+        wait_for(lambda: printed.first_with("still serving the web viewer"), 60, "the still-serving line", live)
     finally:
         live.send_signal(signal.SIGINT)
-        out, err = live.communicate(timeout=60)
+        live.wait(timeout=60)  # stdout is the reader thread's; stderr is read here
+        err = live.stderr.read()  # type: ignore[union-attr]
+    out = printed.text()
     assert live.returncode == 0, err
     assert "still serving the web viewer" in out
     assert rows_by_entity(tmp_path / "live" / "recording.rrd") == rows_by_entity(saved / "recording.rrd")

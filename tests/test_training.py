@@ -5,11 +5,11 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from polling import wait_for
 from rerun.chunk import RrdReader
 
 from crawler.cli import main
@@ -57,6 +57,14 @@ def crawler_process(*args: str, cwd: Path) -> subprocess.Popen:
     )
 
 
+def _checkpoint_decision(run_dir: Path) -> int:
+    """The decision of the run's last checkpoint (-1 before the first; it is replaced atomically)."""
+    try:
+        return int(read_checkpoint(run_dir / "checkpoint.npz")[1]["decision"])
+    except (OSError, ValueError, CrawlerError):
+        return -1
+
+
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_signal_mid_run_saves_and_resume_matches_a_straight_run(tmp_path: Path, signum: int, code: int) -> None:
     # No yardstick: solving it took up to a minute on a loaded machine, and a signal then stops the solve instead.
@@ -64,12 +72,10 @@ def test_signal_mid_run_saves_and_resume_matches_a_straight_run(tmp_path: Path, 
     flags.append("--no-regret")
     run_dir = tmp_path / "interrupted"
     process = crawler_process("train", *flags, "--decisions", "100000", "--run-dir", str(run_dir), cwd=tmp_path)
-    deadline = time.time() + 180
     # The recording is opened after the first checkpoint, just before the first decision: on a loaded machine
-    # that takes seconds, so wait for it rather than for the checkpoint.
-    while not (run_dir / "recording.rrd").exists() and time.time() < deadline:
-        time.sleep(0.1)
-    time.sleep(1.5)  # well into training
+    # that takes seconds, so wait for it rather than for the checkpoint; then for the checkpoint of decision 1000.
+    wait_for((run_dir / "recording.rrd").exists, 180, "the recording", process)
+    wait_for(lambda: _checkpoint_decision(run_dir) >= 1000, 180, "well into training", process)
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == code, stderr
