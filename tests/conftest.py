@@ -30,6 +30,13 @@ OPTIONAL_PARTS: dict[str, tuple[Callable[[], bool], str]] = {
 REQUIRE_ALL = "CRAWLER_REQUIRE_ALL"
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Files that hold slow tests first (in their order otherwise): with `--dist loadfile` a worker takes one file at
+    a time, so the long ones start at once instead of last, when the other worker has nothing left to do."""
+    slow_files = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow_files)
+
+
 def pytest_runtest_setup(item: pytest.Item) -> None:
     for marker in item.iter_markers("needs"):
         for part in marker.args:

@@ -14,6 +14,10 @@ from crawler.envs import EnvConfig
 from crawler.oracle import solve_oracle
 from crawler.studies import Comparison, compare
 
+# Minutes of physics (the default robot's oracle, then 10 rmax and 12 model-free runs): `pytest -m "not slow"`
+# leaves the module out.
+pytestmark = pytest.mark.slow
+
 SEEDS = list(range(10))
 MODEL_FREE_SEEDS = list(range(6))  # 10,000 decisions each: the suite's largest cost
 

@@ -181,6 +181,7 @@ def test_small_oracle_holds_against_every_method_and_the_handwritten_gait(small_
     check_result(small_result, SMALL)
 
 
+@pytest.mark.slow
 def test_default_yardstick_is_unchanged_and_holds() -> None:
     # The default 9 × 13 solve takes ≈ 17 s the first time, then comes from the user's cache. Measured (walk
     # 6000, seed 0): the 14-move cycle from (5, 1), 9.559 mm/decision, found by the model's best cycle (Karp
@@ -222,6 +223,7 @@ def test_every_neighbour_is_a_closed_cycle_one_edit_away() -> None:
         assert abs(len(gait.actions) - len(actions)) in (0, 2)
 
 
+@pytest.mark.slow
 def test_local_search_repairs_a_bad_gait_to_the_optimum_on_the_default_robot() -> None:
     # The optimum shifted one bucket and cut short by one hand move each way moves backwards (-0.08 mm per
     # decision). Measured: 147 screened gaits (≈ 8 s) lead back to the 14-move optimum at 9.559 mm.

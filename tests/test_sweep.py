@@ -104,6 +104,7 @@ def test_a_grid_file_gives_axes_and_settings(tmp_path: Path) -> None:
 
 
 # --- the table and resume ---
+@pytest.mark.slow
 def test_a_resumed_sweep_runs_only_the_cells_not_in_its_table(tmp_path: Path) -> None:
     table_file = tmp_path / "results.csv"
     first = run_sweep(_spec(seeds=[0]), ResultsTable(table_file), Backend(), _yardstick)
@@ -139,6 +140,7 @@ def test_a_damaged_table_row_is_one_clear_error(tmp_path: Path) -> None:
 
 
 # --- backends ---
+@pytest.mark.slow
 @pytest.mark.needs("ray")
 def test_the_local_pool_and_ray_give_identical_cells() -> None:
     spec = _spec(axes={"agent": ["qlearning", "rmax"], "friction_scale": [0.8, 1.0]}, seeds=[3])
@@ -150,6 +152,7 @@ def test_the_local_pool_and_ray_give_identical_cells() -> None:
     assert {r.yardstick for r in serial.results} == {0.8 * YARDSTICK, YARDSTICK}  # each robot its own
 
 
+@pytest.mark.slow
 @pytest.mark.needs("ray")
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_stop_ends_a_ray_sweep_with_130_or_143_and_keeps_the_table(tmp_path: Path, signum: int, code: int) -> None:
@@ -216,6 +219,7 @@ def _into_their_cells(pid: int) -> bool:
 SLOW_CELLS = ["--grid", "agent=qlearning", "--seeds", "2", "--decisions", "6000", "--eval-interval", "1000", *SMALL]
 
 
+@pytest.mark.slow
 def test_a_killed_worker_is_retried_and_the_table_holds_each_cell_once(tmp_path: Path) -> None:
     output = tmp_path / "sweep"
     process = _sweep_process(*SLOW_CELLS, "--jobs", "2", "--output-dir", str(output), cwd=tmp_path)
@@ -241,6 +245,7 @@ def test_a_killed_worker_is_retried_and_the_table_holds_each_cell_once(tmp_path:
         assert float(by_seed[result.seed]["cumulative_regret_m"]) == result.cumulative_regret
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_a_sweep_with_130_and_a_rerun_goes_on(tmp_path: Path) -> None:
     output = tmp_path / "sweep"
     process = _sweep_process(*SLOW_CELLS, "--jobs", "2", "--output-dir", str(output), cwd=tmp_path)
@@ -258,6 +263,7 @@ def test_ctrl_c_stops_a_sweep_with_130_and_a_rerun_goes_on(tmp_path: Path) -> No
 
 
 # --- tuning ---
+@pytest.mark.slow
 def test_tuning_chooses_on_tuning_seeds_and_reports_on_fresh_ones(tmp_path: Path) -> None:
     spec = _spec(axes={"agent": ["qlearning", "rmax"], "gamma": [0.5, 0.9]}, seeds=[2, 3], decisions=400)
     outcome = tune(spec, [0, 1], ResultsTable(tmp_path / "results.csv"), Backend(), _yardstick)

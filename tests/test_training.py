@@ -126,6 +126,7 @@ def test_recording_holds_the_expected_entities_and_rows(tmp_path: Path) -> None:
     assert "/metrics/cumulative_regret" not in rows  # no yardstick given: no made-up regret
 
 
+@pytest.mark.slow
 def test_replay_writes_a_recording_of_the_asked_length(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     start_session(_config("rmax", 300), tmp_path / "run", record=False)
     assert main(["replay", str(tmp_path / "run"), "--decisions", "10", "--video", str(tmp_path / "gait.mp4")]) == 0

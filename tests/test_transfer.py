@@ -114,6 +114,7 @@ def test_the_classic_robot_has_no_variants(hand_gait: tuple) -> None:
         transfer_table("hand", classic, hand_gait[0], (1.0,), (1.0,), yardstick_of=lambda _: 0.01)
 
 
+@pytest.mark.slow
 def test_transfer_command_compares_two_runs_against_the_oracle_on_each_variant(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
@@ -163,6 +164,7 @@ def test_transfer_command_compares_two_runs_against_the_oracle_on_each_variant(
     assert speeds[0] != speeds[1]
 
 
+@pytest.mark.slow
 def test_transfer_of_a_study_shows_each_configuration_as_the_median_over_its_seeds(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:

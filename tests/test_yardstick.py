@@ -1,9 +1,9 @@
 """The yardstick holds off the default robot: on mass × 2 and on 17 × 25 buckets, no rmax run of the test seeds
 ends with a greedy gait faster than the oracle's yardstick, both run over the yardstick's steady window.
 
-Those are the two variants where earlier oracles were beaten (by 17 % and by 10–24 %). 17 × 25 is marked slow
-(pytest --run-slow). The whole table, over nine grids and robots, three agents and five other seeds, is
-`crawler bench --yardstick` (README, "The yardstick"); it is too slow for the test run.
+Those are the two variants where earlier oracles were beaten (by 17 % and by 10–24 %). Both are marked slow
+(`pytest -m "not slow"` leaves them out). The whole table, over nine grids and robots, three agents and five other
+seeds, is `crawler bench --yardstick` (README, "The yardstick"); it is too slow for the test run.
 """
 
 from __future__ import annotations
@@ -31,12 +31,11 @@ VARIANTS = {
     "mass2": (EnvConfig(mass_scale=2.0), 3000, 0.85),
     "17x25": (EnvConfig(arm_buckets=17, hand_buckets=25), 6000, 0.8),
 }
-# 17 x 25 is the suite's largest cost (7 minutes here), so it runs with --run-slow only; the whole table is
-# `crawler bench --yardstick`.
-SLOW = {"17x25"}
+# 17 x 25 is the suite's largest cost (7 minutes here); the whole table is `crawler bench --yardstick`.
 
 
-@pytest.mark.parametrize("variant", [pytest.param(v, marks=[pytest.mark.slow] if v in SLOW else []) for v in VARIANTS])
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", list(VARIANTS))
 def test_no_rmax_run_ends_above_the_yardstick(variant: str) -> None:
     env, decisions, median_floor = VARIANTS[variant]
     yardstick = solve_oracle(env).yardstick

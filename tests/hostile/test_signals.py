@@ -96,6 +96,7 @@ def test_e_sigint_during_the_oracle_walk_exit130(tmp_path: Path) -> None:
     assert_one_line_error(result, 130)
 
 
+@pytest.mark.slow
 def test_e_sigterm_to_compare_leaves_no_workers_exit143(tmp_path: Path) -> None:
     output = tmp_path / f"cmp-{os.getpid()}-{time.monotonic_ns()}"
     process = start(
