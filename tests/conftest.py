@@ -13,6 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from threadpoolctl import threadpool_limits
 
 # The controller makes the folder; its xdist workers (and the CLI subprocesses the tests start) inherit it.
 _SESSION_CACHE = "CRAWLER_TEST_SESSION_CACHE"
@@ -20,6 +21,11 @@ _made_here = "PYTEST_XDIST_WORKER" not in os.environ or _SESSION_CACHE not in os
 if _made_here:
     os.environ[_SESSION_CACHE] = tempfile.mkdtemp(prefix="crawler-test-cache-")
 os.environ["CRAWLER_CACHE_DIR"] = os.environ[_SESSION_CACHE]
+
+# One xdist worker per core: BLAS threads beyond one only contend for the cores (the training loop pins it for the
+# same reason; tests that drive the learners directly ran 10-40x slower under load). Subprocesses inherit it.
+os.environ["OPENBLAS_NUM_THREADS"] = "1"
+threadpool_limits(limits=1, user_api="blas")
 
 CHROMIUM = Path("/usr/bin/chromium")
 # What a test may need beyond `pip install -e ".[dev]"`: is it here, and how to install it.
