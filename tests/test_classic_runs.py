@@ -96,6 +96,7 @@ def test_env_config_refuses_physics_fields_on_the_classic_robot() -> None:
     assert EnvConfig.of(ClassicCrawlerEnv(arm_buckets=5)) == EnvConfig(robot="classic", arm_buckets=5)
 
 
+@pytest.mark.slow
 def test_a_classic_resume_across_history_chunks_is_bit_identical(tmp_path: Path) -> None:
     total = 2 * HISTORY_CHUNK + 3_210
 
@@ -148,6 +149,7 @@ def test_the_lecture_study_runs_and_says_whether_each_claim_holds() -> None:
         LecturePlan({"rmax": 2000}, 300, 1000).check()
 
 
+@pytest.mark.slow
 def test_agents_learn_the_classic_gait_at_their_measured_speed() -> None:
     # The one training loop on the classic robot, seeds 50-59, evaluations every 100 decisions, 90 % of the
     # exact optimum (3.466 px), 20,000-decision runs. Measured: rmax stable from 100-300 decisions, median

@@ -48,6 +48,7 @@ def test_optimal_prints_the_yardstick_certificate_gamma_table_and_markov_figures
         assert expected in out, expected
 
 
+@pytest.mark.slow
 def test_optimal_takes_a_run_folder_and_a_gaits_file_as_candidates(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:

@@ -224,6 +224,7 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult]], tmp_path
     assert "warning: fewer than 5 seeds" in text
 
 
+@pytest.mark.slow
 def test_parallel_gives_the_same_numbers(serial: tuple[Comparison, list[SeedResult]]) -> None:
     before = os.environ.get("OMP_NUM_THREADS")
     parallel = compare(AGENTS, SEEDS, DECISIONS, YARDSTICK, env=SMALL_ENV, jobs=2)

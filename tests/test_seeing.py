@@ -50,6 +50,7 @@ def test_video_frames_show_the_floor_moving_under_a_big_robot_and_a_sky() -> Non
     assert torso_pixels(frames[0]) > 0.05 * 320 * 240  # the torso alone covers over 5 % of the frame
 
 
+@pytest.mark.slow
 def test_drawing_leaves_the_simulated_model_and_its_physics_alone() -> None:
     plain = EnvConfig(arm_buckets=5, hand_buckets=7).make()
     drawn = EnvConfig(arm_buckets=5, hand_buckets=7).make(render_mode="rgb_array", width=64, height=48)
@@ -235,6 +236,7 @@ def test_viewer_flags_that_cannot_work_are_one_line_and_exit_2(tmp_path: Path, c
     assert exit_info.value.code == 2
 
 
+@pytest.mark.slow
 def test_train_web_serves_the_viewer_live_and_the_file_gets_the_same_data(tmp_path: Path) -> None:
     common = ["--decisions", "150", "--eval-interval", "50", "--arm-buckets", "5", "--hand-buckets", "7", "--no-regret"]
     saved = tmp_path / "saved"

@@ -283,6 +283,7 @@ def test_tuning_chooses_on_tuning_seeds_and_reports_on_fresh_ones(tmp_path: Path
         tune(spec, [2], _table(), Backend(), _yardstick)
 
 
+@pytest.mark.slow
 def test_sweep_tune_from_the_command_line_writes_its_reports(tmp_path: Path) -> None:
     output = tmp_path / "tuned"
     args = ["sweep", "--tune", "--tune-seeds", "1", "--seeds", "1", "--decisions", "300", "--jobs", "1"]

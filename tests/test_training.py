@@ -65,6 +65,7 @@ def _checkpoint_decision(run_dir: Path) -> int:
         return -1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_signal_mid_run_saves_and_resume_matches_a_straight_run(tmp_path: Path, signum: int, code: int) -> None:
     # No yardstick: solving it took up to a minute on a loaded machine, and a signal then stops the solve instead.

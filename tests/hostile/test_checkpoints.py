@@ -19,6 +19,10 @@ from hostile.commands import (
     load_checkpoint,
 )
 
+# 139 s of subprocesses in one run of `pytest -m "not slow"` (2 workers, a loaded machine): the thorough
+# tier; tests/hostile's other files keep a cross-section of hostile input in the quick one.
+pytestmark = pytest.mark.slow
+
 
 def _lying_npy_header() -> bytes:
     """An .npy member whose header claims 100,000,000,000 × 5 float64 (4 TB), followed by 16 bytes."""

@@ -16,6 +16,10 @@ from hostile.commands import (
     crawler,
 )
 
+# 75 s of subprocesses in one run of `pytest -m "not slow"` (2 workers, a loaded machine): the thorough
+# tier; tests/hostile's other files keep a cross-section of hostile input in the quick one.
+pytestmark = pytest.mark.slow
+
 
 def _set_run(**values: Any) -> Callable[[Any], Any]:
     def change(document: Any) -> Any:

@@ -16,6 +16,7 @@ import pytest
 from hostile.commands import (
     BASE_DECISIONS,
     SMALL,
+    TIMEOUT,
     assert_no_traceback,
     assert_one_line_error,
     checkpoint_file,
@@ -24,6 +25,10 @@ from hostile.commands import (
     temporary_files,
     why,
 )
+
+# 155 s of subprocesses in one run of `pytest -m "not slow"` (2 workers, a loaded machine): the thorough
+# tier; tests/hostile's other files keep a cross-section of hostile input in the quick one.
+pytestmark = pytest.mark.slow
 
 
 def _file_size_limit(limit: int) -> Callable[[], None]:
@@ -73,8 +78,9 @@ def test_g_full_disk_cuts_the_replay_video_exit2(run_copy: Path, tmp_path: Path)
     before = checkpoint_file(run_copy).read_bytes()
     video = tmp_path / "gait.mp4"  # about 40 kB for 5 decisions
     result = crawler(
-        "replay", run_copy, "--decisions", "5", "--video", video, cwd=tmp_path, preexec_fn=_file_size_limit(16384)
-    )
+        "replay", run_copy, "--decisions", "5", "--video", video, cwd=tmp_path, preexec_fn=_file_size_limit(16384),
+        timeout=3 * TIMEOUT,  # software rendering: over 60 s on a loaded machine
+    )  # fmt: skip
     assert_one_line_error(result, 2)
     assert checkpoint_file(run_copy).read_bytes() == before
 

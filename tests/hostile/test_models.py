@@ -16,6 +16,10 @@ from hostile.commands import (
     crawler,
 )
 
+# 56 s of subprocesses in one run of `pytest -m "not slow"` (2 workers, a loaded machine): the thorough
+# tier; tests/hostile's other files keep a cross-section of hostile input in the quick one.
+pytestmark = pytest.mark.slow
+
 
 def _variant(text: str, old: str, new: str) -> str:
     assert old in text, f"the packaged model no longer has {old!r}"

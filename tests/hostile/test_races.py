@@ -23,6 +23,10 @@ from hostile.commands import (
     why,
 )
 
+# 63 s of subprocesses in one run of `pytest -m "not slow"` (2 workers, a loaded machine): the thorough
+# tier; tests/hostile's other files keep a cross-section of hostile input in the quick one.
+pytestmark = pytest.mark.slow
+
 RESUMED_DECISIONS = 3000
 
 
