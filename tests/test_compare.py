@@ -263,6 +263,7 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult], Path], tm
     assert "warning: fewer than 5 seeds" in text
 
 
+@pytest.mark.slow
 def test_parallel_gives_the_same_numbers(serial: tuple[Comparison, list[SeedResult], Path], tmp_path: Path) -> None:
     before = os.environ.get("OMP_NUM_THREADS")
     parallel = compare(tmp_path, AGENTS, SEEDS, DECISIONS, YARDSTICK, env_config=SMALL_ENV, jobs=2)

@@ -6,12 +6,12 @@ from __future__ import annotations
 import json
 import signal
 import socket
-import time
 import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
+from polling import PrintedLines, wait_for
 from test_browser import torso_pixels
 from test_training import crawler_process, rows_by_entity
 
@@ -50,6 +50,7 @@ def test_video_frames_show_the_floor_moving_under_a_big_robot_and_a_sky() -> Non
     assert torso_pixels(frames[0]) > 0.05 * 320 * 240  # the torso alone covers over 5 % of the frame
 
 
+@pytest.mark.slow
 def test_drawing_leaves_the_simulated_model_and_its_physics_alone() -> None:
     plain = EnvConfig(arm_buckets=5, hand_buckets=7).make()
     drawn = EnvConfig(arm_buckets=5, hand_buckets=7).make(render_mode="rgb_array", width=64, height=48)
@@ -235,6 +236,7 @@ def test_viewer_flags_that_cannot_work_are_one_line_and_exit_2(tmp_path: Path, c
     assert exit_info.value.code == 2
 
 
+@pytest.mark.slow
 def test_train_web_serves_the_viewer_live_and_the_file_gets_the_same_data(tmp_path: Path) -> None:
     common = ["--decisions", "150", "--eval-interval", "50", "--arm-buckets", "5", "--hand-buckets", "7", "--no-regret"]
     saved = tmp_path / "saved"
@@ -244,22 +246,21 @@ def test_train_web_serves_the_viewer_live_and_the_file_gets_the_same_data(tmp_pa
     live = crawler_process(
         "train", *common, "--run-dir", str(tmp_path / "live"), "--web", "--port", str(port), cwd=tmp_path
     )
+    printed = PrintedLines(live.stdout)  # type: ignore[arg-type]
     try:
-        first = live.stdout.readline()  # type: ignore[union-attr]
+        wait_for(lambda: printed.lines, 300, "the viewer's address", live)
+        first = printed.lines[0]
         assert first.startswith(f"web viewer (live): http://127.0.0.1:{port}/?url="), first
-        deadline = time.monotonic() + 300
-        while (
-            not (tmp_path / "live" / "metrics.csv").exists()
-            or "150," not in (tmp_path / "live" / "metrics.csv").read_text()
-        ):
-            assert time.monotonic() < deadline and live.poll() is None
-            time.sleep(0.5)
+        metrics = tmp_path / "live" / "metrics.csv"
+        wait_for(lambda: metrics.exists() and "150," in metrics.read_text(), 300, "decision 150 in metrics.csv", live)
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as page:  # still served after training
             assert page.status == 200
-        time.sleep(1)
+        wait_for(lambda: printed.first_with("still serving the web viewer"), 60, "the still-serving line", live)
     finally:
         live.send_signal(signal.SIGINT)
-        out, err = live.communicate(timeout=60)
+        live.wait(timeout=60)  # stdout is the reader thread's; stderr is read here
+        err = live.stderr.read()  # type: ignore[union-attr]
+    out = printed.text()
     assert live.returncode == 0, err
     assert "still serving the web viewer" in out
     assert rows_by_entity(tmp_path / "live" / "recording.rrd") == rows_by_entity(saved / "recording.rrd")
