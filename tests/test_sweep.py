@@ -357,7 +357,10 @@ def test_a_script_without_a_main_guard_gets_told_why_its_workers_die(tmp_path: P
         "run_sweep(spec, ResultsTable('t/results.csv'), Backend('local', 2), lambda env: 0.01)\n"
     )
     result = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    assert result.returncode != 0 and 'if __name__ == "__main__"' in result.stderr.splitlines()[-1]
+    # The workers' own pools leak semaphores as they die, and Python's resource tracker may say so after the
+    # error: its warnings are not the script's last word.
+    lines = [line for line in result.stderr.splitlines() if "resource_tracker" not in line]
+    assert result.returncode != 0 and 'if __name__ == "__main__"' in lines[-1], result.stderr[-2000:]
 
 
 def test_each_cell_reports_where_its_time_went() -> None:
