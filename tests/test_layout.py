@@ -308,3 +308,16 @@ def test_every_figure_carries_its_date_and_command(page: Path) -> None:
             assert re.search(r"\d{4}-\d{2}-\d{2}", caption) and "`" in caption, (
                 f"{page.name}: the figure on line {number + 1} needs a caption with its date and command"
             )
+
+
+def test_every_package_is_installed() -> None:
+    # `pip install .` ships only the packages pyproject.toml lists; a sub-package missing there passes an editable
+    # install and fails on a fresh machine (crawler.record, when it became a package).
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    for top in ("crawler", "learners"):
+        for init in sorted((ROOT / top).rglob("__init__.py")):
+            package = ".".join(init.parent.relative_to(ROOT).parts)
+            assert package in listed, f"pyproject.toml's [tool.setuptools] packages lacks {package}"
+    assert "crawler.models" in listed  # models/ ships inside the package
