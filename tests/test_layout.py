@@ -213,7 +213,7 @@ def test_one_yardstick_function_which_everything_calls() -> None:
     callers = [
         "crawler/cli/console.py",
         "crawler/studies/transfer.py",
-        "crawler/studies/bench.py",
+        "crawler/studies/sweep_bench.py",
         "docs/policy_search.py",
     ]
     for caller in callers:

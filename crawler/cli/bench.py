@@ -84,38 +84,38 @@ def run(args: argparse.Namespace) -> int:
         return long_run(args)
     if args.sweep is not None:
         return sweep_scaling(args)
-    env = flags.env_config(args)
-    if env.check_robot() == "physics":
-        result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **env.arguments())
+    env_config = flags.env_config(args)
+    if env_config.check_robot() == "physics":
+        result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **env_config.arguments())
         steps = result.physics_steps / result.decisions
         print(f"{result.decisions} decisions, {steps:.1f} physics steps per decision (best of {args.rounds} rounds)")
         print(f"  env.step         : {result.env_decisions_per_second:8.0f} decisions/s")
         print(f"  bare mj_step loop: {result.raw_decisions_per_second:8.0f} decisions/s")
         print(f"  ratio            : {result.ratio:8.3f}  (target ≥ 0.85)")
     else:
-        rate = measure_step_rate(env, args.decisions, args.seed, args.rounds)
-        print(f"{args.decisions} decisions on the {env.robot} robot (best of {args.rounds} rounds)")
+        rate = measure_step_rate(env_config, args.decisions, args.seed, args.rounds)
+        print(f"{args.decisions} decisions on the {env_config.robot} robot (best of {args.rounds} rounds)")
         print(f"  env.step         : {rate:8.0f} decisions/s  (no physics: a table lookup per move)")
     if args.agents:
         print(f"agents alone (act + update, no physics), {args.decisions} decisions on the bucket graph:")
         for agent in learners.AGENTS:
-            speed = measure_agent_throughput(agent, args.decisions, args.seed, env_config=env)
+            speed = measure_agent_throughput(agent, args.decisions, args.seed, env_config=env_config)
             print(f"  {agent:<10}: {speed:8.0f} decisions/s")
     if args.recording:
         for agent in ("qlearning", "rmax"):
-            cost = measure_recording_overhead(args.decisions, agent, rounds=args.rounds, env=env)
+            cost = measure_recording_overhead(args.decisions, agent, rounds=args.rounds, env_config=env_config)
             print(f"training {cost.decisions} decisions ({agent}), best of {args.rounds} rounds each:")
             print(f"  without recording: {cost.seconds_without:6.2f} s")
             print(f"  with recording   : {cost.seconds_with:6.2f} s")
             print(f"  overhead         : {cost.overhead:6.1%}  (target ≤ 10 %)")
     if args.live:
-        cost = measure_live_overhead(args.decisions, "rmax", rounds=args.rounds, env=env)
+        cost = measure_live_overhead(args.decisions, "rmax", rounds=args.rounds, env_config=env_config)
         print(f"training {cost.decisions} decisions (rmax) with the recording, best of {args.rounds} rounds each:")
         print(f"  to the file only              : {cost.seconds_without:6.2f} s")
         print(f"  to the file and the web viewer: {cost.seconds_with:6.2f} s")
         print(f"  overhead of the live view     : {cost.overhead:6.1%}  (target ≤ 10 %)")
     if args.blas:
-        load = measure_blas_under_load("rmax", args.decisions, seed=args.seed, env=env)
+        load = measure_blas_under_load("rmax", args.decisions, seed=args.seed, env_config=env_config)
         print(f"rmax alone, {load.busy_processes} busy processes on the cores:")
         print(f"  BLAS on one thread (the training loop): {load.one_thread:8.0f} decisions/s")
         print(f"  BLAS at its default threads           : {load.default_threads:8.0f} decisions/s")
@@ -126,15 +126,15 @@ def run(args: argparse.Namespace) -> int:
 def sweep_scaling(args: argparse.Namespace) -> int:
     """The sweep engine's scaling, where each backend's time went, and Ray's overhead."""
     from crawler.studies.backends import Backend
-    from crawler.studies.bench import measure_sweep_scaling
+    from crawler.studies.sweep_bench import measure_sweep_scaling
 
     Backend("ray").check()  # one line if Ray is missing, before minutes of local timing
-    env = flags.env_config(args)
-    result = measure_sweep_scaling(args.sweep, args.decisions, env=env)
+    env_config = flags.env_config(args)
+    result = measure_sweep_scaling(args.sweep, args.decisions, env_config=env_config)
     seeds = result.cells // len(result.agents)
     print(
         f"a sweep of {result.cells} cells ({' and '.join(result.agents)}, {seeds} seed{'s' * (seeds > 1)} each) "
-        f"x {result.decisions:,} decisions on {env.arm_buckets} x {env.hand_buckets} buckets:"
+        f"x {result.decisions:,} decisions on {env_config.arm_buckets} x {env_config.hand_buckets} buckets:"
     )
     print("                     wall   start-up   in cells  (training)  CPU share  row write  overhead per cell")
     for name, run in result.runs.items():
@@ -172,11 +172,11 @@ def long_run(args: argparse.Namespace) -> int:
     """Time per 10,000 decisions of a long session at its start and end, its memory and its files."""
     from crawler.studies.bench import measure_long_run
 
-    env = flags.env_config(args)
-    env.make().close()
-    result = measure_long_run(env, args.long, seed=args.seed)
+    env_config = flags.env_config(args)
+    env_config.make().close()
+    result = measure_long_run(env_config, args.long, seed=args.seed)
     seconds = result.window_seconds
-    print(f"qlearning on the {env.robot} robot, {result.decisions:,} decisions, checkpoints and recording on:")
+    print(f"qlearning on the {env_config.robot} robot, {result.decisions:,} decisions, checkpoints and recording on:")
     print(f"  first 10,000 decisions : {seconds[0]:7.2f} s (with the setup)")
     print(f"  start, per 10,000      : {result.start_seconds:7.2f} s (median of the next 10 windows)")
     print(f"  end, per 10,000        : {result.end_seconds:7.2f} s (median of the last 10 windows)")
@@ -206,8 +206,8 @@ def yardstick_table(args: argparse.Namespace) -> int:
         raise CrawlerError(f"unknown variant(s) {', '.join(unknown)}; choose from {', '.join(VARIANTS)}")
     rows = []
     for variant in chosen:
-        label, env, decisions = VARIANTS[variant]
-        row = measure_variant(label, env, decisions, list(range(100, 100 + args.seeds)), jobs=args.jobs)
+        label, env_config, decisions = VARIANTS[variant]
+        row = measure_variant(label, env_config, decisions, list(range(100, 100 + args.seeds)), jobs=args.jobs)
         rows.append(row)
         print(table_markdown([row])[-1], flush=True)
         for result in row.above:
