@@ -36,11 +36,23 @@ OPTIONAL_PARTS: dict[str, tuple[Callable[[], bool], str]] = {
 REQUIRE_ALL = "CRAWLER_REQUIRE_ALL"
 
 
+# The longest files, longest first (measured in a fresh clone on 2026-12-18: the yardstick variants 165 s, the
+# learning-speed runs 148 s): each starts at once on a worker of its own, not late beside an idle worker.
+LONGEST_FILES = ("test_yardstick.py", "test_learning_speed.py")
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Files that hold slow tests first (in their order otherwise): with `--dist loadfile` a worker takes one file at
-    a time, so the long ones start at once instead of last, when the other worker has nothing left to do."""
+    """The longest files first, then the other files that hold slow tests (in their order otherwise): with
+    `--dist loadfile` a worker takes one file at a time, so the long ones start at once instead of last, when the
+    other worker has nothing left to do."""
     slow_files = {item.path for item in items if item.get_closest_marker("slow")}
-    items.sort(key=lambda item: item.path not in slow_files)
+
+    def order(item: pytest.Item) -> int:
+        if item.path.name in LONGEST_FILES:
+            return LONGEST_FILES.index(item.path.name)
+        return len(LONGEST_FILES) + (item.path not in slow_files)
+
+    items.sort(key=order)
 
 
 def pytest_runtest_setup(item: pytest.Item) -> None:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from crawler.envs import EnvConfig
-from crawler.oracle import solve_oracle
+from crawler.oracle import yardstick as yardstick_of
 from crawler.studies import Backend, Comparison, ResultsTable, SweepSpec, run_sweep
 
 # Minutes of physics (the default robot's oracle, then 10 rmax and 12 model-free runs): `pytest -m "not slow"`
@@ -27,7 +27,7 @@ MODEL_FREE_SEEDS = list(range(6))  # 10,000 decisions each: the suite's largest 
 @pytest.fixture(scope="module")
 def yardstick() -> float:
     # Measured: 9.559 mm per decision (the 14-move optimal cycle, executed).
-    return solve_oracle(EnvConfig()).yardstick
+    return yardstick_of(EnvConfig())
 
 
 def _compare(folder: Path, agents: list[str], seeds: list[int], decisions: int, yardstick: float) -> Comparison:

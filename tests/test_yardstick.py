@@ -13,7 +13,7 @@ import pytest
 
 from crawler.envs import EnvConfig
 from crawler.envs.gaits import SPEED_RESOLUTION
-from crawler.oracle import solve_oracle
+from crawler.oracle import yardstick as yardstick_of
 from crawler.runs import RunConfig
 from crawler.studies import run_cells
 
@@ -37,10 +37,10 @@ VARIANTS = {
 @pytest.mark.slow
 @pytest.mark.parametrize("variant", list(VARIANTS))
 def test_no_rmax_run_ends_above_the_yardstick(variant: str) -> None:
-    env, decisions, median_floor = VARIANTS[variant]
-    yardstick = solve_oracle(env).yardstick
+    env_config, decisions, median_floor = VARIANTS[variant]
+    yardstick = yardstick_of(env_config)
     configs = [
-        RunConfig(agent="rmax", decisions=decisions, seed=seed, eval_interval=decisions // 5, env_config=env)
+        RunConfig(agent="rmax", decisions=decisions, seed=seed, eval_interval=decisions // 5, env_config=env_config)
         for seed in SEEDS
     ]
     speeds = [r.final_gait_speed for r in run_cells(configs, yardstick, jobs=2)]
