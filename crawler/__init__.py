@@ -8,35 +8,29 @@ package) the agents. The names below are the Python API; the training ones load 
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
 from gymnasium.envs.registration import register, registry
 
 from crawler.envs import CrawlerEnv, EnvConfig
 from crawler.errors import CrawlerError
+from crawler.lazy import lazy_face
 
 __version__ = "0.1.0"
 
 # Loaded on first use, so `import crawler` for the environment alone does not pull in rerun and the loop.
 _LAZY = {
-    "RunConfig": "crawler.runs",
-    "TrainingRun": "crawler.runs",
-    "agent_for": "crawler.runs",
-    "load_run": "crawler.runs",
-    "start_session": "crawler.runs",
-    "resume_session": "crawler.runs",
-    "solve_oracle": "crawler.oracle",
-    "yardstick": "crawler.oracle",
+    "RunConfig": "runs",
+    "TrainingRun": "runs",
+    "agent_for": "runs",
+    "load_run": "runs",
+    "start_session": "runs",
+    "resume_session": "runs",
+    "solve_oracle": "oracle",
+    "yardstick": "oracle",
 }
 
 __all__ = ["CrawlerEnv", "CrawlerError", "EnvConfig", *_LAZY]
 
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'crawler' has no attribute {name!r}")
+__getattr__ = lazy_face(__name__, _LAZY)
 
 
 if "Crawler-v0" not in registry:

@@ -28,9 +28,10 @@ ALLOWED = {
         "crawler.limits",
         "crawler.schema",
     },
-    "record": {"crawler.errors"},
+    "record": {"crawler.errors", "crawler.lazy"},
     "runs": {
         "crawler.errors",
+        "crawler.lazy",
         "crawler.atomic",
         "crawler.envs",
         "crawler.record",

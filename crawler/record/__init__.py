@@ -8,9 +8,9 @@ rerun, 0.5 s of every command.
 
 from __future__ import annotations
 
-import importlib
 import os
-from typing import Any
+
+from crawler.lazy import lazy_face
 
 # rerun's own log lines (one per failed write) would flood stderr; its errors reach us as exceptions, which
 # become one line. A user who wants them sets RUST_LOG. Set here, before any module of the package imports rerun.
@@ -44,8 +44,4 @@ _FACE = {
 
 __all__ = sorted(_FACE)
 
-
-def __getattr__(name: str) -> Any:
-    if name in _FACE:
-        return getattr(importlib.import_module(f"crawler.record.{_FACE[name]}"), name)
-    raise AttributeError(f"module 'crawler.record' has no attribute {name!r}")
+__getattr__ = lazy_face(__name__, _FACE)

@@ -8,8 +8,7 @@ Names load on first use, so that reading a configuration does not import rerun (
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from crawler.lazy import lazy_face
 
 _FACE = {
     "RunConfig": "config",
@@ -33,8 +32,4 @@ _FACE = {
 
 __all__ = sorted(_FACE)
 
-
-def __getattr__(name: str) -> Any:
-    if name in _FACE:
-        return getattr(importlib.import_module(f"crawler.runs.{_FACE[name]}"), name)
-    raise AttributeError(f"module 'crawler.runs' has no attribute {name!r}")
+__getattr__ = lazy_face(__name__, _FACE)

@@ -1,0 +1,20 @@
+"""Package faces whose names load on first use (PEP 562), so that importing a package for one of its names does
+not import everything behind the others: rerun alone is 0.5 s of every command.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping
+from typing import Any
+
+
+def lazy_face(package: str, modules: Mapping[str, str]) -> Callable[[str], Any]:
+    """A module `__getattr__` for `package` that gives `name` from its sub-module `modules[name]`."""
+
+    def __getattr__(name: str) -> Any:
+        if name in modules:
+            return getattr(importlib.import_module(f"{package}.{modules[name]}"), name)
+        raise AttributeError(f"module {package!r} has no attribute {name!r}")
+
+    return __getattr__
