@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -220,17 +221,28 @@ def _into_their_cells(pid: int) -> bool:
 SLOW_CELLS = ["--grid", "agent=qlearning", "--seeds", "2", "--decisions", "6000", "--eval-interval", "1000", *SMALL]
 
 
-@pytest.mark.slow
-def test_a_killed_worker_is_retried_and_the_table_holds_each_cell_once(tmp_path: Path) -> None:
+def _disturbed_sweep(
+    tmp_path: Path, disturb: Callable[[subprocess.Popen], None], timeout: float
+) -> tuple[int, str, Path]:
+    """SLOW_CELLS swept on 2 workers, disturbed by `disturb(process)` once both are into their cells: the exit
+    code, stderr and the study folder."""
     output = tmp_path / "sweep"
     process = _sweep_process(*SLOW_CELLS, "--jobs", "2", "--output-dir", str(output), cwd=tmp_path)
     try:
         wait_for(lambda: _into_their_cells(process.pid), 120, "two workers into their first cells", process)
-        os.kill(_children(process.pid)[0], signal.SIGKILL)
-        _, stderr = process.communicate(timeout=240)
+        disturb(process)
+        _, stderr = process.communicate(timeout=timeout)
     finally:
         process.kill()
-    assert process.returncode == 0, stderr
+    return process.returncode, stderr, output
+
+
+@pytest.mark.slow
+def test_a_killed_worker_is_retried_and_the_table_holds_each_cell_once(tmp_path: Path) -> None:
+    code, stderr, output = _disturbed_sweep(
+        tmp_path, lambda process: os.kill(_children(process.pid)[0], signal.SIGKILL), timeout=240
+    )
+    assert code == 0, stderr
     assert "a worker died" in stderr and "Traceback" not in stderr
     rows = list(csv.DictReader((output / "results.csv").open()))
     assert sorted(int(row["seed"]) for row in rows) == [0, 1]  # each cell once, none lost
@@ -239,7 +251,7 @@ def test_a_killed_worker_is_retried_and_the_table_holds_each_cell_once(tmp_path:
         SweepSpec({"agent": ["qlearning"]}, [0, 1], 6000, 1000, env_config=SMALL_ENV),
         _table(),
         Backend(),
-        lambda env: float(rows[0]["yardstick_m_per_decision"]),
+        lambda _: float(rows[0]["yardstick_m_per_decision"]),
     )
     by_seed = {int(row["seed"]): row for row in rows}
     for result in reference.results:
@@ -248,15 +260,8 @@ def test_a_killed_worker_is_retried_and_the_table_holds_each_cell_once(tmp_path:
 
 @pytest.mark.slow
 def test_ctrl_c_stops_a_sweep_with_130_and_a_rerun_goes_on(tmp_path: Path) -> None:
-    output = tmp_path / "sweep"
-    process = _sweep_process(*SLOW_CELLS, "--jobs", "2", "--output-dir", str(output), cwd=tmp_path)
-    try:
-        wait_for(lambda: _into_their_cells(process.pid), 120, "two workers into their first cells", process)
-        process.send_signal(signal.SIGINT)
-        _, stderr = process.communicate(timeout=30)
-    finally:
-        process.kill()
-    assert process.returncode == 130, stderr
+    code, stderr, output = _disturbed_sweep(tmp_path, lambda process: process.send_signal(signal.SIGINT), timeout=30)
+    assert code == 130, stderr
     assert "Traceback" not in stderr and "rerun the same command to go on" in stderr
     assert main(["sweep", *SLOW_CELLS, "--jobs", "1", "--output-dir", str(output)]) == 0
     rows = list(csv.DictReader((output / "results.csv").open()))
