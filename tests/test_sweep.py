@@ -20,9 +20,10 @@ from polling import cpu_seconds, descendants, wait_for
 from crawler.cli import main
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
+from crawler.runs import RunConfig
 from crawler.studies.backends import Backend, TaskTimes
 from crawler.studies.sweep import SweepSpec, configurations, read_grid_file, run_sweep
-from crawler.studies.table import ResultsTable
+from crawler.studies.table import ResultsTable, cell_id
 from crawler.studies.tuning import tune
 
 SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)
@@ -379,3 +380,11 @@ def test_each_cell_reports_where_its_time_went() -> None:
         for cell in times.values():
             assert began < cell.began < cell.ended <= cell.received <= cell.kept < time.monotonic()
             assert cell.cpu > 0 and (cell.worker == os.getpid()) == (backend.jobs == 1)
+
+
+def test_cell_ids_are_those_of_earlier_tables() -> None:
+    # Ids computed by b39e36c's code (before RunConfig.env became env_config): a table written then is resumed,
+    # not trained again.
+    assert cell_id(RunConfig(agent="qlearning", decisions=100, seed=0), 0.9, 0.01) == "343dd8700acbe16d"
+    small = RunConfig(agent="qlearning", decisions=100, seed=0, env_config=EnvConfig(arm_buckets=5, hand_buckets=7))
+    assert cell_id(small, 0.9, 0.01) == "53f4010185f5d87f"

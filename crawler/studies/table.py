@@ -64,11 +64,13 @@ def cell_id(config: RunConfig, threshold: float, yardstick: float) -> str:
 
 
 def _changed_fields(instance: Any) -> dict[str, Any]:
+    """The fields not at their defaults, under their file keys (`schema.dump`'s), so a renamed field keeps ids."""
     changed = {}
     for item in dataclasses.fields(instance):
+        key = item.metadata.get("key", item.name)
         value = getattr(instance, item.name)
         if dataclasses.is_dataclass(value):
-            changed[item.name] = _changed_fields(value)
+            changed[key] = _changed_fields(value)
             continue
         if item.default is not dataclasses.MISSING:
             default = item.default
@@ -77,7 +79,7 @@ def _changed_fields(instance: Any) -> dict[str, Any]:
         else:
             default = dataclasses.MISSING  # a required field: always part of the identity
         if value != default:
-            changed[item.name] = value
+            changed[key] = value
     return changed
 
 
