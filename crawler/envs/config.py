@@ -142,7 +142,7 @@ def _mismatches(robot_class: type, names: list[str]) -> list[str]:
     return problems
 
 
-# The fields only the physics robot_class takes; the classic robot_class takes the rest (its bucket grid).
+# The fields only the physics robot takes; the classic robot takes the rest (its bucket grid).
 PHYSICS_FIELDS = ("xml_file", "control_period", "settle_limit", "rest_speed", "friction_scale", "mass_scale")
 CLASSIC_FIELDS = tuple(f.name for f in dataclasses.fields(EnvConfig) if f.name not in (*PHYSICS_FIELDS, "robot"))
 # Every field but the robot and the model file is kept by CrawlerEnv under its own name.

@@ -202,14 +202,21 @@ def cache_lock(path: Path) -> Iterator[None]:
     """Hold the cache entry at `path` for this process: an exclusive `flock` on a lock file beside it, so that two
     processes (xdist workers, two studies) that miss the same key solve it once, the second waiting for the first.
     The kernel releases the lock when the holder exits, even killed; a folder we cannot write is not locked."""
+    descriptor = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         descriptor = os.open(path.with_suffix(".lock"), os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
-    except OSError:
-        yield
-        return
-    try:
         fcntl.flock(descriptor, fcntl.LOCK_EX)
+    except OSError:  # an unwritable folder, or a file system without flock: solve unlocked
+        if descriptor is not None:
+            os.close(descriptor)
+        descriptor = None
+    except BaseException:  # a stop while waiting for the lock
+        if descriptor is not None:
+            os.close(descriptor)
+        raise
+    try:
         yield
     finally:
-        os.close(descriptor)  # releases the lock
+        if descriptor is not None:
+            os.close(descriptor)  # releases the lock

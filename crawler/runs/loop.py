@@ -59,6 +59,12 @@ class TrainingRun:
         self.config = config
         self.optimal_speed = optimal_speed
         self.env = env
+        # The robot whose scales change per block (RunConfig.check: only the physics robot's can), or None.
+        # Asked once: a Protocol check costs about 60 µs, and a block may be one decision.
+        self.scaled_env: ScalableRobot | None = None
+        if config.randomised:
+            assert isinstance(env, ScalableRobot)
+            self.scaled_env = env
         self.eval_env = config.env_config.make()
         self.agent = agent
         self.decision = 0
@@ -169,11 +175,10 @@ class TrainingRun:
     def _randomise(self) -> int:
         """Give the training robot its scales for the block `decision` is in (`crawler.runs.randomise`); the
         first decision of the next block, or -1 when the run is not randomised."""
-        if not self.config.randomised:
+        if self.scaled_env is None:
             return -1
-        assert isinstance(self.env, ScalableRobot)  # RunConfig.check: randomisation needs the physics robot
         block = self.decision // self.config.randomise_block
-        self.env.set_scales(*block_scales(self.config, block))
+        self.scaled_env.set_scales(*block_scales(self.config, block))
         return (block + 1) * self.config.randomise_block
 
     def _complete_chunk(self, observer: RunObserver) -> None:

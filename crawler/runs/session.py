@@ -144,8 +144,9 @@ class FolderObserver(RunObserver):
         self.metrics_rows = 0  # the evaluations metrics.csv holds
 
     def on_start(self, run: TrainingRun) -> None:
-        write_text_atomically(self.folder.metrics_file, run.metrics_csv())
+        # Counted first: if the write fails, the final save appends nothing the file already holds.
         self.metrics_rows = len(run.evaluations)
+        write_text_atomically(self.folder.metrics_file, run.metrics_csv())
 
     def on_chunk(self, first_decision: int, rewards: np.ndarray, poses: np.ndarray) -> None:
         self.folder.write_history_chunk(first_decision, rewards, poses)
@@ -233,12 +234,12 @@ class TrainingSession(RunObserver):
             effective = {"hyperparameters": run.agent.hyperparameters()}
             folder.write_config(config, {"recording_id": str(uuid.uuid4()), "effective": effective})
             run.save_checkpoint(folder.checkpoint_file)
+            return cls(run, folder, **options)
         except BaseException:
             run.close()
             if folder is not None:
                 folder.release()
             raise
-        return cls(run, folder, **options)
 
     @classmethod
     def resume(
@@ -259,12 +260,12 @@ class TrainingSession(RunObserver):
                     "pass --decisions above that to continue it"
                 )
             folder.update_config(config)  # the new total, so a later plain --resume continues to it
+            return cls(run, folder, **options)
         except BaseException:
             if run is not None:
                 run.close()
             folder.release()
             raise
-        return cls(run, folder, **options)
 
     def train(self) -> SessionResult:
         """Train the run to its total or to a stop signal, then close it and let go of the folder."""
