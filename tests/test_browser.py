@@ -85,6 +85,7 @@ def test_the_torso_test_sees_no_torso_in_the_sky_or_the_floor() -> None:
     assert torso_pixels(sky) == torso_pixels(floor) == 0 and torso_pixels(torso) == 100
 
 
+@pytest.mark.slow  # 21 s of software rendering in a fresh clone (2026-12-18)
 @pytest.mark.needs("chromium")
 def test_the_web_viewer_shows_the_replayed_robot(tmp_path: Path) -> None:
     env = EnvConfig(arm_buckets=5, hand_buckets=7)
