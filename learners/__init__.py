@@ -19,6 +19,7 @@ import numpy as np
 
 from learners.base import Agent, InvalidMaskError, LearnerConfigError, NonFiniteRewardError
 from learners.exploration import ExplorationQAgent
+from learners.feature_optimism import FeatureOptimismAgent
 from learners.features import check_features, onehot_features
 from learners.linear import ApproxQAgent, FeatureAgent
 from learners.lspi import LSPIAgent
@@ -29,7 +30,15 @@ from learners.td import TDAgent
 
 AGENTS: dict[str, type[Agent]] = {
     cls.name: cls
-    for cls in (QLearningAgent, ExplorationQAgent, OptimisticModelAgent, ApproxQAgent, LSPIAgent, PolicySearchAgent)
+    for cls in (
+        QLearningAgent,
+        ExplorationQAgent,
+        OptimisticModelAgent,
+        ApproxQAgent,
+        LSPIAgent,
+        PolicySearchAgent,
+        FeatureOptimismAgent,
+    )
 }
 
 
@@ -44,7 +53,12 @@ def hyperparameter_names(agent_class: type[Agent]) -> list[str]:
 
 
 def make_agent(
-    name: str, n_states: int, n_actions: int, features: np.ndarray | None = None, **hyperparameters: Any
+    name: str,
+    n_states: int,
+    n_actions: int,
+    features: np.ndarray | None = None,
+    move_model: np.ndarray | None = None,
+    **hyperparameters: Any,
 ) -> Agent:
     """Build the agent registered as ``name`` in ``AGENTS`` with ``hyperparameters`` (see ``hyperparameter_names``).
 
@@ -68,6 +82,10 @@ def make_agent(
         raise LearnerConfigError(
             f"unknown hyperparameter(s) {', '.join(unknown)} for agent {name!r}; valid: {', '.join(valid)}"
         )
+    if move_model is not None and not agent_class.uses_move_model:
+        raise LearnerConfigError(f"agent {name!r} takes no move model")
+    if agent_class.uses_move_model:
+        return agent_class(n_states, n_actions, features, move_model, **hyperparameters)
     if issubclass(agent_class, FeatureAgent):
         return agent_class(n_states, n_actions, features, **hyperparameters)
     if features is not None:
@@ -140,6 +158,7 @@ __all__ = [
     "ApproxQAgent",
     "ExplorationQAgent",
     "FeatureAgent",
+    "FeatureOptimismAgent",
     "InvalidMaskError",
     "LSPIAgent",
     "LearnerConfigError",

@@ -112,6 +112,8 @@ class Agent(ABC):
     """
 
     name: ClassVar[str] = ""
+    # True for agents built with a task's move model (predicted next states) after their features.
+    uses_move_model: ClassVar[bool] = False
     _array_names: ClassVar[tuple[str, ...]] = ("q", "counts", "legal_masks", "seen_states")
     _scalar_names: ClassVar[tuple[str, ...]] = ("decisions",)
     _hyperparameter_checks: ClassVar[dict[str, Checker]] = {}

@@ -17,11 +17,16 @@ from crawler import schema
 from crawler.envs import N_ACTIONS, CrawlerRobot, EnvConfig
 from crawler.errors import CrawlerError
 from crawler.limits import check_decisions
-from crawler.runs.features import FEATURE_SETS, feature_matrix
+from crawler.runs.features import FEATURE_SETS, feature_matrix, move_model
 
 # The feature agents' features on the crawler (see crawler.runs.features), each the best of those measured for it
 # on seeds 100-101 (README, "Feature agents").
-DEFAULT_FEATURE_SETS = {"approx": "tiles+kinematic", "lspi": "fine_tiles+kinematic", "search": "tiles+kinematic"}
+DEFAULT_FEATURE_SETS = {
+    "approx": "tiles+kinematic",
+    "lspi": "fine_tiles+kinematic",
+    "search": "tiles+kinematic",
+    "linucb": "kinematic",
+}
 DEFAULT_CHECKPOINT_INTERVAL = 1000  # decisions between a session's checkpoints (and one at the end)
 RANDOMISED = ("randomise_friction", "randomise_mass")  # ranges of factors of the robot's scales
 
@@ -208,8 +213,9 @@ def agent_for(env: CrawlerRobot, agent: str, seed: int | None = None, **hyperpar
     if issubclass(agent_class, learners.FeatureAgent):
         hyperparameters.setdefault("feature_set", DEFAULT_FEATURE_SETS.get(agent, "tiles"))
         features = feature_matrix(env, hyperparameters["feature_set"])
+    moves = move_model(env) if agent_class.uses_move_model else None
     try:
-        return learners.make_agent(agent, env.n_states, N_ACTIONS, features, seed=seed, **hyperparameters)
+        return learners.make_agent(agent, env.n_states, N_ACTIONS, features, moves, seed=seed, **hyperparameters)
     except learners.LearnerConfigError as exc:
         raise CrawlerError(str(exc)) from None
 

@@ -75,6 +75,21 @@ def kinematic_features(env: CrawlerRobot) -> np.ndarray:
     return features / np.where(scale > 0, scale, 1.0)
 
 
+def move_model(env: CrawlerRobot) -> np.ndarray:
+    """(n_states, 4) next state of every move, predicted from the bucket grid (an illegal move stays put).
+
+    The agents that plan on it (``learners.Agent.uses_move_model``) use it only for pairs they have not tried.
+    """
+    arm_buckets, hand_buckets = np.divmod(np.arange(env.n_states), env.hand_buckets)
+    return np.array(
+        [
+            [env.state_index(*env.next_buckets(a, h, action)) for action in range(N_ACTIONS)]
+            for a, h in zip(arm_buckets, hand_buckets, strict=True)
+        ],
+        dtype=np.int64,
+    )
+
+
 FEATURE_SETS = {
     "onehot": lambda env: learners.onehot_features(env.n_states, N_ACTIONS),
     "tiles": tile_features,

@@ -1,0 +1,230 @@
+"""Optimism in feature space (LinUCB's confidence bound inside R-max's planning): a ridge model of the reward
+on φ(s, a) predicts every untried pair, an elliptical bonus β·σ(s, a) makes the prediction optimistic where
+the features are unseen, a tried pair's own sample mean replaces the prediction, and the agent plans on that
+model for the long run.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any, ClassVar
+
+import numpy as np
+
+from learners.base import BONUS, DISCOUNT, SCALE, Checker, LearnerConfigError, check_real
+from learners.linear import FeatureAgent, check_label
+from learners.planning import policy_iteration
+
+
+def check_move_model(move_model: object, n_states: int, n_actions: int) -> np.ndarray | None:
+    """``move_model`` as an (n_states, n_actions) int64 array of next states (-1: no prediction), or None."""
+    if move_model is None:
+        return None
+    array = np.asarray(move_model)
+    if array.shape != (n_states, n_actions) or array.dtype.kind not in "iu":
+        raise LearnerConfigError(
+            f"move_model must be an integer array of shape ({n_states}, {n_actions}), got {array.dtype} {array.shape}"
+        )
+    if array.size and (array.min() < -1 or array.max() >= n_states):
+        raise LearnerConfigError(f"move_model must hold next states in [0, {n_states}) or -1 (none predicted)")
+    return array.astype(np.int64)
+
+
+class FeatureOptimismAgent(FeatureAgent):
+    """R-max whose optimism is bounded by what the features already tell: LinUCB rewards, planned ahead.
+
+    The model the agent plans on, per legal pair (s, a):
+
+    - reward: the pair's sample mean once tried; before that the ridge prediction plus its confidence bound,
+      ``min(R_max, φ·θ + beta · R_max · sqrt(φᵀ Λ⁻¹ φ))``, with ``Λ = ridge · I + Σ φ φᵀ`` over the tried
+      pairs (each once) and θ the ridge fit of their sample means (LinUCB, Li et al. 2010; LSVI-UCB, Jin et
+      al. 2020). The bonus is large exactly where the pair's features point in directions no tried pair has
+      covered: the agent is drawn to activate features it has not seen activated.
+    - next state: the one seen once tried (moves are taken as deterministic: the latest seen counts, and
+      ``move_surprises`` counts the times a pair's next state changed); before that ``move_model``'s prediction
+      from the task, else the pair itself, so an unpredictable untried pair is worth its bound forever as in
+      R-max.
+
+    ``act`` is the argmax of the plan's Q (ties at random) at discount ``gamma``, re-planned exactly after every
+    update by policy iteration warm-started from the last plan (``learners.planning``: pointer doubling, O(S·A)
+    memory and time per round). Greedy actions plan on the tried pairs alone, untried ones valued at
+    ``-R_max`` forever, so the exploited gait is one the agent has run, not one it imagines.
+
+    The ridge weights θ are ``weights()``; ``feature_counts`` counts the tried pairs each feature is active in.
+    Memory is O(S·A·d) for the features and O(d²) for Λ⁻¹; an update costs O(S·A·d) when a pair is first
+    tried (a rank-one update of every pair's σ) and O(d²) after.
+
+    Arguments (``features`` and ``move_model`` positional, the rest keyword-only; ``seed`` as for ``Agent``,
+    ``feature_set`` as for ``FeatureAgent``):
+        reward_bound: R_max, an upper bound on the reward of one step, > 0; it caps every optimistic reward and
+            scales the bonus. Default 1.0, right for 0/1 rewards only; set it from the task.
+        gamma: discount in [0, 1) of the plan. Default 0.99: a horizon of 100 decisions, long enough that a
+            gait's cycle is not capped by discounting.
+        beta: width of the confidence bound in units of R_max, >= 0. 0 trusts the ridge prediction outright;
+            large values make every untried pair worth R_max (plain R-max). Default 0.5, measured on the
+            crawler's tuning seeds (docs/learners.md).
+        ridge: the ridge penalty λ of Λ = λ·I + Σ φφᵀ, > 0. Default 1.0: features of order one, so a single
+            tried pair already halves the bound along its own direction.
+    """
+
+    name: ClassVar[str] = "linucb"
+    uses_move_model: ClassVar[bool] = True
+    _array_names: ClassVar[tuple[str, ...]] = (
+        *FeatureAgent._array_names,
+        "reward_sums",
+        "next_states",
+        "predicted_next_states",
+        "inverse_gram",
+        "target_sums",
+        "policy",
+        "exploit_policy",
+    )
+    _scalar_names: ClassVar[tuple[str, ...]] = (*FeatureAgent._scalar_names, "move_surprises")
+    _hyperparameter_checks: ClassVar[dict[str, Checker]] = {
+        "feature_set": check_label,
+        "reward_bound": SCALE,
+        "gamma": DISCOUNT,
+        "beta": BONUS,
+        "ridge": partial(check_real, low=0.0, high=1e12, low_open=True),
+    }
+
+    def __init__(
+        self,
+        n_states: int,
+        n_actions: int,
+        features: np.ndarray | None = None,
+        move_model: np.ndarray | None = None,
+        /,
+        *,
+        seed: int | None = None,
+        feature_set: str = "onehot",
+        reward_bound: float = 1.0,
+        gamma: float = 0.99,
+        beta: float = 0.5,
+        ridge: float = 1.0,
+    ) -> None:
+        predicted = check_move_model(move_model, n_states, n_actions)
+        self._predicted_next_states = (
+            np.full((n_states, n_actions), -1, dtype=np.int64) if predicted is None else predicted
+        )
+        shape = (n_states, n_actions)
+        self._reward_sums = np.zeros(shape, dtype=np.float64)
+        self._next_states = np.full(shape, -1, dtype=np.int64)
+        self._policy = np.zeros(n_states, dtype=np.int64)
+        self._exploit_policy = np.zeros(n_states, dtype=np.int64)
+        self.move_surprises = 0
+        self._features_only = True
+        super().__init__(n_states, n_actions, features, locals(), seed=seed)
+        n_features = self._features.shape[2]
+        self._inverse_gram = np.eye(n_features) / self.ridge
+        self._target_sums = np.zeros(n_features, dtype=np.float64)
+        self._features_only = False
+        self._after_load()
+
+    @classmethod
+    def _build_from_checkpoint(cls, config: dict[str, Any], state: dict[str, Any]) -> FeatureAgent:
+        arrays = state.get("arrays")
+        if not isinstance(arrays, dict) or "features" not in arrays or "predicted_next_states" not in arrays:
+            raise LearnerConfigError("checkpoint lacks the feature matrix or the move model")
+        n_states, n_actions = config.pop("n_states"), config.pop("n_actions")
+        predicted = np.asarray(arrays["predicted_next_states"])
+        return cls(n_states, n_actions, np.asarray(arrays["features"]), predicted, **config)
+
+    def _after_load(self) -> None:
+        super()._after_load()
+        if self._features_only:  # the base constructor's call, before the ridge state exists
+            return
+        # Derived from the checkpointed state: every pair's confidence width and the plan.
+        flat = self._features.reshape(-1, self._features.shape[2])
+        self._widths = np.sqrt(np.maximum(np.einsum("pf,fg,pg->p", flat, self._inverse_gram, flat), 0.0)).reshape(
+            self.n_states, self.n_actions
+        )
+        self._self_loops = np.broadcast_to(np.arange(self.n_states)[:, None], (self.n_states, self.n_actions))
+        self._weights = self._inverse_gram @ self._target_sums
+        self._q_stale = True
+        self._exploit_stale = True
+        self._plan()
+
+    # ----- the model ---------------------------------------------------------------------------
+    def _tried(self) -> np.ndarray:
+        return self._counts > 0
+
+    def optimistic_rewards(self) -> np.ndarray:
+        """(n_states, n_actions) rewards the agent plans on: sample means where tried, else the upper bound."""
+        self._refresh()
+        bound = np.minimum(self._q + self.beta * self.reward_bound * self._widths, self.reward_bound)
+        tried = self._tried()
+        return np.where(tried, self._reward_sums / np.maximum(self._counts, 1), bound)
+
+    def _model_next_states(self, untried_next: np.ndarray) -> np.ndarray:
+        return np.where(self._tried(), self._next_states, untried_next)
+
+    def _plan(self) -> None:
+        predicted = self._predicted_next_states
+        untried_next = np.where(predicted >= 0, predicted, self._self_loops)
+        legal = self._legal_masks != 0
+        q, _, self._policy = policy_iteration(
+            self.optimistic_rewards(), self._model_next_states(untried_next), legal, self.gamma, self._policy
+        )
+        self._plan_q = q
+
+    def _exploit_table(self) -> np.ndarray:
+        if self._exploit_stale:
+            tried = self._tried()
+            rewards = np.where(tried, self._reward_sums / np.maximum(self._counts, 1), -self.reward_bound)
+            q, _, self._exploit_policy = policy_iteration(
+                rewards,
+                self._model_next_states(self._self_loops),
+                self._legal_masks != 0,
+                self.gamma,
+                self._exploit_policy,
+            )
+            self._exploit_q = q
+            self._exploit_stale = False
+        return self._exploit_q
+
+    # ----- Agent hooks --------------------------------------------------------------------------
+    def _choose(self, state: int, legal: np.ndarray) -> int:
+        return self._argmax(self._plan_q[state], legal)
+
+    def _greedy_table(self) -> np.ndarray:
+        return self._exploit_table()
+
+    def q_values(self) -> np.ndarray:
+        """(n_states, n_actions) read-only view of the optimistic plan's Q (what the agent acts on)."""
+        view = self._plan_q.view()
+        view.flags.writeable = False
+        return view
+
+    def _learn(
+        self, state: int, action: int, reward: float, next_state: int, next_legal: np.ndarray | None, terminated: bool
+    ) -> None:
+        phi = self._features[state, action]
+        first = self._counts[state, action] == 0
+        old_mean = 0.0 if first else self._reward_sums[state, action] / self._counts[state, action]
+        if not first and self._next_states[state, action] != next_state:
+            self.move_surprises += 1
+        # A terminated move leads nowhere: modelled as a zero-reward self-loop at the next state is wrong,
+        # so it is kept as a loop on the pair's own state, worth its mean forever (the task here never ends).
+        self._next_states[state, action] = state if terminated else next_state
+        self._counts[state, action] += 1
+        self._reward_sums[state, action] += reward
+        new_mean = self._reward_sums[state, action] / self._counts[state, action]
+        if first:
+            self._feature_counts[self._active[state, action]] += 1
+            # Sherman-Morrison: Λ⁻¹ and every pair's width after adding φφᵀ, without refactorising.
+            direction = self._inverse_gram @ phi
+            scale = 1.0 / (1.0 + float(phi @ direction))
+            self._inverse_gram -= scale * np.outer(direction, direction)
+            projections = self._features @ direction
+            self._widths = np.sqrt(np.maximum(self._widths**2 - scale * projections**2, 0.0))
+        self._target_sums += (new_mean - old_mean) * phi
+        self._weights = self._inverse_gram @ self._target_sums
+        self._q_stale = True
+        self._exploit_stale = True
+        self._plan()
+
+    def exploration_level(self) -> float:
+        """Fraction of legal pairs never tried (states never seen count with all actions)."""
+        legal = self._legal_masks != 0
+        return float((legal & ~self._tried()).sum() / legal.sum())
