@@ -11,7 +11,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import BONUS, DISCOUNT, SCALE, Checker, LearnerConfigError, check_real
+from learners.base import BONUS, DISCOUNT, SCALE, Checker, LearnerConfigError, check_int, check_real
 from learners.linear import FeatureAgent, check_label
 from learners.planning import policy_iteration
 
@@ -37,16 +37,17 @@ class FeatureOptimismAgent(FeatureAgent):
 
     - reward: the pair's sample mean once tried; before that the ridge prediction plus its confidence bound,
       ``min(R_max, φ·θ + beta · R_max · sqrt(φᵀ Λ⁻¹ φ))``, with ``Λ = ridge · I + Σ φ φᵀ`` over the tried
-      pairs (each once) and θ the ridge fit of their sample means (LinUCB, Li et al. 2010; LSVI-UCB, Jin et
-      al. 2020). The bonus is large exactly where the pair's features point in directions no tried pair has
-      covered: the agent is drawn to activate features it has not seen activated.
+      pairs (each once) and θ the ridge fit of their sample means, shrunk towards seeded prior weights θ₀
+      (LinUCB, Li et al. 2010; LSVI-UCB, Jin et al. 2020). The bonus is large exactly where the pair's
+      features point in directions no tried pair has covered: the agent is drawn to activate features it has
+      not seen activated.
     - next state: the one seen once tried (moves are taken as deterministic: the latest seen counts, and
       ``move_surprises`` counts the times a pair's next state changed); before that ``move_model``'s prediction
       from the task, else the pair itself, so an unpredictable untried pair is worth its bound forever as in
       R-max.
 
-    ``act`` is the argmax of the plan's Q (ties at random) at discount ``gamma``, re-planned exactly after every
-    update by policy iteration warm-started from the last plan (``learners.planning``: pointer doubling, O(S·A)
+    ``act`` is the argmax of the plan's Q (ties at random) at discount ``gamma``, re-planned exactly (after a
+    pair's first try, else every ``replan_every`` decisions) by policy iteration warm-started from the last plan (``learners.planning``: pointer doubling, O(S·A)
     memory and time per round). Greedy actions plan on the tried pairs alone, untried ones valued at
     ``-R_max`` forever, so the exploited gait is one the agent has run, not one it imagines.
 
@@ -61,10 +62,17 @@ class FeatureOptimismAgent(FeatureAgent):
         gamma: discount in [0, 1) of the plan. Default 0.99: a horizon of 100 decisions, long enough that a
             gait's cycle is not capped by discounting.
         beta: width of the confidence bound in units of R_max, >= 0. 0 trusts the ridge prediction outright;
-            large values make every untried pair worth R_max (plain R-max). Default 0.5, measured on the
-            crawler's tuning seeds (docs/learners.md).
+            large values make every untried pair worth R_max (plain R-max). Default 0.3, the best of 0.1-1.0
+            on the crawler's tuning seeds 100-105 at 17 x 25 buckets (docs/learners.md).
         ridge: the ridge penalty λ of Λ = λ·I + Σ φφᵀ, > 0. Default 1.0: features of order one, so a single
             tried pair already halves the bound along its own direction.
+        prior_noise: spread of the prior weights θ₀ ~ N(0, (prior_noise · R_max)²) the fit shrinks towards, in
+            units of R_max, >= 0. Default 0.1. The seed draws θ₀ (a randomised prior, Osband et al. 2018): on a
+            deterministic task an agent without one explores the same way whatever its seed, so seeds would
+            measure nothing; with it they sample the agent's first beliefs, which the data then overrides.
+        replan_every: decisions between re-plans when no pair is tried for the first time, >= 1 (a first try
+            always re-plans: the model's shape changed). Default 10: a tried pair's mean moves little per
+            sample, and planning is most of the agent's cost.
     """
 
     name: ClassVar[str] = "linucb"
@@ -76,6 +84,7 @@ class FeatureOptimismAgent(FeatureAgent):
         "predicted_next_states",
         "inverse_gram",
         "target_sums",
+        "prior_weights",
         "policy",
         "exploit_policy",
     )
@@ -86,6 +95,8 @@ class FeatureOptimismAgent(FeatureAgent):
         "gamma": DISCOUNT,
         "beta": BONUS,
         "ridge": partial(check_real, low=0.0, high=1e12, low_open=True),
+        "prior_noise": BONUS,
+        "replan_every": partial(check_int, low=1),
     }
 
     def __init__(
@@ -100,8 +111,10 @@ class FeatureOptimismAgent(FeatureAgent):
         feature_set: str = "onehot",
         reward_bound: float = 1.0,
         gamma: float = 0.99,
-        beta: float = 0.5,
+        beta: float = 0.3,
         ridge: float = 1.0,
+        prior_noise: float = 0.1,
+        replan_every: int = 10,
     ) -> None:
         predicted = check_move_model(move_model, n_states, n_actions)
         self._predicted_next_states = (
@@ -118,6 +131,8 @@ class FeatureOptimismAgent(FeatureAgent):
         n_features = self._features.shape[2]
         self._inverse_gram = np.eye(n_features) / self.ridge
         self._target_sums = np.zeros(n_features, dtype=np.float64)
+        # The seed draws the agent's prior belief: the ridge shrinks towards these weights, not towards 0.
+        self._prior_weights = self.rng.normal(0.0, self.prior_noise * self.reward_bound, n_features)
         self._features_only = False
         self._after_load()
 
@@ -140,10 +155,14 @@ class FeatureOptimismAgent(FeatureAgent):
             self.n_states, self.n_actions
         )
         self._self_loops = np.broadcast_to(np.arange(self.n_states)[:, None], (self.n_states, self.n_actions))
-        self._weights = self._inverse_gram @ self._target_sums
+        self._weights = self._fit()
         self._q_stale = True
         self._exploit_stale = True
         self._plan()
+
+    def _fit(self) -> np.ndarray:
+        """θ = Λ⁻¹ (Σ φ·mean + ridge · θ₀): the ridge fit of the tried pairs' means, shrunk towards the prior."""
+        return self._inverse_gram @ (self._target_sums + self.ridge * self._prior_weights)
 
     # ----- the model ---------------------------------------------------------------------------
     def _tried(self) -> np.ndarray:
@@ -219,10 +238,11 @@ class FeatureOptimismAgent(FeatureAgent):
             projections = self._features @ direction
             self._widths = np.sqrt(np.maximum(self._widths**2 - scale * projections**2, 0.0))
         self._target_sums += (new_mean - old_mean) * phi
-        self._weights = self._inverse_gram @ self._target_sums
+        self._weights = self._fit()
         self._q_stale = True
         self._exploit_stale = True
-        self._plan()
+        if first or (self.decisions + 1) % self.replan_every == 0:
+            self._plan()
 
     def exploration_level(self) -> float:
         """Fraction of legal pairs never tried (states never seen count with all actions)."""

@@ -25,7 +25,7 @@ DEFAULT_FEATURE_SETS = {
     "approx": "tiles+kinematic",
     "lspi": "fine_tiles+kinematic",
     "search": "tiles+kinematic",
-    "linucb": "kinematic",
+    "linucb": "action_kinematic+coarse_tiles",
 }
 DEFAULT_CHECKPOINT_INTERVAL = 1000  # decisions between a session's checkpoints (and one at the end)
 RANDOMISED = ("randomise_friction", "randomise_mass")  # ranges of factors of the robot's scales

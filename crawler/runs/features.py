@@ -16,6 +16,7 @@ from crawler.errors import CrawlerError
 TILINGS = 8
 TILES = 4
 FINE_TILES = 8
+COARSE_TILINGS = 2  # "coarse_tiles": few tilings, few features, for agents whose cost grows with their number
 
 
 def tile_features(env: CrawlerRobot, tilings: int = TILINGS, tiles: int = TILES) -> np.ndarray:
@@ -75,6 +76,19 @@ def kinematic_features(env: CrawlerRobot) -> np.ndarray:
     return features / np.where(scale > 0, scale, 1.0)
 
 
+def action_kinematic_features(env: CrawlerRobot) -> np.ndarray:
+    """(n_states, 4, 4 · 8) the kinematic features in one block per action, zero elsewhere: each action gets
+    its own weights. A lift of the hand and a pull move the tip alike but not the body, and one weight per
+    feature for all four moves cannot tell them apart; four can.
+    """
+    kinematic = kinematic_features(env)
+    n_features = kinematic.shape[2]
+    features = np.zeros((env.n_states, N_ACTIONS, N_ACTIONS * n_features))
+    for action in range(N_ACTIONS):
+        features[:, action, action * n_features : (action + 1) * n_features] = kinematic[:, action]
+    return features
+
+
 def move_model(env: CrawlerRobot) -> np.ndarray:
     """(n_states, 4) next state of every move, predicted from the bucket grid (an illegal move stays put).
 
@@ -94,7 +108,9 @@ FEATURE_SETS = {
     "onehot": lambda env: learners.onehot_features(env.n_states, N_ACTIONS),
     "tiles": tile_features,
     "fine_tiles": lambda env: tile_features(env, tiles=FINE_TILES),
+    "coarse_tiles": lambda env: tile_features(env, tilings=COARSE_TILINGS),
     "kinematic": kinematic_features,
+    "action_kinematic": action_kinematic_features,
 }
 
 

@@ -1,0 +1,120 @@
+"""The deterministic planner (pointer doubling, policy iteration) and linucb, the agent optimistic in feature space:
+its bound is wide exactly where features are unseen, a tried pair's own mean replaces the prediction, it plans on
+the task's move model, and good features let it find the best cycle trying fewer pairs than plain R-max."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from learners import FeatureOptimismAgent, LearnerConfigError, make_agent
+from learners.planning import doubling_rounds, policy_iteration, policy_values
+
+
+def _random_model(rng: np.random.Generator, n_states: int, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
+    return rng.normal(size=(n_states, n_actions)), rng.integers(0, n_states, size=(n_states, n_actions))
+
+
+@pytest.mark.parametrize("gamma", [0.0, 0.5, 0.9, 0.99])
+def test_pointer_doubling_sums_the_discounted_rewards_along_the_graph(gamma: float) -> None:
+    rng = np.random.default_rng(0)
+    successors = rng.integers(0, 30, size=30)
+    rewards = rng.normal(size=30)
+    values = policy_values(successors, rewards, gamma, doubling_rounds(gamma))
+    # Brute force: follow each state's path for as long as the discount leaves anything.
+    expected = np.zeros(30)
+    state, factor = np.arange(30), 1.0
+    for _ in range(5000):
+        expected += factor * rewards[state]
+        state, factor = successors[state], factor * gamma
+    np.testing.assert_allclose(values, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_policy_iteration_finds_the_value_iteration_optimum() -> None:
+    rng = np.random.default_rng(1)
+    rewards, next_states = _random_model(rng, 40, 4)
+    legal = rng.random((40, 4)) < 0.8
+    legal[np.arange(40), rng.integers(0, 4, 40)] = True
+    gamma = 0.95
+    q, values, policy = policy_iteration(rewards, next_states, legal, gamma, np.zeros(40, dtype=np.int64))
+    v = np.zeros(40)
+    for _ in range(2000):
+        v = np.where(legal, rewards + gamma * v[next_states], -np.inf).max(axis=1)
+    np.testing.assert_allclose(values, v, rtol=1e-9, atol=1e-9)
+    assert legal[np.arange(40), policy].all()
+    np.testing.assert_allclose(q[np.arange(40), policy], values)
+
+
+def _ring_task(n_states: int = 24) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A ring of states, action 0 forward, 1 back, 2 stay; reward linear in 3 features, best = go forward."""
+    moves = np.stack(
+        [(np.arange(n_states) + 1) % n_states, (np.arange(n_states) - 1) % n_states, np.arange(n_states)], 1
+    )
+    features = np.zeros((n_states, 3, 3))
+    features[:, 0, 0] = 1.0  # forward
+    features[:, 1, 1] = 1.0  # back
+    features[:, 2, 2] = 1.0  # stay
+    rewards = features @ np.array([1.0, -1.0, 0.2])
+    return moves, features, rewards
+
+
+def _run(agent, moves: np.ndarray, rewards: np.ndarray, decisions: int) -> int:
+    state, mask = 0, np.ones(3, dtype=np.int8)
+    for _ in range(decisions):
+        action = agent.act(state, mask)
+        agent.update(state, action, float(rewards[state, action]), int(moves[state, action]), mask)
+        state = int(moves[state, action])
+    return int((agent.visit_counts() > 0).sum())
+
+
+def test_features_let_it_skip_the_pairs_they_already_predict() -> None:
+    moves, features, rewards = _ring_task()
+    general = FeatureOptimismAgent(24, 3, features, moves, seed=0, feature_set="ring", reward_bound=1.0, beta=0.5)
+    tabular = FeatureOptimismAgent(24, 3, None, moves, seed=0, reward_bound=1.0, beta=2.0)  # one-hot: plain R-max
+    tried_general = _run(general, moves, rewards, 200)
+    tried_tabular = _run(tabular, moves, rewards, 200)
+    masks = np.ones((24, 3), dtype=np.int8)
+    assert (general.greedy_policy(masks) == 0).all()  # the best cycle: always forward
+    # Three feature directions, each learnt from one try: the ring's back and stay moves are never needed.
+    assert tried_general <= 30 < tried_tabular
+    # Forward is fitted from its tries; back, whose bound never beat forward's, was never tried at all.
+    assert general.weights()[0] == pytest.approx(1.0, abs=0.1)
+    assert general.visit_counts()[:, 1].sum() == 0
+
+
+def test_the_bound_is_wide_exactly_where_features_are_unseen() -> None:
+    moves, features, _ = _ring_task()
+    agent = FeatureOptimismAgent(24, 3, features, moves, seed=0, feature_set="ring", reward_bound=1.0, beta=0.5)
+    agent.act(0, np.ones(3, dtype=np.int8))
+    agent.update(0, 0, 1.0, 1, np.ones(3, dtype=np.int8))
+    widths = agent._widths
+    assert np.all(widths[:, 0] < widths[:, 1]) and np.allclose(widths[:, 1], widths[:, 2])
+    # The tried pair plans on its own sample; an untried forward pair on the prediction plus its bound.
+    optimistic = agent.optimistic_rewards()
+    assert optimistic[0, 0] == 1.0
+    assert optimistic[5, 0] == pytest.approx(min(1.0, float(agent.weights()[0]) + 0.5 * widths[5, 0]))
+
+
+def test_the_seed_draws_the_prior_and_nothing_else_differs() -> None:
+    moves, features, _ = _ring_task()
+    a, b = (FeatureOptimismAgent(24, 3, features, moves, seed=s, feature_set="ring") for s in (1, 2))
+    assert not np.array_equal(a.weights(), b.weights())
+    flat = FeatureOptimismAgent(24, 3, features, moves, seed=1, feature_set="ring", prior_noise=0.0)
+    assert not flat.weights().any()
+
+
+def test_move_model_is_checked_and_only_for_agents_that_plan_on_it() -> None:
+    with pytest.raises(LearnerConfigError, match="move_model must be an integer array of shape"):
+        FeatureOptimismAgent(4, 2, None, np.zeros((4, 3), dtype=np.int64))
+    with pytest.raises(LearnerConfigError, match=r"next states in \[0, 4\)"):
+        FeatureOptimismAgent(4, 2, None, np.full((4, 2), 7))
+    with pytest.raises(LearnerConfigError, match="takes no move model"):
+        make_agent("rmax", 4, 2, None, np.zeros((4, 2), dtype=np.int64))
+    agent = make_agent("linucb", 4, 2, None, np.zeros((4, 2), dtype=np.int64))
+    restored = FeatureOptimismAgent.from_state_dict(agent.state_dict())
+    np.testing.assert_array_equal(restored._predicted_next_states, 0)
+
+
+def test_without_a_move_model_an_untried_pair_is_its_bound_forever() -> None:
+    agent = FeatureOptimismAgent(3, 2, None, None, seed=0, reward_bound=1.0, gamma=0.9, beta=10.0, prior_noise=0.0)
+    np.testing.assert_allclose(agent.q_values(), 1.0 / (1.0 - 0.9))
