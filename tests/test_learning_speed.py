@@ -22,6 +22,8 @@ pytestmark = pytest.mark.slow
 
 SEEDS = list(range(10))
 MODEL_FREE_SEEDS = list(range(6))  # 10,000 decisions each: the suite's largest cost
+LINUCB_SEEDS = list(range(6))
+LINUCB_FINE_DECISIONS = 2500
 
 
 @pytest.fixture(scope="module")
@@ -30,9 +32,17 @@ def yardstick() -> float:
     return yardstick_of(EnvConfig())
 
 
-def _compare(folder: Path, agents: list[str], seeds: list[int], decisions: int, yardstick: float) -> Comparison:
+def _compare(
+    folder: Path,
+    agents: list[str],
+    seeds: list[int],
+    decisions: int,
+    yardstick: float,
+    eval_interval: int = 100,
+    env_config: EnvConfig | None = None,
+) -> Comparison:
     """agents × seeds as `crawler compare` runs them: a sweep whose only axis is the agent, on 2 workers."""
-    spec = SweepSpec({"agent": agents}, seeds, decisions)
+    spec = SweepSpec({"agent": agents}, seeds, decisions, eval_interval, env_config=env_config or EnvConfig())
     return run_sweep(spec, ResultsTable(folder / "results.csv"), Backend("local", 2), lambda _: yardstick).comparison()
 
 
@@ -44,6 +54,27 @@ def rmax(yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparis
 @pytest.fixture(scope="module")
 def model_free(yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparison:
     return _compare(tmp_path_factory.mktemp("model_free"), ["explore", "qlearning"], MODEL_FREE_SEEDS, 10000, yardstick)
+
+
+FINE = EnvConfig(arm_buckets=17, hand_buckets=25)
+
+
+@pytest.fixture(scope="module")
+def fine_yardstick() -> float:
+    # Measured: 4.757 mm per decision (a 20-move 3 x 7 stroke found by the local search). Solved once per suite:
+    # test_yardstick.py solves the same robot, and the session's oracle cache is shared by every worker.
+    return yardstick_of(FINE)
+
+
+@pytest.fixture(scope="module")
+def linucb(yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparison:
+    return _compare(tmp_path_factory.mktemp("linucb"), ["linucb"], LINUCB_SEEDS, 800, yardstick, eval_interval=25)
+
+
+@pytest.fixture(scope="module")
+def linucb_fine(fine_yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparison:
+    folder = tmp_path_factory.mktemp("linucb_fine")
+    return _compare(folder, ["linucb"], LINUCB_SEEDS, LINUCB_FINE_DECISIONS, fine_yardstick, 50, FINE)
 
 
 def _per_seed(comparison: Comparison, agent: str, field: str) -> np.ndarray:
@@ -98,3 +129,20 @@ def test_exploration_pays_off(rmax: Comparison, model_free: Comparison, yardstic
     for agent in ("explore", "qlearning"):
         stable = np.nan_to_num(_per_seed(model_free, agent, "decisions_to_stable"), nan=10000)
         assert np.median(rmax_stable) * 5 < np.median(stable), agent
+
+
+def test_linucb_is_stable_at_90_percent_within_a_few_hundred_decisions(linucb: Comparison) -> None:
+    # Measured (seeds 0-5, 800 decisions, evaluated every 25): stable at 90 % from 175-300, median 275, 6 of 6;
+    # final 100 % on every seed. Held out (seeds 200-219, 2,000 decisions): median 250, 20/20. Limit: 2x the median.
+    stable = _per_seed(linucb, "linucb", "decisions_to_stable")
+    assert np.isfinite(stable).sum() >= 5
+    assert np.nanmedian(stable) <= 550
+    assert np.median(_per_seed(linucb, "linucb", "final_fraction")) >= 0.9
+
+
+def test_linucb_learns_the_fine_grid(linucb_fine: Comparison) -> None:
+    # Measured at 17 x 25 (seeds 0-5, 2,500 decisions, evaluated every 50): stable at 90 % from 900-1,500, median
+    # 1,125, 6 of 6; final 93-100 %. Held out (seeds 200-219, 4,000 decisions): median 1,150, 18/20. Limit: 2x the median.
+    stable = np.nan_to_num(_per_seed(linucb_fine, "linucb", "decisions_to_stable"), nan=LINUCB_FINE_DECISIONS)
+    assert (stable < LINUCB_FINE_DECISIONS).sum() >= 5
+    assert np.median(stable) <= 2250
