@@ -142,7 +142,8 @@ def test_linucb_is_stable_at_90_percent_within_a_few_hundred_decisions(linucb: C
 
 def test_linucb_learns_the_fine_grid(linucb_fine: Comparison) -> None:
     # Measured at 17 x 25 (seeds 0-5, 2,500 decisions, evaluated every 50): stable at 90 % from 900-1,500, median
-    # 1,125, 6 of 6; final 93-100 %. Held out (seeds 200-219, 4,000 decisions): median 1,150, 18/20. Limit: 2x the median.
+    # 1,125, 6 of 6; final 93-100 %. Held out (seeds 200-219, 4,000 decisions): median 1,150, 18/20.
+    # Limit: 2x the median.
     stable = np.nan_to_num(_per_seed(linucb_fine, "linucb", "decisions_to_stable"), nan=LINUCB_FINE_DECISIONS)
     assert (stable < LINUCB_FINE_DECISIONS).sum() >= 5
     assert np.median(stable) <= 2250
