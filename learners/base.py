@@ -116,6 +116,8 @@ class Agent(ABC):
     uses_move_model: ClassVar[bool] = False
     _array_names: ClassVar[tuple[str, ...]] = ("q", "counts", "legal_masks", "seen_states")
     _scalar_names: ClassVar[tuple[str, ...]] = ("decisions",)
+    # Arrays of ``_array_names`` whose length (first axis) varies with what was learnt; the subclass checks them.
+    _variable_length_arrays: ClassVar[frozenset[str]] = frozenset()
     _hyperparameter_checks: ClassVar[dict[str, Checker]] = {}
 
     def __init__(self, n_states: int, n_actions: int, *, seed: int | None = None) -> None:
@@ -327,7 +329,11 @@ class Agent(ABC):
         for key in self._array_names:
             current = getattr(self, "_" + key)
             array = np.asarray(arrays[key])
-            if array.shape != current.shape:
+            if key in self._variable_length_arrays:  # a sparse table: its length is what was seen
+                if array.shape[1:] != current.shape[1:] or array.ndim != current.ndim:
+                    expected = ("n", *current.shape[1:])
+                    raise LearnerConfigError(f"checkpoint array {key!r} has shape {array.shape}, expected {expected}")
+            elif array.shape != current.shape:
                 raise LearnerConfigError(f"checkpoint array {key!r} has shape {array.shape}, expected {current.shape}")
             if not np.can_cast(array.dtype, current.dtype, casting="same_kind"):
                 raise LearnerConfigError(f"checkpoint array {key!r} has dtype {array.dtype}, expected {current.dtype}")
@@ -375,19 +381,6 @@ class Agent(ABC):
                 raise LearnerConfigError(f"checkpoint array {key!r} holds counts outside [0, {MAX_COUNT:.0e}]")
         elif array.dtype.kind == "f" and np.abs(array).max() > MAX_TABLE_VALUE:
             raise LearnerConfigError(f"checkpoint array {key!r} holds values beyond ±{MAX_TABLE_VALUE:g}")
-
-    @staticmethod
-    def _check_transition_counts(state: Any, exact: bool) -> None:
-        """A model-keeping agent's checkpoint: N(s,a) equals (``exact``) or is at least the sum over s' of
-        N(s,a,s'); run before anything is loaded."""
-        arrays = state.get("arrays") if isinstance(state, dict) else None
-        if isinstance(arrays, dict) and {"counts", "transition_counts"} <= set(arrays):
-            counts, transitions = np.asarray(arrays["counts"]), np.asarray(arrays["transition_counts"])
-            if transitions.ndim != 3 or transitions.shape[:2] != counts.shape:
-                raise LearnerConfigError("checkpoint counts and transition counts do not add up")
-            sums = transitions.sum(axis=2)
-            if (sums != counts).any() if exact else (sums > counts).any():
-                raise LearnerConfigError("checkpoint counts and transition counts do not add up")
 
     def _after_load(self) -> None:  # noqa: B027 - optional hook, deliberately empty here
         """Hook to rebuild derived (not checkpointed) data after ``load_state_dict``."""

@@ -1,5 +1,6 @@
-"""Least-squares policy iteration over features: LSTD-Q on every sample so far (kept as counts), solved in
-pair space through the feature kernel, with greedy improvement and an optional optimistic prior.
+"""Least-squares policy iteration over features: LSTD-Q on every sample so far (kept as counts, next states
+sparsely), solved in pair space through the feature kernel or in feature space, whichever is smaller, with
+greedy improvement and an optional optimistic prior.
 """
 
 from __future__ import annotations
@@ -9,17 +10,24 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import DISCOUNT, SCALE, Checker, LearnerConfigError, check_int, check_real
+from learners.base import DISCOUNT, SCALE, Checker, check_int, check_real
 from learners.exploration import check_bonus_scale, resolve_bonus_scale
 from learners.linear import FeatureAgent, check_label
-from learners.model_based import MAX_MODEL_ENTRIES
+from learners.transitions import TRANSITION_ARRAYS, SparseTransitions
+
+# Sums of outer products of sparse feature rows are scattered in chunks of about this many (row, column) terms
+# (~50 MB of temporaries); rows that are more than a quarter nonzero on average go to BLAS instead, in blocks
+# of this many entries (~16 MB).
+OUTER_TERMS_PER_CHUNK = 400_000
+DENSE_BLOCK_ENTRIES = 2_000_000
 
 
-class LSPIAgent(FeatureAgent):
+class LSPIAgent(SparseTransitions, FeatureAgent):
     """Least-squares policy iteration: LSTD-Q on every sample so far, then greedy improvement.
 
-    The samples are kept as counts (N(s,a), the reward sums, N(s,a,s')), so memory does not grow with the
-    run. Every ``refit_every`` decisions the weights solve
+    The samples are kept as counts (N(s,a), the reward sums, and N(s,a,s') sparsely: one entry per transition
+    seen, ``learners.transitions``), so memory does not grow with the run. Every ``refit_every`` decisions the
+    weights solve
 
         (Σ N(s,a) φ(φ - γ φ'_π)ᵀ + prior · Σ_unseen (1 - γ) φφᵀ + ridge · I) w = Σ φ R(s,a) + prior · Σ_unseen φ R_max
 
@@ -32,8 +40,10 @@ class LSPIAgent(FeatureAgent):
     recomputed when asked for after the samples changed, and keep to tried pairs wherever a state has one:
     the fit extrapolates to untried pairs, and on 17 x 25 buckets (seeds 100-101) a greedy policy that
     trusted that guess stalled at 3 % of the optimum where this one ran at 41 %; 9 x 13 was unchanged.
-    ``q_values`` returns the Q the agent acts on (without the acting bonus). Each solve is in pair space
-    (``lstd_weights``), so its cost does not grow with the number of features.
+    ``q_values`` returns the Q the agent acts on (without the acting bonus). Each solve (``lstd_weights``) is in
+    pair space, through the kernel Φ Φᵀ, while there are no more (state, action) pairs than features (its cost
+    then does not grow with the features; the crawler's default grids), else in feature space, built from the
+    nonzero entries of φ. Either way memory is at most that of the features, O(S·A·d): never S·A·S.
 
     Arguments (``features`` positional, the rest keyword-only; ``seed`` as for ``Agent``, ``feature_set`` as
     for ``FeatureAgent``):
@@ -58,7 +68,7 @@ class LSPIAgent(FeatureAgent):
     _array_names: ClassVar[tuple[str, ...]] = (
         *FeatureAgent._array_names,
         "reward_sums",
-        "transition_counts",
+        *TRANSITION_ARRAYS,
         "exploit_weights",
     )
     # The exploiting solve is warm-started from its last weights, so both are checkpointed: a resumed run
@@ -92,16 +102,9 @@ class LSPIAgent(FeatureAgent):
         refit_every: int = 10,
         policy_rounds: int = 3,
     ) -> None:
-        pairs = n_states * n_actions if isinstance(n_states, int) and isinstance(n_actions, int) else 0
-        entries = max(pairs * n_states, pairs * pairs)  # the transition counts and the pair kernel
-        if entries > MAX_MODEL_ENTRIES:
-            raise LearnerConfigError(
-                f"n_states={n_states}, n_actions={n_actions} needs {entries:,} entries for its transition counts "
-                f"and pair kernel, more than the dense limit {MAX_MODEL_ENTRIES:,}; use fewer states (coarser buckets)"
-            )
         super().__init__(n_states, n_actions, features, locals(), seed=seed)
         self._reward_sums = np.zeros((self.n_states, self.n_actions), dtype=np.float64)
-        self._transition_counts = np.zeros((self.n_states, self.n_actions, self.n_states), dtype=np.int64)
+        self._reset_transitions()
         self._exploit_weights = np.zeros_like(self._weights)
         self._solve()
 
@@ -109,10 +112,11 @@ class LSPIAgent(FeatureAgent):
         return resolve_bonus_scale(checked, 12)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """As `FeatureAgent.load_state_dict`, and N(s,a) must be at least the sum over s' of N(s,a,s') (terminated
-        transitions have no next state)."""
-        self._check_transition_counts(state, exact=False)
+        """As `FeatureAgent.load_state_dict`, and the sparse counts must be well formed, with N(s,a) at least the
+        sum over s' of N(s,a,s') (terminated transitions have no next state)."""
+        self._check_transitions(state, exact=False)
         super().load_state_dict(state)
+        self._index_transitions()
 
     def lstd_system(self, policy: np.ndarray, prior: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(A, b) of LSTD-Q for ``policy`` (one action per state) on the samples so far: w = A⁻¹ b.
@@ -121,12 +125,50 @@ class LSPIAgent(FeatureAgent):
         """
         weight, targets = self._sample_weights(prior)
         n_features = self._features.shape[2]
-        phi = self._features.reshape(-1, n_features)
-        # φ'_π of each pair, summed over its observed next states: N(s,a,s') @ φ(s', π(s')).
-        next_phi = self._transition_counts.reshape(-1, self.n_states) @ self._features[np.arange(self.n_states), policy]
-        a_matrix = phi.T @ (weight[:, None] * phi - self.gamma * next_phi)
+        active = np.flatnonzero(weight > 0)
+        # Σ w φφᵀ over the pairs with a sample, minus γ Σ N(s,a,s') φ(s,a) φ(s', π(s'))ᵀ over the entries seen.
+        a_matrix = self._outer_sum(active, active, weight[active])
+        pairs, next_states, counts = self.transition_entries()
+        next_pairs = next_states * self.n_actions + policy[next_states]
+        a_matrix -= self.gamma * self._outer_sum(pairs, next_pairs, counts.astype(np.float64))
         a_matrix[np.diag_indices(n_features)] += self.ridge
-        return a_matrix, phi.T @ targets
+        return a_matrix, self._features.reshape(-1, n_features).T @ targets
+
+    def _outer_sum(self, left: np.ndarray, right: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """Σ_i weights[i] φ(left[i]) φ(right[i])ᵀ over flat pair indices, from φ's nonzero entries alone (the
+        crawler's tiles have a few per pair), scattered in chunks so the terms never all sit in memory."""
+        n_features = self._features.shape[2]
+        if self._dense_rows:
+            flat = self._features.reshape(-1, n_features)
+            block = max(1, DENSE_BLOCK_ENTRIES // n_features)
+            product = np.zeros((n_features, n_features))
+            for start in range(0, left.size, block):
+                rows = slice(start, start + block)
+                product += flat[left[rows]].T @ (weights[rows, None] * flat[right[rows]])
+            return product
+        total = np.zeros(n_features * n_features)
+        lengths = self._row_lengths[left] * self._row_lengths[right]
+        ends = np.cumsum(lengths)
+        start = 0
+        while start < left.size:
+            stop = max(start + 1, int(np.searchsorted(ends, ends[start] - lengths[start] + OUTER_TERMS_PER_CHUNK)))
+            rows, values = self._row_products(left[start:stop], right[start:stop], weights[start:stop])
+            total += np.bincount(rows, weights=values, minlength=total.size)
+            start = stop
+        return total.reshape(n_features, n_features)
+
+    def _row_products(self, left: np.ndarray, right: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(flat d x d index, value) of every product of a nonzero of φ(left[i]) with one of φ(right[i])."""
+        starts, lengths = self._row_starts, self._row_lengths
+        # Term t of pair i: the k-th nonzero of the left row with the m-th of the right one, t = k · len(right) + m.
+        per_pair = lengths[left] * lengths[right]
+        pair = np.repeat(np.arange(left.size), per_pair)
+        term = np.arange(pair.size) - np.repeat(np.cumsum(per_pair) - per_pair, per_pair)
+        k, m = np.divmod(term, lengths[right][pair])
+        first, second = starts[left][pair] + k, starts[right][pair] + m
+        n_features = self._features.shape[2]
+        index = self._nonzero_columns[first] * n_features + self._nonzero_columns[second]
+        return index, weights[pair] * self._nonzero_values[first] * self._nonzero_values[second]
 
     def _sample_weights(self, prior: float | None) -> tuple[np.ndarray, np.ndarray]:
         """Per flat pair: the weight of its φφᵀ term (visits, plus (1 - γ) · prior for a never-tried legal pair)
@@ -149,32 +191,50 @@ class LSPIAgent(FeatureAgent):
         return q - (float(np.ptp(q)) + 1.0) * untried if untried.any() else q
 
     def lstd_weights(self, policy: np.ndarray, prior: float | None = None) -> np.ndarray:
-        """The LSTD-Q weights for ``policy``: A⁻¹ b of ``lstd_system``, solved in pair space.
+        """The LSTD-Q weights for ``policy``: A⁻¹ b of ``lstd_system``, solved in the smaller of two spaces.
 
         With A = Φᵀ C + λI and b = Φᵀ r̃ (C the sample-weighted φ - γ φ'_π rows), the push-through identity
         gives w = Φᵀ (C Φᵀ + λI)⁻¹ r̃: a system over the (state, action) pairs with a sample or a virtual
         one, through the kernel K = Φ Φᵀ, whatever the number of features. Pairs with neither have x = 0.
+        With more pairs than features, A w = b itself is the smaller system, and is solved instead.
         """
         weight, targets = self._sample_weights(prior)
         active = np.flatnonzero(weight > 0)
         n_features = self._features.shape[2]
         if active.size == 0:
             return np.zeros(n_features)
-        next_pairs = np.arange(self.n_states) * self.n_actions + policy  # (s', π(s')) as flat pair indices
-        transitions = self._transition_counts.reshape(-1, self.n_states)[active]
+        if self._kernel is None:
+            system, vector = self.lstd_system(policy, prior)
+            return self._solve_system(system, vector)
+        # Σ_s' N(s,a,s') K[(s', π(s')), active] for each pair with an entry, gathered from the sparse counts.
+        pairs, next_states, counts = self.transition_entries()
+        next_kernel = counts[:, None] * self._kernel[np.ix_(next_states * self.n_actions + policy[next_states], active)]
         system = weight[active, None] * self._kernel[np.ix_(active, active)]
-        system -= self.gamma * (transitions @ self._kernel[np.ix_(next_pairs, active)])
+        if pairs.size:
+            starts = np.flatnonzero(np.diff(pairs, prepend=-1))
+            rows = np.searchsorted(active, pairs[starts])  # a pair with an entry has a sample, so is active
+            system[rows] -= self.gamma * np.add.reduceat(next_kernel, starts, axis=0)
         system[np.diag_indices(active.size)] += self.ridge
+        return self._features.reshape(-1, n_features)[active].T @ self._solve_system(system, targets[active])
+
+    @staticmethod
+    def _solve_system(system: np.ndarray, vector: np.ndarray) -> np.ndarray:
         try:
-            dual = np.linalg.solve(system, targets[active])
+            return np.linalg.solve(system, vector)
         except np.linalg.LinAlgError:
-            dual = np.linalg.lstsq(system, targets[active], rcond=None)[0]
-        return self._features.reshape(-1, n_features)[active].T @ dual
+            return np.linalg.lstsq(system, vector, rcond=None)[0]
 
     def _after_load(self) -> None:
         super()._after_load()
         flat = self._features.reshape(self.n_states * self.n_actions, -1)
-        self._kernel = flat @ flat.T  # derived from the features, not checkpointed
+        # Derived from the features, not checkpointed: the kernel while it is no larger than the features
+        # (pairs <= features), and φ's nonzero entries row by row, for the feature-space sums.
+        self._kernel = flat @ flat.T if flat.shape[0] <= flat.shape[1] else None
+        rows, self._nonzero_columns = np.nonzero(flat)
+        self._nonzero_values = flat[rows, self._nonzero_columns]
+        self._row_lengths = np.bincount(rows, minlength=flat.shape[0])
+        self._row_starts = np.cumsum(self._row_lengths) - self._row_lengths
+        self._dense_rows = rows.size > 0.25 * flat.size
 
     def _policy_iteration(self, weights: np.ndarray, prior: float, supported: bool = False) -> np.ndarray:
         """Up to ``policy_rounds`` LSTD-Q solves, each for the policy greedy in the last weights."""
@@ -212,7 +272,7 @@ class LSPIAgent(FeatureAgent):
         self._count_features(state, action)
         self._reward_sums[state, action] += reward
         if not terminated:  # a terminal next state bootstraps nothing: it adds no φ' term
-            self._transition_counts[state, action, next_state] += 1
+            self._count_transition(state * self.n_actions + action, next_state)
         self.exploit_stale = True
         if (self.decisions + 1) % self.refit_every == 0:
             self._solve()

@@ -11,21 +11,16 @@ from typing import Any, ClassVar
 import numpy as np
 
 from learners.base import BONUS, DISCOUNT, SCALE, Agent, Checker, LearnerConfigError, check_int
-
-# Dense (S, A, S + 1) tables; above this many entries (two such arrays of 8 bytes each, ~160 MB)
-# a sparse model would be needed, so refuse rather than exhaust memory.
-MAX_MODEL_ENTRIES = 10_000_000
-# Policy iteration usually stops after a handful of rounds when warm-started; this only bounds
-# pathological cycling caused by rounding.
-MAX_POLICY_ROUNDS = 100
+from learners.planning import policy_iteration, row_max, sparse_policy_iteration
+from learners.transitions import TERMINAL, TRANSITION_ARRAYS, SparseTransitions
 
 
-class OptimisticModelAgent(Agent):
+class OptimisticModelAgent(SparseTransitions, Agent):
     """R-max / MBIE-EB on an empirical model, planned by warm-started policy iteration.
 
-    The agent counts N(s,a), the reward sum and N(s,a,s') (plus a virtual terminal state for
-    ``terminated`` transitions, whose value is 0). A pair is *known* after ``known_visits`` visits.
-    The optimistic plan values
+    The agent counts N(s,a), the reward sum and N(s,a,s') (a terminated transition's next state is a virtual
+    terminal state, worth 0), the last sparsely (``learners.transitions``: one entry per (s, a, s') seen). A pair
+    is *known* after ``known_visits`` visits. The optimistic plan values
 
     - unknown pairs as ``R_max / (1 - gamma)`` with ``R_max = reward_bound`` (R_max every step forever);
     - known pairs as ``r_hat + bonus_beta / sqrt(N) + gamma * sum_s' p_hat(s'|s,a) V(s')``,
@@ -35,18 +30,18 @@ class OptimisticModelAgent(Agent):
     plan (ties at random): R-max explores only through optimism, with no epsilon.
 
     Planning cost: when a pair becomes known, or every ``replan_every`` decisions, the plan is solved
-    exactly by policy iteration warm-started from the previous policy (a few linear solves of size S);
-    every other update does one cheap value-iteration sweep warm-started from the previous values,
-    which is all a stochastic model needs between replans.
+    exactly by policy iteration warm-started from the previous policy (``learners.planning``); every other
+    update does one cheap value-iteration sweep warm-started from the previous values, which is all a
+    stochastic model needs between replans. While every known pair has one next state (a deterministic task)
+    a policy is evaluated by pointer doubling; once some pair has several, the states whose move is stochastic
+    get a linear solve of their own (dense up to 1,024 of them, iterative beyond). Memory and time per round
+    are O(S·A) plus the entries seen: no S x S matrix.
 
     ``greedy_action`` / ``greedy_policy`` exploit what is known: they use a separate plan on the same
     model without the bonus and with unknown pairs valued *pessimistically* at ``-R_max / (1 - gamma)``,
     so a greedy policy keeps to learnt behaviour instead of heading for unexplored pairs. It is
     recomputed lazily, only when asked for after the model changed. ``q_values`` returns the
     optimistic plan (what the agent acts on).
-
-    The model is dense: memory grows as S * A * S; more than 10 million entries is refused (a few
-    thousand states with 4 actions). Planning cost per replan grows as S**3.
 
     Arguments (keyword-only; ``seed`` as for ``Agent``):
         reward_bound: R_max, an upper bound on the reward of one step, > 0. Default 1.0, right for
@@ -66,7 +61,7 @@ class OptimisticModelAgent(Agent):
     _array_names: ClassVar[tuple[str, ...]] = (
         *Agent._array_names,
         "reward_sums",
-        "transition_counts",
+        *TRANSITION_ARRAYS,
         "values",
         "policy",
         "exploit_q",
@@ -95,17 +90,10 @@ class OptimisticModelAgent(Agent):
         replan_every: int = 100,
     ) -> None:
         super().__init__(n_states, n_actions, seed=seed)
-        entries = self.n_states * self.n_actions * (self.n_states + 1)
-        if entries > MAX_MODEL_ENTRIES:
-            raise LearnerConfigError(
-                f"n_states={self.n_states}, n_actions={self.n_actions} needs {entries:,} model entries, more "
-                f"than the dense limit {MAX_MODEL_ENTRIES:,}; use fewer states (coarser buckets)"
-            )
         self._set_hyperparameters(locals())
         shape = (self.n_states, self.n_actions)
         self._reward_sums = np.zeros(shape, dtype=np.float64)
-        # Last column: the virtual terminal state reached by terminated transitions.
-        self._transition_counts = np.zeros((*shape, self.n_states + 1), dtype=np.int64)
+        self._reset_transitions()
         self._q.fill(self.optimistic_value)
         self._values = np.full(self.n_states, self.optimistic_value)
         self._policy = np.zeros(self.n_states, dtype=np.int64)
@@ -127,16 +115,15 @@ class OptimisticModelAgent(Agent):
         return self.reward_bound / (1.0 - self.gamma)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """As `Agent.load_state_dict`, and the model's counts must add up: N(s,a) = sum over s' of N(s,a,s')."""
-        self._check_transition_counts(state, exact=True)
+        """As `Agent.load_state_dict`, and the sparse counts must be well formed and add up: N(s,a) = sum over
+        s' of N(s,a,s')."""
+        self._check_transitions(state, exact=True)
         super().load_state_dict(state)
 
     def _after_load(self) -> None:
-        # The empirical model is derived from the counts; it is rebuilt, not checkpointed.
-        visited = np.maximum(self._counts, 1)
-        self._p_hat = self._transition_counts / visited[:, :, None]
-        self._r_hat = self._reward_sums / visited
-        self._identity = np.eye(self.n_states)
+        # The empirical rewards and the counts' lookup keys are derived, not checkpointed.
+        self._r_hat = self._reward_sums / np.maximum(self._counts, 1)
+        self._index_transitions()
 
     # ----- planning -----------------------------------------------------------------------------
     def _known(self) -> np.ndarray:
@@ -147,43 +134,80 @@ class OptimisticModelAgent(Agent):
             return self._r_hat + self.bonus_beta / np.sqrt(np.maximum(self._counts, 1))
         return self._r_hat
 
+    def _known_outcomes(self, known: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(pairs, next states, probabilities) of the known pairs' entries, terminal ones included."""
+        pairs, next_states, counts = self._transition_pairs, self._transition_next_states, self._transition_counts
+        kept = known.reshape(-1)[pairs]
+        pairs, next_states = pairs[kept], next_states[kept]
+        return pairs, next_states, counts[kept] / self._counts.reshape(-1)[pairs]
+
     def _backup(self, values: np.ndarray, rewards: np.ndarray, known: np.ndarray, unknown_value: float) -> np.ndarray:
-        continuation = self._p_hat[:, :, :-1] @ values  # the terminal column has value 0
+        pairs, next_states, probabilities = self._known_outcomes(known)
+        going_on = next_states != TERMINAL  # the terminal state is worth 0
+        continuation = np.bincount(
+            pairs[going_on],
+            weights=probabilities[going_on] * values[next_states[going_on]],
+            minlength=self.n_states * self.n_actions,
+        ).reshape(self.n_states, self.n_actions)
         return np.where(known, rewards + self.gamma * continuation, unknown_value)
 
     def _state_values(self, q: np.ndarray) -> np.ndarray:
-        return np.where(self._legal_masks != 0, q, -np.inf).max(axis=1)
+        return row_max(np.where(self._legal_masks != 0, q, -np.inf))
 
     def _policy_iteration(
-        self, policy: np.ndarray, unknown_value: float, with_bonus: bool
+        self, policy: np.ndarray, values: np.ndarray, unknown_value: float, with_bonus: bool
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Exact plan (Q, V, policy) with unknown pairs worth ``unknown_value``, from ``policy``."""
-        states = np.arange(self.n_states)
+        """Exact plan (Q, V, policy) with unknown pairs worth ``unknown_value``, from ``policy`` (and ``values``)."""
         legal = self._legal_masks != 0
         known = self._known()
         rewards = self._known_rewards(with_bonus)
-        policy = policy.copy()
-        illegal = ~legal[states, policy]
-        policy[illegal] = np.argmax(legal[illegal], axis=1)
-        tolerance = 1e-9 * max(1.0, abs(unknown_value))
-        for _ in range(MAX_POLICY_ROUNDS):
-            known_here = known[states, policy]
-            # An unknown pair is an absorbing state worth unknown_value: a zero row in P_pi.
-            transitions = self._p_hat[states, policy, :-1] * known_here[:, None]
-            targets = np.where(known_here, rewards[states, policy], unknown_value)
-            values = np.linalg.solve(self._identity - self.gamma * transitions, targets)
-            q = self._backup(values, rewards, known, unknown_value)
-            masked = np.where(legal, q, -np.inf)
-            # Switch only on a clear improvement, so ties and rounding cannot make it cycle.
-            better = q[states, policy] < masked.max(axis=1) - tolerance
-            if not better.any():
-                break
-            policy = np.where(better, masked.argmax(axis=1), policy)
+        pairs, next_states, probabilities = self._known_outcomes(known)
+        if pairs.size == np.count_nonzero(known):  # one entry per known pair: a deterministic model
+            q, policy = self._deterministic_plan(policy, rewards, known, pairs, next_states, unknown_value)
+        else:  # an unknown pair has no outcome: it is worth its reward, unknown_value, alone
+            going_on = next_states != TERMINAL
+            q, _, policy = sparse_policy_iteration(
+                np.where(known, rewards, unknown_value),
+                pairs[going_on],
+                next_states[going_on],
+                probabilities[going_on],
+                legal,
+                self.gamma,
+                policy,
+                values,
+            )
+        q = np.where(known, q, unknown_value)  # exactly, whatever the rounding of the plan
         return q, self._state_values(q), policy
+
+    def _deterministic_plan(
+        self,
+        policy: np.ndarray,
+        rewards: np.ndarray,
+        known: np.ndarray,
+        pairs: np.ndarray,
+        next_states: np.ndarray,
+        unknown_value: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(Q, policy) by `policy_iteration` on the model plus two virtual states: the terminal one (reward 0
+        forever) and an unknown one, where every unknown pair leads, earning ``unknown_value * (1 - gamma)``
+        at every step, so that an unknown pair is worth ``unknown_value``."""
+        terminal, unknown = self.n_states, self.n_states + 1
+        unknown_reward = unknown_value * (1.0 - self.gamma)
+        successors = np.full((self.n_states + 2, self.n_actions), unknown, dtype=np.int64)
+        successors[terminal] = terminal
+        successors[: self.n_states].reshape(-1)[pairs] = np.where(next_states == TERMINAL, terminal, next_states)
+        model_rewards = np.empty((self.n_states + 2, self.n_actions))
+        model_rewards[: self.n_states] = np.where(known, rewards, unknown_reward)
+        model_rewards[terminal], model_rewards[unknown] = 0.0, unknown_reward
+        legal = np.zeros((self.n_states + 2, self.n_actions), dtype=bool)
+        legal[: self.n_states] = self._legal_masks != 0
+        legal[self.n_states :, 0] = True  # the virtual states' one move
+        q, _, policy = policy_iteration(model_rewards, successors, legal, self.gamma, np.concatenate([policy, [0, 0]]))
+        return q[: self.n_states], policy[: self.n_states]
 
     def _replan(self) -> None:
         self._q, self._values, self._policy = self._policy_iteration(
-            self._policy, self.optimistic_value, with_bonus=True
+            self._policy, self._values, self.optimistic_value, with_bonus=True
         )
 
     def _sweep(self) -> None:
@@ -197,7 +221,7 @@ class OptimisticModelAgent(Agent):
     def _greedy_table(self) -> np.ndarray:
         if self.exploit_stale:
             self._exploit_q, self._exploit_values, self._exploit_policy = self._policy_iteration(
-                self._exploit_policy, -self.optimistic_value, with_bonus=False
+                self._exploit_policy, self._exploit_values, -self.optimistic_value, with_bonus=False
             )
             self.exploit_stale = False
         return self._exploit_q
@@ -205,12 +229,10 @@ class OptimisticModelAgent(Agent):
     def _learn(
         self, state: int, action: int, reward: float, next_state: int, next_legal: np.ndarray | None, terminated: bool
     ) -> None:
-        column = self.n_states if terminated else next_state
         self._counts[state, action] += 1
         self._reward_sums[state, action] += reward
-        self._transition_counts[state, action, column] += 1
+        self._count_transition(state * self.n_actions + action, TERMINAL if terminated else next_state)
         count = int(self._counts[state, action])
-        self._p_hat[state, action] = self._transition_counts[state, action] / count
         self._r_hat[state, action] = self._reward_sums[state, action] / count
         self.exploit_stale = True
         if count == self.known_visits or (self.decisions + 1) % self.replan_every == 0:

@@ -399,8 +399,6 @@ def test_error_messages_say_what_to_change() -> None:
         make_agent("dqn", 4, 2)
     with pytest.raises(LearnerConfigError, match="n_states"):
         QLearningAgent(0, 2)
-    with pytest.raises(LearnerConfigError, match="dense limit"):
-        OptimisticModelAgent(5_000, 4)
 
 
 def test_default_k_is_on_the_q_value_scale() -> None:

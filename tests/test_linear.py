@@ -21,6 +21,7 @@ from learners import (
     make_agent,
     onehot_features,
 )
+from learners.transitions import TERMINAL
 
 
 def _lake() -> gym.Env:
@@ -55,8 +56,14 @@ def test_onehot_lspi_plans_like_rmax() -> None:
     # Feed rmax the transitions lspi saw, through its counts: compare the plans on the same model.
     rmax._counts[:] = lspi._counts
     rmax._reward_sums[:] = lspi._reward_sums
-    rmax._transition_counts[:, :, :16] = lspi._transition_counts
-    rmax._transition_counts[:, :, 16] = lspi._counts - lspi._transition_counts.sum(axis=2)
+    pairs, next_states, counts = lspi.transition_entries()  # lspi keeps no entry for a terminated transition
+    ended = lspi._counts.reshape(-1) - np.bincount(pairs, weights=counts, minlength=64).astype(np.int64)
+    ends = np.flatnonzero(ended)
+    pairs, counts = np.concatenate([pairs, ends]), np.concatenate([counts, ended[ends]])
+    next_states = np.concatenate([next_states, np.full(ends.size, TERMINAL)])
+    order = np.lexsort((next_states, pairs))
+    rmax._transition_pairs, rmax._transition_next_states = pairs[order], next_states[order]
+    rmax._transition_counts = counts[order]
     rmax._legal_masks[:] = lspi._legal_masks
     rmax._after_load()
     rmax._replan()
@@ -139,7 +146,10 @@ def test_lstd_q_matches_its_fixed_point_with_discounting() -> None:
     design = phi.reshape(-1, n_features)
     counts = agent.visit_counts().reshape(-1).astype(float)
     rewards = agent._reward_sums.reshape(-1) / np.maximum(counts, 1)
-    next_phi = agent._transition_counts.reshape(-1, n_states) @ phi[np.arange(n_states), policy]
+    pairs, next_states, transition_counts = agent.transition_entries()
+    transitions = np.zeros((n_states * n_actions, n_states))
+    np.add.at(transitions, (pairs, next_states), transition_counts)
+    next_phi = transitions @ phi[np.arange(n_states), policy]
     next_phi /= np.maximum(counts, 1)[:, None]
     # Weighted projection of the Bellman backup onto the features, with the visit counts as weights.
     backup = rewards + 0.8 * next_phi @ weights
