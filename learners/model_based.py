@@ -163,7 +163,7 @@ class OptimisticModelAgent(SparseTransitions, Agent):
         rewards = self._known_rewards(with_bonus)
         pairs, next_states, probabilities = self._known_outcomes(known)
         if pairs.size == np.count_nonzero(known):  # one entry per known pair: a deterministic model
-            q, policy = self._deterministic_plan(policy, rewards, known, pairs, next_states, unknown_value)
+            q, policy = self._deterministic_plan(policy, values, rewards, known, pairs, next_states, unknown_value)
         else:  # an unknown pair has no outcome: it is worth its reward, unknown_value, alone
             going_on = next_states != TERMINAL
             q, _, policy = sparse_policy_iteration(
@@ -182,6 +182,7 @@ class OptimisticModelAgent(SparseTransitions, Agent):
     def _deterministic_plan(
         self,
         policy: np.ndarray,
+        values: np.ndarray,
         rewards: np.ndarray,
         known: np.ndarray,
         pairs: np.ndarray,
@@ -190,7 +191,8 @@ class OptimisticModelAgent(SparseTransitions, Agent):
     ) -> tuple[np.ndarray, np.ndarray]:
         """(Q, policy) by `policy_iteration` on the model plus two virtual states: the terminal one (reward 0
         forever) and an unknown one, where every unknown pair leads, earning ``unknown_value * (1 - gamma)``
-        at every step, so that an unknown pair is worth ``unknown_value``."""
+        at every step, so that an unknown pair is worth ``unknown_value``; ``values`` (the last plan's) warm-start
+        it with ``policy``."""
         terminal, unknown = self.n_states, self.n_states + 1
         unknown_reward = unknown_value * (1.0 - self.gamma)
         successors = np.full((self.n_states + 2, self.n_actions), unknown, dtype=np.int64)
@@ -202,7 +204,14 @@ class OptimisticModelAgent(SparseTransitions, Agent):
         legal = np.zeros((self.n_states + 2, self.n_actions), dtype=bool)
         legal[: self.n_states] = self._legal_masks != 0
         legal[self.n_states :, 0] = True  # the virtual states' one move
-        q, _, policy = policy_iteration(model_rewards, successors, legal, self.gamma, np.concatenate([policy, [0, 0]]))
+        q, _, policy = policy_iteration(
+            model_rewards,
+            successors,
+            legal,
+            self.gamma,
+            np.concatenate([policy, [0, 0]]),
+            np.concatenate([values, [0.0, unknown_value]]),
+        )
         return q[: self.n_states], policy[: self.n_states]
 
     def _replan(self) -> None:

@@ -62,12 +62,15 @@ def policy_iteration(
     legal: np.ndarray,
     gamma: float,
     policy: np.ndarray,
+    values: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The optimal (Q, V, policy) of the deterministic model ``rewards``, ``next_states`` (both (S, A)).
 
     ``legal`` (S, A) booleans says which actions each state allows (at least one each); ``policy`` (S,) is the
     warm start. A pair whose next state is itself with reward r is worth ``r / (1 - gamma)``: that is how a
-    caller values a pair it knows nothing about (R-max's "R_max forever").
+    caller values a pair it knows nothing about (R-max's "R_max forever"). ``values`` (S,), if given (say the
+    last plan's), first improve ``policy`` greedily by one backup: after a small change of the model that greedy
+    policy is often optimal already, and one evaluation confirms it where two would be needed from ``policy``.
     """
     states = np.arange(rewards.shape[0])
     rounds = doubling_rounds(gamma)
@@ -75,15 +78,18 @@ def policy_iteration(
     illegal = ~legal[states, policy]
     policy[illegal] = np.argmax(legal[illegal], axis=1)
     tolerance = SWITCH_RTOL * max(1.0, float(np.abs(rewards).max(initial=0.0)) / max(1e-12, 1.0 - gamma))
+    evaluated = values is None  # whether ``values`` are the current policy's own
     for _ in range(MAX_ROUNDS):
-        values = policy_values(next_states[states, policy], rewards[states, policy], gamma, rounds)
+        if evaluated:
+            values = policy_values(next_states[states, policy], rewards[states, policy], gamma, rounds)
         q = rewards + gamma * values[next_states]
         masked = np.where(legal, q, -np.inf)
         best = row_max(masked)
         better = q[states, policy] < best - tolerance
-        if not better.any():
+        if evaluated and not better.any():
             break
         policy = np.where(better, masked.argmax(axis=1), policy)
+        evaluated = True
     return q, best, policy
 
 
