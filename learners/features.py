@@ -9,7 +9,7 @@ import numpy as np
 
 from learners.base import LearnerConfigError
 
-# A dense feature matrix above this many entries (8 bytes each, ~160 MB) is refused, as rmax's dense model is.
+# A dense feature matrix above this many entries (8 bytes each, ~160 MB) is refused.
 MAX_FEATURE_ENTRIES = 20_000_000
 # Feature values beyond this are refused: a normalised feature is of order 1, and the squared norms the
 # updates divide by must stay far from overflow.

@@ -80,7 +80,7 @@ def measure_variant(
         try:
             env, _ = prepare(dataclasses.replace(config, env_config=env_config))
             env.close()
-        except CrawlerError as refusal:  # e.g. rmax's dense model of a 33 × 49 grid
+        except CrawlerError as refusal:  # e.g. lspi's feature matrix of a 65 × 97 grid
             outcomes.append(AgentOutcome(agent, refused=str(refusal)))
             continue
         outcomes.append(AgentOutcome(agent))
