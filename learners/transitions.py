@@ -84,7 +84,8 @@ class SparseTransitions:
             raise LearnerConfigError(f"checkpoint transition next states must be in [{TERMINAL}, {self.n_states})")
         if counts.min() < 1:
             raise LearnerConfigError("checkpoint transition counts must be >= 1 (entries never seen are not stored)")
-        keys = pairs.astype(np.int64) * (self.n_states + 1) + next_states.astype(np.int64) + 1
+        pairs = pairs.astype(np.int64)  # in range, so exact
+        keys = pairs * (self.n_states + 1) + next_states.astype(np.int64) + 1
         if (np.diff(keys) <= 0).any():
             raise LearnerConfigError("checkpoint transition entries must be sorted by (pair, next state), no repeats")
         flat = visits.reshape(-1)
@@ -93,6 +94,6 @@ class SparseTransitions:
         if (rough > 2.0 * np.maximum(flat.astype(np.float64), 1.0)).any():
             raise LearnerConfigError("checkpoint counts and transition counts do not add up")
         sums = np.zeros(n_pairs, dtype=np.int64)
-        np.add.at(sums, pairs.astype(np.int64), counts.astype(np.int64))
+        np.add.at(sums, pairs, counts.astype(np.int64))
         if (sums != flat).any() if exact else (sums > flat).any():
             raise LearnerConfigError("checkpoint counts and transition counts do not add up")
