@@ -15,6 +15,10 @@ from learners.base import BONUS, DISCOUNT, SCALE, Checker, LearnerConfigError, c
 from learners.linear import FeatureAgent, check_label
 from learners.planning import policy_iteration
 
+# Features count as sparse, and products go through their nonzero entries, when no pair has more than a
+# 1 / SPARSE_SHARE of them nonzero (the default set has at most 10 of 232).
+SPARSE_SHARE = 4
+
 
 def check_move_model(move_model: object, n_states: int, n_actions: int) -> np.ndarray | None:
     """``move_model`` as an (n_states, n_actions) int64 array of next states (-1: no prediction), or None."""
@@ -47,9 +51,10 @@ class FeatureOptimismAgent(FeatureAgent):
       R-max.
 
     ``act`` is the argmax of the plan's Q (ties at random) at discount ``gamma``, re-planned exactly (after a
-    pair's first try, else every ``replan_every`` decisions) by policy iteration warm-started from the last plan (``learners.planning``: pointer doubling, O(S·A)
-    memory and time per round). Greedy actions plan on the tried pairs alone, untried ones valued at
-    ``-R_max`` forever, so the exploited gait is one the agent has run, not one it imagines.
+    pair's first try, else every ``replan_every`` decisions) by policy iteration warm-started from the last
+    plan (``learners.planning``: pointer doubling, O(S·A) memory and time per round). Greedy actions plan on
+    the tried pairs alone, untried ones valued at ``-R_max`` forever, so the exploited gait is one the agent has
+    run, not one it imagines.
 
     The ridge weights θ are ``weights()``; ``feature_counts`` counts the tried pairs each feature is active in.
     Memory is O(S·A·d) for the features and O(d²) for Λ⁻¹; an update costs O(S·A·d) when a pair is first
@@ -86,6 +91,7 @@ class FeatureOptimismAgent(FeatureAgent):
         "target_sums",
         "prior_weights",
         "policy",
+        "plan_values",
         "exploit_policy",
     )
     _scalar_names: ClassVar[tuple[str, ...]] = (*FeatureAgent._scalar_names, "move_surprises")
@@ -124,6 +130,7 @@ class FeatureOptimismAgent(FeatureAgent):
         self._reward_sums = np.zeros(shape, dtype=np.float64)
         self._next_states = np.full(shape, -1, dtype=np.int64)
         self._policy = np.zeros(n_states, dtype=np.int64)
+        self._plan_values = np.zeros(n_states, dtype=np.float64)  # the last plan's V: the next one's warm start
         self._exploit_policy = np.zeros(n_states, dtype=np.int64)
         self.move_surprises = 0
         self._features_only = True
@@ -149,20 +156,38 @@ class FeatureOptimismAgent(FeatureAgent):
         super()._after_load()
         if self._features_only:  # the base constructor's call, before the ridge state exists
             return
-        # Derived from the checkpointed state: every pair's confidence width and the plan.
+        # Derived from the checkpointed state: the features' nonzero entries, every pair's width and the plan.
         flat = self._features.reshape(-1, self._features.shape[2])
-        self._widths = np.sqrt(np.maximum(np.einsum("pf,fg,pg->p", flat, self._inverse_gram, flat), 0.0)).reshape(
-            self.n_states, self.n_actions
-        )
+        per_pair = int((flat != 0).sum(axis=1).max())
+        self._sparse = per_pair * SPARSE_SHARE <= flat.shape[1]
+        if self._sparse:  # each pair's nonzero features, padded with zeros to a common count
+            order = np.argsort(flat == 0, axis=1, kind="stable")[:, :per_pair]
+            self._nonzero_index = order
+            self._nonzero_value = np.take_along_axis(flat, order, axis=1)
+        variances = ((flat @ self._inverse_gram) * flat).sum(axis=1)
+        self._widths = np.sqrt(np.maximum(variances, 0.0)).reshape(self.n_states, self.n_actions)
         self._self_loops = np.broadcast_to(np.arange(self.n_states)[:, None], (self.n_states, self.n_actions))
         self._weights = self._fit()
         self._q_stale = True
         self._exploit_stale = True
-        self._plan()
+        self._plan(warm=self.decisions > 0)  # a fresh agent has no plan to start from; a loaded one has its last
 
     def _fit(self) -> np.ndarray:
         """θ = Λ⁻¹ (Σ φ·mean + ridge · θ₀): the ridge fit of the tried pairs' means, shrunk towards the prior."""
         return self._inverse_gram @ (self._target_sums + self.ridge * self._prior_weights)
+
+    def _project(self, vector: np.ndarray) -> np.ndarray:
+        """φ(s, a) · vector for every pair, (n_states, n_actions): through the nonzero entries when features are
+        sparse (tiles and per-action blocks have a few per pair), which is most of an update's cost otherwise."""
+        if self._sparse:
+            flat = (self._nonzero_value * vector[self._nonzero_index]).sum(axis=1)
+            return flat.reshape(self.n_states, self.n_actions)
+        return self._features @ vector
+
+    def _refresh(self) -> None:
+        if self._q_stale:
+            self._q = self._project(self._weights)
+            self._q_stale = False
 
     # ----- the model ---------------------------------------------------------------------------
     def _tried(self) -> np.ndarray:
@@ -178,14 +203,15 @@ class FeatureOptimismAgent(FeatureAgent):
     def _model_next_states(self, untried_next: np.ndarray) -> np.ndarray:
         return np.where(self._tried(), self._next_states, untried_next)
 
-    def _plan(self) -> None:
+    def _plan(self, warm: bool = True) -> None:
         predicted = self._predicted_next_states
         untried_next = np.where(predicted >= 0, predicted, self._self_loops)
         legal = self._legal_masks != 0
-        q, _, self._policy = policy_iteration(
-            self.optimistic_rewards(), self._model_next_states(untried_next), legal, self.gamma, self._policy
+        rewards, next_states = self.optimistic_rewards(), self._model_next_states(untried_next)
+        q, values, self._policy = policy_iteration(
+            rewards, next_states, legal, self.gamma, self._policy, self._plan_values if warm else None
         )
-        self._plan_q = q
+        self._plan_q, self._plan_values = q, values
 
     def _exploit_table(self) -> np.ndarray:
         if self._exploit_stale:
@@ -235,7 +261,7 @@ class FeatureOptimismAgent(FeatureAgent):
             direction = self._inverse_gram @ phi
             scale = 1.0 / (1.0 + float(phi @ direction))
             self._inverse_gram -= scale * np.outer(direction, direction)
-            projections = self._features @ direction
+            projections = self._project(direction)
             self._widths = np.sqrt(np.maximum(self._widths**2 - scale * projections**2, 0.0))
         self._target_sums += (new_mean - old_mean) * phi
         self._weights = self._fit()

@@ -20,7 +20,16 @@ def add_parser(commands: Any) -> None:
     )
     parser.add_argument("--rounds", type=flags.count(1), default=3, help="timed rounds, best kept (default 3)")
     parser.add_argument("--seed", type=flags.count(0), default=0, help="seed of the random actions (default 0)")
-    parser.add_argument("--agents", action="store_true", help="also measure each agent alone (act + update)")
+    parser.add_argument(
+        "--agents",
+        nargs="?",
+        const="all",
+        default=None,
+        type=flags.text,
+        metavar="AGENTS",
+        help="also measure each agent alone (act + update) and its share of env.step's time; optionally only "
+        "these, comma-separated",
+    )
     parser.add_argument(
         "--recording", action="store_true", help="also measure what the rerun recording adds to training time"
     )
@@ -85,8 +94,13 @@ def run(args: argparse.Namespace) -> int:
     if args.sweep is not None:
         return sweep_scaling(args)
     env_config = flags.env_config(args)
+    agents = list(learners.AGENTS) if args.agents in (None, "all") else args.agents.split(",")
+    unknown = [agent for agent in agents if agent not in learners.AGENTS]
+    if unknown:
+        raise CrawlerError(f"unknown agent(s) {', '.join(unknown)}; choose from {', '.join(learners.AGENTS)}")
     if env_config.check_robot() == "physics":
         result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **env_config.arguments())
+        rate = result.env_decisions_per_second
         steps = result.physics_steps / result.decisions
         print(f"{result.decisions} decisions, {steps:.1f} physics steps per decision (best of {args.rounds} rounds)")
         print(f"  env.step         : {result.env_decisions_per_second:8.0f} decisions/s")
@@ -98,9 +112,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"  env.step         : {rate:8.0f} decisions/s  (no physics: a table lookup per move)")
     if args.agents:
         print(f"agents alone (act + update, no physics), {args.decisions} decisions on the bucket graph:")
-        for agent in learners.AGENTS:
+        for agent in agents:
             speed = measure_agent_throughput(agent, args.decisions, args.seed, env_config=env_config)
-            print(f"  {agent:<10}: {speed:8.0f} decisions/s")
+            print(f"  {agent:<10}: {speed:8.0f} decisions/s, {rate / speed:6.1%} of an env.step")
     if args.recording:
         for agent in ("qlearning", "rmax"):
             cost = measure_recording_overhead(args.decisions, agent, rounds=args.rounds, env_config=env_config)

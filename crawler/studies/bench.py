@@ -24,10 +24,14 @@ from crawler.envs import N_ACTIONS, CrawlerEnv, EnvConfig
 from crawler.errors import CrawlerError
 from crawler.record import LiveView, free_port
 from crawler.runs import RunConfig, agent_for, one_blas_thread, start_session
+from crawler.runs.features import move_model
 from crawler.stopping import Stopped
 
-# The spread of the agent benchmark's random rewards, per unit of distance: about one move's reward.
+# The spread of the agent benchmark's random rewards, per unit of distance: about one move's reward. On fine grids
+# it is capped at a fifth of the robot's bound on one move (AGENT_BENCH_BOUND_SHARE), so rewards stay under the
+# bound the optimistic agents explore against, as real ones do.
 REWARD_SCALE = {"m": 0.01, "px": 3.0}
+AGENT_BENCH_BOUND_SHARE = 0.2
 
 
 @dataclass(frozen=True)
@@ -165,13 +169,10 @@ def measure_agent_throughput(
     env_config = env_config or EnvConfig()
     env = env_config.make()
     rng = np.random.default_rng(seed)
-    rewards = rng.normal(0.0, REWARD_SCALE[env_config.unit], size=(env.n_states, N_ACTIONS))
-    next_state = np.array(
-        [
-            [env.state_index(*env.next_buckets(*env.buckets(s), a)) for a in range(N_ACTIONS)]
-            for s in range(env.n_states)
-        ]
-    )
+    spread = min(REWARD_SCALE[env_config.unit], AGENT_BENCH_BOUND_SHARE * env.max_step_reward)
+    bound = env.max_step_reward
+    rewards = np.clip(rng.normal(0.0, spread, size=(env.n_states, N_ACTIONS)), -bound, bound)
+    next_state = move_model(env)
     masks = env.action_masks
     learner = agent_for(env, agent, seed)
     state = env.state_index(*env.middle_buckets)
