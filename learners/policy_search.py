@@ -1,84 +1,125 @@
-"""Hill-climbing policy search over the weights of a linear Q-function: a short approximate Q-learning phase,
-then perturb a few weights, run the greedy policy they give, keep the change if it earned more and revert it
-if not. Every decision spent evaluating is a decision of the agent, so its cost compares with any learner's.
+"""Hill-climbing policy search over gaits: a short approximate Q-learning phase, then the greedy policy's loop is
+perturbed (shift it, lengthen or shorten a stroke, swap or insert moves; several at once at a local optimum),
+each candidate is run on the task for whole loops, and kept if it earned more. Every decision spent evaluating
+is a decision of the agent, so its cost compares with any learner's.
 """
 
 from __future__ import annotations
 
 from functools import partial
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import Checker, check_int, check_real
+from learners.base import MAX_TABLE_VALUE, Checker, LearnerConfigError, check_int
+from learners.cycles import (
+    Edit,
+    apply_edit,
+    canonical,
+    coarse_edits,
+    cycle_key,
+    doubling_steps,
+    fine_edits,
+    inverse_actions,
+    longest_line,
+    random_fine_edit,
+    reach_policy,
+    walk,
+)
+from learners.feature_optimism import check_move_model
 from learners.linear import ApproxQAgent, FeatureAgent
+
+# The score of a candidate whose window never completed (it could not be reached or followed).
+FAILED = -MAX_TABLE_VALUE
 
 
 class PolicySearchAgent(ApproxQAgent):
-    """Approximate Q-learning for ``learn_decisions``, then hill climbing on its weights by executed reward.
+    """Approximate Q-learning for ``learn_decisions``, then hill climbing on its greedy gait by executed reward.
 
-    After the learning phase the agent acts greedily on candidate weights, one window of decisions each, and
-    scores a window by its mean reward over whole loops of the policy. A window starts where the last one
-    left the task (a continuing task), so it first settles: it runs the policy until a state repeats, which
-    in a task with deterministic moves means the policy has entered its loop, of some length L. It then
-    scores the fewest whole loops that cover ``evaluation_decisions`` decisions. A window that counts part
-    of a loop mismeasures the gait by up to a loop's swing over the window (the same rule as the
-    crawler's greedy evaluation); one that starts off the loop adds the transient. If no state repeats
-    within ``settle_decisions``, the window scores ``evaluation_decisions`` decisions from there.
+    The search's parameters are the gait itself: one cycle of moves, a few dozen numbers. A cycle lives in the
+    move graph the agent knows: a pair's next state once tried, before that ``move_model``'s prediction from
+    the task (an (n_states, n_actions) int array, -1 for none), illegal moves left out. The lecture's
+    algorithm runs on it:
 
-    The first window scores the learnt weights. Each later window scores the best weights so far with
-    ``weights_per_step`` of them perturbed by Gaussian noise of ``perturbation`` times the mean magnitude of
-    the nonzero weights, redrawn (up to ``REDRAWS`` times) while the greedy policy on the states seen stays
-    the same, since a window on an unchanged policy learns nothing. The candidate is kept if it scored more
-    than the best and the window visited every state where its greedy action differs from the best's, else
-    dropped: a change the window never met was not scored, yet the policy run from another start meets it
-    (on the crawler, from the middle state, three of ten seeds fell from 74-89 % of the optimum to 0-4 %
-    without this rule). The best weights are re-scored every ``rescore_every`` windows and the
-    score kept is the mean, so one lucky window cannot lock the search. Greedy actions use the best weights.
+    - start: the loops of approx's greedy policy in the graph (it settles into one of them from any state),
+      each scored, the best kept;
+    - perturb: one edit of the best cycle (``learners.cycles``): shift it along any move, lengthen or shorten
+      a stroke (a run of moves and its opposite run), each by 1, 2, 4 ... moves up to an eighth of the longest
+      line in the graph, or swap two moves; then ``fine_edits`` random insertions or removals of a pair of
+      opposite moves. The shape changes come first, in random order. An edit that is no cycle in the graph,
+      or a cycle already scored, costs nothing. Once all of them are scored the best is a local optimum, and
+      each later candidate is a kick: 2 to ``kick_edits`` random shape changes at once, with steps up to a
+      quarter of the longest line (a valley one change wide is crossed in one candidate);
+    - evaluate by running: the agent walks the graph's shortest path to the candidate, runs ``warmup_loops``
+      unscored loops (the body settles into the gait) and scores the mean reward of the fewest whole loops
+      that cover ``evaluation_decisions``. A window that cuts a loop would mismeasure the gait by up to a
+      loop's swing. A move that leaves the cycle restarts the warm-up; a window not done within
+      ``n_states + 2 * (warm-up + scored decisions)`` decisions fails;
+    - keep if better: a candidate that scored more than the best becomes the best, and the search goes on
+      from its edits. If no kick finds a new cycle, the best is run and re-scored (its mean is kept).
 
-    The policy is what is optimised, not a fit to values: a gait a Q-function ranks wrongly can still be
-    found, and nothing stops the search from beating a yardstick taken from a model.
+    Greedy actions run the best cycle, and reach it from any other state by the shortest path in the graph
+    (approx's greedy action where it cannot be reached); before the search has a best they are approx's. A
+    task without a move model works too: the graph is then the moves tried.
 
-    Arguments (``features`` positional, the rest keyword-only; ``seed`` as for ``Agent``; ``feature_set``,
-    ``alpha``, ``gamma``, ``k``, ``reward_bound``, ``epsilon`` as for ``ApproxQAgent``, used in the learning
-    phase):
+    Arguments (``features`` and ``move_model`` positional, the rest keyword-only; ``seed`` as for ``Agent``;
+    ``feature_set``, ``alpha``, ``gamma``, ``k``, ``reward_bound``, ``epsilon`` as for ``ApproxQAgent``, used in
+    the learning phase):
         learn_decisions: decisions of approximate Q-learning before the search, >= 0. Default 1000: on the
-            crawler approx has a forward gait well below the optimum by then (about 70-80 %), which leaves the
-            search a gap to close.
-        settle_decisions: most decisions at the start of a window spent finding the loop, >= 0 (0 scores
-            from the first decision). Default 50: a crawler gait's transient and first loop fit in it.
-        evaluation_decisions: scored decisions per window at least, >= 1. Default 30: two or more loops of a
-            crawler gait.
-        weights_per_step: weights perturbed per candidate, >= 1. Default 4: a few, as in the lecture's hill
-            climbing on feature weights.
-        perturbation: noise scale relative to the mean nonzero weight magnitude, > 0. Default 0.5.
-        rescore_every: windows between re-scorings of the best weights, >= 1. Default 5.
+            crawler approx has a forward gait well below the optimum by then, which leaves the search a gap.
+        warmup_loops: unscored loops of a candidate once reached, >= 0. Default 1: the robot's body settles
+            into a new gait within a loop (the oracle's screening warms up one loop too).
+        evaluation_decisions: scored decisions per window at least, in whole loops (one at least), >= 1.
+            Default 1: one loop, since a crawler gait repeats its loop's reward once settled.
+        fine_edits: pair edits (insert or remove a move and its opposite) tried per best cycle, at random after
+            its shape changes, >= 0. Default 10, as the crawler oracle's local search.
+        kick_edits: most random shape changes made at once by a kick, >= 2. Default 8: on 17 x 25 buckets
+            kicks of 2-3 changes left 2 of 5 tuning seeds under 55 % of the optimum after 8,000 decisions, and
+            2-8 changes none under 80 %.
     """
 
-    # Perturbations drawn per candidate at most while the greedy policy stays the same.
-    REDRAWS: ClassVar[int] = 10
+    # Cycles remembered with their scores, so that a neighbour met again is not run again (a ring).
+    TRIED_CAPACITY: ClassVar[int] = 1024
+    # Draws of a kick at most before the best is run again instead; a draw that is no new cycle costs nothing.
+    KICK_ATTEMPTS: ClassVar[int] = 100
     name: ClassVar[str] = "search"
+    uses_move_model: ClassVar[bool] = True
     _array_names: ClassVar[tuple[str, ...]] = (
         *ApproxQAgent._array_names,
-        "best_weights",
+        "predicted_next_states",
+        "next_states",
+        "inverse_actions",
+        "best_states",
+        "best_policy",
+        "candidate_states",
+        "candidate_policy",
+        "tried_keys",
+        "tried_scores",
         "search_scores",
-        "window_states",
-        "window_visits",
     )
     _scalar_names: ClassVar[tuple[str, ...]] = (
         *ApproxQAgent._scalar_names,
+        "best_length",
+        "best_scorings",
+        "candidate_length",
+        "streak",
+        "scored",
         "window_decisions",
-        "scored_target",
         "windows",
+        "tried_count",
+        "queue_seed",
+        "queue_position",
+        "improved_at",
+        "move_surprises",
+        "longest_line",
     )
     _hyperparameter_checks: ClassVar[dict[str, Checker]] = {
         **ApproxQAgent._hyperparameter_checks,
         "learn_decisions": partial(check_int, low=0),
-        "settle_decisions": partial(check_int, low=0),
+        "warmup_loops": partial(check_int, low=0),
         "evaluation_decisions": partial(check_int, low=1),
-        "weights_per_step": partial(check_int, low=1),
-        "perturbation": partial(check_real, low=0.0, high=1e6, low_open=True),
-        "rescore_every": partial(check_int, low=1),
+        "fine_edits": partial(check_int, low=0),
+        "kick_edits": partial(check_int, low=2),
     }
 
     def __init__(
@@ -86,6 +127,7 @@ class PolicySearchAgent(ApproxQAgent):
         n_states: int,
         n_actions: int,
         features: np.ndarray | None = None,
+        move_model: np.ndarray | None = None,
         /,
         *,
         seed: int | None = None,
@@ -96,118 +138,271 @@ class PolicySearchAgent(ApproxQAgent):
         reward_bound: float = 1.0,
         epsilon: float = 0.0,
         learn_decisions: int = 1000,
-        settle_decisions: int = 50,
-        evaluation_decisions: int = 30,
-        weights_per_step: int = 4,
-        perturbation: float = 0.5,
-        rescore_every: int = 5,
+        warmup_loops: int = 1,
+        evaluation_decisions: int = 1,
+        fine_edits: int = 10,
+        kick_edits: int = 8,
     ) -> None:
+        predicted = check_move_model(move_model, n_states, n_actions)
         FeatureAgent.__init__(self, n_states, n_actions, features, locals(), seed=seed)
-        self._best_weights = self._weights.copy()
-        # [best score, its number of scorings (0: none yet), reward summed in the current window]
-        self._search_scores = np.zeros(3)
-        self._window_states = np.full(self.settle_decisions, -1, dtype=np.int64)  # the settling part's states
-        self._window_visits = np.zeros(self.n_states, dtype=np.int64)  # decisions from each state this window
-        self.window_decisions = 0
-        self.scored_target = 0  # decisions this window scores; 0 while it settles
-        self.windows = 0
+        shape = (self.n_states, self.n_actions)
+        self._predicted_next_states = np.full(shape, -1, dtype=np.int64) if predicted is None else predicted
+        self._next_states = np.full(shape, -1, dtype=np.int64)  # seen, the latest per pair
+        self._inverse_actions = np.full(self.n_actions, self.n_actions, dtype=np.int64)  # n_actions: none
+        self._best_states = np.full(self.n_states, -1, dtype=np.int64)
+        self._best_policy = np.zeros(self.n_states, dtype=np.int64)
+        self._candidate_states = np.full(self.n_states, -1, dtype=np.int64)
+        self._candidate_policy = np.zeros(self.n_states, dtype=np.int64)
+        self._tried_keys = np.zeros(self.TRIED_CAPACITY, dtype=np.int64)
+        self._tried_scores = np.zeros(self.TRIED_CAPACITY, dtype=np.float64)
+        self._search_scores = np.zeros(2)  # [the best's mean score, reward summed in the current window]
+        self.best_length = self.best_scorings = self.candidate_length = 0
+        self.streak = self.scored = self.window_decisions = self.windows = 0
+        self.tried_count = self.queue_seed = self.queue_position = self.improved_at = self.move_surprises = 0
+        self.longest_line = 0
+        self._after_load()
 
+    @classmethod
+    def _build_from_checkpoint(cls, config: dict[str, Any], state: dict[str, Any]) -> FeatureAgent:
+        arrays = state.get("arrays")
+        if not isinstance(arrays, dict) or "features" not in arrays or "predicted_next_states" not in arrays:
+            raise LearnerConfigError("checkpoint lacks the feature matrix or the move model")
+        n_states, n_actions = config.pop("n_states"), config.pop("n_actions")
+        predicted = np.asarray(arrays["predicted_next_states"])
+        return cls(n_states, n_actions, np.asarray(arrays["features"]), predicted, **config)
+
+    def _after_load(self) -> None:
+        super()._after_load()
+        # Derived from the checkpointed state, rebuilt when what they depend on changes: the graph (a new move
+        # seen or a mask changed bumps its version), the routes to a cycle, approx's greedy loops, the edits.
+        self._graph_version = 0
+        self._known_graph: tuple[int, np.ndarray] | None = None
+        self._routes: dict[str, tuple[Any, np.ndarray]] = {}
+        self._loops: tuple[Any, list[tuple[list[int], tuple[int, ...]]]] | None = None
+        self._edit_list: tuple[tuple[int, int], list[Edit]] | None = None
+
+    # ----- the graph and the cycles in it -------------------------------------------------------
     @property
     def searching(self) -> bool:
         return self.decisions >= self.learn_decisions
 
+    def _graph(self) -> np.ndarray:
+        """Next state of every move the agent knows (seen, else predicted), -1 where unknown or illegal."""
+        if self._known_graph is None or self._known_graph[0] != self._graph_version:
+            known = np.where(self._next_states >= 0, self._next_states, self._predicted_next_states)
+            self._known_graph = self._graph_version, np.where(self._legal_masks != 0, known, -1)
+        return self._known_graph[1]
+
+    def _record_mask(self, state: int, legal: np.ndarray) -> None:
+        if not np.array_equal(self._legal_masks[state] != 0, legal):
+            self._graph_version += 1
+        super()._record_mask(state, legal)
+
+    def _cycle(self, which: str) -> tuple[list[int], tuple[int, ...]]:
+        length = getattr(self, which + "_length")
+        states = getattr(self, f"_{which}_states")[:length]
+        return [int(s) for s in states], tuple(int(a) for a in getattr(self, f"_{which}_policy")[:length])
+
+    def _set_cycle(self, which: str, states: list[int], actions: tuple[int, ...]) -> None:
+        getattr(self, f"_{which}_states")[:] = -1
+        getattr(self, f"_{which}_policy")[:] = 0
+        getattr(self, f"_{which}_states")[: len(states)] = states
+        getattr(self, f"_{which}_policy")[: len(states)] = actions
+        setattr(self, which + "_length", len(states))
+
+    def _route(self, which: str) -> np.ndarray:
+        """The reach-then-run policy of the best or the candidate cycle on the current graph (-1: unreachable)."""
+        states, actions = self._cycle(which)
+        cached = self._routes.get(which)
+        if cached is None or cached[0] != (self._graph_version, states, actions):
+            cached = (self._graph_version, states, actions), reach_policy(self._graph(), states, actions)
+            self._routes[which] = cached
+        return cached[1]
+
+    def _approx_greedy(self) -> np.ndarray:
+        q = self._features @ self._weights
+        return np.argmax(np.where(self._legal_masks != 0, q, -np.inf), axis=1)
+
+    def greedy_loops(self) -> list[tuple[list[int], tuple[int, ...]]]:
+        """Every loop of approx's greedy policy in the graph (a policy settles into one of them from any state),
+        canonical, in order of their lowest state."""
+        cached = self._loops
+        if cached is not None and cached[0][0] == self._graph_version and np.array_equal(cached[0][1], self._weights):
+            return cached[1]
+        graph, policy = self._graph(), self._approx_greedy()
+        following = graph[np.arange(self.n_states), policy]
+        loops, done = [], np.zeros(self.n_states, dtype=bool)
+        for first in range(self.n_states):
+            position: dict[int, int] = {}
+            state = first
+            while state >= 0 and not done[state] and state not in position:
+                position[state] = len(position)
+                state = int(following[state])
+            path = list(position)
+            done[path] = True
+            if state in position:
+                loop = path[position[state] :]
+                actions = tuple(int(policy[s]) for s in loop)
+                if walk(graph, loop[0], actions) is not None:  # not a move that stays in place
+                    loops.append(canonical(loop, actions))
+        self._loops = (self._graph_version, self._weights.copy()), loops
+        return loops
+
+    def _untried(self, cycles: list[tuple[list[int], tuple[int, ...]]]) -> tuple[list[int], tuple[int, ...]] | None:
+        filled = self._tried_keys[: min(self.tried_count, self.TRIED_CAPACITY)]
+        return next((cycle for cycle in cycles if not (filled == cycle_key(*cycle)).any()), None)
+
+    def _start_search(self) -> None:
+        """The first loop of approx's greedy policy not yet scored becomes the first candidate (the others follow
+        it); none if every one failed, until approx's policy changes."""
+        start = self._untried(self.greedy_loops())
+        if start is not None:
+            self._inverse_actions = inverse_actions(self._graph())
+            self.longest_line = longest_line(self._graph())
+            self._set_cycle("candidate", *start)
+
+    # ----- acting and learning -----------------------------------------------------------------
     def _choose(self, state: int, legal: np.ndarray) -> int:
         if not self.searching:
             return super()._choose(state, legal)
-        return self._argmax(self._values(state), legal)
+        if self.candidate_length == 0:
+            self._start_search()
+            if self.candidate_length == 0:  # no cycle yet: approx goes on learning
+                return super()._choose(state, legal)
+        action = int(self._route("candidate")[state])
+        if action < 0 or not legal[action]:
+            return self._argmax(self._values(state), legal)
+        return action
 
     def _greedy_table(self) -> np.ndarray:
-        if not self.searching:
+        if self.best_length == 0:
             return super()._greedy_table()
-        return self._features @ self._best_weights
+        route = self._route("best")
+        table = super()._greedy_table().copy()
+        reachable = np.flatnonzero(route >= 0)
+        table[reachable] = 0.0
+        table[reachable, route[reachable]] = 1.0
+        return table
 
     def _learn(
         self, state: int, action: int, reward: float, next_state: int, next_legal: np.ndarray | None, terminated: bool
     ) -> None:
-        if not self.searching:
+        if not terminated and self._next_states[state, action] != next_state:
+            seen = self._next_states[state, action]
+            self.move_surprises += int(seen >= 0)
+            known = seen if seen >= 0 else self._predicted_next_states[state, action]
+            self._graph_version += int(known != next_state)  # a predicted move confirmed changes nothing
+            self._next_states[state, action] = next_state
+        if not self.searching or self.candidate_length == 0:
             super()._learn(state, action, reward, next_state, next_legal, terminated)
-            if self.decisions + 1 == self.learn_decisions:  # the learnt weights start the search
-                self._best_weights = self._weights.copy()
             return
         self._counts[state, action] += 1
-        self._window_visits[state] += 1
-        if self.scored_target == 0 and self.settle_decisions == 0:
-            self.scored_target = self.evaluation_decisions
         self.window_decisions += 1
-        if self.scored_target == 0:
-            self._settle(state, next_state if next_legal is not None else -1)
-            return
-        self._search_scores[2] += reward
-        if self.window_decisions == self.settle_decisions + self.scored_target:
-            self._end_window()
+        states, actions = self._cycle("candidate")
+        length = len(states)
+        index = states.index(state) if state in states else -1
+        if not terminated and index >= 0 and actions[index] == action and states[(index + 1) % length] == next_state:
+            self.streak += 1
+            if self.streak > self.warmup_loops * length:
+                self._search_scores[1] += reward
+                self.scored += 1
+        else:  # off the cycle: the warm-up starts again once it is back on
+            self.streak = self.scored = 0
+            self._search_scores[1] = 0.0
+        target = length * max(1, -(-self.evaluation_decisions // length))
+        if self.scored == target:
+            self._end_window(float(self._search_scores[1]) / target)
+        elif self.window_decisions >= self.n_states + 2 * (self.warmup_loops * length + target):
+            self._end_window(FAILED)
 
-    def _settle(self, state: int, next_state: int) -> None:
-        """Record the settling part's states; once the next state repeats one, score whole loops from it."""
-        step = self.window_decisions - 1
-        if step < self.settle_decisions:
-            self._window_states[step] = state
-        repeats = np.flatnonzero(self._window_states[: step + 1] == next_state) if next_state >= 0 else []
-        if len(repeats):
-            loop = step + 1 - int(repeats[0])
-            self.scored_target = loop * -(-self.evaluation_decisions // loop)
-        elif self.window_decisions >= self.settle_decisions:
-            self.scored_target = self.evaluation_decisions
-        else:
-            return
-        # Scoring starts now: count the window from here, so it ends after scored_target more decisions.
-        self.window_decisions = self.settle_decisions
-
-    def _end_window(self) -> None:
-        best, scorings, total = self._search_scores
-        score = total / self.scored_target
-        rescoring = self.windows == 0 or np.array_equal(self._weights, self._best_weights)
-        if rescoring:  # the best weights themselves: average their scores
-            best = score if scorings == 0 else (best * scorings + score) / (scorings + 1)
-            scorings += 1
-        elif scorings == 0 or (score > best and self._changes_were_seen()):
-            self._best_weights, best, scorings = self._weights.copy(), score, 1.0
+    # ----- the hill climb ----------------------------------------------------------------------
+    def _end_window(self, score: float) -> None:
+        states, actions = self._cycle("candidate")
+        key = cycle_key(states, actions)
+        self._remember(key, score)
+        best_key = cycle_key(*self._cycle("best")) if self.best_length else None
+        if key == best_key and score > FAILED:  # the best re-scored: keep the mean of its scores
+            total = self._search_scores[0] * self.best_scorings + score
+            self.best_scorings += 1
+            self._search_scores[0] = total / self.best_scorings
+        elif score > FAILED and (self.best_length == 0 or score > self._search_scores[0]):
+            self._set_cycle("best", states, actions)
+            self._search_scores[0], self.best_scorings = score, 1
+            self.improved_at = self.decisions + 1  # this decision's update completes the window
+            self.queue_seed, self.queue_position = int(self.rng.integers(2**62)), 0
         self.windows += 1
-        self.window_decisions = 0
-        self.scored_target = 0
-        self._window_states[:] = -1
-        self._window_visits[:] = 0
-        self._search_scores[:] = (best, scorings, 0.0)
-        self._weights = self._best_weights.copy()
-        if self.windows % self.rescore_every != 0:
-            self._perturb()
-        self._q_stale = True
+        self.streak = self.scored = self.window_decisions = 0
+        self._search_scores[1] = 0.0
+        if self.best_length == 0:  # the start failed: approx learns on, and the search starts again later
+            self.candidate_length = 0
+            return
+        self._set_cycle("candidate", *self._next_candidate())
 
-    def _changes_were_seen(self) -> bool:
-        """Whether every state where the candidate's greedy action differs from the best's was visited in
-        this window: a change elsewhere was never scored, and the policy run from another start meets it."""
-        seen = np.flatnonzero(self._seen_states)
-        changed = seen[self._greedy_on(seen, self._weights) != self._greedy_on(seen, self._best_weights)]
-        return bool((self._window_visits[changed] > 0).all())
+    def _remember(self, key: int, score: float) -> None:
+        filled = min(self.tried_count, self.TRIED_CAPACITY)
+        found = np.flatnonzero(self._tried_keys[:filled] == key)
+        slot = int(found[0]) if found.size else self.tried_count % self.TRIED_CAPACITY
+        self._tried_keys[slot], self._tried_scores[slot] = key, score
+        self.tried_count += 0 if found.size else 1
 
-    def _perturb(self) -> None:
-        nonzero = np.abs(self._best_weights[self._best_weights != 0])
-        scale = self.perturbation * (float(nonzero.mean()) if nonzero.size else 1e-3)
-        seen = np.flatnonzero(self._seen_states)
-        best_policy = self._greedy_on(seen, self._best_weights)
-        size = min(self.weights_per_step, self._weights.size)
-        for _ in range(self.REDRAWS):
-            self._weights = self._best_weights.copy()
-            chosen = self.rng.choice(self._weights.size, size=size, replace=False)
-            self._weights[chosen] += self.rng.normal(0.0, scale, size=size)
-            if not np.array_equal(self._greedy_on(seen, self._weights), best_policy):
-                break
+    def _edits(self) -> list[Edit]:
+        """The best cycle's edits in the order tried: shape changes shuffled, then pair edits shuffled."""
+        best_key = cycle_key(*self._cycle("best"))
+        if self._edit_list is None or self._edit_list[0] != (best_key, self.queue_seed):
+            _, actions = self._cycle("best")
+            order = np.random.default_rng(self.queue_seed)
+            coarse = list(dict.fromkeys(coarse_edits(actions, self._inverse_actions, self._steps())))
+            fine = [e for e in dict.fromkeys(fine_edits(actions, self._inverse_actions)) if e not in set(coarse)]
+            chosen = order.permutation(len(fine))[: self.fine_edits]
+            edits = [coarse[i] for i in order.permutation(len(coarse))] + [fine[i] for i in chosen]
+            self._edit_list = ((best_key, self.queue_seed), edits)
+        return self._edit_list[1]
 
-    def _greedy_on(self, states: np.ndarray, weights: np.ndarray) -> np.ndarray:
-        values = self._features[states] @ weights
-        return np.argmax(np.where(self._legal_masks[states] != 0, values, -np.inf), axis=1)
+    def _steps(self, kick: bool = False) -> tuple[int, ...]:
+        """Shape changes of 1, 2, 4, ... moves, up to an eighth of the longest line in the graph (a quarter in a
+        kick): on a fine grid a gait must change by several moves to change its speed much, and one move at a
+        time would spend the budget (the rule of the crawler oracle's local search)."""
+        return doubling_steps(self.longest_line // (4 if kick else 8))
+
+    def _next_candidate(self) -> tuple[list[int], tuple[int, ...]]:
+        """The next edit of the best that is a cycle in the graph and was never scored; the best itself once
+        there is none left."""
+        rival = self._untried(self.greedy_loops())  # the start's rivals first
+        if rival is not None:
+            return rival
+        graph, edits = self._graph(), self._edits()
+        best_start = self._cycle("best")[0][0]
+        while self.queue_position < len(edits):
+            self.queue_position += 1
+            edited = apply_edit(graph, best_start, edits[self.queue_position - 1])
+            if edited is not None and self._untried([edited]) is not None:
+                return edited
+        return self._kick(graph)
+
+    def _kick(self, graph: np.ndarray) -> tuple[list[int], tuple[int, ...]]:
+        """A few random shape changes of the best at once: every single one is scored, so a better gait needs
+        a larger step (on the 17 x 25 crawler, from the arm-sweep gait to a hand stroke, shifted and grown
+        together). The best itself if KICK_ATTEMPTS draws find no new cycle."""
+        best = self._cycle("best")
+        for _ in range(self.KICK_ATTEMPTS):
+            states, actions = best
+            for _ in range(int(self.rng.integers(2, self.kick_edits + 1))):
+                if self.rng.random() < 0.5:
+                    edits = list(dict.fromkeys(coarse_edits(actions, self._inverse_actions, self._steps(kick=True))))
+                    edit = edits[int(self.rng.integers(len(edits)))]
+                else:
+                    edit = random_fine_edit(actions, self._inverse_actions, self.rng)
+                edited = None if edit is None else apply_edit(graph, states[0], edit)
+                if edited is None:
+                    break
+                states, actions = edited
+            else:
+                if self._untried([(states, actions)]) is not None:
+                    return states, actions
+        return best
 
     def exploration_level(self) -> float:
-        """The learning phase's mean bonus, then the best window's score (mean reward per decision)."""
-        if not self.searching:
+        """The learning phase's mean bonus, then the best cycle's score (mean reward per decision)."""
+        if self.best_length == 0:
             return super().exploration_level()
-        return float(self._search_scores[0]) if self._search_scores[1] > 0 else 0.0
+        return float(self._search_scores[0])

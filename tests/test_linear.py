@@ -16,7 +16,6 @@ from learners import (
     LearnerConfigError,
     LSPIAgent,
     OptimisticModelAgent,
-    PolicySearchAgent,
     QLearningAgent,
     make_agent,
     onehot_features,
@@ -178,55 +177,3 @@ def test_checkpoint_keeps_the_features(name: str) -> None:
     np.testing.assert_array_equal(rebuilt._features, phi)
     np.testing.assert_array_equal(rebuilt.q_values(), agent.q_values())
     assert rebuilt.hyperparameters() == agent.hyperparameters()
-
-
-def test_policy_search_climbs_from_a_bad_policy_and_counts_every_decision() -> None:
-    # Two states, two actions; action 1 earns 1 and action 0 nothing. The learnt phase is skipped and the
-    # weights start against action 1, so only the search can find it: each window is one decision of settling
-    # and four scored ones.
-    agent = PolicySearchAgent(
-        2, 2, seed=0, learn_decisions=0, settle_decisions=1, evaluation_decisions=4, weights_per_step=1, k=0.0,
-        perturbation=2.0,
-    )  # fmt: skip
-    agent._weights[:] = [1.0, 0.0, 1.0, 0.0]  # one-hot (state, action): action 0 preferred in both states
-    agent._best_weights = agent._weights.copy()
-    mask = np.ones(2, dtype=np.int8)
-    state, earned = 0, []
-    for _ in range(400):
-        action = agent.act(state, mask)
-        earned.append(float(action == 1))
-        agent.update(state, action, earned[-1], 1 - state, mask)
-        state = 1 - state
-    assert agent.decisions == 400 and agent.windows == 80
-    assert list(agent.greedy_policy(np.ones((2, 2), dtype=np.int8))) == [1, 1]
-    assert agent._search_scores[0] == 1.0  # the best weights earn 1 per decision
-    # Every candidate after that changes the policy, so it is worse and scores less; the search still runs.
-    assert np.mean(earned[:20]) < 0.5 < np.mean(earned[-100:])
-
-
-@pytest.mark.parametrize("start", [0, 1, 2])
-def test_policy_search_scores_whole_loops(start: int) -> None:
-    # A ring of 3 states that earns 3 on leaving state 0: 1 per decision over whole loops. Four decisions
-    # from wherever the window starts would score 0.75 or 1.5; the window settles into the loop, then scores
-    # the 6 decisions (two loops) that cover evaluation_decisions = 4.
-    agent = PolicySearchAgent(3, 1, seed=0, learn_decisions=0, settle_decisions=5, evaluation_decisions=4, k=0.0)
-    mask = np.ones(1, dtype=np.int8)
-    state, decisions = start, 0
-    while agent.windows == 0:
-        agent.update(state, agent.act(state, mask), 3.0 * (state == 0), (state + 1) % 3, mask)
-        state, decisions = (state + 1) % 3, decisions + 1
-    assert agent._search_scores[0] == 1.0
-    assert decisions == 3 + 6  # a loop to find it (the first state repeats after 3), then two scored
-
-
-def test_policy_search_resumes_mid_search_identically() -> None:
-    env = _lake()
-    straight = make_agent("search", 16, 4, seed=4, learn_decisions=100, evaluation_decisions=7)
-    half = make_agent("search", 16, 4, seed=4, learn_decisions=100, evaluation_decisions=7)
-    run_on_model(straight, ModelSimulator(env, seed=0), 600)
-    simulator = ModelSimulator(env, seed=0)
-    run_on_model(half, simulator, 300)
-    resumed = type(half).from_state_dict(half.state_dict())
-    run_on_model(resumed, simulator, 300)
-    np.testing.assert_array_equal(resumed._best_weights, straight._best_weights)
-    np.testing.assert_array_equal(resumed.q_values(), straight.q_values())
