@@ -1,6 +1,6 @@
 """Cycles of moves on a known move graph, for policy search over gaits: walking a cycle, its canonical rotation
-and key, the policy that reaches it from anywhere and then runs it, and the edits a hill climb perturbs it by
-(shift it, lengthen or shorten a stroke, swap two moves, insert or remove a pair of opposite moves).
+and key, the loops a policy settles into, the policy that reaches a cycle and runs it, and the edits a hill climb
+perturbs it by (shift it, lengthen or shorten a stroke, swap two moves, insert or remove a pair of opposite moves).
 
 The graph is ``moves[s, a]``: the state action ``a`` leads to from ``s``, -1 where that is unknown or illegal.
 Nothing here knows a grid: an "opposite" move is the one that undoes it in the graph, and every edit is checked
@@ -56,6 +56,28 @@ def cycle_key(states: list[int], actions: tuple[int, ...]) -> int:
     for state, action in zip(states, actions, strict=True):
         key = (key * 1_000_003 + state * 31 + action + 1) % KEY_LIMIT
     return key or 1
+
+
+def policy_loops(moves: np.ndarray, policy: np.ndarray) -> list[tuple[list[int], tuple[int, ...]]]:
+    """Every loop of a stationary ``policy`` (state -> action) in the graph, canonical, in order of their lowest
+    state: the policy settles into one of them from any state whose path stays in the graph."""
+    n_states = moves.shape[0]
+    following = moves[np.arange(n_states), policy]
+    loops, done = [], np.zeros(n_states, dtype=bool)
+    for first in range(n_states):
+        position: dict[int, int] = {}
+        state = first
+        while state >= 0 and not done[state] and state not in position:
+            position[state] = len(position)
+            state = int(following[state])
+        path = list(position)
+        done[path] = True
+        if state in position:
+            loop = path[position[state] :]
+            actions = tuple(int(policy[s]) for s in loop)
+            if walk(moves, loop[0], actions) is not None:  # not a move that stays in place
+                loops.append(canonical(loop, actions))
+    return loops
 
 
 def inverse_actions(moves: np.ndarray) -> np.ndarray:

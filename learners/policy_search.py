@@ -15,16 +15,15 @@ from learners.base import MAX_TABLE_VALUE, Checker, LearnerConfigError, check_in
 from learners.cycles import (
     Edit,
     apply_edit,
-    canonical,
     coarse_edits,
     cycle_key,
     doubling_steps,
     fine_edits,
     inverse_actions,
     longest_line,
+    policy_loops,
     random_fine_edit,
     reach_policy,
-    walk,
 )
 from learners.feature_optimism import check_move_model
 from learners.linear import ApproxQAgent, FeatureAgent
@@ -73,9 +72,9 @@ class PolicySearchAgent(ApproxQAgent):
             Default 1: one loop, since a crawler gait repeats its loop's reward once settled.
         fine_edits: pair edits (insert or remove a move and its opposite) tried per best cycle, at random after
             its shape changes, >= 0. Default 10, as the crawler oracle's local search.
-        kick_edits: most random shape changes made at once by a kick, >= 2. Default 8: on 17 x 25 buckets
-            kicks of 2-3 changes left 2 of 5 tuning seeds under 55 % of the optimum after 8,000 decisions, and
-            2-8 changes none under 80 %.
+        kick_edits: most random changes made at once by a kick, >= 2. Default 8: on 17 x 25 buckets kicks of
+            2-3 changes left 3 of 5 tuning seeds at 53-54 % of the optimum after 10,000 decisions, where 2-8
+            changes took them to 69-97 %.
     """
 
     # Cycles remembered with their scores, so that a neighbour met again is not run again (a ring).
@@ -229,22 +228,7 @@ class PolicySearchAgent(ApproxQAgent):
         cached = self._loops
         if cached is not None and cached[0][0] == self._graph_version and np.array_equal(cached[0][1], self._weights):
             return cached[1]
-        graph, policy = self._graph(), self._approx_greedy()
-        following = graph[np.arange(self.n_states), policy]
-        loops, done = [], np.zeros(self.n_states, dtype=bool)
-        for first in range(self.n_states):
-            position: dict[int, int] = {}
-            state = first
-            while state >= 0 and not done[state] and state not in position:
-                position[state] = len(position)
-                state = int(following[state])
-            path = list(position)
-            done[path] = True
-            if state in position:
-                loop = path[position[state] :]
-                actions = tuple(int(policy[s]) for s in loop)
-                if walk(graph, loop[0], actions) is not None:  # not a move that stays in place
-                    loops.append(canonical(loop, actions))
+        loops = policy_loops(self._graph(), self._approx_greedy())
         self._loops = (self._graph_version, self._weights.copy()), loops
         return loops
 
