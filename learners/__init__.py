@@ -1,6 +1,7 @@
 """Learners for the crawler and any Gymnasium task with Discrete spaces (numpy only): tabular epsilon-greedy
 Q-learning, exploration-function Q-learning and an optimistic model-based agent; linear approximate
-Q-learning, least-squares policy iteration and hill-climbing policy search over a feature matrix the task gives.
+Q-learning, least-squares policy iteration and linucb (optimism in feature space) over a feature matrix the task
+gives; hill-climbing policy search over gait cycles in the move graph the task predicts.
 
 Why the defaults are what they are, with the measurements behind them: ``docs/learners.md``.
 
