@@ -7,31 +7,17 @@ model for the long run.
 from __future__ import annotations
 
 from functools import partial
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
-from learners.base import BONUS, DISCOUNT, SCALE, Checker, LearnerConfigError, check_int, check_real
-from learners.linear import FeatureAgent, check_label
+from learners.base import BONUS, DISCOUNT, SCALE, Checker, check_int, check_real
+from learners.linear import FeatureAgent, check_label, check_move_model
 from learners.planning import policy_iteration
 
 # Features count as sparse, and products go through their nonzero entries, when no pair has more than a
 # 1 / SPARSE_SHARE of them nonzero (the default set has at most 10 of 232).
 SPARSE_SHARE = 4
-
-
-def check_move_model(move_model: object, n_states: int, n_actions: int) -> np.ndarray | None:
-    """``move_model`` as an (n_states, n_actions) int64 array of next states (-1: no prediction), or None."""
-    if move_model is None:
-        return None
-    array = np.asarray(move_model)
-    if array.shape != (n_states, n_actions) or array.dtype.kind not in "iu":
-        raise LearnerConfigError(
-            f"move_model must be an integer array of shape ({n_states}, {n_actions}), got {array.dtype} {array.shape}"
-        )
-    if array.size and (array.min() < -1 or array.max() >= n_states):
-        raise LearnerConfigError(f"move_model must hold next states in [0, {n_states}) or -1 (none predicted)")
-    return array.astype(np.int64)
 
 
 class FeatureOptimismAgent(FeatureAgent):
@@ -122,10 +108,7 @@ class FeatureOptimismAgent(FeatureAgent):
         prior_noise: float = 0.1,
         replan_every: int = 10,
     ) -> None:
-        predicted = check_move_model(move_model, n_states, n_actions)
-        self._predicted_next_states = (
-            np.full((n_states, n_actions), -1, dtype=np.int64) if predicted is None else predicted
-        )
+        self._predicted_next_states = check_move_model(move_model, n_states, n_actions)
         shape = (n_states, n_actions)
         self._reward_sums = np.zeros(shape, dtype=np.float64)
         self._next_states = np.full(shape, -1, dtype=np.int64)
@@ -142,15 +125,6 @@ class FeatureOptimismAgent(FeatureAgent):
         self._prior_weights = self.rng.normal(0.0, self.prior_noise * self.reward_bound, n_features)
         self._features_only = False
         self._after_load()
-
-    @classmethod
-    def _build_from_checkpoint(cls, config: dict[str, Any], state: dict[str, Any]) -> FeatureAgent:
-        arrays = state.get("arrays")
-        if not isinstance(arrays, dict) or "features" not in arrays or "predicted_next_states" not in arrays:
-            raise LearnerConfigError("checkpoint lacks the feature matrix or the move model")
-        n_states, n_actions = config.pop("n_states"), config.pop("n_actions")
-        predicted = np.asarray(arrays["predicted_next_states"])
-        return cls(n_states, n_actions, np.asarray(arrays["features"]), predicted, **config)
 
     def _after_load(self) -> None:
         super()._after_load()

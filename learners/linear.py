@@ -22,6 +22,21 @@ def check_label(name: str, value: Any) -> str:
     return value
 
 
+def check_move_model(move_model: object, n_states: int, n_actions: int) -> np.ndarray:
+    """``move_model`` as an (n_states, n_actions) int64 array of next states, -1 where none is predicted (all of
+    them when ``move_model`` is None), or LearnerConfigError."""
+    if move_model is None:
+        return np.full((n_states, n_actions), -1, dtype=np.int64)
+    array = np.asarray(move_model)
+    if array.shape != (n_states, n_actions) or array.dtype.kind not in "iu":
+        raise LearnerConfigError(
+            f"move_model must be an integer array of shape ({n_states}, {n_actions}), got {array.dtype} {array.shape}"
+        )
+    if array.size and (array.min() < -1 or array.max() >= n_states):
+        raise LearnerConfigError(f"move_model must hold next states in [0, {n_states}) or -1 (none predicted)")
+    return array.astype(np.int64)
+
+
 class FeatureAgent(Agent):
     """The base of the linear learners: Q(s,a) = φ(s,a)·w over a fixed feature matrix φ.
 
@@ -82,7 +97,13 @@ class FeatureAgent(Agent):
         if features is None:
             raise LearnerConfigError("checkpoint lacks the feature matrix ('features')")
         n_states, n_actions = config.pop("n_states"), config.pop("n_actions")
-        return cls(n_states, n_actions, np.asarray(features), **config)
+        if not cls.uses_move_model:
+            return cls(n_states, n_actions, np.asarray(features), **config)
+        # An agent that plans on a move model keeps it as "predicted_next_states" (-1 where none was given).
+        predicted = arrays.get("predicted_next_states")
+        if predicted is None:
+            raise LearnerConfigError("checkpoint lacks the move model ('predicted_next_states')")
+        return cls(n_states, n_actions, np.asarray(features), np.asarray(predicted), **config)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """As `Agent.load_state_dict`; the checkpoint's features pass the same checks as the constructor's."""

@@ -11,7 +11,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import MAX_TABLE_VALUE, Checker, LearnerConfigError, check_int
+from learners.base import MAX_TABLE_VALUE, Checker, check_int
 from learners.cycles import (
     Edit,
     apply_edit,
@@ -25,8 +25,7 @@ from learners.cycles import (
     random_fine_edit,
     reach_policy,
 )
-from learners.feature_optimism import check_move_model
-from learners.linear import ApproxQAgent, FeatureAgent
+from learners.linear import ApproxQAgent, FeatureAgent, check_move_model
 
 # The score of a candidate whose window never completed (it could not be reached or followed).
 FAILED = -MAX_TABLE_VALUE
@@ -142,10 +141,10 @@ class PolicySearchAgent(ApproxQAgent):
         fine_edits: int = 10,
         kick_edits: int = 8,
     ) -> None:
-        predicted = check_move_model(move_model, n_states, n_actions)
+        predicted = check_move_model(move_model, n_states, n_actions)  # before the base builds anything
         FeatureAgent.__init__(self, n_states, n_actions, features, locals(), seed=seed)
         shape = (self.n_states, self.n_actions)
-        self._predicted_next_states = np.full(shape, -1, dtype=np.int64) if predicted is None else predicted
+        self._predicted_next_states = predicted
         self._next_states = np.full(shape, -1, dtype=np.int64)  # seen, the latest per pair
         self._inverse_actions = np.full(self.n_actions, self.n_actions, dtype=np.int64)  # n_actions: none
         self._best_states = np.full(self.n_states, -1, dtype=np.int64)
@@ -160,15 +159,6 @@ class PolicySearchAgent(ApproxQAgent):
         self.tried_count = self.queue_seed = self.queue_position = self.improved_at = self.move_surprises = 0
         self.longest_line = 0
         self._after_load()
-
-    @classmethod
-    def _build_from_checkpoint(cls, config: dict[str, Any], state: dict[str, Any]) -> FeatureAgent:
-        arrays = state.get("arrays")
-        if not isinstance(arrays, dict) or "features" not in arrays or "predicted_next_states" not in arrays:
-            raise LearnerConfigError("checkpoint lacks the feature matrix or the move model")
-        n_states, n_actions = config.pop("n_states"), config.pop("n_actions")
-        predicted = np.asarray(arrays["predicted_next_states"])
-        return cls(n_states, n_actions, np.asarray(arrays["features"]), predicted, **config)
 
     def _after_load(self) -> None:
         super()._after_load()
