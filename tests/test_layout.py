@@ -204,7 +204,11 @@ def test_one_yardstick_function_which_everything_calls() -> None:
     defined = [path for path, text in sources.items() if re.search(r"^def yardstick\(", text, re.M)]
     assert defined == [ROOT / "crawler" / "oracle" / "solve.py"]
     # The speed alone comes from `yardstick`; `solve_oracle` is for what reports the whole certificate.
-    certificate_readers = {ROOT / "crawler" / "cli" / "optimal.py", ROOT / "crawler" / "studies" / "yardstick.py"}
+    certificate_readers = {
+        ROOT / "crawler" / "cli" / "optimal.py",
+        ROOT / "crawler" / "studies" / "yardstick.py",
+        ROOT / "docs" / "attractor.py",  # draws the oracle's gait beside the attractor
+    }
     for path, text in sources.items():
         if path.parent.name == "oracle":
             continue
