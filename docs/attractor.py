@@ -132,12 +132,14 @@ def explain_by_model(env: CrawlerRobot, executed: Executed, model: Deterministic
     """Every explanation that needs no learning run, printed as measured."""
     legal = np.isfinite(model.reward)
     attractor, policy = greedy_loop(env, model.reward, model, LSPI_GAMMA)
+    tip_height = env.hand_tips()[1]  # forward kinematics at the bucket angles, standing pose (metres)
     for label, gait in (("yardstick", best), ("attractor", attractor)):
         print(
             f"{label} {spelled(gait)}: executed {executed.fraction(gait):.1%}, "
             f"{executed.move_rewards(gait).mean() * 1000:.3f} mm/decision in-gait, "
             f"{model.reward[pairs(env, gait)].mean() * 1000:.3f} on the walk model's means; "
-            f"in-gait mm per move {np.round(executed.move_rewards(gait) * 1000, 1).tolist()}"
+            f"in-gait mm per move {np.round(executed.move_rewards(gait) * 1000, 1).tolist()}; "
+            f"hand tip height mm before each move {np.round(tip_height[pairs(env, gait)[0]] * 1000, 1).tolist()}"
         )
     basin = sum(policy_gait(env, policy, env.buckets(s)) == attractor for s in range(env.n_states))
     path, (arm, hand) = [], env.middle_buckets

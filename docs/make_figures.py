@@ -82,6 +82,12 @@ FIGURES = (
         (f"{FINE} {TWENTY_SEEDS} --output-dir {{scratch}}/fine",),
     ),
     Figure(
+        "attractor",
+        ("attractor.png",),
+        ("python docs/attractor.py",),
+        "4.0 min on a loaded machine (2026-12-18: the oracle's walk of 19,392 decisions, then 4 learning runs)",
+    ),
+    Figure(
         "lecture_classic",
         ("lecture_classic.png",),
         ("crawler lecture --seeds 20 --first-seed 2000 --robot classic --output-dir {scratch}/lecture_classic",),
