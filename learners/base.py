@@ -56,12 +56,17 @@ def check_real(
     return value
 
 
-def check_int(name: str, value: Any, low: int) -> int:
-    """Return ``value`` as a Python int >= ``low``, or raise LearnerConfigError."""
+# Integer hyperparameters (counts of decisions, visits, rounds, edits) stay at most this: far above any run, and
+# far from int64 overflow in the tables that count them.
+MAX_INT_SETTING = 10**12
+
+
+def check_int(name: str, value: Any, low: int, high: int = MAX_INT_SETTING) -> int:
+    """Return ``value`` as a Python int in [``low``, ``high``], or raise LearnerConfigError."""
     if isinstance(value, bool) or not isinstance(value, Integral):
         raise LearnerConfigError(f"{name} must be an integer >= {low}, got {value!r}")
-    if int(value) < low:
-        raise LearnerConfigError(f"{name} must be an integer >= {low}, got {int(value)}")
+    if not low <= int(value) <= high:
+        raise LearnerConfigError(f"{name} must be an integer in [{low}, {high:.0e}], got {int(value):.3g}")
     return int(value)
 
 

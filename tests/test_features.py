@@ -10,7 +10,14 @@ import pytest
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 from crawler.runs.config import agent_for
-from crawler.runs.features import TILINGS, feature_matrix, kinematic_features, tile_features
+from crawler.runs.features import (
+    FEATURE_SETS,
+    TILINGS,
+    feature_count,
+    feature_matrix,
+    kinematic_features,
+    tile_features,
+)
 
 
 @pytest.fixture(scope="module")
@@ -76,3 +83,8 @@ def test_agent_for_builds_the_features_and_a_checkpoint_restores_them(default_en
     lspi = agent_for(default_env, "lspi", seed=0, feature_set="kinematic")
     rebuilt = type(lspi).from_state_dict(lspi.state_dict())
     np.testing.assert_array_equal(rebuilt._features, kinematic_features(default_env))
+
+
+def test_every_feature_count_is_known_before_building(default_env) -> None:
+    for name in FEATURE_SETS:
+        assert feature_count(default_env, name) == feature_matrix(default_env, name).shape[2], name

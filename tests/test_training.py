@@ -180,7 +180,10 @@ def _expect_usage_error(args: list[str], capsys: pytest.CaptureFixture, needle: 
         (["--agent", "rmax", "--reward-bound", "1e308"], "reward_bound"),
         (["--agent", "rmax", "--bonus-beta", "1e308"], "bonus_beta"),
         (["--agent", "qlearning", "--initial-q", "1e308"], "initial_q"),
-        (["--agent", "lspi", "--feature-set", "onehot", "--arm-buckets", "60", "--hand-buckets", "60"], "one-hot"),
+        (
+            ["--agent", "lspi", "--feature-set", "onehot", "--arm-buckets", "60", "--hand-buckets", "60"],
+            "'onehot' on 3,600 states",
+        ),
     ],
 )
 def test_invalid_train_flags(tmp_path: Path, capsys: pytest.CaptureFixture, flags: list[str], needle: str) -> None:

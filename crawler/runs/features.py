@@ -16,6 +16,7 @@ from crawler.errors import CrawlerError
 TILINGS = 8
 TILES = 4
 FINE_TILES = 8
+KINEMATIC_FEATURES = 8  # per action: see kinematic_features
 COARSE_TILINGS = 2  # "coarse_tiles": few tilings, few features, for agents whose cost grows with their number
 
 
@@ -114,13 +115,40 @@ FEATURE_SETS = {
 }
 
 
+def feature_count(env: CrawlerRobot, name: str) -> int:
+    """How many features the set `name` has on `env`, known before building it."""
+    per_tiling = {
+        "tiles": (TILINGS, TILES),
+        "fine_tiles": (TILINGS, FINE_TILES),
+        "coarse_tiles": (COARSE_TILINGS, TILES),
+    }
+    if name in per_tiling:
+        tilings, tiles = per_tiling[name]
+        return N_ACTIONS * tilings * (tiles + 1) ** 2
+    return {"onehot": env.n_states * N_ACTIONS, "kinematic": KINEMATIC_FEATURES}.get(
+        name, N_ACTIONS * KINEMATIC_FEATURES
+    )
+
+
 def feature_matrix(env: CrawlerRobot, feature_set: str) -> np.ndarray:
-    """The features named by `feature_set`: one of FEATURE_SETS, or several joined by "+" (concatenated)."""
-    names = feature_set.split("+") if isinstance(feature_set, str) else []
+    """The features named by `feature_set`: one of FEATURE_SETS, or several joined by "+" (concatenated).
+
+    A set named twice, or a matrix over `learners.features.MAX_FEATURE_ENTRIES`, is refused before anything is
+    built."""
+    names = feature_set.split("+", len(FEATURE_SETS)) if isinstance(feature_set, str) else []
     unknown = [name for name in names if name not in FEATURE_SETS]
     if not names or unknown:
+        shown = feature_set if len(str(feature_set)) <= 80 else f"{str(feature_set)[:80]}…"
         raise CrawlerError(
-            f"unknown feature set {feature_set!r}; choose from {', '.join(FEATURE_SETS)}, or join them with '+'"
+            f"unknown feature set {shown!r}; choose from {', '.join(FEATURE_SETS)}, or join them with '+'"
+        )
+    if len(set(names)) < len(names):
+        raise CrawlerError(f"feature set {feature_set!r} names a set twice; name each at most once")
+    entries = env.n_states * N_ACTIONS * sum(feature_count(env, name) for name in names)
+    if entries > learners.features.MAX_FEATURE_ENTRIES:
+        raise CrawlerError(
+            f"feature set {feature_set!r} on {env.n_states:,} states needs {entries:,} entries, more than "
+            f"{learners.features.MAX_FEATURE_ENTRIES:,}; use fewer buckets or a smaller set (kinematic, coarse_tiles)"
         )
     try:
         return np.concatenate([FEATURE_SETS[name](env) for name in names], axis=2)

@@ -34,6 +34,16 @@ SIZE_CASES: dict[str, list[object]] = {
         "train", "--decisions", "100", "--control-period", "1e9", "--settle-limit", "1e9", *TRAIN_QUIET,
     ],
     "demo-cycles=1e12": ["demo", "--cycles", "1000000000000", *SMALL],
+    # Issue 24: refused before anything is allocated or run.
+    "train-search-learn-decisions=1e30": ["train", "--agent", "search", "--learn-decisions", str(10**30), *TRAIN_QUIET],
+    "train-fine-tiles-at-1000x1000": [  # the grid after TRAIN_QUIET, whose small grid it overrides
+        "train", "--agent", "approx", "--feature-set", "fine_tiles", "--decisions", "100", *TRAIN_QUIET,
+        "--arm-buckets", "1000", "--hand-buckets", "1000",
+    ],
+    "train-feature-set-tiles+tiles": ["train", "--agent", "approx", "--feature-set", "tiles+tiles", *TRAIN_QUIET],
+    "train-feature-set-many-tiles": [
+        "train", "--agent", "approx", "--feature-set", "+".join(["tiles"] * 10_000), *TRAIN_QUIET,
+    ],
 }  # fmt: skip
 
 
