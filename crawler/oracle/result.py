@@ -10,6 +10,7 @@ import json
 import math
 import os
 import re
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -128,6 +129,59 @@ class OracleResult:
     def best_gait(self) -> Gait:
         return Gait.from_json(self.gait, "the oracle's gait")
 
+    def check_certificate(self, where: str) -> None:
+        """Every part a reader uses is there and of its type: the gait fits its grid, and each row of the
+        certificate has its numbers. Else a `CrawlerError` naming the part (a damaged cache entry)."""
+        gait = self.best_gait
+        arm, hand = self.env_config.get("arm_buckets"), self.env_config.get("hand_buckets")
+        if not (isinstance(arm, int) and isinstance(hand, int) and gait.fits(arm, hand)):
+            raise CrawlerError(f"{where}: its gait does not fit its {arm} x {hand} grid")
+        for label, row in self.methods.items():
+            _numbers(row, ("candidates", "best_screen_speed"), f"{where}: method {label}")
+            _numbers(row, ("best_steady_speed",), f"{where}: method {label}", optional=True)
+        for row in self.fed:
+            _numbers(row, ("steady_speed",), f"{where}: a fed gait")
+        for gamma, row in self.discounted.items():
+            _numbers(row, ("model_speed", "executed_speed", "fraction_of_yardstick"), f"{where}: γ = {gamma}")
+        markov_keys = ("legal_pairs",) if self.env_config.get("robot") == "classic" else MARKOV_KEYS
+        _numbers(self.markov, markov_keys, f"{where}: its Markov check")
+        _numbers(self.search, SEARCH_KEYS, f"{where}: its search cost")
+
+
+# What `crawler optimal` and the studies read from a result's certificate, checked on every cache read.
+MARKOV_KEYS = (
+    "spread_median_mm",
+    "spread_median_fraction",
+    "spread_p90_mm",
+    "spread_p90_fraction",
+    "gait_spread_median_mm",
+    "purity_min",
+    "purity_mean",
+    "legal_pairs",
+    "visits_min",
+)
+SEARCH_KEYS = (
+    "walk_decisions",
+    "walk_seconds",
+    "decisions_executed",
+    "screenings",
+    "search_seconds",
+    "periodic_screenings",
+    "steady_measurements",
+)
+
+
+def _numbers(row: Any, keys: tuple[str, ...], where: str, optional: bool = False) -> None:
+    """Each of `keys` in the mapping `row` is a finite number (or None where `optional`), else a `CrawlerError`."""
+    if not isinstance(row, dict):
+        raise CrawlerError(f"{where} is not a table")
+    for key in keys:
+        value = row.get(key)
+        if value is None and optional and key in row:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise CrawlerError(f"{where} has no number {key!r}")
+
 
 def default_cache_dir() -> Path:
     """`$CRAWLER_CACHE_DIR` if set, else `~/.cache/crawler`."""
@@ -179,7 +233,11 @@ def read_cache(path: Path, key: str) -> OracleResult | None:
         if not path.is_file() or path.stat().st_size > MAX_CACHE_BYTES:
             return None
         result = OracleResult.from_json(json.loads(path.read_text()), str(path))
-    except (OSError, ValueError, RecursionError, MemoryError):  # missing, unreadable or damaged: solve again
+        result.check_certificate(str(path))
+    except CrawlerError as damage:  # readable, but a part is missing or wrong: say so, and solve again
+        sys.stderr.write(f"crawler: warning: the cached yardstick {path} is damaged ({damage}); solving it again\n")
+        return None
+    except (OSError, ValueError, RecursionError, MemoryError):  # missing or unreadable: solve again
         return None
     bound = MAX_YARDSTICK.get(str(result.env_config.get("robot", "physics")), 0.0)
     if not (math.isfinite(result.yardstick) and abs(result.yardstick) <= bound):
