@@ -6,10 +6,11 @@ the arm and hand to target angles, reports where the torso is, and renders frame
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -256,13 +257,25 @@ class CrawlerPhysics:
         self.data.ctrl[self._arm_ctrl] = arm
         self.data.ctrl[self._hand_ctrl] = hand
 
+    @contextlib.contextmanager
+    def _simulating(self) -> Iterator[None]:
+        """MuJoCo's fatal errors (say its arena, `<size memory>`, is too small for the contacts) as a
+        `CrawlerError` that names the model and what MuJoCo asks for, not a traceback."""
+        try:
+            yield
+        except mujoco.FatalError as error:
+            first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+            hint = " (increase <size memory=...>)" if "memory" in str(error) else ""
+            raise CrawlerError(f"{self.xml_file}: MuJoCo cannot simulate this model: {first}{hint}") from None
+
     def place(self, arm: float, hand: float) -> None:
         """Reset to the MJCF pose (torso flat on the floor, x = 0) with the joints at these angles, unsettled."""
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self._arm] = arm
         self.data.qpos[self._hand] = hand
         self.set_targets(arm, hand)
-        mujoco.mj_forward(self.model, self.data)
+        with self._simulating():
+            mujoco.mj_forward(self.model, self.data)
 
     def move(
         self,
@@ -288,18 +301,19 @@ class CrawlerPhysics:
                 mujoco.mj_step(model, data)
                 on_frame(data)
 
-        advance(min_steps)
-        steps = min_steps
-        while True:
-            if not self.is_finite():
-                return SettleResult(steps, settled=False, diverged=True)
-            if np.abs(data.qvel).max() < rest_speed:
-                return SettleResult(steps, settled=True, diverged=False)
-            if steps >= max_steps:
-                return SettleResult(steps, settled=False, diverged=False)
-            n = min(chunk_steps, max_steps - steps)
-            advance(n)
-            steps += n
+        with self._simulating():
+            advance(min_steps)
+            steps = min_steps
+            while True:
+                if not self.is_finite():
+                    return SettleResult(steps, settled=False, diverged=True)
+                if np.abs(data.qvel).max() < rest_speed:
+                    return SettleResult(steps, settled=True, diverged=False)
+                if steps >= max_steps:
+                    return SettleResult(steps, settled=False, diverged=False)
+                n = min(chunk_steps, max_steps - steps)
+                advance(n)
+                steps += n
 
     # --- exact state, for checkpoints and divergence recovery ---
     def get_state(self) -> np.ndarray:
@@ -320,7 +334,8 @@ class CrawlerPhysics:
     def set_state(self, state: np.ndarray) -> None:
         self.check_state(state)
         mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=np.float64), self._state_spec)
-        mujoco.mj_forward(self.model, self.data)
+        with self._simulating():
+            mujoco.mj_forward(self.model, self.data)
 
     # --- rendering ---
     def drawing_model(self, marks: bool) -> mujoco.MjModel:

@@ -49,6 +49,8 @@ def models(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
         "bodies=20000-flat": _variant(text, "  </worldbody>", flat + "\n  </worldbody>"),
         "empty-file": "",
         "timestep=1e-9": _variant(text, 'timestep="0.004"', 'timestep="1e-9"'),
+        # Issue 24: an arena too small for the contacts was a mujoco.FatalError traceback.
+        "size-memory=2K": _variant(text, '<mujoco model="crawler">', '<mujoco model="crawler"><size memory="2K"/>'),
         "replicate-200000": _variant(
             text,
             "  </worldbody>",
@@ -79,6 +81,7 @@ MODEL_CASES = [
     "empty-file",
     "timestep=1e-9",
     "replicate-200000",
+    "size-memory=2K",
     "directory",
     "xml=empty-string",
 ]
