@@ -72,6 +72,7 @@ class FeatureOptimismAgent(FeatureAgent):
         *FeatureAgent._array_names,
         "reward_sums",
         "next_states",
+        "terminal_moves",
         "predicted_next_states",
         "inverse_gram",
         "target_sums",
@@ -112,6 +113,7 @@ class FeatureOptimismAgent(FeatureAgent):
         shape = (n_states, n_actions)
         self._reward_sums = np.zeros(shape, dtype=np.float64)
         self._next_states = np.full(shape, -1, dtype=np.int64)
+        self._terminal_moves = np.zeros(shape, dtype=np.int64)  # 1 where the pair's last move ended the episode
         self._policy = np.zeros(n_states, dtype=np.int64)
         self._plan_values = np.zeros(n_states, dtype=np.float64)  # the last plan's V: the next one's warm start
         self._exploit_policy = np.zeros(n_states, dtype=np.int64)
@@ -175,29 +177,38 @@ class FeatureOptimismAgent(FeatureAgent):
         return np.where(tried, self._reward_sums / np.maximum(self._counts, 1), bound)
 
     def _model_next_states(self, untried_next: np.ndarray) -> np.ndarray:
-        return np.where(self._tried(), self._next_states, untried_next)
+        """Next states to plan on; a move that ended the episode leads to the virtual state n_states, worth 0."""
+        seen = np.where(self._terminal_moves != 0, self.n_states, self._next_states)
+        return np.where(self._tried(), seen, untried_next)
+
+    def _solve(
+        self, rewards: np.ndarray, next_states: np.ndarray, policy: np.ndarray, values: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`policy_iteration` on the model plus the virtual terminal state (reward 0 forever), which is dropped
+        from what it returns."""
+        if self._terminal_moves.any():
+            rewards = np.vstack([rewards, np.zeros(self.n_actions)])
+            next_states = np.vstack([next_states, np.full(self.n_actions, self.n_states)])
+            legal = np.vstack([self._legal_masks != 0, np.ones(self.n_actions, dtype=bool)])
+            policy = np.append(policy, 0)
+            values = None if values is None else np.append(values, 0.0)
+            q, best, policy = policy_iteration(rewards, next_states, legal, self.gamma, policy, values)
+            return q[:-1], best[:-1], policy[:-1]
+        return policy_iteration(rewards, next_states, self._legal_masks != 0, self.gamma, policy, values)
 
     def _plan(self, warm: bool = True) -> None:
         predicted = self._predicted_next_states
         untried_next = np.where(predicted >= 0, predicted, self._self_loops)
-        legal = self._legal_masks != 0
         rewards, next_states = self.optimistic_rewards(), self._model_next_states(untried_next)
-        q, values, self._policy = policy_iteration(
-            rewards, next_states, legal, self.gamma, self._policy, self._plan_values if warm else None
-        )
+        q, values, self._policy = self._solve(rewards, next_states, self._policy, self._plan_values if warm else None)
         self._plan_q, self._plan_values = q, values
 
     def _exploit_table(self) -> np.ndarray:
         if self._exploit_stale:
             tried = self._tried()
             rewards = np.where(tried, self._reward_sums / np.maximum(self._counts, 1), -self.reward_bound)
-            q, _, self._exploit_policy = policy_iteration(
-                rewards,
-                self._model_next_states(self._self_loops),
-                self._legal_masks != 0,
-                self.gamma,
-                self._exploit_policy,
-            )
+            next_states = self._model_next_states(self._self_loops)
+            q, _, self._exploit_policy = self._solve(rewards, next_states, self._exploit_policy, None)
             self._exploit_q = q
             self._exploit_stale = False
         return self._exploit_q
@@ -223,9 +234,8 @@ class FeatureOptimismAgent(FeatureAgent):
         old_mean = 0.0 if first else self._reward_sums[state, action] / self._counts[state, action]
         if not first and self._next_states[state, action] != next_state:
             self.move_surprises += 1
-        # A terminated move leads nowhere: modelled as a zero-reward self-loop at the next state is wrong,
-        # so it is kept as a loop on the pair's own state, worth its mean forever (the task here never ends).
-        self._next_states[state, action] = state if terminated else next_state
+        self._next_states[state, action] = next_state
+        self._terminal_moves[state, action] = int(terminated)
         self._counts[state, action] += 1
         self._reward_sums[state, action] += reward
         new_mean = self._reward_sums[state, action] / self._counts[state, action]

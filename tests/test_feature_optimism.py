@@ -118,3 +118,16 @@ def test_move_model_is_checked_and_only_for_agents_that_plan_on_it() -> None:
 def test_without_a_move_model_an_untried_pair_is_its_bound_forever() -> None:
     agent = FeatureOptimismAgent(3, 2, None, None, seed=0, reward_bound=1.0, gamma=0.9, beta=10.0, prior_noise=0.0)
     np.testing.assert_allclose(agent.q_values(), 1.0 / (1.0 - 0.9))
+
+
+def test_a_move_that_ends_the_episode_is_worth_its_reward_once() -> None:
+    # State 0: action 0 ends the episode with reward 1, action 1 stays with reward 0.5. At gamma 0.9 staying is
+    # worth 0.5 / 0.1 = 5, ending is worth 1: a terminal move must not count as its reward forever.
+    agent = FeatureOptimismAgent(1, 2, None, None, seed=0, reward_bound=1.0, gamma=0.9, prior_noise=0.0)
+    mask = np.ones(2, dtype=np.int8)
+    agent.update(0, 0, 1.0, 0, mask, terminated=True)
+    agent.update(0, 1, 0.5, 0, mask)
+    np.testing.assert_allclose(agent.greedy_policy(mask[None, :]), [1])
+    np.testing.assert_allclose(agent.q_values()[0], [1.0, 5.0])
+    restored = FeatureOptimismAgent.from_state_dict(agent.state_dict())
+    np.testing.assert_array_equal(restored.q_values(), agent.q_values())
