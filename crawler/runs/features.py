@@ -51,14 +51,12 @@ def kinematic_features(env: CrawlerRobot) -> np.ndarray:
     to the torso; that motion while planted at both ends (a pull moves the body by about minus it); and the
     change of height. Each is scaled by its largest magnitude over all pairs, to a common [-1, 1].
     """
-    arm_buckets, hand_buckets = np.divmod(np.arange(env.n_states), env.hand_buckets)
     forward, height, planted_mask = env.hand_tips()
     planted = planted_mask.astype(float)
+    next_states = move_model(env)
     columns = []
     for action in range(N_ACTIONS):
-        after = np.array(
-            [env.state_index(*env.next_buckets(a, h, action)) for a, h in zip(arm_buckets, hand_buckets, strict=True)]
-        )
+        after = next_states[:, action]
         motion = forward[after] - forward
         columns.append(
             [
