@@ -8,7 +8,7 @@ from typing import Any
 
 import learners
 from crawler.cli import flags
-from crawler.errors import CrawlerError
+from crawler.errors import CrawlerError, check_names
 
 
 def add_parser(commands: Any) -> None:
@@ -95,9 +95,7 @@ def run(args: argparse.Namespace) -> int:
         return sweep_scaling(args)
     env_config = flags.env_config(args)
     agents = list(learners.AGENTS) if args.agents in (None, "all") else args.agents.split(",")
-    unknown = [agent for agent in agents if agent not in learners.AGENTS]
-    if unknown:
-        raise CrawlerError(f"unknown agent(s) {', '.join(unknown)}; choose from {', '.join(learners.AGENTS)}")
+    check_names("agent", agents, learners.AGENTS)
     if env_config.check_robot() == "physics":
         result = measure_throughput(args.decisions, seed=args.seed, rounds=args.rounds, **env_config.arguments())
         rate = result.env_decisions_per_second

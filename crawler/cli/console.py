@@ -23,6 +23,15 @@ def installed_command(name: str) -> str:
     return str(beside) if beside.exists() else name
 
 
+def rich_console(stderr: bool = False) -> Any:
+    """A rich console on stdout or stderr; off a terminal (a pipe, a log file) as wide as what it prints, so that
+    tables and per-cell lines are neither cut nor wrapped at rich's default of 80 columns."""
+    from rich.console import Console
+
+    stream = sys.stderr if stderr else sys.stdout
+    return Console(stderr=stderr, width=None if stream.isatty() else 1_000)
+
+
 @contextlib.contextmanager
 def phase_progress(description: str) -> Iterator[Callable[[int, int], None] | None]:
     """A rich progress bar on stderr for a long phase, as a callback `(done, total)`; None when stderr is not a

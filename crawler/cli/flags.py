@@ -9,6 +9,7 @@ import argparse
 import dataclasses
 import inspect
 import os
+import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -17,17 +18,51 @@ from typing import Any
 import learners
 from crawler.cli.console import EXIT_USAGE
 from crawler.envs import EnvConfig
-from crawler.errors import CrawlerError
+from crawler.errors import CrawlerError, did_you_mean
 from crawler.limits import MAX_SEEDS, check_decisions
 from crawler.runs.config import DERIVED_DEFAULTS, RunConfig
 
+_INVALID_CHOICE = re.compile(r"invalid choice: '([^']*)' \(choose from (.*)\)$")
+
 
 class Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line (what is wrong and where to look) instead of usage + error."""
+    """argparse, but a usage error is one line (what is wrong, the closest valid name, where to look) instead of
+    usage + error, and a LOW,HIGH pair may start with a minus sign (`--arm-range -40,40`)."""
+
+    def parse_known_args(self, args: Any = None, namespace: Any = None) -> tuple[argparse.Namespace, list[str]]:
+        return super().parse_known_args(self._joined_pairs(sys.argv[1:] if args is None else list(args)), namespace)
+
+    def parse_args(self, args: Any = None, namespace: Any = None) -> argparse.Namespace:  # type: ignore[override]
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:  # said by the command's own parser, which knows the command's flags
+            command = self._command_parser(parsed) or self
+            flags = [flag for action in command._actions for flag in action.option_strings]
+            command.error(f"unrecognized arguments: {' '.join(extras)}{did_you_mean(extras[0], flags)}")
+        return parsed
 
     def error(self, message: str) -> None:  # type: ignore[override]
+        invalid = _INVALID_CHOICE.search(message)
+        if invalid:
+            message += did_you_mean(invalid.group(1), re.findall(r"'([^']*)'", invalid.group(2)))
         sys.stderr.write(f"{self.prog}: error: {message} (see {self.prog} --help)\n")
         sys.exit(EXIT_USAGE)
+
+    def _command_parser(self, parsed: argparse.Namespace) -> argparse.ArgumentParser | None:
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                return action.choices.get(getattr(parsed, action.dest or "", None) or "")
+        return None
+
+    def _joined_pairs(self, args: list[str]) -> list[str]:
+        """`--flag -40,40` as `--flag=-40,40` for the LOW,HIGH flags: argparse would read `-40,40` as a flag."""
+        pairs = {flag for action in self._actions if action.type is number_pair for flag in action.option_strings}
+        joined: list[str] = []
+        for token in args:
+            if joined and joined[-1] in pairs and re.fullmatch(r"-[\d.]", token[:2]):
+                joined[-1] = f"{joined[-1]}={token}"
+            else:
+                joined.append(token)
+        return joined
 
 
 def flag_name(name: str) -> str:
@@ -97,7 +132,7 @@ def _parser_type(annotation: str) -> tuple[Callable[[str], Any], str | None]:
     """argparse type and metavar for a field or parameter annotation (a string under postponed annotations)."""
     base = annotation.replace(" | None", "").strip()
     if base.startswith("tuple["):
-        return number_pair, "LOW,HIGH"  # a negative LOW is written --name=LOW,HIGH (argparse reads -150 as a flag)
+        return number_pair, "LOW,HIGH"  # a negative LOW: see Parser._joined_pairs
     return {"int": int, "float": float, "str": text}.get(base, text), None
 
 
@@ -115,8 +150,6 @@ def add_dataclass_flags(group: Any, cls: type, names: list[str] | None = None) -
         # A short name (`--xml`) comes first, so usage lines show it; the generated one stays accepted.
         flags = [*([item.metadata["flag"]] if "flag" in item.metadata else []), flag_name(item.name)]
         text = item.metadata.get("help", "")
-        if metavar == "LOW,HIGH":
-            text += f"; write {flag_name(item.name)}=LOW,HIGH when LOW is negative"
         choices = item.metadata.get("choices")
         group.add_argument(
             *flags,

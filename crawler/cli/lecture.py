@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from crawler.cli import flags
-from crawler.cli.console import solve_yardstick
+from crawler.cli.console import rich_console, solve_yardstick
 
 
 def add_parser(commands: Any) -> None:
@@ -38,8 +38,6 @@ def run(args: argparse.Namespace) -> int:
     """Reproduce the lecture's demo on a robot: decisions until the online speed reaches 50 % of the optimum,
     decisions to a stable greedy 90 %, and regret, each with intervals over the seeds, and whether the
     lecture's claims hold."""
-    from rich.console import Console
-
     from crawler.runs import RunFolder
     from crawler.studies.lecture import (
         PLANS,
@@ -63,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     output = Path(args.output_dir) if args.output_dir else Path("logs") / f"lecture-{env_config.robot}-{stamp}"
     RunFolder.create(output, hint="pick another --output-dir")
     yardstick, _ = solve_yardstick(env_config, "solving the optimal gait (the yardstick)")
-    console = Console(stderr=True)
+    console = rich_console(stderr=True)
     unit, scale = env_config.shown_unit
     console.print(f"optimum (best executed gait): {yardstick * scale:.3f} {unit} per decision")
     total, done = len(plan.budgets) * len(seeds), 0

@@ -15,7 +15,7 @@ from typing import Any
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags
-from crawler.cli.console import solve_yardstick
+from crawler.cli.console import rich_console, solve_yardstick
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 from crawler.runs.config import RunConfig
@@ -191,8 +191,6 @@ class CellProgress:
 
 def write_reports(comparison: Any, output: Path, log_x: bool, console: Any, curves: bool = True) -> None:
     """summary.md, curves.png, the rich table, and loud warnings (stderr too) when a gait beat its yardstick."""
-    from rich.console import Console
-
     from crawler.studies.reports import (
         above_yardstick_line,
         few_seeds_warning,
@@ -205,7 +203,7 @@ def write_reports(comparison: Any, output: Path, log_x: bool, console: Any, curv
     write_text_atomically(output / "summary.md", summary_markdown(comparison))
     if curves:
         plot_curves(comparison, output / "curves.png", log_x=log_x)
-    Console().print(summary_table(comparison))
+    rich_console().print(summary_table(comparison))
     warning = few_seeds_warning(comparison)
     if warning:
         console.print(f"warning: {warning}")
@@ -226,14 +224,12 @@ def stopped_hint(table: Any, output: Path) -> str:
 
 def run_study(args: argparse.Namespace, spec: Any, what: str, tuning_seeds: list[int] | None = None) -> int:
     """Check everything, open the folder, then sweep `spec` (or tune it on `tuning_seeds`) and write the reports."""
-    from rich.console import Console
-
     from crawler.stopping import Stopped
     from crawler.studies.sweep import check_configurations, configurations, run_sweep
     from crawler.studies.sweep_reports import plot_sensitivity, tuning_markdown, varying_axes
     from crawler.studies.tuning import check_equal_budget, tune
 
-    console = Console(stderr=True)
+    console = rich_console(stderr=True)
     backend = backend_of(args)
     found = configurations(spec)  # the spec's own checks first (threshold, budget, names)
     if tuning_seeds is not None:

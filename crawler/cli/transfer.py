@@ -17,6 +17,7 @@ import numpy as np
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags, study
+from crawler.cli.console import rich_console
 from crawler.envs import EnvConfig
 from crawler.envs.gaits import Gait
 from crawler.studies.transfer import DEFAULT_FRICTIONS, DEFAULT_MASSES
@@ -78,8 +79,6 @@ def add_parser(commands: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run each run's learned greedy gait on a grid of friction × mass variants of its robot and measure it
     against each variant's own optimum (the oracle's yardstick, solved once per variant and cached)."""
-    from rich.console import Console
-
     from crawler.runs import RunFolder
     from crawler.studies.transfer import check_grid, median_table, transfer_table
     from crawler.studies.transfer_reports import (
@@ -118,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     write_csv(tables, output / "transfer.csv")
     write_text_atomically(output / "transfer.md", transfer_markdown(shown, tables))
     transfer_figure(shown).savefig(output / "transfer.png", dpi=110)
-    Console().print(transfer_rich_table(shown))
+    rich_console().print(transfer_rich_table(shown))
     for line in above_yardstick_lines(tables):  # one line each, never wrapped, so a log shows it whole
         print(f"warning: {line.replace('`', '')}", file=sys.stderr)
     print(f"per-variant results: {output / 'transfer.csv'}")

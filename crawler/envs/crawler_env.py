@@ -186,6 +186,9 @@ class CrawlerEnv(BucketGrid, gym.Env):
         self.hand_range = (float(hand_range[0]), float(hand_range[1]))
         self.control_period, self.settle_limit, self.rest_speed = control_period, settle_limit, rest_speed
         self.friction_scale, self.mass_scale = friction_scale, mass_scale
+        # One frame per decision, which lasts at least control_period: a video (gymnasium's RecordVideo) at this
+        # rate shows a decision in its shortest simulated time, never slower than the robot moved.
+        self.metadata = {**self.metadata, "render_fps": 1.0 / control_period}
 
         dt = self.physics.timestep
         self._min_steps = max(1, round(control_period / dt))

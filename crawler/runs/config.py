@@ -15,7 +15,7 @@ from typing import Any
 import learners
 from crawler import schema
 from crawler.envs import N_ACTIONS, CrawlerRobot, EnvConfig
-from crawler.errors import CrawlerError
+from crawler.errors import CrawlerError, check_names, did_you_mean
 from crawler.limits import check_decisions
 from crawler.runs.features import FEATURE_SETS, feature_matrix, move_model
 
@@ -111,8 +111,7 @@ class RunConfig:
                 check_count(item.name, getattr(self, item.name), item.metadata["min"])
             if item.metadata.get("decisions"):
                 check_decisions(item.name, getattr(self, item.name))
-        if self.agent not in learners.AGENTS:
-            raise CrawlerError(f"unknown agent {self.agent!r}; choose one of {', '.join(learners.AGENTS)}")
+        check_names("agent", [self.agent], learners.AGENTS)
         if not isinstance(self.hyperparameters, dict):
             raise CrawlerError(f"hyperparameters must be a mapping of names to values, got {self.hyperparameters!r}")
         if not isinstance(self.env_config, EnvConfig):
@@ -123,8 +122,8 @@ class RunConfig:
         foreign = sorted(set(self.hyperparameters) - set(accepted))
         if foreign:
             raise CrawlerError(
-                f"unknown hyperparameter(s) {', '.join(foreign)} for agent {self.agent!r} "
-                f"(does not apply; valid: {', '.join(accepted)})"
+                f"unknown hyperparameter(s) {', '.join(foreign)} for agent {self.agent!r}"
+                f"{did_you_mean(foreign[0], accepted)} (does not apply; valid: {', '.join(accepted)})"
             )
 
     def _check_randomisation(self) -> None:
@@ -204,8 +203,7 @@ def agent_for(env: CrawlerRobot, agent: str, seed: int | None = None, **hyperpar
     take one) defaulting to `env.max_step_reward`: how far one bucket move can carry the body, and a feature
     agent's feature matrix built from `env` by its `feature_set` (default DEFAULT_FEATURE_SETS).
     """
-    if agent not in learners.AGENTS:
-        raise CrawlerError(f"unknown agent {agent!r}; choose one of {', '.join(learners.AGENTS)}")
+    check_names("agent", [agent], learners.AGENTS)
     agent_class = learners.AGENTS[agent]
     if "reward_bound" in learners.hyperparameter_names(agent_class):  # see DERIVED_DEFAULTS
         hyperparameters.setdefault("reward_bound", env.max_step_reward)

@@ -9,7 +9,7 @@ import numpy as np
 
 import learners
 from crawler.envs import N_ACTIONS, CrawlerRobot
-from crawler.errors import CrawlerError
+from crawler.errors import CrawlerError, did_you_mean
 
 # Tile coding: TILINGS offset grids of TILES x TILES over the arm x hand angle ranges, one set per action;
 # "fine_tiles" has FINE_TILES x FINE_TILES.
@@ -138,7 +138,8 @@ def feature_matrix(env: CrawlerRobot, feature_set: str) -> np.ndarray:
     if not names or unknown:
         shown = feature_set if len(str(feature_set)) <= 80 else f"{str(feature_set)[:80]}…"
         raise CrawlerError(
-            f"unknown feature set {shown!r}; choose from {', '.join(FEATURE_SETS)}, or join them with '+'"
+            f"unknown feature set {shown!r}{did_you_mean(unknown[0] if unknown else '', FEATURE_SETS)}; "
+            f"choose from {', '.join(FEATURE_SETS)}, or join them with '+'"
         )
     if len(set(names)) < len(names):
         raise CrawlerError(f"feature set {feature_set!r} names a set twice; name each at most once")

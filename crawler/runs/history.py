@@ -25,3 +25,17 @@ class EvaluationRow:
 
 
 METRIC_COLUMNS = [f.name for f in dataclasses.fields(EvaluationRow)]
+# metrics.csv names each column with its unit ("m" on the physics robot, "px" on the classic one).
+_COLUMN_UNITS = {
+    "greedy_speed": "{unit}_per_decision",
+    "mean_reward": "{unit}_per_decision",
+    "cumulative_reward": "{unit}",
+    "cumulative_regret": "{unit}",
+}
+
+
+def metrics_header(unit: str) -> str:
+    """metrics.csv's header line: the EvaluationRow fields, each measured one with its unit in its name."""
+    units = {name: "_" + pattern.format(unit=unit) for name, pattern in _COLUMN_UNITS.items()}
+    names = [name + units.get(name, "") for name in METRIC_COLUMNS]
+    return ",".join(names) + "\n"

@@ -25,7 +25,7 @@ from crawler.envs.gaits import measure_gait
 from crawler.errors import CrawlerError
 from crawler.runs import checkpoint
 from crawler.runs.config import RunConfig, prepare
-from crawler.runs.history import HISTORY_CHUNK, METRIC_COLUMNS, EvaluationRow
+from crawler.runs.history import HISTORY_CHUNK, EvaluationRow, metrics_header
 from crawler.runs.observer import RunObserver
 from crawler.runs.randomise import block_scales
 from crawler.stopping import Stopped
@@ -273,7 +273,7 @@ class TrainingRun:
         return run
 
     def metrics_csv(self) -> str:
-        return ",".join(METRIC_COLUMNS) + "\n" + self.metrics_rows(0)
+        return metrics_header(self.config.env_config.unit) + self.metrics_rows(0)
 
     def metrics_rows(self, first: int) -> str:
         """metrics.csv's lines of the evaluations from index `first` on (no header)."""

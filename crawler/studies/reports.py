@@ -41,16 +41,14 @@ def _headers(comparison: Comparison) -> list[str]:
         f"reached {percent} [Wilson 95 % CI]",
         f"median decisions to stable {percent} [95 % CI]",
         "final % of optimal (median)",
-        "regret m (median) [95 % CI]",
+        f"regret {comparison.env_config.unit} (median) [95 % CI]",
         "decisions/s",
     ]
 
 
 def summary_table(comparison: Comparison) -> Table:
-    """The per-agent summary as a rich table."""
-    warning = few_seeds_warning(comparison)
-    caption = f"[bold red]warning: {warning}[/]" if warning else None
-    table = Table(title=f"yardstick {yardstick_text(comparison, 2)}", caption=caption)
+    """The per-agent summary as a rich table (the few-seeds warning is the caller's one line, not a caption)."""
+    table = Table(title=f"yardstick {yardstick_text(comparison, 2)}")
     for i, header in enumerate(_headers(comparison)):
         table.add_column(header, justify="left" if i == 0 else "right")
     for row in _rows(comparison):

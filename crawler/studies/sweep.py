@@ -19,7 +19,7 @@ from typing import Any
 
 import learners
 from crawler.envs import EnvConfig
-from crawler.errors import CrawlerError
+from crawler.errors import CrawlerError, check_names
 from crawler.runs import RunConfig, prepare
 from crawler.studies.backends import Backend, TaskTimes, run_tasks
 from crawler.studies.cells import SeedResult, run_cell
@@ -159,9 +159,7 @@ def check_spec(spec: SweepSpec) -> None:
     agents = spec.agents
     if not agents:
         raise CrawlerError("give at least one agent (in a sweep: --grid agent=qlearning,explore)")
-    unknown = [a for a in agents if a not in learners.AGENTS]
-    if unknown:
-        raise CrawlerError(f"unknown agent(s) {', '.join(map(str, unknown))}; choose from {', '.join(learners.AGENTS)}")
+    check_names("agent", map(str, agents), learners.AGENTS)
     if not spec.seeds or len(set(spec.seeds)) != len(spec.seeds):
         raise CrawlerError("give at least one seed, none repeated")
     strays = sorted(set(spec.hyperparameters) - set(agents))
