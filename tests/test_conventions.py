@@ -93,3 +93,15 @@ def test_record_video_writes_a_video_at_the_decision_rate(tmp_path: Path) -> Non
         env.step(env.action_space.sample())
     env.close()
     assert [path.suffix for path in (tmp_path / "videos").iterdir()] == [".mp4"]
+
+
+def test_the_oracle_search_shows_life_after_its_last_counted_stage() -> None:
+    from crawler.envs import EnvConfig
+    from crawler.oracle import solve_oracle
+
+    calls: list[tuple[int, int | None]] = []
+    config = EnvConfig(robot="classic", arm_buckets=5, hand_buckets=7)
+    solve_oracle(config, use_cache=False, on_progress=lambda done, total: calls.append((done, total)))
+    open_ended = [done for done, total in calls if total is None]
+    assert len(open_ended) > 5 and open_ended == sorted(open_ended), calls  # a beat per gait run, counting up
+    assert calls.index((open_ended[0], None)) > 0  # after the counted stages

@@ -33,9 +33,10 @@ def rich_console(stderr: bool = False) -> Any:
 
 
 @contextlib.contextmanager
-def phase_progress(description: str) -> Iterator[Callable[[int, int], None] | None]:
-    """A rich progress bar on stderr for a long phase, as a callback `(done, total)`; None when stderr is not a
-    terminal (logs and pipes get the result lines only)."""
+def phase_progress(description: str) -> Iterator[Callable[[int, int | None], None] | None]:
+    """A rich progress bar on stderr for a long phase, as a callback `(done, total)`, total None for an
+    open-ended stage (a pulsing bar that counts); None when stderr is not a terminal (logs and pipes get the
+    result lines only)."""
     if not sys.stderr.isatty():
         yield None
         return
@@ -46,7 +47,7 @@ def phase_progress(description: str) -> Iterator[Callable[[int, int], None] | No
     with Progress(*columns, console=Console(stderr=True), transient=True) as progress:
         task = progress.add_task(description, total=None)
 
-        def update(done: int, total: int) -> None:
+        def update(done: int, total: int | None) -> None:
             progress.update(task, completed=done, total=total)
 
         yield update
@@ -61,7 +62,7 @@ def solve_yardstick(env_config: Any, description: str) -> tuple[float, float | N
     began = time.perf_counter()
     with phase_progress(description) as bar:
 
-        def on_progress(done: int, total: int) -> None:
+        def on_progress(done: int, total: int | None) -> None:
             nonlocal solved
             solved = True
             if bar is not None:

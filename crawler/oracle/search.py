@@ -8,7 +8,7 @@ the best ones to neighbouring cycles, keeping a change only when the executed sp
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -54,6 +54,7 @@ class GaitJudge:
         # re-measured where it matters, in the context that gaits give each pair.
         self.in_gait_reward_sum = np.zeros((env.n_states, N_ACTIONS))
         self.in_gait_visits = np.zeros((env.n_states, N_ACTIONS), dtype=np.int64)
+        self.on_measured: Callable[[int], None] | None = None  # told the decisions run so far after each gait
 
     def propose(self, gait: Gait, method: str, model_speed: float | None = None) -> Candidate | None:
         """Add `gait` (in canonical rotation) as proposed by `method`; None if it is not a runnable cycle."""
@@ -86,6 +87,8 @@ class GaitJudge:
         """(speed, whether every measured cycle moved the body by the same distance)."""
         rollout = measure_gait(self.env, gait, decisions, cycles)
         self.decisions += len(rollout.states)
+        if self.on_measured is not None:
+            self.on_measured(self.decisions)
         pairs = (rollout.states[rollout.warmup :], rollout.actions[rollout.warmup :])
         np.add.at(self.in_gait_reward_sum, pairs, rollout.rewards)
         np.add.at(self.in_gait_visits, pairs, 1)

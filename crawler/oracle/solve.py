@@ -53,7 +53,7 @@ from crawler.oracle.result import (
 from crawler.oracle.search import Candidate, GaitJudge, local_search
 from crawler.oracle.solvers import discounted_policy, relative_value_iteration
 
-ProgressCallback = Callable[[int, int], None]
+ProgressCallback = Callable[[int, int | None], None]  # (done, total); total None: open-ended
 
 
 def solve_oracle(
@@ -74,7 +74,8 @@ def solve_oracle(
             run that ended above the yardstick. The cached result is the starting point; if a fed gait (or
             the local search from it) is faster, the result says so and replaces the cache entry.
         use_cache: read and write the cache (`cache_dir`, default `default_cache_dir()`).
-        on_progress: called with (done, total) as the model is walked, then as candidates are screened.
+        on_progress: called with (done, total) as the model is walked, then as candidates are screened, then with
+            (decisions run, None) after each gait of the open-ended search, so a progress bar shows life.
     """
     method = OracleMethod() if method is None else method
     method.check()
@@ -152,6 +153,9 @@ def _solve(
         if on_progress is not None:
             on_progress(done, len(candidates))
         judge.screen(candidate)
+    if on_progress is not None:  # refits, local search and steady windows: open-ended, each gait run is a beat
+        on_progress(len(candidates), len(candidates))
+        judge.on_measured = lambda decisions: on_progress(decisions, None)
     propose_refits(judge, model, method.refit_rounds)
     local_search_screenings = _search(judge, method)
 
