@@ -51,32 +51,55 @@ def replay(
     height: int = 360,
     robot_changes: dict[str, Any] | None = None,
 ) -> ReplayResult:
-    """Run the checkpoint's greedy policy from the settled middle state onto its loop, then for whole loops
-    covering at least `decisions` decisions, and record it; `robot_changes` (EnvConfig fields, e.g.
-    friction_scale) replay it on a variant of the run's robot.
+    """Replay the checkpoint's greedy policy (`replay_policy`) into `output` (default RUN_DIR/replay.rrd)."""
+    output = output or folder.path / "replay.rrd"
+    _check_replay(decisions, output, video)
+    run = folder.load_run()
+    policy = run.greedy_policy()
+    run.close()
+    recording_id = f"replay-{folder.path.name}"
+    changes = robot_changes
+    return replay_policy(policy, run.config.env_config, recording_id, output, decisions, video, width, height, changes)
+
+
+def replay_policy(
+    policy: np.ndarray,
+    env_config: EnvConfig,
+    recording_id: str,
+    output: Path,
+    decisions: int,
+    video: Path | None = None,
+    width: int = 480,
+    height: int = 360,
+    robot_changes: dict[str, Any] | None = None,
+) -> ReplayResult:
+    """Run a greedy `policy` (an action per state) of `env_config`'s robot from the settled middle state onto its
+    loop, then for whole loops covering at least `decisions` decisions, and record it; `robot_changes` (EnvConfig
+    fields, e.g. friction_scale) replay it on a variant of the robot.
 
     A replay keeps every physics step in memory until it writes them (about `REPLAY_BYTES_PER_DECISION`), so
     its length is bounded by the memory budget; the output folder is checked before any simulating.
     """
-    check_allocation(f"a replay of {decisions:,} decisions", decisions * REPLAY_BYTES_PER_DECISION)
-    output = output or folder.path / "replay.rrd"
-    for path in (output, video):
-        if path is not None and not path.parent.is_dir():
-            raise CrawlerError(f"cannot write {path}: its folder {path.parent} does not exist")
-    run = folder.load_run()
-    policy = run.greedy_policy()
-    run.close()
-    env_config = dataclasses.replace(run.config.env_config, **(robot_changes or {}))
-    env = env_config.make(render_mode="rgb_array" if video else None, width=width, height=height)
+    _check_replay(decisions, output, video)
+    changed = dataclasses.replace(env_config, **(robot_changes or {}))
+    env = changed.make(render_mode="rgb_array" if video else None, width=width, height=height)
     try:
+        if policy.shape != (env.n_states,):
+            raise CrawlerError(f"the policy has {policy.size} states, the robot {env.n_states}: not its policy")
         warmup, measured = whole_cycle_window(env, policy, decisions)  # onto the loop, then whole loops
         check_allocation(
             f"a replay of {warmup + measured:,} decisions", (warmup + measured) * REPLAY_BYTES_PER_DECISION
         )
-        recording_id = f"replay-{folder.path.name}"
-        return _replay(env, policy, decisions, output, video, recording_id, run.config.env_config.unit)
+        return _replay(env, policy, decisions, output, video, recording_id, env_config.unit)
     finally:
         env.close()
+
+
+def _check_replay(decisions: int, output: Path, video: Path | None) -> None:
+    check_allocation(f"a replay of {decisions:,} decisions", decisions * REPLAY_BYTES_PER_DECISION)
+    for path in (output, video):
+        if path is not None and not path.parent.is_dir():
+            raise CrawlerError(f"cannot write {path}: its folder {path.parent} does not exist")
 
 
 def _replay(

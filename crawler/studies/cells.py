@@ -37,6 +37,8 @@ class SeedResult:
     # yardstick's window): what is compared with the yardstick, and fed back to the oracle if it is faster.
     final_gait: dict = field(default_factory=dict)
     final_gait_speed: float = float("nan")
+    # The final greedy policy, an action per state: what `crawler replay STUDY_DIR --agent A --seed N` replays.
+    final_policy: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int8), repr=False)
     curve_decisions: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int), repr=False)
     curve_speeds: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)  # metres per decision
     curve_regret: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)  # metres
@@ -69,7 +71,8 @@ def run_cell(config: RunConfig, yardstick: float, threshold: float = 0.9) -> See
 
 
 def _seed_result(run: TrainingRun, config: RunConfig, yardstick: float, threshold: float, seconds: float) -> SeedResult:
-    final_gait = policy_gait(run.eval_env, run.greedy_policy())
+    final_policy = run.greedy_policy()
+    final_gait = policy_gait(run.eval_env, final_policy)
     final_gait_speed = steady_speed(run.eval_env, final_gait)
     rows = run.evaluations
     curve_decisions = np.array([row.decision for row in rows], dtype=int)
@@ -93,6 +96,7 @@ def _seed_result(run: TrainingRun, config: RunConfig, yardstick: float, threshol
         divergences=run.env.divergences,
         final_gait=final_gait.to_json(),
         final_gait_speed=final_gait_speed,
+        final_policy=final_policy.astype(np.int8),
         curve_decisions=curve_decisions,
         curve_speeds=curve_speeds,
         curve_regret=curve_regret,
