@@ -5,6 +5,7 @@ Gymnasium contract; exact state round trips; and how fast rmax learns its gait."
 from __future__ import annotations
 
 import itertools
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -13,7 +14,7 @@ from gymnasium.utils.env_checker import check_env
 
 import crawler  # noqa: F401  (registers the environments)
 import learners
-from crawler.envs import ACTION_MOVES, ClassicCrawlerEnv
+from crawler.envs import ACTION_MOVES, ClassicCrawlerEnv, EnvConfig
 from crawler.errors import CrawlerError
 from crawler.oracle.model import DeterministicModel
 from crawler.oracle.solvers import discounted_policy, follow_policy, max_mean_cycle
@@ -144,3 +145,22 @@ def test_rmax_learns_the_optimal_gait_in_a_few_hundred_decisions(optimum: tuple[
         stable_from.append(25 * (int(below[-1]) + 2) if below.size else 25)
         assert fractions[-1] >= 0.99, seed
     assert max(stable_from) <= 600 and np.median(stable_from) <= 400, stable_from
+
+
+@pytest.mark.parametrize(
+    ("grid", "least"),
+    # Measured 2026-12-18: 87 %, 97 % and 100 % of the classic yardstick (deterministic robot: exact figures).
+    [((5, 7), 0.85), ((9, 13), 0.95), ((17, 25), 0.98)],
+)
+def test_demo_crawls_forward_on_the_classic_robot(
+    grid: tuple[int, int], least: float, capsys: pytest.CaptureFixture
+) -> None:
+    from crawler.cli import main
+    from crawler.oracle import yardstick
+
+    args = ["--robot", "classic", "--arm-buckets", str(grid[0]), "--hand-buckets", str(grid[1])]
+    assert main(["demo", *args]) == 0
+    forward = re.search(r"forward : ([+-][\d.]+) px", capsys.readouterr().out)
+    assert forward is not None
+    optimum = yardstick(EnvConfig(robot="classic", arm_buckets=grid[0], hand_buckets=grid[1]))
+    assert float(forward.group(1)) >= least * optimum, (forward.group(1), optimum)

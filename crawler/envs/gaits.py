@@ -167,18 +167,30 @@ def steady_speed(env: CrawlerRobot, gait: Gait) -> float:
 
 
 def handwritten_gait(env: CrawlerRobot) -> tuple[tuple[int, int], list[int]]:
-    """A forward gait for `env`'s discretisation: (start buckets, one cycle of actions).
+    """A forward gait for `env`'s robot and discretisation: (start buckets, one cycle of actions).
 
-    Hand low, raise the arm two buckets (about 15° on the default 9 buckets), unfold the hand ~60°, lower the
-    arm back, fold the hand: the hand tip grips and pulls the torso forward while it folds.
+    Physics robot: hand low, raise the arm two buckets (about 15° on the default 9 buckets), unfold the hand ~60°,
+    lower the arm back, fold the hand: the hand tip grips and pulls the torso forward while it folds.
+    Classic robot (kinematic: the body moves while the hand tip, on the ground, sweeps back): from the arm bucket
+    below the middle (the arm about level) and the hand a quarter unfolded, raise the arm one bucket, unfold the
+    hand by 30 % of its range, lower the arm, fold the hand. Measured against the classic yardstick: 87 % on
+    5 × 7, 97 % on 9 × 13 (3.37 of 3.47 px per decision), 100 % on 17 × 25, 84 % on 33 × 49.
     """
-    arm_steps = max(1, round(env.arm_buckets * 2 / 9))
-    hand_steps = max(1, round(env.hand_buckets * 5 / 13))
-    # Just above the middle arm bucket, hand one bucket above fully folded; clipped to fit the cycle.
-    start = (
-        max(0, min(env.middle_buckets[0] + 1, env.arm_buckets - 1 - arm_steps)),
-        max(0, min(1, env.hand_buckets - 1 - hand_steps)),
-    )
+    if env.robot_kind == "classic":
+        arm_steps = 1
+        hand_steps = max(1, round(0.3 * (env.hand_buckets - 1)))
+        start = (
+            max(0, env.middle_buckets[0] - 1),
+            max(0, min(round(0.25 * (env.hand_buckets - 1)), env.hand_buckets - 1 - hand_steps)),
+        )
+    else:
+        arm_steps = max(1, round(env.arm_buckets * 2 / 9))
+        hand_steps = max(1, round(env.hand_buckets * 5 / 13))
+        # Just above the middle arm bucket, hand one bucket above fully folded; clipped to fit the cycle.
+        start = (
+            max(0, min(env.middle_buckets[0] + 1, env.arm_buckets - 1 - arm_steps)),
+            max(0, min(1, env.hand_buckets - 1 - hand_steps)),
+        )
     actions = [ARM_UP] * arm_steps + [HAND_UP] * hand_steps + [ARM_DOWN] * arm_steps + [HAND_DOWN] * hand_steps
     return start, actions
 
