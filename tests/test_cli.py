@@ -135,7 +135,7 @@ def test_demo_and_bench_run(capsys: pytest.CaptureFixture) -> None:
 @pytest.mark.parametrize(
     ("content", "expected"),
     [
-        ("not json", "not a JSON file of gaits"),
+        ("not json", "is not valid JSON"),
         ("[]", "holds no gait"),
         ('[{"gait": {"start": [1, 0], "moves": ["jump"]}}]', "'moves' must be"),
         ('{"start": [1, 0], "moves": ["arm up", "arm up"]}', "not a closed cycle"),

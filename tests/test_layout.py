@@ -19,7 +19,7 @@ from crawler.envs.config import signature_mismatches
 ROOT = Path(__file__).resolve().parents[1]
 # What each layer may import from the project; a layer may always import itself.
 ALLOWED = {
-    "envs": {"crawler.errors", "crawler.atomic", "crawler.stopping", "crawler.limits"},
+    "envs": {"crawler.errors", "crawler.atomic", "crawler.stopping", "crawler.limits", "crawler.reading"},
     "oracle": {
         "crawler.errors",
         "crawler.atomic",
@@ -39,6 +39,7 @@ ALLOWED = {
         "crawler.stopping",
         "crawler.limits",
         "crawler.schema",
+        "crawler.reading",
     },
     "studies": {
         "crawler.errors",
@@ -50,6 +51,7 @@ ALLOWED = {
         "learners",
         "crawler.stopping",
         "crawler.limits",
+        "crawler.reading",
     },
 }
 

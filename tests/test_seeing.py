@@ -163,7 +163,7 @@ def test_train_config_reads_toml_and_flags_override_it(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("agent = [", "is not a valid toml file"),
+        ("agent = [", "is not valid toml"),
         ('agent = "nobody"', "unknown agent"),
         ("decisions = -3", "decisions"),
         ("[hyperparameters]\nepsilon = 7.0", "epsilon"),

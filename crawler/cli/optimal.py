@@ -73,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
 def candidate_gaits(path: Path, env_config: Any) -> list[tuple[str, Any]]:
     """(source, gait) pairs from a run folder (its greedy gait) or a JSON file of gaits."""
     from crawler.envs.gaits import Gait, policy_gait
+    from crawler.reading import read_document
     from crawler.runs import load_run
 
     if path.is_dir():
@@ -86,14 +87,7 @@ def candidate_gaits(path: Path, env_config: Any) -> list[tuple[str, Any]]:
             return [(str(path), policy_gait(run.eval_env, run.greedy_policy()))]
         finally:
             run.close()
-    try:
-        if path.stat().st_size > MAX_GAITS_FILE_BYTES:
-            raise CrawlerError(f"{path}: over {MAX_GAITS_FILE_BYTES >> 20} MB, not a gaits file")
-        data = json.loads(path.read_text())
-    except OSError as error:
-        raise CrawlerError(f"{path}: cannot read it ({error.strerror or error})") from None
-    except (ValueError, RecursionError):
-        raise CrawlerError(f"{path}: not a JSON file of gaits") from None
+    data = read_document(path, "the gaits file", MAX_GAITS_FILE_BYTES, toml=False)
     entries = data if isinstance(data, list) else [data]
     gaits = []
     for index, entry in enumerate(entries):

@@ -170,7 +170,7 @@ def _learned_gaits(path: Path, given: list[str]) -> list[GaitGroup]:
     names = [Path(other).name for other in given]
     label = path.name if path.name and names.count(path.name) == 1 else str(path)
     if (path / TABLE_FILE).is_file() and not (path / "config.json").exists():
-        return _study_groups(label, ResultsTable(path / TABLE_FILE), path)
+        return _study_groups(label, ResultsTable(path / TABLE_FILE, write=False), path)
     run = load_run(path)
     try:
         policy, config, decision = run.greedy_policy(), run.config, run.decision

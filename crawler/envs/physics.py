@@ -27,6 +27,7 @@ if "MUJOCO_GL" not in os.environ and not (os.environ.get("DISPLAY") or os.enviro
 import mujoco
 
 from crawler.envs import scene
+from crawler.envs.model_files import check_model_files
 
 log = logging.getLogger("crawler.envs.physics")
 
@@ -45,15 +46,11 @@ def default_xml_file() -> Path:
         return Path(__file__).resolve().parents[2] / "models" / "crawler.xml"
 
 
-# An MJCF file larger than this, or with more bodies, is not a crawler; compiling a huge one would not end.
-MAX_MJCF_BYTES = 10 << 20
+# A model with more bodies than this is not a crawler (also counted in its files before compiling).
 MAX_BODIES = 1000
 # Timesteps a crawler can be simulated with: shorter ones make one settle take millions of steps, longer ones
 # are unstable for its servos.
 MIN_TIMESTEP, MAX_TIMESTEP = 1e-5, 0.05
-# Elements that multiply bodies at compile time: a few lines can stand for millions of bodies.
-GENERATORS = (b"<replicate", b"<composite", b"<flexcomp")
-
 # MuJoCo's warnings of this process: how many, and the latest (a diverging model can warn every step).
 _warnings: dict[str, int | str] = {"count": 0, "last": ""}
 
@@ -72,24 +69,6 @@ def _route_mujoco_warning(message: str) -> None:
 
 
 mujoco.set_mju_user_warning(_route_mujoco_warning)
-
-
-def _check_size(path: Path) -> None:
-    """Refuse a file too large to be a crawler before MuJoCo spends unbounded time compiling it."""
-    try:
-        size = path.stat().st_size
-        text = path.read_bytes() if size <= MAX_MJCF_BYTES else b""
-    except OSError as exc:
-        raise CrawlerError(f"cannot read the MJCF file {path}: {exc.strerror or exc}") from None
-    bodies = text.count(b"<body")
-    generators = [g.decode()[1:] for g in GENERATORS if g in text]
-    if generators:
-        raise CrawlerError(f"MJCF file {path} uses {', '.join(generators)}, which a crawler model does not need")
-    if size > MAX_MJCF_BYTES or bodies > MAX_BODIES:
-        raise CrawlerError(
-            f"MJCF file {path} is too large for a crawler ({size:,} bytes, {bodies:,} bodies; the limits are "
-            f"{MAX_MJCF_BYTES:,} bytes and {MAX_BODIES:,} bodies)"
-        )
 
 
 def _check_model(model: mujoco.MjModel, path: Path) -> None:
@@ -145,7 +124,7 @@ class CrawlerPhysics:
         path = Path(xml_file)
         if not str(xml_file) or not path.is_file():
             raise CrawlerError(f"MJCF file not found: {str(xml_file) or '(an empty path)'}")
-        _check_size(path)
+        check_model_files(path, MAX_BODIES)
         try:
             self.model = mujoco.MjModel.from_xml_path(str(path))
         except ValueError as exc:  # MuJoCo's parse/compile errors

@@ -9,7 +9,6 @@ import hashlib
 import json
 import math
 import os
-import re
 import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -190,15 +189,15 @@ def default_cache_dir() -> Path:
 
 
 def _model_file_digest(xml_file: Path) -> str:
-    """SHA-256 of the MJCF file and of the files it names (includes, meshes) that exist beside it."""
-    digest = hashlib.sha256()
-    text = xml_file.read_bytes()
-    digest.update(text)
-    for name in sorted(set(re.findall(rb'\bfile\s*=\s*"([^"]+)"', text))):
-        referenced = xml_file.parent / name.decode(errors="replace")
-        if referenced.is_file():
-            digest.update(name)
-            digest.update(referenced.read_bytes())
+    """SHA-256 of the MJCF file and of the files it names (includes of includes, meshes) that exist: the files
+    the simulator compiles (`crawler.envs.model_files`)."""
+    from crawler.envs.model_files import model_files
+
+    files = model_files(xml_file)
+    digest = hashlib.sha256(files[0].data)
+    for file in sorted(files[1:], key=lambda file: file.name):
+        digest.update(file.name.encode())
+        digest.update(file.data)
     return digest.hexdigest()
 
 

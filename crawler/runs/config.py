@@ -5,9 +5,7 @@ builds its environment and agent. `agent_for` sizes and bounds a learner for a c
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,6 +15,7 @@ from crawler import schema
 from crawler.envs import N_ACTIONS, CrawlerRobot, EnvConfig
 from crawler.errors import CrawlerError
 from crawler.limits import check_decisions
+from crawler.reading import read_document
 from crawler.runs.features import FEATURE_SETS, feature_matrix, move_model
 
 # The feature agents' features on the crawler (see crawler.runs.features), each the best of those measured for it
@@ -168,15 +167,7 @@ def load_run_config(path: Path) -> RunConfig:
     """The run a file describes, for `crawler train --config`: a run folder's config.json (its effective
     hyperparameters, so the new run repeats it exactly), or a TOML (or JSON) file of `RunConfig`'s fields
     with `[hyperparameters]` and `[env]` tables. Checked in full; else one `CrawlerError`."""
-    try:
-        if path.stat().st_size > MAX_CONFIG_BYTES:
-            raise CrawlerError(f"{path} is larger than {MAX_CONFIG_BYTES:,} bytes: not a run configuration")
-        text = path.read_text()
-        data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CrawlerError(f"cannot read the configuration {path}: {getattr(exc, 'strerror', None) or exc}") from None
-    except (ValueError, RecursionError) as exc:  # tomllib.TOMLDecodeError and json.JSONDecodeError are ValueErrors
-        raise CrawlerError(f"{path} is not a valid {path.suffix.lstrip('.') or 'JSON'} file ({exc})") from None
+    data = read_document(path, "the configuration", MAX_CONFIG_BYTES, toml=path.suffix.lower() == ".toml")
     if not isinstance(data, dict):
         raise CrawlerError(f"{path}: the document must be a table of settings")
     if "run" in data:  # a run folder's config.json

@@ -11,7 +11,6 @@ import inspect
 import itertools
 import json
 import math
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 import learners
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
+from crawler.reading import read_document
 from crawler.runs import RunConfig, prepare
 from crawler.studies.backends import Backend, TaskTimes, run_tasks
 from crawler.studies.cells import SeedResult, run_cell
@@ -31,6 +31,7 @@ AGENT_AXIS = "agent"
 ENV_AXES = tuple(
     f.name for f in dataclasses.fields(EnvConfig) if str(f.type) in ("int", "float", "str") and f.name != "robot"
 )
+MAX_GRID_FILE_BYTES = 1 << 20  # a sweep file names a few axes; anything larger is not one
 SPEC_KEYS = ("seeds", "first_seed", "decisions", "eval_interval", "threshold")  # a TOML file's top-level keys
 
 
@@ -128,12 +129,7 @@ def parse_grid_flag(item: str) -> tuple[str, list[Any]]:
 
 def read_grid_file(path: Path) -> tuple[dict[str, list[Any]], dict[str, Any]]:
     """A TOML sweep file: its `[grid]` axes, and its top-level settings (seeds, decisions, …)."""
-    try:
-        document = tomllib.loads(Path(path).read_text())
-    except OSError as exc:
-        raise CrawlerError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise CrawlerError(f"{path} is not valid TOML: {exc}") from None
+    document = read_document(Path(path), "the sweep file", MAX_GRID_FILE_BYTES, toml=True)
     grid = document.pop("grid", {})
     if not isinstance(grid, dict):
         raise CrawlerError(f"{path}: [grid] must be a table of NAME = [values]")

@@ -13,6 +13,7 @@ import json
 import math
 import os
 import platform
+import sys
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,8 @@ import numpy as np
 from crawler.atomic import append_text, write_text_atomically
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
+from crawler.limits import memory_budget
+from crawler.reading import check_nesting, decode, open_regular, read_descriptor
 from crawler.runs import RunConfig
 from crawler.runs.folder import software_versions
 from crawler.studies.cells import SeedResult
@@ -135,66 +138,128 @@ def _csv_text(rows: Iterable[list[str]], header: bool) -> str:
     return buffer.getvalue()
 
 
+# A table is read whole (its text, then its rows' curves as numbers): an eighth of the memory budget leaves room
+# for both. Any one field may be as large as the table, so the CSV field limit is raised to this too.
+MAX_TABLE_BYTES = memory_budget() // 8
+
+
 class ResultsTable:
-    """The append-only table of one study folder.
+    """The append-only table of one study folder, read by the one reader (`crawler.reading`): a regular file
+    of its own (no symbolic link), at most MAX_TABLE_BYTES, UTF-8, every row checked before anything changes.
+
+    A last line without its newline is a complete row if it reads as one (that row counts); else it is a
+    partial row, an append cut short (or in progress): it never counted, and is skipped with one warning line.
 
     Args:
-        path: the CSV file; created with its header (and its folder) if missing. A partial last line (a crash
-            mid-append) is cut off when the table is opened, since that cell's result never counted.
+        path: the CSV file.
+        write: the study's writer, who holds the folder's lock (`FolderLock`): the table (and its folder) is
+            created with its header if missing, a partial last row is cut off once the rest has been read and
+            checked, and `append` adds rows. Without it the table is only read: nothing is ever written.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, write: bool = True) -> None:
         self.path = Path(path)
+        self.write = write
         self.worker = f"{platform.node()}:{os.getpid()}"
-        if not self.path.exists():
+        self._newline_owed = False  # a complete last row without its newline: the next append adds it first
+        if write and not os.path.lexists(self.path):
             try:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise CrawlerError(f"cannot write {self.path}: {exc.strerror or exc}") from None
             write_text_atomically(self.path, _csv_text([], header=True))
-        self._cut_partial_line()
-        self.results: dict[str, SeedResult] = self._read()
+        self.results: dict[str, SeedResult] = self._open()
 
-    def _cut_partial_line(self) -> None:
-        data = self.path.read_bytes()
-        if data and not data.endswith(b"\n"):
-            with open(self.path, "r+b") as handle:
-                handle.truncate(data.rfind(b"\n") + 1)
-
-    def _read(self) -> dict[str, SeedResult]:
+    def _open(self) -> dict[str, SeedResult]:
+        what = "the results table"
+        descriptor, _ = open_regular(self.path, what, MAX_TABLE_BYTES, write=self.write, follow=False)
         try:
-            with open(self.path, newline="") as handle:
-                reader = csv.DictReader(handle)
-                if reader.fieldnames != COLUMNS:
-                    raise CrawlerError(
-                        f"{self.path} is not a results table of this version (its columns differ); "
-                        "pick another --output-dir"
-                    )
-                results: dict[str, SeedResult] = {}
-                for number, row in enumerate(reader, start=2):
-                    key, result = _result_of(row, f"{self.path}, line {number}")
-                    results.setdefault(key, result)  # a cell counts once, whatever the file holds
+            data = read_descriptor(descriptor, self.path, what, MAX_TABLE_BYTES)
+            results, partial = self._read(decode(data, self.path, what))
+            if not partial:
                 return results
-        except (OSError, UnicodeDecodeError, csv.Error) as exc:
+            cut = data.rfind(b"\n") + 1
+            if not self.write:
+                sys.stderr.write(
+                    f"crawler: warning: {self.path} ends in a partial row ({len(data) - cut:,} bytes: an append cut "
+                    "short, or one in progress); it is not read\n"
+                )
+                return results
+            try:
+                os.ftruncate(descriptor, cut)
+                os.fsync(descriptor)
+            except OSError as exc:
+                raise CrawlerError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+            sys.stderr.write(
+                f"crawler: warning: cut a partial last row ({len(data) - cut:,} bytes, an append cut short) off "
+                f"{self.path}; that cell runs again\n"
+            )
+            return results
+        finally:
+            os.close(descriptor)
+
+    def _read(self, text: str) -> tuple[dict[str, SeedResult], bool]:
+        """The rows of the table's text, and whether it ends in a partial row (which is not among them)."""
+        csv.field_size_limit(max(csv.field_size_limit(), MAX_TABLE_BYTES))
+        cut = len(text) if text.endswith("\n") else text.rfind("\n") + 1
+        body, tail = text[:cut], text[cut:]
+        try:
+            rows = list(csv.reader(io.StringIO(body)))
+            last = list(csv.reader(io.StringIO(tail)))
+        except csv.Error as exc:
             raise CrawlerError(f"cannot read {self.path}: {exc}") from None
+        if not rows and last == [COLUMNS]:  # the header alone, without its newline
+            rows, last = last, []
+            self._newline_owed = True
+        if not rows or rows[0] != COLUMNS:
+            raise CrawlerError(
+                f"{self.path} is not a results table of this version (its columns differ); pick another --output-dir"
+            )
+        results: dict[str, SeedResult] = {}
+        for number, row in enumerate(rows[1:], start=2):
+            key, result = _result_of(row, f"{self.path}, line {number}")
+            results.setdefault(key, result)  # a cell counts once, whatever the file holds
+        if not last:
+            return results, False
+        try:
+            key, result = _result_of(last[0] if len(last) == 1 else [], f"{self.path}, line {len(rows) + 1}")
+        except CrawlerError:  # not a whole row: an append cut short
+            return results, True
+        results.setdefault(key, result)
+        self._newline_owed = True
+        return results, False
 
     def append(self, result: SeedResult, threshold: float) -> bool:
-        """Add a finished cell (one fsynced write); False, and nothing written, if the table holds it already."""
+        """Add a finished cell (one fsynced write); False, and nothing written, if the table holds it already.
+        A row the table could not read back (over MAX_TABLE_BYTES in all) is refused, and nothing written."""
+        if not self.write:
+            raise CrawlerError(f"{self.path} was opened to be read; only the study's writer appends to it")
         key = cell_id(result.config, threshold, result.yardstick)  # type: ignore[arg-type]
         if key in self.results:
             return False
-        append_text(self.path, _csv_text([table_row(result, threshold, self.worker)], header=False))
+        text = ("\n" if self._newline_owed else "") + _csv_text([table_row(result, threshold, self.worker)], False)
+        size = os.stat(self.path).st_size + len(text.encode())
+        if size > MAX_TABLE_BYTES:
+            raise CrawlerError(
+                f"{self.path} would grow to {size:,} bytes, more than the {MAX_TABLE_BYTES:,} a table may hold to be "
+                "read back; evaluate less often (--eval-interval) or start another --output-dir"
+            )
+        append_text(self.path, text)
+        self._newline_owed = False
         self.results[key] = result
         return True
 
 
-def _result_of(row: dict[str, str], where: str) -> tuple[str, SeedResult]:
+def _result_of(fields: list[str], where: str) -> tuple[str, SeedResult]:
+    if len(fields) != len(COLUMNS):
+        raise CrawlerError(f"{where}: a damaged row ({len(fields)} fields, not {len(COLUMNS)}); mend or remove it")
+    row = dict(zip(COLUMNS, fields, strict=True))
     try:
-        run = json.loads(row["run"])
+        run = _json_field(row["run"])
         config = RunConfig(
-            **run, hyperparameters=json.loads(row["hyperparameters"]), env_config=EnvConfig(**json.loads(row["env"]))
+            **run, hyperparameters=_json_field(row["hyperparameters"]), env_config=EnvConfig(**_json_field(row["env"]))
         )
-        curve = json.loads(row["curve"])
+        curve = _json_field(row["curve"])
         result = SeedResult(
             agent=row["agent"],
             seed=int(row["seed"]),
@@ -208,7 +273,7 @@ def _result_of(row: dict[str, str], where: str) -> tuple[str, SeedResult]:
             cumulative_regret=float(row["cumulative_regret_m"]),
             decisions_per_second=float(row["decisions_per_second"]),
             divergences=int(row["divergences"]),
-            final_gait=json.loads(row["final_gait"]),
+            final_gait=_json_field(row["final_gait"]),
             final_gait_speed=float(row["final_gait_m_per_decision"]),
             curve_decisions=np.array(curve["decisions"], dtype=int),
             curve_speeds=np.array(curve["speeds"], dtype=float),
@@ -218,7 +283,7 @@ def _result_of(row: dict[str, str], where: str) -> tuple[str, SeedResult]:
             config=config,
         )
         key = cell_id(config, float(row["threshold_fraction"]), result.yardstick)
-    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
+    except (KeyError, TypeError, ValueError, RecursionError) as exc:
         raise CrawlerError(f"{where}: a damaged row ({type(exc).__name__}: {exc}); mend or remove it") from None
     if key != row["cell_id"] or (result.agent, result.seed, result.decisions) != (
         config.agent,
@@ -229,6 +294,11 @@ def _result_of(row: dict[str, str], where: str) -> tuple[str, SeedResult]:
     if not math.isfinite(result.yardstick):
         raise CrawlerError(f"{where}: the yardstick is not a number; mend or remove the row")
     return key, result
+
+
+def _json_field(text: str) -> Any:
+    check_nesting(text, "a JSON field")
+    return json.loads(text)
 
 
 def _optional_int(text: str) -> int | None:
