@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -99,7 +100,7 @@ def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any, Any]:
     from crawler.studies.table import TABLE_FILE, ResultsTable
 
     output = Path(output_dir) if output_dir else Path("logs") / f"{what}-{time.strftime('%Y%m%d-%H%M%S')}"
-    if (output / TABLE_FILE).is_file():
+    if os.path.lexists(output / TABLE_FILE):  # any kind of file: the table's reader says what is wrong with it
         lock = FolderLock.take(output)
     else:
         lock = RunFolder.create(output, hint="pick another --output-dir").lock

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -169,7 +170,7 @@ def _learned_gaits(path: Path, given: list[str]) -> list[GaitGroup]:
 
     names = [Path(other).name for other in given]
     label = path.name if path.name and names.count(path.name) == 1 else str(path)
-    if (path / TABLE_FILE).is_file() and not (path / "config.json").exists():
+    if os.path.lexists(path / TABLE_FILE) and not (path / "config.json").exists():
         return _study_groups(label, ResultsTable(path / TABLE_FILE, write=False), path)
     run = load_run(path)
     try:

@@ -9,8 +9,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from crawler.reading import read_bytes
 from crawler.errors import CrawlerError
+from crawler.reading import read_bytes
 
 # A model larger than this (its file and the files it names, together) is not a crawler; compiling a huge one
 # would not end.
@@ -62,7 +62,7 @@ def model_files(xml_file: Path) -> list[ModelFile]:
                 total = sum(len(file.data) for file in files)
                 if total > MAX_MJCF_BYTES:
                     raise CrawlerError(
-                        f"MJCF file {xml_file} is too large for a crawler: with the files it names it is over "
+                        f"MJCF file {xml_file} is too large for a crawler: with the files it names it holds at least "
                         f"{total:,} bytes, more than the {MAX_MJCF_BYTES:,} allowed for all of them together"
                     )
                 if name in includes:

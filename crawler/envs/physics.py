@@ -122,7 +122,7 @@ class CrawlerPhysics:
 
     def __init__(self, xml_file: str | Path, friction_scale: float = 1.0, mass_scale: float = 1.0) -> None:
         path = Path(xml_file)
-        if not str(xml_file) or not path.is_file():
+        if not str(xml_file) or not os.path.lexists(path):  # a FIFO or a device is the reader's to refuse
             raise CrawlerError(f"MJCF file not found: {str(xml_file) or '(an empty path)'}")
         check_model_files(path, MAX_BODIES)
         try:
