@@ -28,11 +28,12 @@ The 169 cases, by section (what is hostile) and file:
 - I (8) `test_inputs.py` empty strings for names and paths, and an existing system folder as an output folder.
 - J (12) `test_inputs.py` `transfer` of what is no run (no folder, no config.json, a junk checkpoint, a study
   without finished cells), scales that are no positive numbers or no list, and output folders it cannot make.
-- K (33) `test_files.py` files a user names and tables readers never write: a FIFO and /dev/zero as each of 7
-  kinds of file (config, grid file, candidates, MJCF model, MJCF include, a table under compare and transfer),
-  a model too large only through its includes, 5,000-deep TOML and JSON (3 files, a table's curve × 2 commands),
-  partial and unterminated last rows under reader and writer, UTF-16, read-only and symlinked tables × 2
-  commands, rows longer than the CSV field limit (one of them slow), a row the table could not read back.
+- K (30) `test_files.py` files a user names, and tables that readers never write: a FIFO and /dev/zero as a
+  config, grid file, candidates file and MJCF model, a FIFO include, a FIFO table (compare) and a /dev/zero
+  table (transfer); a model too large only through its includes; 5,000-deep TOML and JSON (3 files, and a
+  table's curve under compare and transfer); partial and unterminated last rows, each under reader and writer;
+  UTF-16 and read-only tables under both; a symlinked table; rows over the CSV field limit (one case slow); a
+  row or a table over the table's limit; includes of includes hashed.
 - review (5) `test_review.py` found by a reviewer: a planted `.lock` symlink, replay bounds and output folder,
   `--jobs 100000`, a config that disagrees with its checkpoint, SIGTERM to a serial compare.
 """

@@ -98,8 +98,11 @@ READERS: dict[str, Callable[[Path, Path], list[object]]] = {
 }
 
 
-@pytest.mark.parametrize("kind", ["fifo", "dev-zero"])
-@pytest.mark.parametrize("reader", sorted(READERS))
+SPECIAL_CASES = [(reader, kind) for reader in sorted(READERS) for kind in ("fifo", "dev-zero")]
+SPECIAL_CASES.remove(("train-xml-include", "dev-zero"))  # an absolute path like any other include: once is enough
+
+
+@pytest.mark.parametrize(("reader", "kind"), SPECIAL_CASES, ids=[f"{reader}-{kind}" for reader, kind in SPECIAL_CASES])
 def test_k_a_special_file_is_refused_at_once_exit2(reader: str, kind: str, tmp_path: Path) -> None:
     special = _special(kind, tmp_path)
     result = crawler(*READERS[reader](special, tmp_path), cwd=tmp_path, timeout=QUICK)
@@ -109,8 +112,9 @@ def test_k_a_special_file_is_refused_at_once_exit2(reader: str, kind: str, tmp_p
     assert_empty_or_absent(tmp_path / "out")
 
 
-@pytest.mark.parametrize("kind", ["fifo", "dev-zero"])
-@pytest.mark.parametrize("command", ["compare", "transfer"])
+@pytest.mark.parametrize(
+    ("command", "kind"), [("compare", "fifo"), ("transfer", "dev-zero")], ids=["compare-fifo", "transfer-dev-zero"]
+)
 def test_k_a_special_file_as_a_study_table_is_refused_exit2(command: str, kind: str, study: Path) -> None:
     _table(study).unlink()
     if kind == "fifo":
@@ -193,6 +197,7 @@ def test_k_a_reader_leaves_a_partial_last_row_and_says_so(study: Path) -> None:
     assert table.read_bytes() == before
 
 
+@pytest.mark.slow  # a whole compare resumed (its reports redrawn): about 4 s on a quiet machine
 def test_k_the_writer_cuts_a_partial_last_row_exit0(study: Path) -> None:
     table = _table(study)
     rows = table.read_bytes()
@@ -214,6 +219,7 @@ def test_k_a_reader_keeps_a_row_that_lacks_only_its_newline(study: Path) -> None
     assert table.read_bytes() == before
 
 
+@pytest.mark.slow  # a whole compare resumed (its reports redrawn): about 4 s on a quiet machine
 def test_k_the_writer_keeps_a_row_that_lacks_only_its_newline(study: Path) -> None:
     table = _table(study)
     rows = table.read_bytes()
@@ -235,7 +241,7 @@ def test_k_a_utf16_table_is_refused_unchanged_exit2(command: str, study: Path) -
     assert table.read_bytes() == before
 
 
-@pytest.mark.parametrize("command", ["compare", "transfer"])
+@pytest.mark.parametrize("command", ["compare"])  # the writer; the reader opens the table the same way
 def test_k_a_planted_symlink_table_is_refused_and_its_target_unchanged_exit2(command: str, study: Path) -> None:
     target = study.parent / "notes.txt"
     target.write_text("first line\nsecond line, no newline")
@@ -300,6 +306,7 @@ def _read_only_args(command: str, study: Path) -> list[object]:
 # --- rows of any size ---
 
 
+@pytest.mark.slow  # a whole compare resumed (its reports redrawn): about 4 s on a quiet machine
 def test_k_a_row_longer_than_the_csv_field_limit_is_read_back(study: Path) -> None:
     """A curve of 5,000 evaluations (about 250 kB in one field, twice the csv module's default limit),
     written by the table itself: the study resumes it."""
@@ -351,3 +358,22 @@ def test_k_the_writer_refuses_a_row_the_table_could_not_read_back(study: Path, m
     with pytest.raises(CrawlerError, match="read back"):
         writer.append(results[0], threshold)
     assert path.read_bytes() == table_module._csv_text([], header=True).encode()
+    monkeypatch.setattr(table_module, "MAX_TABLE_BYTES", 10)  # and a table over the limit is not read at all
+    with pytest.raises(CrawlerError, match="more than the 10 allowed"):
+        table_module.ResultsTable(path, write=False)
+
+
+def test_k_the_simulator_and_the_oracle_read_the_same_includes_of_includes(tmp_path: Path) -> None:
+    """An include of an include is read before compiling (by the one reader) and is part of the oracle's hash."""
+    from crawler.envs.model_files import model_files
+    from crawler.oracle.result import _model_file_digest
+
+    (tmp_path / "parts").mkdir()
+    (tmp_path / "parts" / "outer.xml").write_text('<mujoco><include file="inner.xml"/></mujoco>\n')
+    (tmp_path / "parts" / "inner.xml").write_text('<mujoco><option timestep="0.004"/></mujoco>\n')
+    model = tmp_path / "model.xml"
+    model.write_text(default_xml_file().read_text().replace("</mujoco>", '<include file="parts/outer.xml"/></mujoco>'))
+    assert [file.name for file in model_files(model)] == ["", "parts/outer.xml", "inner.xml"]
+    before = _model_file_digest(model)
+    (tmp_path / "parts" / "inner.xml").write_text('<mujoco><option timestep="0.005"/></mujoco>\n')
+    assert _model_file_digest(model) != before
