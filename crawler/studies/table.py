@@ -147,8 +147,9 @@ class ResultsTable:
     """The append-only table of one study folder, read by the one reader (`crawler.reading`): a regular file
     of its own (no symbolic link), at most MAX_TABLE_BYTES, UTF-8, every row checked before anything changes.
 
-    A last line without its newline is a complete row if it reads as one (that row counts); else it is a
-    partial row, an append cut short (or in progress): it never counted, and is skipped with one warning line.
+    A last line without its newline is a complete row if it has all its fields (it counts, and must hold up like
+    any row); with fewer it is a partial row, an append cut short (or in progress): it never counted, and is
+    skipped with one warning line.
 
     Args:
         path: the CSV file.
@@ -221,10 +222,9 @@ class ResultsTable:
             results.setdefault(key, result)  # a cell counts once, whatever the file holds
         if not last:
             return results, False
-        try:
-            key, result = _result_of(last[0] if len(last) == 1 else [], f"{self.path}, line {len(rows) + 1}")
-        except CrawlerError:  # not a whole row: an append cut short
+        if len(last[0]) < len(COLUMNS):  # an append cut short (the tail holds no newline: one record)
             return results, True
+        key, result = _result_of(last[0], f"{self.path}, line {len(rows) + 1}")  # all its fields: it must hold up
         results.setdefault(key, result)
         self._newline_owed = True
         return results, False
