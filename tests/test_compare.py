@@ -260,7 +260,7 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult], Path], tm
     table_rows = [line for line in markdown.splitlines() if line.startswith("| ")]
     assert len(table_rows) == 1 + len(AGENTS) and table_rows[1].startswith("| rmax |")  # header, then one row per agent
     assert "**Warning: fewer than 5 seeds" in markdown and "Hyperparameters as run: rmax: " in markdown
-    assert "warning: fewer than 5 seeds" in text
+    assert "fewer than 5 seeds" not in text  # said once, by the command, not again in the table's caption
 
 
 @pytest.mark.slow

@@ -13,7 +13,17 @@ from crawler.envs import EnvConfig
 
 def add_parser(commands: Any) -> None:
     parser = commands.add_parser("replay", help="replay a learned gait into a rerun recording", description=run.__doc__)
-    parser.add_argument("run_dir", metavar="RUN_DIR", type=flags.text, help="a run folder written by crawler train")
+    parser.add_argument(
+        "run_dir",
+        metavar="RUN_DIR",
+        type=flags.text,
+        help="a run folder written by crawler train, or a study folder of crawler compare or sweep (with --seed)",
+    )
+    study = parser.add_argument_group("a cell of a study folder")
+    flags.add_text_option(
+        study, "--agent", "the cell's configuration: its label in the study's tables (the agent's name in a compare)"
+    )
+    study.add_argument("--seed", type=flags.count(0), default=None, help="the cell's seed")
     parser.add_argument(
         "--decisions",
         type=flags.decision_count(1),
@@ -32,16 +42,42 @@ def add_parser(commands: Any) -> None:
 VARIANT_FIELDS = ("friction_scale", "mass_scale", "control_period", "settle_limit")
 
 
+def study_cell_given(args: argparse.Namespace) -> bool:
+    """Whether RUN_DIR names a cell of a study (a folder with results.csv and no run of its own), or --agent and
+    --seed were given; a study folder without both is one line saying which cells it holds."""
+    from crawler.errors import CrawlerError
+    from crawler.studies.table import TABLE_FILE
+
+    folder = Path(args.run_dir)
+    is_study = (folder / TABLE_FILE).exists() and not (folder / "config.json").exists()
+    if not is_study and args.agent is None and args.seed is None:
+        return False
+    if args.agent is None or args.seed is None:
+        raise CrawlerError(f"{folder} is a study: name a cell with --agent LABEL and --seed N")
+    return True
+
+
 def run(args: argparse.Namespace) -> int:
-    """Replay a run's learned greedy gait and record it at physics rate for the rerun viewer."""
+    """Replay a run's learned greedy gait, or a study cell's final one (--agent, --seed), and record it at
+    physics rate for the rerun viewer."""
     from crawler.runs import RunFolder
     from crawler.runs.replay import replay
 
     live = viewer.live_view(args)  # ports and display checked before simulating
-    folder = RunFolder.open(Path(args.run_dir), write=False)
-    output = Path(args.output) if args.output else None
     changes = {name: getattr(args, name) for name in VARIANT_FIELDS if getattr(args, name) is not None}
-    result = replay(folder, args.decisions, output, Path(args.video) if args.video else None, robot_changes=changes)
+    video = Path(args.video) if args.video else None
+    output = Path(args.output) if args.output else None
+    if study_cell_given(args):
+        from crawler.runs.replay import replay_policy
+        from crawler.studies.table import study_cell_policy
+
+        policy, env_config, name = study_cell_policy(Path(args.run_dir), args.agent, args.seed)
+        output = output or Path(args.run_dir) / f"replay-{name}.rrd"
+        recording_id = f"replay-{name}"
+        result = replay_policy(policy, env_config, recording_id, output, args.decisions, video, robot_changes=changes)
+    else:
+        folder = RunFolder.open(Path(args.run_dir), write=False)
+        result = replay(folder, args.decisions, output, video, robot_changes=changes)
     unit, scale = result.env_config.shown_unit
     speed = f"{result.speed * scale:+.2f} {unit} per decision"
     if result.env_config.robot == "physics":  # the classic robot has no time
@@ -53,5 +89,6 @@ def run(args: argparse.Namespace) -> int:
     if live is not None:
         return viewer.serve_files(live, [result.recording])
     rerun = installed_command("rerun")
-    print(f"  open it with: {rerun} {result.recording}   (or: crawler replay {args.run_dir} --web)")
+    cell = f" --agent {args.agent} --seed {args.seed}" if args.seed is not None else ""
+    print(f"  open it with: {rerun} {result.recording}   (or: crawler replay {args.run_dir}{cell} --web)")
     return 0

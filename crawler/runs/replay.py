@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from crawler.envs import CrawlerRobot, EnvConfig, scene
+from crawler.envs.actions import N_ACTIONS
 from crawler.envs.gaits import measure_gait, whole_cycle_window
 from crawler.errors import CrawlerError, first_line
 from crawler.limits import check_allocation
@@ -84,8 +85,11 @@ def replay_policy(
     changed = dataclasses.replace(env_config, **(robot_changes or {}))
     env = changed.make(render_mode="rgb_array" if video else None, width=width, height=height)
     try:
-        if policy.shape != (env.n_states,):
-            raise CrawlerError(f"the policy has {policy.size} states, the robot {env.n_states}: not its policy")
+        if policy.shape != (env.n_states,) or not np.isin(policy, np.arange(N_ACTIONS)).all():
+            raise CrawlerError(
+                f"the policy ({policy.size} states) is not one of this robot's ({env.n_states} states, an action "
+                f"0–{N_ACTIONS - 1} each)"
+            )
         warmup, measured = whole_cycle_window(env, policy, decisions)  # onto the loop, then whole loops
         check_allocation(
             f"a replay of {warmup + measured:,} decisions", (warmup + measured) * REPLAY_BYTES_PER_DECISION

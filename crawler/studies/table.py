@@ -22,7 +22,7 @@ import numpy as np
 
 from crawler.atomic import append_text, write_text_atomically
 from crawler.envs import EnvConfig
-from crawler.errors import CrawlerError
+from crawler.errors import CrawlerError, did_you_mean
 from crawler.limits import memory_budget
 from crawler.reading import check_nesting, decode, open_regular, read_descriptor
 from crawler.runs import RunConfig
@@ -54,7 +54,11 @@ COLUMNS = [
     "curve",  # JSON: decisions, greedy speeds, cumulative regret and reward at each evaluation
     "versions",  # JSON
     "worker",  # host:pid that trained the cell
+    "final_policy",  # the final greedy action of every state, one digit each (ACTION_NAMES' order)
 ]
+# Tables written before final policies were kept: read and appended to in their own layout; their cells
+# cannot be replayed.
+COLUMNS_WITHOUT_POLICY = COLUMNS[:-1]
 
 
 def cell_id(config: RunConfig, threshold: float, yardstick: float) -> str:
@@ -122,6 +126,7 @@ def table_row(result: SeedResult, threshold: float, worker: str = "") -> list[st
         _json(curve),
         _json(software_versions()),
         worker,
+        "".join(map(str, result.final_policy.tolist())),
     ]
 
 
@@ -129,12 +134,12 @@ def _json(value: Any) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=True)
 
 
-def _csv_text(rows: Iterable[list[str]], header: bool) -> str:
+def _csv_text(rows: Iterable[list[str]], header: bool, columns: list[str] = COLUMNS) -> str:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     if header:
-        writer.writerow(COLUMNS)
-    writer.writerows(rows)
+        writer.writerow(columns)
+    writer.writerows(row[: len(columns)] for row in rows)
     return buffer.getvalue()
 
 
@@ -163,6 +168,7 @@ class ResultsTable:
         self.write = write
         self.worker = f"{platform.node()}:{os.getpid()}"
         self._newline_owed = False  # a complete last row without its newline: the next append adds it first
+        self.columns = COLUMNS  # or COLUMNS_WITHOUT_POLICY, an older table's
         if write and not os.path.lexists(self.path):
             try:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -209,22 +215,23 @@ class ResultsTable:
             last = list(csv.reader(io.StringIO(tail)))
         except csv.Error as exc:
             raise CrawlerError(f"cannot read {self.path}: {exc}") from None
-        if not rows and last == [COLUMNS]:  # the header alone, without its newline
+        if not rows and last and last[0] in (COLUMNS, COLUMNS_WITHOUT_POLICY):  # the header alone, no newline
             rows, last = last, []
             self._newline_owed = True
-        if not rows or rows[0] != COLUMNS:
+        if not rows or rows[0] not in (COLUMNS, COLUMNS_WITHOUT_POLICY):
             raise CrawlerError(
                 f"{self.path} is not a results table of this version (its columns differ); pick another --output-dir"
             )
+        self.columns = rows[0]
         results: dict[str, SeedResult] = {}
         for number, row in enumerate(rows[1:], start=2):
-            key, result = _result_of(row, f"{self.path}, line {number}")
+            key, result = _result_of(row, f"{self.path}, line {number}", self.columns)
             results.setdefault(key, result)  # a cell counts once, whatever the file holds
         if not last:
             return results, False
-        if len(last[0]) < len(COLUMNS):  # an append cut short (the tail holds no newline: one record)
+        if len(last[0]) < len(self.columns):  # an append cut short (the tail holds no newline: one record)
             return results, True
-        key, result = _result_of(last[0], f"{self.path}, line {len(rows) + 1}")  # all its fields: it must hold up
+        key, result = _result_of(last[0], f"{self.path}, line {len(rows) + 1}", self.columns)  # it must hold up
         results.setdefault(key, result)
         self._newline_owed = True
         return results, False
@@ -237,7 +244,8 @@ class ResultsTable:
         key = cell_id(result.config, threshold, result.yardstick)  # type: ignore[arg-type]
         if key in self.results:
             return False
-        text = ("\n" if self._newline_owed else "") + _csv_text([table_row(result, threshold, self.worker)], False)
+        row = table_row(result, threshold, self.worker)
+        text = ("\n" if self._newline_owed else "") + _csv_text([row], False, self.columns)
         size = os.stat(self.path).st_size + len(text.encode())
         if size > MAX_TABLE_BYTES:
             raise CrawlerError(
@@ -250,11 +258,14 @@ class ResultsTable:
         return True
 
 
-def _result_of(fields: list[str], where: str) -> tuple[str, SeedResult]:
-    if len(fields) != len(COLUMNS):
-        raise CrawlerError(f"{where}: a damaged row ({len(fields)} fields, not {len(COLUMNS)}); mend or remove it")
-    row = dict(zip(COLUMNS, fields, strict=True))
+def _result_of(fields: list[str], where: str, columns: list[str] = COLUMNS) -> tuple[str, SeedResult]:
+    if len(fields) != len(columns):
+        raise CrawlerError(f"{where}: a damaged row ({len(fields)} fields, not {len(columns)}); mend or remove it")
+    row = dict(zip(columns, fields, strict=True))
     try:
+        policy = row.get("final_policy", "")
+        if not policy.isdigit() and policy != "":
+            raise ValueError("final_policy holds a character that is not an action's digit")
         run = _json_field(row["run"])
         config = RunConfig(
             **run, hyperparameters=_json_field(row["hyperparameters"]), env_config=EnvConfig(**_json_field(row["env"]))
@@ -279,6 +290,7 @@ def _result_of(fields: list[str], where: str) -> tuple[str, SeedResult]:
             curve_speeds=np.array(curve["speeds"], dtype=float),
             curve_regret=np.array(curve["regret"], dtype=float),
             curve_reward=np.array(curve["reward"], dtype=float),
+            final_policy=np.frombuffer(policy.encode(), dtype=np.uint8).astype(np.int8) - ord("0"),
             label=row["label"],
             config=config,
         )
@@ -303,3 +315,35 @@ def _json_field(text: str) -> Any:
 
 def _optional_int(text: str) -> int | None:
     return None if text == "" else int(text)
+
+
+def study_cell_policy(folder: Path, label: str, seed: int) -> tuple[np.ndarray, EnvConfig, str]:
+    """The final greedy policy of the cell (`label`, `seed`) of the study in `folder`, the robot it was trained on,
+    and a name for its replay; read only, and one line naming the cells there are when it is not among them."""
+    table = ResultsTable(Path(folder) / TABLE_FILE, write=False)
+    cells = [r for r in table.results.values() if r.label == label and r.seed == seed]
+    if not cells:
+        labels = sorted({r.label for r in table.results.values()})
+        seeds = sorted({r.seed for r in table.results.values() if r.label == label})
+        held = f"its seeds of {label!r}: {_ranges(seeds)}" if seeds else f"its labels: {', '.join(labels) or 'none'}"
+        hint = "" if seeds else did_you_mean(label, labels)
+        raise CrawlerError(f"{folder} holds no cell {label!r} seed {seed}{hint}; {held}")
+    cell = cells[-1]  # two yardsticks (an improved oracle) make two cells: the later one
+    if cell.final_policy.size == 0:
+        raise CrawlerError(
+            f"{folder} was written before studies kept their final policies: run the study again in a new "
+            "--output-dir to replay its seeds"
+        )
+    assert cell.config is not None  # every table row carries its configuration
+    return cell.final_policy, cell.config.env_config, f"{label}-seed{seed}"
+
+
+def _ranges(numbers: list[int]) -> str:
+    """`[0, 1, 2, 5]` as "0-2, 5"."""
+    spans: list[list[int]] = []
+    for number in numbers:
+        if spans and number == spans[-1][1] + 1:
+            spans[-1][1] = number
+        else:
+            spans.append([number, number])
+    return ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in spans)

@@ -1,0 +1,82 @@
+"""Every seed of a study can be replayed: compare and sweep keep each cell's final greedy policy in the table, and
+`crawler replay STUDY_DIR --agent A --seed N` replays it on the robot it was trained on."""
+
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+
+import pytest
+
+from crawler.cli import main
+from crawler.studies.table import COLUMNS, COLUMNS_WITHOUT_POLICY, ResultsTable
+
+# The classic robot on a 5 x 7 grid: a study of two seeds in a second, and a robot the default is not.
+STUDY = ["--robot", "classic", "--arm-buckets", "5", "--hand-buckets", "7", "--seeds", "2", "--jobs", "1"]
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("study") / "compare"
+    assert (
+        main(["compare", *STUDY, "--agents", "rmax,qlearning", "--decisions", "300", "--output-dir", str(folder)]) == 0
+    )
+    return folder
+
+
+def _usage_error(args: list[str], capsys: pytest.CaptureFixture) -> str:
+    code = main(args)
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+def test_a_study_cell_replays_its_final_gait_at_the_speed_the_table_measured(
+    study: Path, capsys: pytest.CaptureFixture
+) -> None:
+    capsys.readouterr()
+    cell = next(r for r in ResultsTable(study / "results.csv", write=False).results.values() if r.label == "rmax")
+    assert cell.final_policy.shape == (35,)
+    assert main(["replay", str(study), "--agent", "rmax", "--seed", str(cell.seed)]) == 0
+    out = capsys.readouterr().out
+    speed = re.search(r"\(\d+ frames\): ([+-][\d.]+) px per decision", out)
+    assert speed is not None, out
+    # The classic robot is deterministic: the replay's whole loops run the gait the table's steady window ran.
+    assert float(speed.group(1)) == pytest.approx(cell.final_gait_speed, abs=0.006)
+    assert (study / f"replay-rmax-seed{cell.seed}.rrd").stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        ([], "is a study: name a cell with --agent LABEL and --seed N"),
+        (["--agent", "rmax"], "is a study: name a cell"),
+        (["--agent", "rmax", "--seed", "9"], "its seeds of 'rmax': 0-1"),
+        (["--agent", "rmx", "--seed", "0"], "did you mean 'rmax'?"),
+    ],
+)
+def test_a_cell_the_study_does_not_hold_is_one_line(
+    study: Path, args: list[str], said: str, capsys: pytest.CaptureFixture
+) -> None:
+    capsys.readouterr()
+    assert said in _usage_error(["replay", str(study), *args], capsys)
+
+
+def test_a_table_from_before_policies_were_kept_is_read_and_its_cells_refused(
+    study: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    with open(study / "results.csv", newline="") as handle:
+        rows = list(csv.reader(handle))
+    assert rows[0] == COLUMNS
+    old = tmp_path / "old"
+    old.mkdir()
+    with open(old / "results.csv", "w", newline="") as handle:
+        csv.writer(handle, lineterminator="\n").writerows(row[: len(COLUMNS_WITHOUT_POLICY)] for row in rows)
+    table = ResultsTable(old / "results.csv", write=False)
+    assert len(table.results) == 4 and table.columns == COLUMNS_WITHOUT_POLICY
+    capsys.readouterr()
+    assert "before studies kept their final policies" in _usage_error(
+        ["replay", str(old), "--agent", "rmax", "--seed", "0"], capsys
+    )
