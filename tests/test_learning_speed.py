@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from crawler.envs import EnvConfig
+from crawler.envs.gaits import SPEED_RESOLUTION
 from crawler.oracle import yardstick as yardstick_of
 from crawler.studies import Backend, Comparison, ResultsTable, SweepSpec, run_sweep
 
@@ -147,3 +148,12 @@ def test_linucb_learns_the_fine_grid(linucb_fine: Comparison) -> None:
     stable = np.nan_to_num(_per_seed(linucb_fine, "linucb", "decisions_to_stable"), nan=LINUCB_FINE_DECISIONS)
     assert (stable < LINUCB_FINE_DECISIONS).sum() >= 5
     assert np.median(stable) <= 2250
+
+
+def test_no_fine_grid_run_ends_above_the_yardstick(linucb_fine: Comparison, fine_yardstick: float) -> None:
+    # 17 x 25 is where earlier oracles were beaten (by 10-24 %): no final greedy gait, run over the yardstick's
+    # steady window, may be faster than it. Not vacuous: linucb ends at 93-100 % (seeds 0-5), so a yardstick
+    # that missed a faster gait would show. (test_yardstick.py holds mass x 2 the same way, with rmax.)
+    speeds = _per_seed(linucb_fine, "linucb", "final_gait_speed")
+    assert speeds.max() <= fine_yardstick + SPEED_RESOLUTION, f"a learned gait beat the yardstick: {speeds}"
+    assert np.median(speeds) >= 0.85 * fine_yardstick, speeds
