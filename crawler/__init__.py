@@ -8,16 +8,24 @@ package) the agents. The names below are the Python API; the training ones load 
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import register, registry
+# First, before anything heavy loads: in the `crawler` command a Ctrl-C or SIGTERM while it imports exits 130/143
+# in one line, not a KeyboardInterrupt traceback from inside numpy or mujoco.
+from crawler import stopping as _stopping
 
-from crawler.envs import CrawlerEnv, EnvConfig
-from crawler.errors import CrawlerError
-from crawler.lazy import lazy_face
+_stopping.arm_for_the_command()
+
+from gymnasium.envs.registration import register, registry  # noqa: E402
+
+from crawler.errors import CrawlerError  # noqa: E402
+from crawler.lazy import lazy_face  # noqa: E402
 
 __version__ = "0.1.0"
 
-# Loaded on first use, so `import crawler` for the environment alone does not pull in rerun and the loop.
+# Loaded on first use, so `import crawler` for the environment alone does not pull in rerun and the loop, nor
+# mujoco before `gymnasium.make` needs it (the registrations below name the classes by their module path).
 _LAZY = {
+    "CrawlerEnv": "envs",
+    "EnvConfig": "envs",
     "RunConfig": "runs",
     "TrainingRun": "runs",
     "agent_for": "runs",
@@ -28,7 +36,7 @@ _LAZY = {
     "yardstick": "oracle",
 }
 
-__all__ = ["CrawlerEnv", "CrawlerError", "EnvConfig", *_LAZY]
+__all__ = ["CrawlerError", *_LAZY]
 
 __getattr__ = lazy_face(__name__, _LAZY)
 

@@ -5,7 +5,6 @@ error becomes one line on stderr and exit code 2.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from collections.abc import Callable, Sequence
 
@@ -50,7 +49,7 @@ def _run(handler: Callable[[argparse.Namespace], int], args: argparse.Namespace)
         with stopping.stops_raise():
             return handler(args)
     except stopping.Stopped as stop:  # outside a training loop (which saves and exits by itself): nothing to keep
-        sys.stderr.write(f"crawler {args.command}: stopped by {signal.Signals(stop.signal).name}\n")
+        sys.stderr.write(stopping.stop_line(args.command, stop.signal))
         return stop.exit_code
     except (CrawlerError, LearnerConfigError) as exc:
         sys.stderr.write(f"crawler {args.command}: error: {exc}\n")

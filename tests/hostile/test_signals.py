@@ -1,19 +1,22 @@
-"""E. SIGINT / SIGTERM while the command is deep in one long call."""
+"""E. SIGINT / SIGTERM while the command is deep in one long call, or still importing."""
 
 from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from polling import cpu_seconds, wait_for
+from polling import PrintedLines, cpu_seconds, wait_for
 
 from hostile.commands import (
     SMALL,
     TIMEOUT,
+    TRAIN_QUIET,
     assert_no_traceback,
     assert_one_line_error,
     checkpoint_file,
@@ -23,6 +26,8 @@ from hostile.commands import (
     stop,
     why,
 )
+
+IMPORT_TIMES = "import time:"  # what PYTHONPROFILEIMPORTTIME prints on stderr, one line per import as it ends
 
 
 def _processes() -> Iterator[tuple[int, str, int, str]]:
@@ -116,3 +121,119 @@ def test_e_sigterm_to_compare_leaves_no_workers_exit143(tmp_path: Path) -> None:
     assert result.returncode in (143, 130), f"expected exit 143 (or 130): {why(result)}"
     assert_no_traceback(result)
     assert not leftovers, f"worker processes left running: {leftovers}"
+
+
+# --- while the command is still importing ---
+
+
+def _starting_command(command: str, tmp_path: Path) -> list[object]:
+    """`command` with budgets that keep it busy for minutes, so the signal always finds it running."""
+    return {
+        "train": ["train", "--decisions", "1000000", *TRAIN_QUIET, "--run-dir", tmp_path / "run"],
+        "optimal": ["optimal", "--walk-decisions", "5000000", *SMALL, "--no-cache"],
+        "sweep": [
+            "sweep", "--grid", "agent=qlearning", "--seeds", "1", "--decisions", "1000000", "--jobs", "1", *SMALL,
+            "--output-dir", tmp_path / "sweep",
+        ],
+    }[command]  # fmt: skip
+
+
+def _past_the_arming(lines: PrintedLines) -> bool:
+    """The command has run `import crawler`'s first statement (the import after `crawler.stopping` has ended)."""
+    imports = [line for line in list(lines.lines) if line.startswith(IMPORT_TIMES)]
+    ends = [index for index, line in enumerate(imports) if line.rsplit("|", 1)[-1].strip() == "crawler.stopping"]
+    return bool(ends) and len(imports) > ends[0] + 1
+
+
+def _stop_while_starting(command: str, signum: int, delay: float, tmp_path: Path) -> subprocess.CompletedProcess:
+    """Signal `command` `delay` seconds after the project's first line ran. The clock starts there, not at the
+    process's start: Python's own start-up before it (about 50 ms here, the site module) is no code of ours."""
+    process = start(*_starting_command(command, tmp_path), cwd=tmp_path, env_extra={"PYTHONPROFILEIMPORTTIME": "1"})
+    try:
+        lines = PrintedLines(process.stderr)
+        wait_for(lambda: _past_the_arming(lines), TIMEOUT, "import crawler", process, every=0.005)
+        time.sleep(delay)
+        assert process.poll() is None, f"exited {process.returncode} before the signal"
+        process.send_signal(signum)
+        process.wait(TIMEOUT)
+        stderr = "".join(line for line in lines.text().splitlines(keepends=True) if not line.startswith(IMPORT_TIMES))
+    finally:
+        kill_group(process)
+    return subprocess.CompletedProcess(process.args, process.returncode, "", stderr)
+
+
+def _assert_stopped_in_one_line(result: subprocess.CompletedProcess, command: str, signum: int) -> None:
+    assert result.returncode == 128 + signum, f"expected exit {128 + signum}: {why(result)}"
+    assert_no_traceback(result)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    if lines and lines[0].startswith("stopped at decision"):  # past its imports, training saved and says how to resume
+        return
+    assert lines, why(result)
+    assert lines[-1] == f"crawler {command}: stopped by {signal.Signals(signum).name}", why(result)
+    # Before it: nothing, or (past its imports) where a sweep's finished cells are kept.
+    assert len(lines) == 1 or "finished cell(s) are kept" in result.stderr, why(result)
+
+
+# One case per command and signal in the quick tier, at delays inside the import window (each import of mujoco,
+# numpy and gymnasium, then rerun and the loop); the slow tier tries every delay.
+QUICK_CASES = [
+    ("train", signal.SIGINT, 0.0),
+    ("train", signal.SIGTERM, 0.15),
+    ("optimal", signal.SIGINT, 0.3),
+    ("optimal", signal.SIGTERM, 0.05),
+    ("sweep", signal.SIGINT, 0.15),
+    ("sweep", signal.SIGTERM, 0.4),
+]
+DELAYS = (0.0, 0.05, 0.15, 0.25, 0.4, 0.6, 1.0)
+
+
+@pytest.mark.parametrize(
+    ("command", "signum", "delay"),
+    QUICK_CASES,
+    ids=[f"{c}-{signal.Signals(s).name.lower()}-at-{d}s-exit{128 + s}" for c, s, d in QUICK_CASES],
+)
+def test_e_signal_while_importing_is_one_line(tmp_path: Path, command: str, signum: int, delay: float) -> None:
+    _assert_stopped_in_one_line(_stop_while_starting(command, signum, delay, tmp_path), command, signum)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["train", "optimal", "sweep"])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["sigint-exit130", "sigterm-exit143"])
+def test_e_signal_at_any_moment_of_the_start_up(tmp_path: Path, command: str, signum: int) -> None:
+    for delay in DELAYS:
+        folder = tmp_path / f"at-{delay}"
+        folder.mkdir()
+        _assert_stopped_in_one_line(_stop_while_starting(command, signum, delay, folder), command, signum)
+
+
+def test_e_import_crawler_leaves_a_programs_signal_handling_alone() -> None:
+    """Only the command arms the start-up exit: a program (or a study's worker) that imports the package keeps
+    Python's KeyboardInterrupt, and `gymnasium.make` still finds the environment."""
+    code = (
+        "import signal, gymnasium, crawler; "
+        "assert signal.getsignal(signal.SIGINT) is signal.default_int_handler; "
+        "assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL; "
+        "assert 'mujoco' not in __import__('sys').modules; "
+        "gymnasium.make('Crawler-v0').close()"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=TIMEOUT)
+    assert result.returncode == 0, why(result)
+
+
+@pytest.mark.parametrize(
+    ("argv", "command"),
+    [
+        (["/venv/bin/python", "/venv/bin/crawler", "train"], True),
+        (["python", "-m", "crawler", "sweep"], True),
+        (["python", "-X", "importtime", "-m", "crawler.cli", "train"], True),
+        (["python", "-mcrawler"], True),
+        (["python", "-c", "import crawler"], False),
+        (["python", "-m", "pytest", "tests"], False),
+        (["python", "study.py"], False),
+        (["python", "-c", "from multiprocessing.spawn import spawn_main", "--multiprocessing-fork"], False),
+    ],
+)
+def test_e_only_the_command_arms_the_start_up_exit(argv: list[str], command: bool) -> None:
+    from crawler.stopping import is_the_command
+
+    assert is_the_command(argv) is command
