@@ -1,6 +1,7 @@
 """Where a study's cells run: `local`, a pool of spawned worker processes on this machine, or `ray`, plain Ray
 tasks on a local Ray or an existing cluster. Both call the same pure `run_cell`, so a cell's result does not
-depend on the backend; both retry a cell whose worker died, and stop every worker on Ctrl-C or SIGTERM.
+depend on the backend; both retry a cell whose worker died, stop every worker on Ctrl-C or SIGTERM, and leave
+no process behind when the study itself is killed (`orphans`).
 
 Plain tasks, not Ray Tune: a cell is one function call with no trial state to checkpoint, schedule or stop
 early, so Tune's trial machinery would only add start-up time and a results folder of its own beside ours.
@@ -21,6 +22,7 @@ from typing import Any
 
 from crawler import stopping
 from crawler.errors import CrawlerError
+from crawler.studies.orphans import die_with_parent
 
 BACKENDS = ("local", "ray")
 MAX_ATTEMPTS = 3  # a cell whose worker dies is run again, up to this many times in all
@@ -130,12 +132,14 @@ def run_tasks(
 _started: Any = None  # in a worker: the pool's shared flags, one per cell, set when the cell starts
 
 
-def _start_worker(started: Any) -> None:
+def _start_worker(started: Any, parent: int) -> None:
     global _started
     _started = started
     # Stop signals are the parent's to handle (it cancels the queue and kills the workers), not each worker's.
     for stop_signal in (signal.SIGINT, signal.SIGTERM):
         signal.signal(stop_signal, signal.SIG_IGN)
+    # A parent killed outright cannot kill its workers: they would finish their cell, then wait for it forever.
+    die_with_parent(parent)
 
 
 def _run_marked(index: int, task: Task, values: tuple) -> Outcome:
@@ -183,7 +187,7 @@ def _pool_round(
     context = multiprocessing.get_context("spawn")
     started = context.Array("b", len(arguments), lock=False)
     pool = ProcessPoolExecutor(
-        min(jobs, len(waiting)), mp_context=context, initializer=_start_worker, initargs=(started,)
+        min(jobs, len(waiting)), mp_context=context, initializer=_start_worker, initargs=(started, os.getpid())
     )
     futures: dict[Future, int] = {}
     try:

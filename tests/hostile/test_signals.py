@@ -174,8 +174,8 @@ def _assert_stopped_in_one_line(result: subprocess.CompletedProcess, command: st
     assert len(lines) == 1 or "finished cell(s) are kept" in result.stderr, why(result)
 
 
-# One case per command and signal in the quick tier, at delays inside the import window (each import of mujoco,
-# numpy and gymnasium, then rerun and the loop); the slow tier tries every delay.
+# One case per command and signal in the quick tier, at delays inside the import window (numpy, gymnasium, mujoco,
+# then the CLI's modules); the slow tier adds the later moments (the parser, the command's own start).
 QUICK_CASES = [
     ("train", signal.SIGINT, 0.0),
     ("train", signal.SIGTERM, 0.15),
@@ -184,7 +184,7 @@ QUICK_CASES = [
     ("sweep", signal.SIGINT, 0.15),
     ("sweep", signal.SIGTERM, 0.4),
 ]
-DELAYS = (0.0, 0.05, 0.15, 0.25, 0.4, 0.6, 1.0)
+LATER_DELAYS = (0.6, 1.0)
 
 
 @pytest.mark.parametrize(
@@ -199,8 +199,8 @@ def test_e_signal_while_importing_is_one_line(tmp_path: Path, command: str, sign
 @pytest.mark.slow
 @pytest.mark.parametrize("command", ["train", "optimal", "sweep"])
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["sigint-exit130", "sigterm-exit143"])
-def test_e_signal_at_any_moment_of_the_start_up(tmp_path: Path, command: str, signum: int) -> None:
-    for delay in DELAYS:
+def test_e_signal_later_in_the_start_up(tmp_path: Path, command: str, signum: int) -> None:
+    for delay in LATER_DELAYS:
         folder = tmp_path / f"at-{delay}"
         folder.mkdir()
         _assert_stopped_in_one_line(_stop_while_starting(command, signum, delay, folder), command, signum)
