@@ -9,6 +9,7 @@ early, so Tune's trial machinery would only add start-up time and a results fold
 
 from __future__ import annotations
 
+import importlib.util
 import multiprocessing
 import os
 import signal
@@ -18,11 +19,12 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from crawler import stopping
 from crawler.errors import CrawlerError
-from crawler.studies.orphans import die_with_parent
+from crawler.studies.orphans import RayWatchdog, die_with_parent
 
 BACKENDS = ("local", "ray")
 MAX_ATTEMPTS = 3  # a cell whose worker dies is run again, up to this many times in all
@@ -49,27 +51,79 @@ class Backend:
             raise CrawlerError(f"jobs must be a positive integer, got {self.jobs!r}")
         if self.address is not None and self.name != "ray":
             raise CrawlerError("--address joins a Ray cluster: it needs --backend ray")
+        if self.name == "ray" and importlib.util.find_spec("ray") is None:  # found, not imported: that takes seconds
+            raise CrawlerError('the ray backend needs Ray: pip install "crawler[ray]"')
         if self.name == "ray":
-            try:
-                import ray  # noqa: F401
-            except ImportError:
-                raise CrawlerError('the ray backend needs Ray: pip install "crawler[ray]"') from None
-        if self.address not in (None, "auto"):
-            _check_reachable(self.address)
+            address = joined_address(self.address)
+            if address == "auto":
+                address = _found_cluster()
+            if address is not None:
+                check_speaks_ray(address)
 
 
-def _check_reachable(address: str) -> None:
-    """Fail fast on a cluster address nothing answers at: `ray.init` retries such an address for minutes."""
-    host, colon, port = address.removeprefix("ray://").rpartition(":")
-    if not colon or not port.isdigit():
-        raise CrawlerError(f"--address takes auto, HOST:PORT or ray://HOST:PORT, got {address!r}")
+def joined_address(address: str | None) -> str | None:
+    """The cluster `ray.init` will join: RAY_ADDRESS, where set, wins over `--address` (and over starting one)."""
+    return os.environ.get("RAY_ADDRESS") or address
+
+
+def _found_cluster() -> str | None:
+    """The cluster `--address auto` finds (the last `ray start` on this machine, or a running one), as Ray finds
+    it; None where Ray's lookup has moved (then `ray.init` alone decides)."""
     try:
-        socket.create_connection((host, int(port)), timeout=ADDRESS_TIMEOUT).close()
+        from ray._private.services import canonicalize_bootstrap_address
+    except ImportError:
+        return None
+    try:
+        return canonicalize_bootstrap_address("auto")
+    except ConnectionError as exc:
+        raise CrawlerError(f"--address auto: {str(exc).splitlines()[0]}") from None
+
+
+ADDRESS_TIMEOUT = 2.5  # seconds for a cluster's port to connect and answer, in all (a Ray GCS answers in ms)
+# HTTP/2's client connection preface and an empty SETTINGS frame (RFC 9113, 3.4 and 6.5): a gRPC server, as
+# Ray's GCS and its client server are, answers with a SETTINGS frame of its own; an HTTP/1 server does not.
+HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+HTTP2_SETTINGS = 4  # the frame type, the fourth byte of a frame's 9-byte header
+
+
+def check_speaks_ray(address: str) -> None:
+    """Fail fast, in one line, on an address where nothing answers or something that is not Ray does (an HTTP
+    server): `ray.init` retries such an address for minutes, printing its RPC warnings. A cluster with TLS on
+    (RAY_USE_TLS) speaks TLS first, so there only the connection is checked."""
+    host, colon, port = address.removeprefix("ray://").rpartition(":")
+    if not colon or not port.isdigit() or not host:
+        raise CrawlerError(f"--address takes auto, HOST:PORT or ray://HOST:PORT, got {address!r}")
+    deadline = time.monotonic() + ADDRESS_TIMEOUT
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=ADDRESS_TIMEOUT) as connection:
+            if os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true"):
+                return
+            connection.settimeout(max(0.1, deadline - time.monotonic()))
+            connection.sendall(HTTP2_PREFACE)
+            answer = _receive(connection, 9, deadline)
     except OSError as exc:
         raise CrawlerError(f"no Ray cluster answers at {address} ({exc.strerror or exc})") from None
+    if len(answer) < 9 or answer[3] != HTTP2_SETTINGS:
+        said = f"it answers {answer[:12]!r}…" if answer else f"it says nothing within {ADDRESS_TIMEOUT:g} s"
+        raise CrawlerError(
+            f"{address} is not a Ray cluster: {said}, not gRPC (HTTP/2) as a Ray head's GCS port (6379 by default) "
+            "and client port (ray://HOST:10001) do"
+        )
 
 
-ADDRESS_TIMEOUT = 5.0  # seconds to wait for a cluster's port to answer
+def _receive(connection: socket.socket, size: int, deadline: float) -> bytes:
+    """Up to `size` bytes, fewer if the peer closes or stops sending before `deadline`."""
+    answer = b""
+    while len(answer) < size:
+        connection.settimeout(max(0.01, deadline - time.monotonic()))
+        try:
+            chunk = connection.recv(size - len(answer))
+        except (TimeoutError, ConnectionResetError):  # an HTTP/1 server may reset after its error reply
+            break
+        if not chunk:
+            break
+        answer += chunk
+    return answer
 
 
 Task = Callable[..., Any]
@@ -233,19 +287,25 @@ def _run_ray(
 
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     started_here = not ray.is_initialized()
+    watchdog = None  # stops the Ray started here should this process be killed outright
     if started_here:
         options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "logging_level": "ERROR"}
-        if backend.address is None:
+        if joined_address(backend.address) is None:
             options["num_cpus"] = backend.jobs
+            watchdog = RayWatchdog(_ray_temp_dir())
         # ray.init installs its own SIGTERM handler (sys.exit(15)); leaving `stops_deferred` puts ours back, so a
         # stop exits 143. A stop during start-up is raised once Ray is up (and then shut down).
         try:
             with stopping.stops_deferred():
-                ray.init(address=backend.address, **options)
+                context = ray.init(address=backend.address, **options)
+            if watchdog is not None:
+                watchdog.watch(context.address_info["session_dir"])
         except SystemExit:  # Ray's own SIGTERM handler, while it starts: stop what it started, then as ours
             ray.shutdown()
+            _close(watchdog)
             raise stopping.Stopped(signal.SIGTERM) from None
         except (ConnectionError, RuntimeError, ValueError) as exc:
+            _close(watchdog)
             where = backend.address or "a local Ray"
             raise CrawlerError(f"could not start or join {where}: {str(exc).splitlines()[0]}") from None
     pending: list[Any] = []
@@ -269,6 +329,22 @@ def _run_ray(
     finally:
         if started_here:
             ray.shutdown()
+            _close(watchdog)
+
+
+def _ray_temp_dir() -> Path:
+    """Where a local Ray keeps its sessions ($RAY_TMPDIR/ray, $TMPDIR/ray on Linux, else /tmp/ray), as Ray
+    computes it."""
+    try:
+        from ray._common.utils import get_default_ray_temp_dir
+    except ImportError:  # moved: the watchdog still stops the session it is told of
+        return Path("/tmp/ray")
+    return Path(get_default_ray_temp_dir())
+
+
+def _close(watchdog: RayWatchdog | None) -> None:
+    if watchdog is not None:
+        watchdog.close()
 
 
 def _ray_result(ray: Any, reference: Any, index: int) -> Any:

@@ -7,11 +7,14 @@ the study's death. Run as a script, this file is that watchdog: it imports nothi
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 WATCH_SECONDS = 0.5  # how often the fallback thread asks whether the parent is still there
@@ -44,3 +47,69 @@ def _end_when_orphaned(parent: int) -> None:
     while os.getppid() == parent:
         time.sleep(WATCH_SECONDS)
     os._exit(1)
+
+
+class RayWatchdog:
+    """A process that outlives this one to stop the local Ray it starts: it waits for its stdin to close (this
+    process has ended, however), then kills every process of the Ray sessions it was told of. A session it was
+    not told of yet (this process died inside `ray.init`) is found by name: Ray names a session's folder after
+    the pid of the process that started it.
+
+    Arguments:
+        ray_temp_dir: the folder where Ray keeps its sessions (its default: /tmp/ray, or $RAY_TMPDIR/ray).
+    """
+
+    def __init__(self, ray_temp_dir: Path) -> None:
+        self.process = subprocess.Popen(
+            [sys.executable, "-I", __file__, str(os.getpid()), str(ray_temp_dir)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,  # so a Ctrl-C or a kill of our process group leaves it to clean up
+        )
+
+    def watch(self, session_dir: str) -> None:
+        """The session `ray.init` started: its processes are the ones to stop."""
+        with contextlib.suppress(OSError):
+            self.process.stdin.write(f"{session_dir}\n".encode())  # type: ignore[union-attr]
+            self.process.stdin.flush()  # type: ignore[union-attr]
+
+    def close(self) -> None:
+        """Ray has been shut down: the watchdog stops whatever of it is left, and exits."""
+        with contextlib.suppress(OSError):
+            self.process.stdin.close()  # type: ignore[union-attr]
+
+
+def _stop_sessions(parent: int, ray_temp_dir: Path, began: float, told: list[str]) -> None:
+    import psutil  # Ray's own dependency: present wherever a local Ray was started
+
+    sessions = told or [
+        str(folder)
+        for folder in ray_temp_dir.glob(f"session_*_{parent}")
+        if folder.is_dir() and folder.stat().st_mtime >= began - 1  # not an older process's, with the same pid
+    ]
+    if not sessions:
+        return
+    doomed = []
+    for process in psutil.process_iter():
+        if process.pid == os.getpid():
+            continue
+        with contextlib.suppress(psutil.Error):
+            paths = process.cmdline() + [opened.path for opened in process.open_files()]
+            if any(session in path for session in sessions for path in paths):
+                doomed.append(process)
+    for process in doomed:
+        with contextlib.suppress(psutil.Error):
+            process.kill()
+
+
+def _watchdog_main(parent: int, ray_temp_dir: Path) -> None:
+    began = time.time()
+    for stop_signal in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(stop_signal, signal.SIG_IGN)  # it ends when its parent has, after cleaning up
+    told = [line.strip() for line in sys.stdin if line.strip()]  # until the parent closes it, or dies
+    _stop_sessions(parent, ray_temp_dir, began, told)
+
+
+if __name__ == "__main__":
+    _watchdog_main(int(sys.argv[1]), Path(sys.argv[2]))
