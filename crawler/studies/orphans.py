@@ -92,15 +92,20 @@ def _stop_sessions(parent: int, ray_temp_dir: Path, began: float, told: list[str
         return
     doomed = []
     for process in psutil.process_iter():
-        if process.pid == os.getpid():
+        if process.pid in (os.getpid(), parent):  # the parent, after a normal end, has Ray's driver logs open
             continue
         with contextlib.suppress(psutil.Error):
             paths = process.cmdline() + [opened.path for opened in process.open_files()]
-            if any(session in path for session in sessions for path in paths):
+            if any(_inside(path, session) for session in sessions for path in paths):
                 doomed.append(process)
     for process in doomed:
         with contextlib.suppress(psutil.Error):
             process.kill()
+
+
+def _inside(text: str, session: str) -> bool:
+    """`text` (an argument, such as --session-dir=..., or an open file) names `session` or a file inside it."""
+    return text.endswith(session) or f"{session}{os.sep}" in text
 
 
 def _watchdog_main(parent: int, ray_temp_dir: Path) -> None:
