@@ -79,7 +79,7 @@ def _found_cluster() -> str | None:
         raise CrawlerError(f"--address auto: {str(exc).splitlines()[0]}") from None
 
 
-ADDRESS_TIMEOUT = 2.5  # seconds for a cluster's port to connect and answer, in all (a Ray GCS answers in ms)
+ADDRESS_TIMEOUT = 2.0  # seconds for a cluster's port to connect and answer, in all (a Ray GCS answers in ms)
 # HTTP/2's client connection preface and an empty SETTINGS frame (RFC 9113, 3.4 and 6.5): a gRPC server, as
 # Ray's GCS and its client server are, answers with a SETTINGS frame of its own; an HTTP/1 server does not.
 HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])

@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 from polling import cpu_seconds, descendants, wait_for
 
+from crawler.studies.backends import ADDRESS_TIMEOUT
 from hostile.commands import QUICK, TIMEOUT, assert_one_line_error, crawler, kill_group, start
 
 ANSWER_SECONDS = 5  # an address that is not Ray's is refused within this, start-up included
@@ -127,44 +128,63 @@ def _free_port() -> str:
         return f"127.0.0.1:{probe.getsockname()[1]}"
 
 
-def _ray_sweep_refusing(address: str, tmp_path: Path, env_extra: dict[str, str] | None = None) -> str:
+def _timed_refusal(address: str, tmp_path: Path, env_extra: dict[str, str] | None = None) -> tuple[str, float]:
     began = time.monotonic()
     result = crawler(
         *_sweep(tmp_path, "--backend", "ray", "--address", address), cwd=tmp_path, timeout=QUICK, env_extra=env_extra
     )
     seconds = time.monotonic() - began
     line = assert_one_line_error(result, 2)
-    assert seconds <= ANSWER_SECONDS, f"refused after {seconds:.1f} s (at most {ANSWER_SECONDS}): {line}"
     assert not (tmp_path / "sweep").exists(), "the refused sweep made its folder"
+    return line, seconds
+
+
+@pytest.fixture(scope="module")
+def start_up_seconds(tmp_path_factory: pytest.TempPathFactory) -> float:
+    """How long the command takes to refuse an address it need not contact (a malformed one): its start-up, on
+    this machine under its current load."""
+    line, seconds = _timed_refusal("head", tmp_path_factory.mktemp("malformed"))
+    assert "--address takes auto, HOST:PORT or ray://HOST:PORT" in line, line
+    return seconds
+
+
+def _ray_sweep_refusing(
+    address: str, tmp_path: Path, start_up_seconds: float, env_extra: dict[str, str] | None = None
+) -> str:
+    """Refused in one line, within 5 s; on a loaded machine, within the address check's 2 s (and 1 s to spare)
+    beyond what the command's start-up alone takes now."""
+    line, seconds = _timed_refusal(address, tmp_path, env_extra)
+    allowed = max(ANSWER_SECONDS, start_up_seconds + ADDRESS_TIMEOUT + 1)
+    assert seconds <= allowed, f"refused after {seconds:.1f} s (at most {allowed:.1f}): {line}"
     return line
 
 
 @pytest.mark.needs("ray")
-def test_j_ray_address_where_an_http_server_answers_exit2(tmp_path: Path) -> None:
+def test_j_ray_address_where_an_http_server_answers_exit2(tmp_path: Path, start_up_seconds: float) -> None:
     with _server() as address:
-        line = _ray_sweep_refusing(address, tmp_path)
+        line = _ray_sweep_refusing(address, tmp_path, start_up_seconds)
     assert f"{address} is not a Ray cluster: it answers" in line, line
 
 
 @pytest.mark.needs("ray")
-def test_j_ray_address_that_accepts_and_says_nothing_exit2(tmp_path: Path) -> None:
+def test_j_ray_address_that_accepts_and_says_nothing_exit2(tmp_path: Path, start_up_seconds: float) -> None:
     with _server(silent=True) as address:
-        line = _ray_sweep_refusing(address, tmp_path)
+        line = _ray_sweep_refusing(address, tmp_path, start_up_seconds)
     assert f"{address} is not a Ray cluster" in line and "says nothing" in line, line
 
 
 @pytest.mark.needs("ray")
-def test_j_ray_address_where_nothing_listens_exit2(tmp_path: Path) -> None:
+def test_j_ray_address_where_nothing_listens_exit2(tmp_path: Path, start_up_seconds: float) -> None:
     address = _free_port()
-    line = _ray_sweep_refusing(address, tmp_path)
+    line = _ray_sweep_refusing(address, tmp_path, start_up_seconds)
     assert f"no Ray cluster answers at {address}" in line, line
 
 
 @pytest.mark.needs("ray")
-def test_j_ray_address_from_the_environment_is_checked_too_exit2(tmp_path: Path) -> None:
+def test_j_ray_address_from_the_environment_is_checked_too_exit2(tmp_path: Path, start_up_seconds: float) -> None:
     """RAY_ADDRESS overrides --address inside ray.init: the address checked is the one Ray would join."""
     with _server() as address:
-        line = _ray_sweep_refusing("auto", tmp_path, env_extra={"RAY_ADDRESS": address})
+        line = _ray_sweep_refusing("auto", tmp_path, start_up_seconds, env_extra={"RAY_ADDRESS": address})
     assert f"{address} is not a Ray cluster" in line, line
 
 

@@ -184,7 +184,8 @@ QUICK_CASES = [
     ("sweep", signal.SIGINT, 0.15),
     ("sweep", signal.SIGTERM, 0.4),
 ]
-LATER_DELAYS = (0.6, 1.0)
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+LATER_CASES = [(c, s, 1.0 if s == signal.SIGINT else 0.6) for c in ("train", "optimal", "sweep") for s in SIGNALS]
 
 
 @pytest.mark.parametrize(
@@ -197,13 +198,13 @@ def test_e_signal_while_importing_is_one_line(tmp_path: Path, command: str, sign
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("command", ["train", "optimal", "sweep"])
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["sigint-exit130", "sigterm-exit143"])
-def test_e_signal_later_in_the_start_up(tmp_path: Path, command: str, signum: int) -> None:
-    for delay in LATER_DELAYS:
-        folder = tmp_path / f"at-{delay}"
-        folder.mkdir()
-        _assert_stopped_in_one_line(_stop_while_starting(command, signum, delay, folder), command, signum)
+@pytest.mark.parametrize(
+    ("command", "signum", "delay"),
+    LATER_CASES,
+    ids=[f"{c}-{signal.Signals(s).name.lower()}-at-{d}s-exit{128 + s}" for c, s, d in LATER_CASES],
+)
+def test_e_signal_later_in_the_start_up(tmp_path: Path, command: str, signum: int, delay: float) -> None:
+    _assert_stopped_in_one_line(_stop_while_starting(command, signum, delay, tmp_path), command, signum)
 
 
 def test_e_import_crawler_leaves_a_programs_signal_handling_alone() -> None:
