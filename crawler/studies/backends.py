@@ -10,6 +10,7 @@ early, so Tune's trial machinery would only add start-up time and a results fold
 from __future__ import annotations
 
 import importlib.util
+import logging
 import multiprocessing
 import os
 import signal
@@ -55,10 +56,11 @@ class Backend:
             raise CrawlerError('the ray backend needs Ray: pip install "crawler[ray]"')
         if self.name == "ray":
             address = joined_address(self.address)
+            via = "from RAY_ADDRESS" if address != self.address else None
             if address == "auto":
-                address = _found_cluster()
+                address, via = _found_cluster(), "found by --address auto"
             if address is not None:
-                check_speaks_ray(address)
+                check_speaks_ray(address, via)
 
 
 def joined_address(address: str | None) -> str | None:
@@ -73,10 +75,15 @@ def _found_cluster() -> str | None:
         from ray._private.services import canonicalize_bootstrap_address
     except ImportError:
         return None
+    ray_logger = logging.getLogger("ray")  # its warning of several clusters found is not our one line
+    level = ray_logger.level
+    ray_logger.setLevel(logging.ERROR)
     try:
         return canonicalize_bootstrap_address("auto")
     except ConnectionError as exc:
         raise CrawlerError(f"--address auto: {str(exc).splitlines()[0]}") from None
+    finally:
+        ray_logger.setLevel(level)
 
 
 ADDRESS_TIMEOUT = 2.0  # seconds for a cluster's port to connect and answer, in all (a Ray GCS answers in ms)
@@ -86,10 +93,12 @@ HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0
 HTTP2_SETTINGS = 4  # the frame type, the fourth byte of a frame's 9-byte header
 
 
-def check_speaks_ray(address: str) -> None:
+def check_speaks_ray(address: str, via: str | None = None) -> None:
     """Fail fast, in one line, on an address where nothing answers or something that is not Ray does (an HTTP
     server): `ray.init` retries such an address for minutes, printing its RPC warnings. A cluster with TLS on
-    (RAY_USE_TLS) speaks TLS first, so there only the connection is checked."""
+    (RAY_USE_TLS) speaks TLS first, so there only the connection is checked. `via` says where the address came
+    from, when not from --address."""
+    named = address if via is None else f"{address} ({via})"
     host, colon, port = address.removeprefix("ray://").rpartition(":")
     if not colon or not port.isdigit() or not host:
         raise CrawlerError(f"--address takes auto, HOST:PORT or ray://HOST:PORT, got {address!r}")
@@ -102,11 +111,11 @@ def check_speaks_ray(address: str) -> None:
             connection.sendall(HTTP2_PREFACE)
             answer = _receive(connection, 9, deadline)
     except OSError as exc:
-        raise CrawlerError(f"no Ray cluster answers at {address} ({exc.strerror or exc})") from None
+        raise CrawlerError(f"no Ray cluster answers at {named} ({exc.strerror or exc})") from None
     if len(answer) < 9 or answer[3] != HTTP2_SETTINGS:
         said = f"it answers {answer[:12]!r}…" if answer else f"it says nothing within {ADDRESS_TIMEOUT:g} s"
         raise CrawlerError(
-            f"{address} is not a Ray cluster: {said}, not gRPC (HTTP/2) as a Ray head's GCS port (6379 by default) "
+            f"{named} is not a Ray cluster: {said}, not gRPC (HTTP/2) as a Ray head's GCS port (6379 by default) "
             "and client port (ray://HOST:10001) do"
         )
 
