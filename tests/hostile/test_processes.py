@@ -185,7 +185,7 @@ def test_j_ray_address_from_the_environment_is_checked_too_exit2(tmp_path: Path,
     """RAY_ADDRESS overrides --address inside ray.init: the address checked is the one Ray would join."""
     with _server() as address:
         line = _ray_sweep_refusing("auto", tmp_path, start_up_seconds, env_extra={"RAY_ADDRESS": address})
-    assert f"{address} is not a Ray cluster" in line, line
+    assert f"{address} (from RAY_ADDRESS) is not a Ray cluster" in line, line
 
 
 @pytest.mark.slow  # a local Ray takes about 5 s to start, and its workers as long again
