@@ -184,26 +184,20 @@ QUICK_CASES = [
     ("sweep", signal.SIGINT, 0.15),
     ("sweep", signal.SIGTERM, 0.4),
 ]
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
-LATER_CASES = [(c, s, 1.0 if s == signal.SIGINT else 0.6) for c in ("train", "optimal", "sweep") for s in SIGNALS]
+STOPS = (signal.SIGINT, signal.SIGTERM)
+LATER_CASES = [(c, s, 1.0 if s == signal.SIGINT else 0.6) for c in ("train", "optimal", "sweep") for s in STOPS]
+
+
+def _case(command: str, signum: int, delay: float, *marks: pytest.MarkDecorator) -> object:
+    name = f"{command}-{signal.Signals(signum).name.lower()}-at-{delay}s-exit{128 + signum}"
+    return pytest.param(command, signum, delay, marks=marks, id=name)
 
 
 @pytest.mark.parametrize(
     ("command", "signum", "delay"),
-    QUICK_CASES,
-    ids=[f"{c}-{signal.Signals(s).name.lower()}-at-{d}s-exit{128 + s}" for c, s, d in QUICK_CASES],
+    [_case(*case) for case in QUICK_CASES] + [_case(*case, pytest.mark.slow) for case in LATER_CASES],
 )
-def test_e_signal_while_importing_is_one_line(tmp_path: Path, command: str, signum: int, delay: float) -> None:
-    _assert_stopped_in_one_line(_stop_while_starting(command, signum, delay, tmp_path), command, signum)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    ("command", "signum", "delay"),
-    LATER_CASES,
-    ids=[f"{c}-{signal.Signals(s).name.lower()}-at-{d}s-exit{128 + s}" for c, s, d in LATER_CASES],
-)
-def test_e_signal_later_in_the_start_up(tmp_path: Path, command: str, signum: int, delay: float) -> None:
+def test_e_signal_while_starting_is_one_line(tmp_path: Path, command: str, signum: int, delay: float) -> None:
     _assert_stopped_in_one_line(_stop_while_starting(command, signum, delay, tmp_path), command, signum)
 
 
