@@ -41,6 +41,11 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=None,
         help="continue the run in RUN_DIR from its checkpoint, exactly",
     )
+    files.add_argument(
+        "--force",
+        action="store_true",
+        help="with --resume: continue even if the model file changed since the run began (a warning line)",
+    )
     files.add_argument("--no-record", action="store_true", help="do not write a rerun recording")
     files.add_argument(
         "--checkpoint-interval",
@@ -88,8 +93,12 @@ def run(args: argparse.Namespace) -> int:
             ]
             if given:
                 raise CrawlerError(f"{', '.join(given)} cannot change a run being resumed (only --decisions can)")
-            result = resume_session(Path(args.resume), decisions=args.decisions, on_progress=progress.update, **options)
+            result = resume_session(
+                Path(args.resume), decisions=args.decisions, force=args.force, on_progress=progress.update, **options
+            )
         else:
+            if args.force:
+                raise CrawlerError("--force goes with --resume: it resumes a run whose model file changed")
             config = flags.run_config(args, base=load_run_config(Path(args.config)) if args.config else None)
             folder = (
                 Path(args.run_dir) if args.run_dir else RunFolder.default_path(Path("logs"), config.agent, config.seed)

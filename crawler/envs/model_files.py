@@ -5,12 +5,17 @@ files, so what is simulated and what is cached are one walk over the includes.
 
 from __future__ import annotations
 
+import hashlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from crawler.errors import CrawlerError
 from crawler.reading import read_bytes
+
+if TYPE_CHECKING:
+    from crawler.envs.config import EnvConfig
 
 # A model larger than this (its file and the files it names, together) is not a crawler; compiling a huge one
 # would not end.
@@ -68,6 +73,26 @@ def model_files(xml_file: Path) -> list[ModelFile]:
                 if name in includes:
                     pending.append((candidate, files[-1].data))
     return files
+
+
+def model_file_digest(xml_file: Path) -> str:
+    """SHA-256 of the MJCF file and of the files it names (includes of includes, meshes) that exist: the files
+    the simulator compiles. The oracle's cache keys and a run folder's record of its model (resume) use it."""
+    files = model_files(xml_file)
+    digest = hashlib.sha256(files[0].data)
+    for file in sorted(files[1:], key=lambda file: file.name):
+        digest.update(file.name.encode())
+        digest.update(file.data)
+    return digest.hexdigest()
+
+
+def config_model_file(env_config: EnvConfig) -> Path | None:
+    """The MJCF file `env_config` simulates, without building the robot; None for a robot whose geometry is code."""
+    from crawler.envs.physics import default_xml_file  # physics imports this module
+
+    if env_config.robot != "physics":
+        return None
+    return Path(env_config.xml_file) if env_config.xml_file is not None else default_xml_file()
 
 
 def check_model_files(path: Path, max_bodies: int) -> None:

@@ -19,6 +19,7 @@ from crawler import schema
 from crawler.atomic import write_text_atomically
 from crawler.envs import EnvConfig
 from crawler.envs.gaits import Gait
+from crawler.envs.model_files import model_file_digest
 from crawler.errors import CrawlerError
 
 # Bump when a change here (or in the env's physics) changes what a solve returns: old cache files stop matching.
@@ -188,19 +189,6 @@ def default_cache_dir() -> Path:
     return Path(configured) if configured else Path.home() / ".cache" / "crawler"
 
 
-def _model_file_digest(xml_file: Path) -> str:
-    """SHA-256 of the MJCF file and of the files it names (includes of includes, meshes) that exist: the files
-    the simulator compiles (`crawler.envs.model_files`)."""
-    from crawler.envs.model_files import model_files
-
-    files = model_files(xml_file)
-    digest = hashlib.sha256(files[0].data)
-    for file in sorted(files[1:], key=lambda file: file.name):
-        digest.update(file.name.encode())
-        digest.update(file.data)
-    return digest.hexdigest()
-
-
 def oracle_cache_key(env_config: EnvConfig, method: OracleMethod | None = None) -> str:
     """Hash of everything a solve depends on: the MJCF bytes, every EnvConfig field, every method field."""
     import mujoco
@@ -211,7 +199,7 @@ def oracle_cache_key(env_config: EnvConfig, method: OracleMethod | None = None) 
         identity = {
             "oracle_version": ORACLE_VERSION,
             # The classic robot is geometry in code, which ORACLE_VERSION covers.
-            "mjcf_sha256": None if model_file is None else _model_file_digest(model_file),
+            "mjcf_sha256": None if model_file is None else model_file_digest(model_file),
             "env_config": env_config.identity(),  # every field, defaults included
             "mujoco": mujoco.__version__,
             "method": (method or OracleMethod()).to_json(),

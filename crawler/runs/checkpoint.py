@@ -124,15 +124,13 @@ def restore(run: TrainingRun, checkpoint: LoadedCheckpoint) -> None:
         array = arrays[name]
         if array.shape != shape or array.dtype.kind != kind:
             raise CrawlerError(f"{where}: {name} has shape {array.shape} ({array.dtype}), expected {shape} floats")
-    if len(evaluations) > decision // run.config.eval_interval:
-        raise CrawlerError(f"{where}: {len(evaluations)} evaluations for decision {decision} do not fit its run")
+    pending = _check_evaluations(where, evaluations, decision, run.config.eval_interval, meta.pending_evaluation)
     if not (np.isfinite(rewards).all() and np.isfinite(poses).all()):
         raise CrawlerError(f"{where}: the history holds NaN or inf")
     counters = evaluations[:, [METRIC_COLUMNS.index("decision"), METRIC_COLUMNS.index("divergences")]]
     if not (np.isfinite(counters).all() and (counters >= 0).all() and (counters == np.round(counters)).all()):
         raise CrawlerError(f"{where}: history.evaluations holds decisions or divergences that are not counts")
-    if len(evaluations) and evaluations[:, 0].max() > decision:
-        raise CrawlerError(f"{where}: history.evaluations has an evaluation after decision {decision}")
+    _check_implied(run, checkpoint)
     agent_state = dict(meta.agent)
     agent_state["arrays"] = {k[6:]: v for k, v in arrays.items() if k.startswith("agent.")}
     try:
@@ -143,13 +141,69 @@ def restore(run: TrainingRun, checkpoint: LoadedCheckpoint) -> None:
         raise CrawlerError(f"{where} holds an inconsistent model: {exc}") from None
     run.env.set_state({k[4:]: v for k, v in arrays.items() if k.startswith("env.")})
     run.decision = decision
-    run.pending_evaluation = meta.pending_evaluation
+    run.pending_evaluation = pending
     run.history_start, run.earlier_reward = start, float(meta.earlier_reward)
     run.rewards[:held] = rewards
     run.poses[:held] = poses
     run.evaluations = [_row(values) for values in evaluations]
     run.state = run.env.state_index(run.env.arm_bucket, run.env.hand_bucket)
     run.mask = run.env.action_mask()
+
+
+# |earlier_reward| may be at most this many times history_start × the robot's bound on one decision's reward: the
+# bound is geometric (`max_step_reward`), so anything near it is a lie, and the margin keeps odd physics legal.
+EARLIER_REWARD_MARGIN = 10
+
+
+def _check_evaluations(where: str, evaluations: np.ndarray, decision: int, interval: int, pending: bool) -> bool:
+    """Check that the evaluation rows are the run's: one at every multiple of `interval` up to `decision`, in order.
+    The last one may be missing (a stop, or an error, inside it); it is then due first on resume (the result)."""
+    due = decision // interval
+    may_lack_last = decision % interval == 0 and due > 0
+    if len(evaluations) not in (due, due - may_lack_last) or (len(evaluations) == due and pending):
+        raise CrawlerError(
+            f"{where}: {len(evaluations)} evaluations at decision {decision}, but an evaluation every {interval} "
+            f"decisions makes {due}; the checkpoint is corrupt"
+        )
+    expected = interval * np.arange(1, len(evaluations) + 1, dtype=np.float64)
+    if not np.array_equal(evaluations[:, METRIC_COLUMNS.index("decision")], expected):
+        raise CrawlerError(f"{where}: history.evaluations are not at decisions {interval}, {2 * interval}, …")
+    return len(evaluations) < due
+
+
+def _check_implied(run: TrainingRun, checkpoint: LoadedCheckpoint) -> None:
+    """What the metadata implies of the run it claims: the reward of the completed chunks, non-negative
+    environment counters, and a feature agent's matrix as its feature set builds it on this robot."""
+    where, meta, arrays = checkpoint.where, checkpoint.meta, checkpoint.arrays
+    bound = EARLIER_REWARD_MARGIN * meta.history_start * run.env.max_step_reward
+    if not abs(meta.earlier_reward) <= bound:
+        raise CrawlerError(
+            f"{where}: earlier_reward {meta.earlier_reward:g} is impossible for {meta.history_start} decisions "
+            f"(at most {bound:g} {run.config.env_config.unit}); the checkpoint is corrupt"
+        )
+    counters = arrays.get("env.counters")
+    if counters is not None and counters.dtype.kind in "biuf" and not (counters >= 0).all():
+        raise CrawlerError(
+            f"{where}: env.counters {counters.tolist()[:4]} must be counts (≥ 0); the checkpoint is corrupt"
+        )
+    if isinstance(run.agent, learners.FeatureAgent):
+        config = meta.agent.get("config")
+        saved_set = config.get("feature_set") if isinstance(config, dict) else None
+        built = run.agent.state_dict()["arrays"]["features"]  # built from the configuration's feature set
+        stored = arrays.get("agent.features")
+        if stored is not None and (
+            stored.shape != built.shape
+            or stored.dtype.kind not in "biuf"
+            or not np.allclose(stored, built, rtol=1e-9, atol=1e-12)
+        ):
+            raise CrawlerError(
+                f"{where}: the stored feature matrix {stored.shape} is not feature set "
+                f"{run.agent.feature_set!r} {built.shape} on this robot; the checkpoint is corrupt"
+            )
+        if saved_set is not None and saved_set != run.agent.feature_set:
+            raise CrawlerError(
+                f"{where}: the agent's feature_set {saved_set!r} is not the run's {run.agent.feature_set!r}"
+            )
 
 
 def _differences(given: dict[str, Any], saved: dict[str, Any], prefix: str = "") -> list[str]:

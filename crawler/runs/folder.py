@@ -10,6 +10,7 @@ import fcntl
 import json
 import os
 import platform
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,11 +22,13 @@ import numpy as np
 
 import crawler
 from crawler.atomic import write_atomically, write_text_atomically
+from crawler.envs.model_files import config_model_file, model_file_digest
 from crawler.errors import CrawlerError
 from crawler.runs.config import MAX_CONFIG_BYTES, RunConfig
 from crawler.runs.loop import TrainingRun
 
 LOCK_NAME = ".lock"
+MODEL_DIGEST = "model_sha256"  # config.json's record of the MJCF model the run began on
 
 
 class FolderLock:
@@ -170,14 +173,35 @@ class RunFolder:
             self.lock.release()
 
     def write_config(self, config: RunConfig, extra: dict[str, Any] | None = None) -> None:
+        """Write config.json: the run, the software versions, the model file's digest, and `extra`."""
         document = {"run": config.to_json(), "versions": software_versions(), **(extra or {})}
+        document[MODEL_DIGEST] = model_digest(config)
         write_text_atomically(self.config_file, json.dumps(document, indent=2) + "\n")
 
     def update_config(self, config: RunConfig) -> None:
-        """Rewrite the run part of config.json (a resumed run's new total), keeping everything else."""
+        """Rewrite the run part of config.json (a resumed run's new total) and the model file's digest (checked
+        first with `check_model`), keeping everything else."""
         document = self.read_document()
         document["run"] = config.to_json()
+        document[MODEL_DIGEST] = model_digest(config)
         write_text_atomically(self.config_file, json.dumps(document, indent=2) + "\n")
+
+    def check_model(self, config: RunConfig, recorded: object, force: bool) -> str | None:
+        """The model file's digest now, refused if it differs from `recorded` (the run's) unless `force`, which
+        warns in one line instead. A folder from before digests were recorded (None) is accepted unchecked."""
+        current = model_digest(config)
+        if recorded is None or current is None or recorded == current:
+            return current
+        model = config_model_file(config.env_config)
+        if not force:
+            raise CrawlerError(
+                f"the model file {model} changed since the run in {self.path} began (sha256 {str(recorded)[:12]}… "
+                f"then, {current[:12]}… now); restore it, or pass --force to resume on the new model"
+            )
+        sys.stderr.write(
+            f"crawler: warning: the model file {model} changed since the run began; resuming on it (--force)\n"
+        )
+        return current
 
     def read_document(self) -> dict[str, Any]:
         """config.json as a JSON object (`run`, `versions`, `recording_id`), or a `CrawlerError`."""
@@ -210,6 +234,16 @@ class RunFolder:
 def load_run(path: str | Path) -> TrainingRun:
     """The finished (or stopped) run in the run folder `path`, e.g. `load_run(p).greedy_policy()`."""
     return RunFolder.open(Path(path), write=False).load_run()
+
+
+def model_digest(config: RunConfig) -> str | None:
+    """SHA-256 of the MJCF model `config` simulates (and of its includes); None for the classic robot, or when the
+    file cannot be read (building the robot then says why)."""
+    model = config_model_file(config.env_config)
+    try:
+        return None if model is None else model_file_digest(model)
+    except OSError:
+        return None
 
 
 def software_versions() -> dict[str, str]:

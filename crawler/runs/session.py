@@ -27,7 +27,7 @@ from crawler.envs import scene
 from crawler.errors import CrawlerError
 from crawler.record import LiveView, Recording, training_blueprint
 from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL, RunConfig
-from crawler.runs.folder import RunFolder
+from crawler.runs.folder import MODEL_DIGEST, RunFolder
 from crawler.runs.history import EvaluationRow
 from crawler.runs.loop import TrainingRun
 from crawler.runs.observer import RunObserver
@@ -243,16 +243,23 @@ class TrainingSession(RunObserver):
 
     @classmethod
     def resume(
-        cls, folder_path: Path, *, decisions: int | None = None, **options: Unpack[SessionOptions]
+        cls,
+        folder_path: Path,
+        *,
+        decisions: int | None = None,
+        force: bool = False,
+        **options: Unpack[SessionOptions],
     ) -> TrainingSession:
         """The run in `folder_path` from its checkpoint, to `decisions` in all (default: its own total); it keeps
-        the yardstick of its checkpoint. `options` are the constructor's."""
+        the yardstick of its checkpoint. A model file changed since the run began is refused unless `force`
+        (`RunFolder.check_model`). `options` are the constructor's."""
         folder = RunFolder.open(folder_path)
         run = None
         try:
             config = folder.read_config()
             if decisions is not None:
                 config = dataclasses.replace(config, decisions=decisions)
+            folder.check_model(config, folder.read_document().get(MODEL_DIGEST), force)  # before it is built
             run = TrainingRun.from_checkpoint(folder.checkpoint_file, config)
             if run.decision >= config.decisions and not run.pending_evaluation:
                 raise CrawlerError(
@@ -365,6 +372,7 @@ def resume_session(
     folder_path: Path,
     *,
     decisions: int | None = None,
+    force: bool = False,
     record: bool = True,
     live: LiveView | None = None,
     checkpoint_interval: int = DEFAULT_CHECKPOINT_INTERVAL,
@@ -372,13 +380,14 @@ def resume_session(
     observers: Sequence[RunObserver] = (),
 ) -> SessionResult:
     """Continue the run in `folder_path` from its checkpoint, to `decisions` in all (default: its own total)
-    (`TrainingSession.resume(...).train()`).
+    (`TrainingSession.resume(...).train()`); `force` resumes on a model file changed since the run began.
 
     A resumed run keeps the yardstick of its checkpoint.
     """
     return TrainingSession.resume(
         folder_path,
         decisions=decisions,
+        force=force,
         record=record,
         live=live,
         checkpoint_interval=checkpoint_interval,
