@@ -1,5 +1,7 @@
-"""Atomic file writes: a temporary sibling, fsync, then a rename, so a reader never sees half a file; and
-fsynced appends, for files that can be rewritten whole from a checkpoint."""
+"""Atomic file writes: a temporary sibling, fsync, then a rename, so a reader never sees half a file; fsynced
+appends, for files that can be rewritten whole from a checkpoint; and a fresh file for writers that open a path
+themselves. None of them writes through a symlink planted at the path: the rename replaces the link itself, and
+appends and fresh files open with O_NOFOLLOW."""
 
 from __future__ import annotations
 
@@ -20,7 +22,8 @@ def write_atomically(path: Path, write: Callable[[BinaryIO], None]) -> None:
     """
     temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with open(temporary, "wb") as handle:
+        temporary.unlink(missing_ok=True)  # left by a dead writer whose pid was ours, or planted
+        with os.fdopen(_create_new(temporary), "wb") as handle:
             write(handle)
             handle.flush()
             os.fsync(handle.fileno())
@@ -45,9 +48,27 @@ def append_text(path: Path, text: str) -> None:
     if not text:
         return
     try:
-        with open(path, "ab") as handle:
+        with os.fdopen(os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW, 0o644), "ab") as handle:
             handle.write(text.encode())
             handle.flush()
             os.fsync(handle.fileno())
     except OSError as exc:
         raise CrawlerError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def fresh_file(path: Path) -> None:
+    """Make `path` a new, empty regular file of ours, for a writer that opens it by name (rerun's file sink, a
+    video encoder): whatever is there (a previous output, a planted symlink or hard link) is unlinked, never
+    written through; a folder there is refused."""
+    try:
+        if path.is_dir() and not path.is_symlink():
+            raise IsADirectoryError(21, "it is a folder")
+        path.unlink(missing_ok=True)
+        os.close(_create_new(path))
+    except OSError as exc:
+        raise CrawlerError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def _create_new(path: Path) -> int:
+    """A descriptor of `path` created now (O_EXCL: never an existing file, nor a symlink's target)."""
+    return os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o644)

@@ -28,7 +28,7 @@ ALLOWED = {
         "crawler.limits",
         "crawler.schema",
     },
-    "record": {"crawler.errors", "crawler.lazy"},
+    "record": {"crawler.errors", "crawler.lazy", "crawler.atomic"},
     "runs": {
         "crawler.errors",
         "crawler.lazy",

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from crawler.atomic import write_text_atomically
 from crawler.cli import flags
 from crawler.cli.console import solve_yardstick
 
@@ -81,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     results = run_lecture(env_config, seeds, plan, yardstick, args.jobs, on_result)
     rows = lecture_rows(results, yardstick, plan)
     text = lecture_markdown(rows, env_config, plan, yardstick, len(seeds))
-    (output / "lecture.md").write_text(text)
+    write_text_atomically(output / "lecture.md", text)
     write_seed_csv(results, yardstick, plan, output / "lecture.csv")
     plot_lecture(
         results, yardstick, plan, f"the lecture's demo on the {env_config.robot} robot", output / "lecture.png"

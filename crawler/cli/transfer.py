@@ -82,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from crawler.runs import RunFolder
+    from crawler.studies.reports import save_figure
     from crawler.studies.transfer import check_grid, median_table, transfer_table
     from crawler.studies.transfer_reports import (
         above_yardstick_lines,
@@ -118,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         shown.append(mine[0] if len(mine) == 1 else median_table(group.label, group.description, mine))
     write_csv(tables, output / "transfer.csv")
     write_text_atomically(output / "transfer.md", transfer_markdown(shown, tables))
-    transfer_figure(shown).savefig(output / "transfer.png", dpi=110)
+    save_figure(transfer_figure(shown), output / "transfer.png")
     Console().print(transfer_rich_table(shown))
     for line in above_yardstick_lines(tables):  # one line each, never wrapped, so a log shows it whole
         print(f"warning: {line.replace('`', '')}", file=sys.stderr)

@@ -16,6 +16,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun_loader_mjcf import MJCFLogger
 
+from crawler.atomic import fresh_file
 from crawler.errors import CrawlerError, first_line
 from crawler.record.live import LiveView
 from crawler.record.tables import log_action_classes, log_tables, table_grids
@@ -37,6 +38,10 @@ PATH_POINTS = 400  # most points of a torso path row: its rows grow with the run
 PATH_ROWS_PER_SECOND = 25  # a replay's torso path gets a row per 1/25 s, not per physics step
 # The hand tip counts as touching the floor within 3 mm of it (the tip's capsule end resting on the plane).
 CONTACT_MARGIN = 0.003
+# A complete .rrd file ends with rerun's footer: this magic and a 4-byte version (rerun 0.41's RRF2 format).
+# A file that does not was cut short (a full disk) after rerun's writer thread stopped, which rerun only logs.
+RRD_FOOTER_MAGIC = b"RRF2FOOT"
+FLUSH_SECONDS = 300  # the most `close` waits for rerun's writer: a full disk makes an unbounded flush wait forever
 
 
 def thinned(count: int, most: int) -> np.ndarray:
@@ -76,6 +81,7 @@ class Recording:
     ) -> None:
         self.path = path
         self.stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+        fresh_file(path)  # rerun opens the path itself: a planted symlink must be replaced, not written through
         try:
             if live is None:
                 self.stream.save(path)
@@ -258,10 +264,24 @@ class Recording:
             self.flush_tables()
             if self._focus_follows:
                 self.stream.send_blueprint(self._blueprint(self._focus))
-            self.stream.flush()
+            self.stream.flush(timeout_sec=FLUSH_SECONDS)
             self.stream.disconnect()
         except RuntimeError as exc:  # rerun reports I/O failures of its file sink this way
             raise CrawlerError(f"cannot write the recording {self.path}: {first_line(exc)}") from None
+        if not _ends_with_footer(self.path):
+            raise CrawlerError(
+                f"the recording {self.path} was cut short (is the disk full?): it lacks rerun's end of file; "
+                "what was written before stays readable"
+            )
+
+
+def _ends_with_footer(path: Path) -> bool:
+    try:
+        with open(path, "rb") as handle:
+            handle.seek(max(0, path.stat().st_size - 12))
+            return handle.read(12)[:8] == RRD_FOOTER_MAGIC
+    except OSError:
+        return False
 
 
 def _live_sinks(live: LiveView) -> list[rr.GrpcSink | rr.GrpcServerSink]:

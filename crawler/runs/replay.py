@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from crawler.atomic import fresh_file
 from crawler.envs import CrawlerRobot, EnvConfig, scene
 from crawler.envs.gaits import measure_gait, whole_cycle_window
 from crawler.errors import CrawlerError, first_line
@@ -179,6 +180,7 @@ def _video_writer(path: Path, fps: int) -> Format.Writer:
         raise CrawlerError("--video needs imageio with ffmpeg: from the checkout, pip install '.[video]'") from None
     if path.suffix.lower() not in (".mp4", ".gif"):
         raise CrawlerError(f"--video must name an .mp4 or .gif file, got {path}")
+    fresh_file(path)  # ffmpeg opens the path itself: a planted symlink is replaced, not written through
     try:
         return imageio.get_writer(str(path), fps=fps, macro_block_size=1, ffmpeg_log_level="quiet")
     except (OSError, ValueError, RuntimeError) as exc:

@@ -16,10 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
+from crawler.atomic import write_text_atomically
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 from crawler.runs import RunConfig, decisions_to_stable
 from crawler.studies.cells import SeedResult, run_cells
+from crawler.studies.reports import save_figure
 from crawler.studies.stats import median_ci, wilson_interval
 
 ONLINE_TARGET = 0.5  # the online speed "crawls" from half the optimum
@@ -265,7 +267,7 @@ def write_seed_csv(results: list[SeedResult], yardstick: float, plan: LecturePla
                 )
             )
         )
-    path.write_text("\n".join(lines) + "\n")
+    write_text_atomically(path, "\n".join(lines) + "\n")
 
 
 def plot_lecture(results: list[SeedResult], yardstick: float, plan: LecturePlan, title: str, path: Path) -> None:
@@ -301,4 +303,4 @@ def plot_lecture(results: list[SeedResult], yardstick: float, plan: LecturePlan,
         axis.grid(alpha=0.3)
         axis.legend(loc="best", fontsize="small")
     figure.suptitle(f"{title}: median over seeds, band = 95 % bootstrap CI of the median", fontsize="small")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, Path(path))

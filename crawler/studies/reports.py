@@ -8,12 +8,16 @@ import json
 import math
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from rich.table import Table
 
-from crawler.atomic import write_text_atomically
+from crawler.atomic import write_atomically, write_text_atomically
 from crawler.studies.compare import Comparison
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def _rows(comparison: Comparison) -> Iterator[list[str]]:
@@ -207,7 +211,13 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
         warning = f"{len(comparison.above_yardstick)} run(s) ended above the yardstick: the percentages are too high"
         title += f"\nWARNING: {warning}"
     figure.suptitle(title, fontsize="small", color="darkred" if warning else "black")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, Path(path))
+
+
+def save_figure(figure: Figure, path: Path) -> None:
+    """Write a report's figure atomically (`crawler.atomic`): a full disk is one `CrawlerError` and leaves the
+    previous file, and a symlink planted at `path` is replaced, not written through."""
+    write_atomically(path, lambda handle: figure.savefig(handle, format=path.suffix.lstrip(".") or "png", dpi=110))
 
 
 def yardstick_text(comparison: Comparison, digits: int) -> str:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crawler.studies.reports import summary_markdown
+from crawler.studies.reports import save_figure, summary_markdown
 from crawler.studies.sweep import SweepResult
 from crawler.studies.tuning import TuneResult
 
@@ -65,7 +65,7 @@ def plot_sensitivity(result: SweepResult, path: Path | str, axes: tuple[str, ...
         f"({len(seeds)} seeds, budget {budget:,}; ≥ marks a median capped at the budget)",
         fontsize="small",
     )
-    figure.savefig(path, dpi=110)
+    save_figure(figure, Path(path))
 
 
 def _values(configurations: list, name: str | None) -> list:

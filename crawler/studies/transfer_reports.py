@@ -6,6 +6,7 @@ beats a variant's yardstick.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -32,24 +33,26 @@ ABOVE_MARK = "⚠"  # marks a cell whose gait beat the variant's yardstick
 
 
 def write_csv(tables: Sequence[TransferTable], path: Path) -> None:
-    with open(path, "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(CSV_COLUMNS)
-        for table in tables:
-            for cell in table.cells:
-                writer.writerow(
-                    [
-                        table.label,
-                        repr(cell.friction_scale),
-                        repr(cell.mass_scale),
-                        repr(cell.yardstick),
-                        repr(cell.gait_speed),
-                        repr(cell.fraction),
-                        int(cell.above_yardstick),
-                        f"{cell.gait.start[0]} {cell.gait.start[1]}",
-                        " ".join(cell.gait.moves),
-                    ]
-                )
+    """transfer.csv: one row per cell of every table, written atomically."""
+    handle = io.StringIO(newline="")
+    writer = csv.writer(handle)
+    writer.writerow(CSV_COLUMNS)
+    for table in tables:
+        for cell in table.cells:
+            writer.writerow(
+                [
+                    table.label,
+                    repr(cell.friction_scale),
+                    repr(cell.mass_scale),
+                    repr(cell.yardstick),
+                    repr(cell.gait_speed),
+                    repr(cell.fraction),
+                    int(cell.above_yardstick),
+                    f"{cell.gait.start[0]} {cell.gait.start[1]}",
+                    " ".join(cell.gait.moves),
+                ]
+            )
+    write_text_atomically(path, handle.getvalue())
 
 
 def percent_text(cell: TransferCell) -> str:
