@@ -8,7 +8,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import learners
 from crawler import schema
@@ -17,6 +17,9 @@ from crawler.errors import CrawlerError
 from crawler.limits import check_decisions
 from crawler.reading import read_document
 from crawler.runs.features import FEATURE_SETS, feature_matrix, move_model
+
+if TYPE_CHECKING:
+    import numpy as np
 
 # The feature agents' features on the crawler (see crawler.runs.features), each the best of those measured for it
 # on seeds 100-101 (README, "Feature agents").
@@ -190,10 +193,18 @@ def check_count(name: str, value: object, low: int) -> int:
     return value
 
 
-def agent_for(env: CrawlerRobot, agent: str, seed: int | None = None, **hyperparameters: Any) -> learners.Agent:
+def agent_for(
+    env: CrawlerRobot,
+    agent: str,
+    seed: int | None = None,
+    *,
+    feature_cache: dict[str, np.ndarray] | None = None,
+    **hyperparameters: Any,
+) -> learners.Agent:
     """The learner `agent` sized for `env`, with its optimism bound (`reward_bound`, for the agents that
     take one) defaulting to `env.max_step_reward`: how far one bucket move can carry the body, and a feature
-    agent's feature matrix built from `env` by its `feature_set` (default DEFAULT_FEATURE_SETS).
+    agent's feature matrix built from `env` by its `feature_set` (default DEFAULT_FEATURE_SETS), or taken from
+    `feature_cache` (feature set → matrix, of this `env`), which it fills.
     """
     if agent not in learners.AGENTS:
         raise CrawlerError(f"unknown agent {agent!r}; choose one of {', '.join(learners.AGENTS)}")
@@ -203,7 +214,11 @@ def agent_for(env: CrawlerRobot, agent: str, seed: int | None = None, **hyperpar
     features = None
     if issubclass(agent_class, learners.FeatureAgent):
         hyperparameters.setdefault("feature_set", DEFAULT_FEATURE_SETS.get(agent, "tiles"))
-        features = feature_matrix(env, hyperparameters["feature_set"])
+        feature_set = hyperparameters["feature_set"]
+        cache = feature_cache if feature_cache is not None and isinstance(feature_set, str) else {}
+        features = cache.get(feature_set)
+        if features is None:
+            features = cache[feature_set] = feature_matrix(env, feature_set)
     moves = move_model(env) if agent_class.uses_move_model else None
     try:
         return learners.make_agent(agent, env.n_states, N_ACTIONS, features, moves, seed=seed, **hyperparameters)

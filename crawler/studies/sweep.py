@@ -19,8 +19,9 @@ from typing import Any
 import learners
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
+from crawler.limits import MAX_SWEEP_CELLS, MAX_SWEEP_CONFIGURATIONS
 from crawler.reading import read_document
-from crawler.runs import RunConfig, prepare
+from crawler.runs import RunConfig, agent_for
 from crawler.studies.backends import Backend, TaskTimes, run_tasks
 from crawler.studies.cells import SeedResult, run_cell
 from crawler.studies.compare import AgentSummary, Comparison, effective_hyperparameters
@@ -186,9 +187,29 @@ def check_spec(spec: SweepSpec) -> None:
             )
 
 
+def count_configurations(spec: SweepSpec) -> int:
+    """How many configurations the grid makes, counted from its axes' lengths (nothing is expanded)."""
+    return sum(
+        math.prod(len(v) for n, v in spec.axes.items() if n != AGENT_AXIS and _applies(n, a)) for a in spec.agents
+    )
+
+
+def check_grid_size(spec: SweepSpec) -> None:
+    """Refuse a grid above MAX_SWEEP_CONFIGURATIONS configurations or MAX_SWEEP_CELLS cells before any is built."""
+    count = count_configurations(spec)
+    cells = count * len(spec.seeds)
+    if count > MAX_SWEEP_CONFIGURATIONS or cells > MAX_SWEEP_CELLS:
+        raise CrawlerError(
+            f"the grid makes {count:,} configurations × {len(spec.seeds):,} seeds = {cells:,} cells; a sweep takes "
+            f"at most {MAX_SWEEP_CONFIGURATIONS:,} configurations and {MAX_SWEEP_CELLS:,} cells: give fewer values"
+        )
+
+
 def configurations(spec: SweepSpec) -> list[Configuration]:
-    """Every configuration of the grid, agent by agent, each axis's values in the order given."""
+    """Every configuration of the grid, agent by agent, each axis's values in the order given (its size checked
+    first, `check_grid_size`)."""
     check_spec(spec)
+    check_grid_size(spec)
     found = []
     for agent in spec.agents:
         names = [n for n in spec.axes if n != AGENT_AXIS and _applies(n, agent)]
@@ -248,13 +269,28 @@ def _shown(value: Any) -> str:
 
 
 def check_configurations(found: Sequence[Configuration], spec: SweepSpec) -> None:
-    """Build each configuration's environment and agent once, so a bad value fails before any worker starts."""
+    """Check each configuration and build its agent once, so a bad value fails before any worker starts.
+
+    One robot, and each feature matrix, is built once per distinct environment (a robot takes about 10 ms, an
+    agent much less), so the checks of a 2,000-configuration grid on one robot take seconds, not minutes.
+    """
+    by_robot: dict[str, list[tuple[Configuration, RunConfig]]] = {}
     for configuration in found:
+        config = configuration.run_config(spec, spec.seeds[0])
+        by_robot.setdefault(_robot_key(config.env_config), []).append((configuration, config))
+    for members in by_robot.values():
+        env, feature_cache = None, {}
         try:
-            env, _ = prepare(configuration.run_config(spec, spec.seeds[0]))
-        except CrawlerError as exc:
-            raise CrawlerError(f"{configuration.label}: {exc}") from None
-        env.close()
+            for configuration, config in members:
+                try:
+                    config.check()
+                    env = env or config.env_config.make()
+                    agent_for(env, config.agent, config.seed, feature_cache=feature_cache, **config.hyperparameters)
+                except CrawlerError as exc:
+                    raise CrawlerError(f"{configuration.label}: {exc}") from None
+        finally:
+            if env is not None:
+                env.close()
 
 
 # --- running ---
