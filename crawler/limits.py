@@ -16,10 +16,11 @@ from crawler.errors import CrawlerError
 HISTORY_BYTES_PER_DECISION = 48  # one float64 reward and five float64 joint positions
 MAX_BUCKETS = 1000  # per joint: finer than a tenth of a degree over the arm's range is not a crawler
 MAX_SEEDS = 100_000  # per configuration of a study: each is a training run, and the seed lists are built up front
-# A sweep's grid: its configurations are built and checked up front (about 1 ms each), and its cells (configurations
-# × seeds, each a training run) listed; counted from the axes' lengths before anything is expanded.
-MAX_SWEEP_CONFIGURATIONS = 100_000
-MAX_SWEEP_CELLS = 1_000_000
+# A sweep's grid, counted from its axes' lengths before anything is expanded: its configurations are built and
+# checked up front (0.2-2 ms each: 20,000 take up to 40 s), and its cells (configurations × seeds, each a training
+# run) listed with their table keys (about 1 kB and 0.1 ms each: 200,000 take 200 MB and 20 s before the first runs).
+MAX_SWEEP_CONFIGURATIONS = 20_000
+MAX_SWEEP_CELLS = 200_000
 
 
 def physical_memory() -> int:
