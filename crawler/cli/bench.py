@@ -9,6 +9,9 @@ from typing import Any
 import learners
 from crawler.cli import flags
 from crawler.errors import CrawlerError
+from crawler.limits import MAX_SEEDS, MAX_SWEEP_CELLS
+
+MAX_ROUNDS = 1000  # timed rounds of one measurement: the best of a few is the measure, a thousand is plenty
 
 
 def add_parser(commands: Any) -> None:
@@ -18,7 +21,9 @@ def add_parser(commands: Any) -> None:
     parser.add_argument(
         "--decisions", type=flags.decision_count(1), default=2000, help="decisions per round (default 2000)"
     )
-    parser.add_argument("--rounds", type=flags.count(1), default=3, help="timed rounds, best kept (default 3)")
+    parser.add_argument(
+        "--rounds", type=flags.bounded_int(1, MAX_ROUNDS), default=3, help="timed rounds, best kept (default 3)"
+    )
     parser.add_argument("--seed", type=flags.count(0), default=0, help="seed of the random actions (default 0)")
     parser.add_argument(
         "--agents",
@@ -64,13 +69,15 @@ def add_parser(commands: Any) -> None:
     )
     parser.add_argument(
         "--sweep",
-        type=flags.count(2),
+        type=flags.bounded_int(2, MAX_SWEEP_CELLS),
         default=None,
         metavar="CELLS",
         help="instead, time a sweep of CELLS cells of --decisions each (qlearning and rmax, CELLS/2 seeds each) on "
         "1 and 2 local workers and on Ray with 2 CPUs, and where each one's time went (e.g. 16; needs the ray extra)",
     )
-    parser.add_argument("--seeds", type=flags.count(1), default=5, help="with --yardstick: seeds per agent (default 5)")
+    parser.add_argument(
+        "--seeds", type=flags.bounded_int(1, MAX_SEEDS), default=5, help="with --yardstick: seeds per agent (default 5)"
+    )
     parser.add_argument("--jobs", type=flags.count(1), default=1, help="with --yardstick: worker processes (default 1)")
     flags.add_env_flags(parser)
     parser.set_defaults(handler=run)
@@ -87,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         measure_throughput,
     )
 
+    flags.check_jobs(args.jobs)
     if args.yardstick:
         return yardstick_table(args)
     if args.long is not None:
