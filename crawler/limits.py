@@ -10,6 +10,7 @@ they would need more than a quarter of memory.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 from crawler.errors import CrawlerError
 
@@ -56,3 +57,23 @@ def check_allocation(what: str, nbytes: float) -> None:
             f"{what} would need {nbytes / 2**30:,.1f} GiB, more than the {memory_budget() / 2**30:,.1f} GiB "
             "allowed (a quarter of this machine's memory); use fewer buckets"
         )
+
+
+NAME_MAX = 255  # bytes of one file or folder name on Linux file systems (ext4, xfs, btrfs, tmpfs)
+PATH_MAX = 4096  # bytes of a whole path the kernel takes
+
+
+def check_path(path: Path, what: str = "path") -> Path:
+    """`path` if the system can name it, else a `CrawlerError` (not ENAMETOOLONG tracebacks from pathlib's
+    `exists()` or `is_dir()`, which pass that error on)."""
+    shown = str(path) if len(str(path)) <= 60 else f"{str(path)[:60]}…"
+    longest = max((len(os.fsencode(part)) for part in path.parts), default=0)
+    if longest > NAME_MAX:
+        raise CrawlerError(
+            f"{what} {shown} has a name of {longest:,} bytes; a file or folder name takes at most {NAME_MAX}"
+        )
+    if len(os.fsencode(str(path))) >= PATH_MAX:
+        raise CrawlerError(
+            f"{what} {shown} is {len(os.fsencode(str(path))):,} bytes long; a path takes under {PATH_MAX}"
+        )
+    return path

@@ -12,6 +12,7 @@ from typing import Any
 from crawler.cli import flags
 from crawler.cli.console import phase_progress
 from crawler.errors import CrawlerError
+from crawler.limits import check_path
 
 # A gaits file (compare's `above_yardstick.json`) is small; a bigger one is not one of ours.
 MAX_GAITS_FILE_BYTES = 10 << 20
@@ -76,7 +77,7 @@ def candidate_gaits(path: Path, env_config: Any) -> list[tuple[str, Any]]:
     from crawler.reading import read_document
     from crawler.runs import load_run
 
-    if path.is_dir():
+    if check_path(path, "candidate").is_dir():
         run = load_run(path)
         try:
             if run.config.env_config != env_config:

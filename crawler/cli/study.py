@@ -19,6 +19,7 @@ from crawler.cli import flags
 from crawler.cli.console import solve_yardstick
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
+from crawler.limits import check_path
 from crawler.runs.config import RunConfig
 from crawler.studies.backends import BACKENDS, Backend
 
@@ -100,7 +101,8 @@ def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any, Any]:
     from crawler.studies.table import TABLE_FILE, ResultsTable
 
     output = Path(output_dir) if output_dir else Path("logs") / f"{what}-{time.strftime('%Y%m%d-%H%M%S')}"
-    if os.path.lexists(output / TABLE_FILE):  # any kind of file: the table's reader says what is wrong with it
+    # any kind of file: the table's reader says what is wrong with it
+    if os.path.lexists(check_path(output, "output folder") / TABLE_FILE):
         lock = FolderLock.take(output)
     else:
         lock = RunFolder.create(output, hint="pick another --output-dir").lock

@@ -20,6 +20,7 @@ from crawler.atomic import write_text_atomically
 from crawler.cli import flags, study
 from crawler.envs import EnvConfig
 from crawler.envs.gaits import Gait
+from crawler.limits import check_path
 from crawler.studies.transfer import DEFAULT_FRICTIONS, DEFAULT_MASSES
 
 
@@ -169,6 +170,7 @@ def _learned_gaits(path: Path, given: list[str]) -> list[GaitGroup]:
     from crawler.runs import load_run
     from crawler.studies.table import TABLE_FILE, ResultsTable
 
+    check_path(path, "run folder")
     names = [Path(other).name for other in given]
     label = path.name if path.name and names.count(path.name) == 1 else str(path)
     if os.path.lexists(path / TABLE_FILE) and not (path / "config.json").exists():

@@ -24,6 +24,7 @@ import crawler
 from crawler.atomic import write_atomically, write_text_atomically
 from crawler.envs.model_files import config_model_file, model_file_digest
 from crawler.errors import CrawlerError
+from crawler.limits import check_path
 from crawler.runs.config import MAX_CONFIG_BYTES, RunConfig
 from crawler.runs.loop import TrainingRun
 
@@ -140,7 +141,7 @@ class RunFolder:
     def create(cls, path: Path, hint: str = "pick another or use --resume") -> RunFolder:
         """Make a new, empty run folder and hold its lock, or fail with one clear line (exists, in use, not
         writable); `hint` says what to do instead when it already has files."""
-        if path.exists() and not path.is_dir():
+        if check_path(path, "run folder").exists() and not path.is_dir():
             raise CrawlerError(f"run folder {path} is a file, not a folder; {hint}")
         try:
             path.mkdir(parents=True, exist_ok=True)
@@ -161,7 +162,7 @@ class RunFolder:
     @classmethod
     def open(cls, path: Path, write: bool = True) -> RunFolder:
         """An existing run folder: locked for --resume (`write`), only read by replay."""
-        if not path.is_dir():
+        if not check_path(path, "run folder").is_dir():
             raise CrawlerError(f"no run folder at {path}")
         if not (path / "config.json").is_file():
             raise CrawlerError(f"{path} is not a run folder: it has no config.json")
