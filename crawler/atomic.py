@@ -32,9 +32,8 @@ def write_atomically(path: Path, write: Callable[[BinaryIO], None]) -> None:
         with contextlib.suppress(OSError):
             temporary.unlink(missing_ok=True)
         if isinstance(exc, OSError):
-            raise CrawlerError(
-                f"cannot write {path}: {exc.strerror or exc}; its last complete version is kept"
-            ) from None
+            kept = "; its last complete version is kept" if os.path.lexists(path) else ""
+            raise CrawlerError(f"cannot write {path}: {exc.strerror or exc}{kept}") from None
         raise
 
 

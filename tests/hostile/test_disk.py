@@ -15,8 +15,10 @@ import pytest
 
 from hostile.commands import (
     BASE_DECISIONS,
+    QUICK,
     SMALL,
     TIMEOUT,
+    TRAIN_QUIET,
     assert_no_traceback,
     assert_one_line_error,
     checkpoint_file,
@@ -148,3 +150,79 @@ def test_g_orphan_temporary_checkpoint_is_removed_on_resume_exit0(run_copy: Path
     assert result.returncode == 0, f"expected exit 0: {why(result)}"
     assert_no_traceback(result)
     assert not orphan.exists(), "the orphan temporary checkpoint is still there"
+
+
+# --- issue 24: report writers on a full disk, recordings cut short, planted symlinks, over-long names ---
+
+
+def test_g_full_disk_on_a_study_report_keeps_its_table_exit2(tmp_path: Path) -> None:
+    """The sweep's table (1.2 kB) fits under the limit, its curves.png (about 90 kB) does not. The classic robot:
+    its yardstick is solved exactly in a moment, where the physics robot's takes a minute in a fresh cache."""
+    output = tmp_path / "sweep"
+    args = ["sweep", "--grid", "agent=qlearning", "--seeds", "1", "--decisions", "200", "--robot", "classic"]
+    result = crawler(*args, "--output-dir", output, cwd=tmp_path, preexec_fn=_file_size_limit(32768))
+    line = assert_one_line_error(result, 2)
+    assert "curves.png" in line, line
+    assert len((output / "results.csv").read_text().splitlines()) == 2, "the table lost its row"
+    assert not temporary_files(output), f"temporary files left: {temporary_files(output)}"
+    again = crawler(*args, "--output-dir", output, cwd=tmp_path)  # the table resumes: nothing runs again
+    assert again.returncode == 0, why(again)
+    assert "[1/1]" not in again.stdout + again.stderr, "the finished cell ran again"
+    assert (output / "curves.png").is_file()
+
+
+def test_g_full_disk_cuts_the_replay_recording_exit2(run_copy: Path, tmp_path: Path) -> None:
+    result = crawler("replay", run_copy, "--decisions", "5", cwd=tmp_path, preexec_fn=_file_size_limit(16384))
+    line = assert_one_line_error(result, 2)
+    assert "recording" in line, line
+
+
+def _plant_link(path: Path, target: Path) -> None:
+    target.write_text("somebody's file\n")
+    path.unlink(missing_ok=True)
+    path.symlink_to(target)
+
+
+PLANTED: dict[str, tuple[str, list[object]]] = {  # the file planted as a symlink, the command that writes it
+    "replay.rrd": ("replay.rrd", ["replay", "{run}", "--decisions", "5"]),
+    "recording-from-200.rrd-on-resume": (
+        "recording-from-200.rrd", ["train", "--resume", "{run}", "--decisions", "300", "--quiet"],
+    ),
+    "metrics.csv-on-resume": ("metrics.csv", ["train", "--resume", "{run}", "--decisions", "300", "--quiet"]),
+    "config.json-on-resume": ("config.json", ["train", "--resume", "{run}", "--decisions", "300", "--quiet"]),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", list(PLANTED), ids=[f"{c}-exit0" for c in PLANTED])
+def test_g_a_planted_symlink_is_replaced_not_written_through(run_copy: Path, tmp_path: Path, case: str) -> None:
+    name, args = PLANTED[case]
+    target = tmp_path / "somebody.txt"
+    if name == "config.json":  # the link must still read as the run's config, so it points at a copy
+        target.write_text((run_copy / name).read_text())
+        before = target.read_text()
+        (run_copy / name).unlink()
+        (run_copy / name).symlink_to(target)
+    else:
+        _plant_link(run_copy / name, target)
+        before = target.read_text()
+    result = crawler(*(str(a).replace("{run}", str(run_copy)) for a in args), cwd=tmp_path)
+    assert result.returncode == 0, why(result)
+    assert target.read_text() == before, f"{name}: the symlink's target was written through"
+    assert not (run_copy / name).is_symlink(), f"{name} is still the planted symlink"
+
+
+LONG_NAME = "a" * 300  # over the 255 bytes a file or folder name may have (ENAMETOOLONG)
+LONG_NAMES: dict[str, list[object]] = {
+    "train-run-dir": ["train", "--decisions", "100", *TRAIN_QUIET, "--run-dir", LONG_NAME],
+    "train-resume": ["train", "--resume", LONG_NAME],
+    "replay": ["replay", LONG_NAME],
+    "compare-output-dir": ["compare", "--agents", "rmax", "--seeds", "1", *SMALL, "--output-dir", LONG_NAME],
+    "transfer": ["transfer", LONG_NAME],
+}
+
+
+@pytest.mark.parametrize("case", list(LONG_NAMES), ids=[f"{c}-exit2" for c in LONG_NAMES])
+def test_g_a_name_over_255_bytes_is_one_line(tmp_path: Path, case: str) -> None:
+    line = assert_one_line_error(crawler(*LONG_NAMES[case], cwd=tmp_path, timeout=QUICK), 2)
+    assert "255" in line, line
+    assert not any(tmp_path.iterdir()), sorted(p.name for p in tmp_path.iterdir())
