@@ -20,6 +20,10 @@ from hostile.commands import (
     load_checkpoint,
 )
 
+_VALUES_1000 = ",".join(f"{i / 1000:g}" for i in range(1000))
+AXES_3 = ("epsilon", "alpha", "gamma")
+_EPSILONS_LAST_BAD = ",".join([*(f"{i / 100:g}" for i in range(39)), "1.5"])  # 40 values, the last out of [0, 1]
+
 SIZE_CASES: dict[str, list[object]] = {
     "train-decisions=1e12": ["train", "--decisions", "1000000000000", *TRAIN_QUIET],
     "train-decisions=1e18": ["train", "--decisions", str(10**18), *TRAIN_QUIET],
@@ -44,6 +48,24 @@ SIZE_CASES: dict[str, list[object]] = {
     "train-feature-set-many-tiles": [
         "train", "--agent", "approx", "--feature-set", "+".join(["tiles"] * 10_000), *TRAIN_QUIET,
     ],
+    # Grids and benches counted before they are built (10⁹ cells was a MemoryError).
+    "sweep-grid-1e9-configurations": [
+        "sweep", "--grid", "agent=qlearning", *(f"--grid={axis}={_VALUES_1000}" for axis in AXES_3),
+        "--seeds", "1", "--decisions", "100", *SMALL,
+    ],
+    "sweep-grid-1e3-configurations-x-1e5-seeds": [
+        "sweep", "--grid", "agent=qlearning", f"--grid=epsilon={_VALUES_1000}", "--seeds", "100000", *SMALL,
+    ],
+    "bench-sweep=1e9": ["bench", "--sweep", "1000000000", *SMALL],
+    "bench-rounds=1e30": ["bench", "--rounds", str(10**30), "--decisions", "10", *SMALL],
+    "bench-yardstick-seeds=1e30": ["bench", "--yardstick", "--seeds", str(10**30)],
+    "bench-yardstick-jobs=1e30": ["bench", "--yardstick", "--jobs", str(10**30)],
+    # A 2,000-configuration grid goes through its checks in seconds (minutes before): its last 50 are refused.
+    "sweep-2000-configurations-checked-quickly": [
+        "sweep", "--grid", "agent=approx", "--grid", f"epsilon={_EPSILONS_LAST_BAD}",
+        "--grid", "alpha=" + ",".join(f"{(i + 1) / 50:g}" for i in range(50)),
+        "--seeds", "1", "--decisions", "100", *SMALL,
+    ],
 }  # fmt: skip
 
 
@@ -53,7 +75,7 @@ def test_c_a_size_beyond_reason_is_refused_quickly(tmp_path: Path, case: str) ->
     output = tmp_path / "out"
     if args[0] == "train":
         args += ["--run-dir", output]
-    elif args[0] == "compare":
+    elif args[0] in ("compare", "sweep"):
         args += ["--jobs", "1", "--output-dir", output]
     result = crawler(*args, cwd=tmp_path, timeout=QUICK)
     assert_one_line_error(result, 2)
