@@ -6,23 +6,30 @@ most 3 non-empty lines on stderr, never a "Traceback", and a run folder's previo
 One small base run is trained per worker (conftest.py); a case that changes a run folder works on a copy of it.
 The cases live in one file per section, so pytest-xdist's workers share them; `commands.py` runs the command.
 
-The 169 cases, by section (what is hostile) and file:
+The 206 cases, by section (what is hostile) and file:
 
-- A (46) `test_checkpoints.py` checkpoint metadata and arrays that lie: 23 rewritten checkpoints ×
+- A (61) `test_checkpoints.py` checkpoint metadata and arrays that lie: 28 rewritten checkpoints ×
   (`train --resume`, `replay`), 7 of them values that pass the schema (NaN counters, 1e308 values, negative or
   overflowing counts, no legal action, a 1e100 RNG state, 100k-deep JSON), 3 a history chunk that does not fit (an
-  unaligned or negative start, a NaN sum).
+  unaligned or negative start, a NaN sum), 5 metadata that does not fit what it implies (an earlier reward with
+  no earlier chunk, negative env counters, evaluation rows missing or out of place); a feature matrix of another
+  feature set (× 2); a missing last evaluation, run on resume (exit 0); an edited model file (refused, then
+  `--force`d with one warning); a folder from before model digests (exit 0).
 - B (34) `test_configs.py` config.json that lies: 12 documents under `train --resume`, 8 of them also under
   `replay`, and 14 damaged files given to `train --config` (a lying `effective` among them).
-- C (10) `test_sizes.py` sizes that cannot be allocated or run: decisions, eval warm-up / decisions, walk length,
-  bucket counts, a 2.5e11-step decision, 1e12 demo cycles.
+- C (21) `test_sizes.py` sizes that cannot be allocated or run: decisions, eval warm-up / decisions, walk length,
+  bucket counts, a 2.5e11-step decision, 1e12 demo cycles, search's 1e30 learning decisions, feature matrices and
+  sets, sweep grids of 1e9 configurations and 1e8 cells, a 2,000-configuration grid checked in seconds, and
+  bench's `--sweep`, `--rounds`, `--seeds` and `--jobs`.
 - D (4) `test_sizes.py` hyperparameters whose products overflow float64.
 - E (4) `test_signals.py` SIGINT / SIGTERM while the process is deep in one long call (an evaluation, the oracle's
   walk, workers).
 - F (26) `test_models.py` broken or stiff MJCF models (13 files, a 1e-9 s timestep and a 200,000-fold replicate
   among them) × (`train`, `bench`).
-- G (12) `test_disk.py` a read-only run folder, a file-size limit (a full disk) on checkpoint / recording / video
-  writes, a damaged oracle cache (7 kinds, must re-solve: exit 0), an orphan temporary checkpoint (exit 0, removed).
+- G (23) `test_disk.py` a read-only run folder, a file-size limit (a full disk) on checkpoint / recording / video
+  writes, a damaged oracle cache (7 kinds, must re-solve: exit 0), an orphan temporary checkpoint (exit 0, removed),
+  a full disk on a sweep's report (its table kept) and on a replay's recording, 4 planted symlinks (replay.rrd,
+  recording-from-N.rrd, metrics.csv, config.json: replaced, exit 0), 5 names over 255 bytes.
 - H (8) `test_races.py` two writers on one run folder: 5 races of two new runs, 3 races of two resumes; one wins,
   one exits 2.
 - I (8) `test_inputs.py` empty strings for names and paths, and an existing system folder as an output folder.
