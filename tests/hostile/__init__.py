@@ -6,7 +6,7 @@ most 3 non-empty lines on stderr, never a "Traceback", and a run folder's previo
 One small base run is trained per worker (conftest.py); a case that changes a run folder works on a copy of it.
 The cases live in one file per section, so pytest-xdist's workers share them; `commands.py` runs the command.
 
-The 206 cases, by section (what is hostile) and file:
+The 236 cases, by section (what is hostile) and file:
 
 - A (61) `test_checkpoints.py` checkpoint metadata and arrays that lie: 28 rewritten checkpoints ×
   (`train --resume`, `replay`), 7 of them values that pass the schema (NaN counters, 1e308 values, negative or
