@@ -69,7 +69,19 @@ SIZE_CASES: dict[str, list[object]] = {
 }  # fmt: skip
 
 
-@pytest.mark.parametrize("case", list(SIZE_CASES), ids=[f"{case}-exit2" for case in SIZE_CASES])
+# Over 3 s each, or a second case of a class the quick tier already holds: the thorough tier.
+SLOW_SIZE_CASES = {
+    "sweep-2000-configurations-checked-quickly",
+    "sweep-grid-1e3-configurations-x-1e5-seeds",
+    "bench-yardstick-jobs=1e30",
+}
+
+
+@pytest.mark.parametrize(
+    "case",
+    [pytest.param(case, marks=[pytest.mark.slow] if case in SLOW_SIZE_CASES else []) for case in SIZE_CASES],
+    ids=[f"{case}-exit2" for case in SIZE_CASES],
+)
 def test_c_a_size_beyond_reason_is_refused_quickly(tmp_path: Path, case: str) -> None:
     args = list(SIZE_CASES[case])
     output = tmp_path / "out"
