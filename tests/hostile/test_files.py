@@ -365,8 +365,7 @@ def test_k_the_writer_refuses_a_row_the_table_could_not_read_back(study: Path, m
 
 def test_k_the_simulator_and_the_oracle_read_the_same_includes_of_includes(tmp_path: Path) -> None:
     """An include of an include is read before compiling (by the one reader) and is part of the oracle's hash."""
-    from crawler.envs.model_files import model_files
-    from crawler.oracle.result import _model_file_digest
+    from crawler.envs.model_files import model_file_digest, model_files
 
     (tmp_path / "parts").mkdir()
     (tmp_path / "parts" / "outer.xml").write_text('<mujoco><include file="inner.xml"/></mujoco>\n')
@@ -374,6 +373,6 @@ def test_k_the_simulator_and_the_oracle_read_the_same_includes_of_includes(tmp_p
     model = tmp_path / "model.xml"
     model.write_text(default_xml_file().read_text().replace("</mujoco>", '<include file="parts/outer.xml"/></mujoco>'))
     assert [file.name for file in model_files(model)] == ["", "parts/outer.xml", "inner.xml"]
-    before = _model_file_digest(model)
+    before = model_file_digest(model)
     (tmp_path / "parts" / "inner.xml").write_text('<mujoco><option timestep="0.005"/></mujoco>\n')
-    assert _model_file_digest(model) != before
+    assert model_file_digest(model) != before
