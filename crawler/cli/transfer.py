@@ -21,6 +21,7 @@ from crawler.cli import flags, study
 from crawler.cli.console import rich_console
 from crawler.envs import EnvConfig
 from crawler.envs.gaits import Gait
+from crawler.limits import check_path
 from crawler.studies.transfer import DEFAULT_FRICTIONS, DEFAULT_MASSES
 
 
@@ -81,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     """Run each run's learned greedy gait on a grid of friction × mass variants of its robot and measure it
     against each variant's own optimum (the oracle's yardstick, solved once per variant and cached)."""
     from crawler.runs import RunFolder
+    from crawler.studies.reports import save_figure
     from crawler.studies.transfer import check_grid, median_table, transfer_table
     from crawler.studies.transfer_reports import (
         above_yardstick_lines,
@@ -117,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         shown.append(mine[0] if len(mine) == 1 else median_table(group.label, group.description, mine))
     write_csv(tables, output / "transfer.csv")
     write_text_atomically(output / "transfer.md", transfer_markdown(shown, tables))
-    transfer_figure(shown).savefig(output / "transfer.png", dpi=110)
+    save_figure(transfer_figure(shown), output / "transfer.png")
     rich_console().print(transfer_rich_table(shown))
     for line in above_yardstick_lines(tables):  # one line each, never wrapped, so a log shows it whole
         print(f"warning: {line.replace('`', '')}", file=sys.stderr)
@@ -167,6 +169,7 @@ def _learned_gaits(path: Path, given: list[str]) -> list[GaitGroup]:
     from crawler.runs import load_run
     from crawler.studies.table import TABLE_FILE, ResultsTable
 
+    check_path(path, "run folder")
     names = [Path(other).name for other in given]
     label = path.name if path.name and names.count(path.name) == 1 else str(path)
     if os.path.lexists(path / TABLE_FILE) and not (path / "config.json").exists():
