@@ -15,6 +15,8 @@ from crawler.runs import RunConfig, prepare
 from crawler.studies.cells import SeedResult
 from crawler.studies.stats import median_ci, wilson_interval
 
+SWEPT = "swept"  # Comparison.hyperparameters' value of a hyperparameter a sweep varies
+
 
 @dataclass
 class AgentSummary:
@@ -85,7 +87,8 @@ class Comparison:
     yardstick: float
     threshold: float
     env_config: EnvConfig = dataclasses.field(default_factory=EnvConfig)
-    # Each agent's hyperparameters as they ran, defaults resolved (for the figure's title and the table's note).
+    # Each agent's hyperparameters as they ran, defaults resolved (for the figure's title and the table's note);
+    # SWEPT for one whose values differ per configuration (they are in the labels).
     hyperparameters: dict[str, dict] = dataclasses.field(default_factory=dict)
 
     @property

@@ -271,15 +271,15 @@ def write_seed_csv(results: list[SeedResult], yardstick: float, plan: LecturePla
 def plot_lecture(results: list[SeedResult], yardstick: float, plan: LecturePlan, title: str, path: Path) -> None:
     """PNG: online speed (left) and greedy speed (right) as fractions of the optimum, median and 95 % band of
     the median over seeds, on a log decision axis."""
-    import matplotlib
     from matplotlib.figure import Figure
 
-    figure = Figure(figsize=(12, 4.5), layout="constrained")
+    from crawler.studies.reports import log_decision_axis, series_style
+
+    figure = Figure(figsize=(13, 4.5), layout="constrained")
     online_axis, greedy_axis = figure.subplots(1, 2)
-    colours = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     for index, agent in enumerate(dict.fromkeys(r.agent for r in results)):
         mine = [r for r in results if r.agent == agent]
-        colour = colours[index % len(colours)]
+        colour, style = series_style(index)
         curves = [online_curve(r, plan.window) for r in mine]
         length = min(len(c[0]) for c in curves)
         online = np.array([c[1][:length] / yardstick for c in curves])
@@ -290,15 +290,21 @@ def plot_lecture(results: list[SeedResult], yardstick: float, plan: LecturePlan,
             (greedy_axis, mine[0].curve_decisions[:length_greedy], greedy),
         ):
             median, low, high = median_ci(data)
-            axis.plot(x, median, color=colour, label=f"{agent} (n={len(mine)})")
+            axis.plot(x, median, color=colour, linestyle=style, label=f"{agent} (n={len(mine)})")
             axis.fill_between(x, low, high, color=colour, alpha=0.2, linewidth=0)
     for axis, target, name in (
         (online_axis, ONLINE_TARGET, f"online speed (mean of the last {plan.window:,} rewards)"),
         (greedy_axis, GREEDY_TARGET, "greedy speed"),
     ):
-        axis.axhline(target, color="grey", linestyle="--", linewidth=1, label=f"{target:.0%} of the optimum")
-        axis.set(xscale="log", xlabel="decisions", ylabel="fraction of the optimum", title=name)
+        line = "--" if axis is online_axis else ":"
+        label = f"{target:.0%} of the optimum ({'online' if axis is online_axis else 'greedy'})"
+        axis.axhline(target, color="grey", linestyle=line, linewidth=1, label=label)
+        axis.set(xlabel="decisions", ylabel="fraction of the optimum", title=name)
+        log_decision_axis(axis)
         axis.grid(alpha=0.3)
-        axis.legend(loc="best", fontsize="small")
+    # One legend beside both panels, off the data: the agents once, then each panel's target.
+    entries = dict(zip(*reversed(online_axis.get_legend_handles_labels()), strict=True))
+    entries.update(zip(*reversed(greedy_axis.get_legend_handles_labels()), strict=True))
+    figure.legend(list(entries.values()), list(entries), loc="outside right upper", fontsize="small")
     figure.suptitle(f"{title}: median over seeds, band = 95 % bootstrap CI of the median", fontsize="small")
     figure.savefig(path, dpi=110)

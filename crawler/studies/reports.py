@@ -8,12 +8,13 @@ import json
 import math
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rich.table import Table
 
 from crawler.atomic import write_text_atomically
-from crawler.studies.compare import Comparison
+from crawler.studies.compare import SWEPT, Comparison
 
 
 def _rows(comparison: Comparison) -> Iterator[list[str]]:
@@ -64,6 +65,8 @@ def summary_markdown(comparison: Comparison) -> str:
     seeds = ", ".join(sorted({str(s.seeds) for s in comparison.summaries}))
     per = "agent" if all(s.label == s.agent for s in comparison.summaries) else "configuration"
     budgets = ", ".join(f"{s.label} {s.budget:,}" for s in comparison.summaries)
+    if len({s.budget for s in comparison.summaries}) == 1:
+        budgets = f"{comparison.summaries[0].budget:,} each"
     lines += [
         "",
         f'{seeds} seeds per {per}; budgets (decisions): {budgets}. "Stable" = the greedy policy stays at or '
@@ -136,24 +139,28 @@ def settings_text(comparison: Comparison, width: int = 150) -> str:
 
     lines = []
     for agent, settings in comparison.hyperparameters.items():
-        shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in settings.items())
-        lines.extend(textwrap.wrap(f"{agent}: {shown or 'no hyperparameters'}", width))
+        fixed = {k: v for k, v in settings.items() if v != SWEPT}
+        shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in fixed.items())
+        swept = [k for k, v in settings.items() if v == SWEPT]
+        if swept:
+            rest = f"; {shown}" if shown else "; the rest at defaults"
+            shown = f"{', '.join(swept)} swept (values in the legend){rest}"
+        lines.extend(textwrap.wrap(f"{agent}: {shown or 'defaults'}", width))
     return "\n".join(lines)
 
 
 def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -> None:
     """PNG: fraction of optimal speed (left) and cumulative regret (right) vs decisions: every seed as a thin
     line, the median over seeds, and the band between the 25th and 75th percentiles (linearly interpolated
-    between seeds, so it keeps its width where the seeds split). `log_x` puts decisions on a log axis."""
-    import matplotlib
+    between seeds, so it keeps its width where the seeds split). `log_x` puts decisions on a log axis. One legend
+    for both panels, beside them; a qualitative palette, with line styles past its colours."""
     from matplotlib.figure import Figure
 
     # A bare Figure renders with Agg and leaves pyplot's global state (and the user's backend) alone.
-    figure = Figure(figsize=(12, 5.5), layout="constrained")
+    figure = Figure(figsize=(14, 6.5), layout="constrained")
     speed_axis, regret_axis = figure.subplots(1, 2)
-    colours = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     for index, summary in enumerate(comparison.summaries):
-        colour = colours[index % len(colours)]
+        colour, style = series_style(index)
         results = [r for r in comparison.results if r.label == summary.label and len(r.curve_decisions)]
         if not results:
             continue
@@ -164,9 +171,10 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
         regrets = np.array([r.curve_regret[:length] for r in results])
         for axis, data in ((speed_axis, fractions), (regret_axis, regrets)):
             for seed_curve in data:
-                axis.plot(x, seed_curve, color=colour, alpha=0.25, linewidth=0.6)
+                axis.plot(x, seed_curve, color=colour, alpha=0.25, linewidth=0.6, linestyle=style)
             low, median, high = np.percentile(data, [25, 50, 75], axis=0)
-            axis.plot(x, median, color=colour, linewidth=2, label=f"{summary.label} median (n={len(results)})")
+            label = f"{summary.label} median (n={len(results)})" if axis is speed_axis else None
+            axis.plot(x, median, color=colour, linewidth=2, linestyle=style, label=label)
             axis.fill_between(x, low, high, color=colour, alpha=0.18, linewidth=0)
     speed_axis.axhline(
         comparison.threshold,
@@ -181,11 +189,14 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
     )
     for axis in (speed_axis, regret_axis):
         if log_x:
-            axis.set_xscale("log")
+            log_decision_axis(axis)
         axis.grid(alpha=0.3, which="both" if log_x else "major")
-        axis.legend(loc="best", fontsize="small")
+    handles, labels = speed_axis.get_legend_handles_labels()
+    figure.legend(handles, labels, loc="outside right upper", fontsize="small")
     seeds = sorted({r.seed for r in comparison.results})
     budgets = ", ".join(f"{s.label} {s.budget:,}" for s in comparison.summaries)
+    if len({s.budget for s in comparison.summaries}) == 1:
+        budgets = f"{comparison.summaries[0].budget:,} each"
     seed_text = f"seeds {seeds[0]}–{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else f"seeds {seeds}"
     # One robot for every run: name it and its grid, so a figure of a finer grid says so.
     env_config = comparison.env_config
@@ -193,19 +204,54 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
     robot_text = (
         f"{env_config.robot} robot, {env_config.arm_buckets} × {env_config.hand_buckets} buckets; " if one_robot else ""
     )
-    title = (
-        f"{robot_text}{seed_text}; budget (decisions) {budgets}; yardstick {yardstick_text(comparison, 2)}\n"
-        "thin lines: seeds; thick: median; band: 25th-75th percentile over seeds\n"
-        f"{settings_text(comparison)}"
-    )
-    warning = few_seeds_warning(comparison)
-    if warning:
-        title += f"\nWARNING: {warning}"
+    header = [
+        f"{robot_text}{seed_text}; yardstick {yardstick_text(comparison, 2)}",
+        f"budget (decisions): {budgets}",
+        "thin lines: seeds; thick: median; band: 25th-75th percentile over seeds",
+        settings_text(comparison, TITLE_CHARACTERS),
+    ]
+    warnings = [few_seeds_warning(comparison)]
     if comparison.above_yardstick:
-        warning = f"{len(comparison.above_yardstick)} run(s) ended above the yardstick: the percentages are too high"
-        title += f"\nWARNING: {warning}"
-    figure.suptitle(title, fontsize="small", color="darkred" if warning else "black")
+        count = len(comparison.above_yardstick)
+        warnings.append(f"{count} run(s) ended above the yardstick: the percentages are too high")
+    figure_header(figure, header, [f"WARNING: {w}" for w in warnings if w])
     figure.savefig(path, dpi=110)
+
+
+TITLE_CHARACTERS = 150  # of a small font across a 12-inch figure: longer header lines are wrapped
+# A qualitative palette (matplotlib's tab10), then the same colours dashed, dotted, dash-dotted.
+PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+LINE_STYLES = ("-", "--", ":", "-.")
+
+
+def log_decision_axis(axis: Any) -> None:
+    """A log decision axis labelled at 1, 2 and 5 of each decade in plain numbers (1,000 not 10³), the minor
+    ticks unlabelled: matplotlib's default labels its minor ticks too, and they collide."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    axis.set_xscale("log")
+    axis.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    axis.xaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:,.0f}"))
+    axis.xaxis.set_minor_formatter(NullFormatter())
+
+
+def series_style(index: int) -> tuple[str, str]:
+    """The colour and line style of the `index`-th series of a figure: 40 distinguishable ones."""
+    return PALETTE[index % len(PALETTE)], LINE_STYLES[(index // len(PALETTE)) % len(LINE_STYLES)]
+
+
+def figure_header(figure: Any, lines: list[str], warnings: list[str]) -> None:
+    """A figure's title block, `lines` wrapped to TITLE_CHARACTERS, in black; the warnings, in dark red, under
+    the whole figure (a warning colours only itself)."""
+    import textwrap
+
+    def wrapped(texts: list[str]) -> str:
+        texts = [text for line in texts for text in line.split("\n")]
+        return "\n".join(part for text in texts for part in textwrap.wrap(text, TITLE_CHARACTERS))
+
+    figure.suptitle(wrapped(lines), fontsize="small")
+    if warnings:
+        figure.supxlabel(wrapped(warnings), fontsize="small", color="darkred", fontweight="bold")
 
 
 def yardstick_text(comparison: Comparison, digits: int) -> str:

@@ -23,7 +23,7 @@ from crawler.reading import read_document
 from crawler.runs import RunConfig, prepare
 from crawler.studies.backends import Backend, TaskTimes, run_tasks
 from crawler.studies.cells import SeedResult, run_cell
-from crawler.studies.compare import AgentSummary, Comparison, effective_hyperparameters
+from crawler.studies.compare import SWEPT, AgentSummary, Comparison, effective_hyperparameters
 from crawler.studies.table import ResultsTable, cell_id
 
 AGENT_AXIS = "agent"
@@ -277,8 +277,12 @@ class SweepResult:
         agents = list(dict.fromkeys(c.agent for c in chosen))
         if len(chosen) == len(agents):  # one configuration per agent: show each one's settings in full
             hyperparameters = {c.label: effective_hyperparameters(c.run_config(self.spec, 0)) for c in chosen}
-        else:  # the grid's values differ per configuration (and are in the labels): show the fixed ones
+        else:  # the grid's values differ per configuration (and are in the labels): the fixed ones, and the swept
             hyperparameters = {a: dict(self.spec.hyperparameters.get(a, {})) for a in agents}
+            for c in chosen:
+                for name, _ in c.settings:
+                    if len(self.spec.axes[name]) > 1:
+                        hyperparameters[c.agent][name.rpartition(".")[2]] = SWEPT
         return Comparison(
             results=results,
             summaries=summaries,
