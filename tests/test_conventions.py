@@ -35,13 +35,14 @@ def _usage_error(args: list[str], capsys: pytest.CaptureFixture) -> str:
         (["train", "--robot", "clasic"], "'classic'"),
         (["compare", "--agents", "qlearnin", "--decisions", "100"], "'qlearning'"),
         (["compare", "--set", "rmax.gama=0.9", "--agents", "rmax", "--decisions", "100"], "'gamma'"),
+        (["sweep", "--grid", "agent=qlearning", "--grid", "qlearning.epsilom=0.1,0.2"], "'epsilon'"),
         (["train", "--agent", "linucb", "--feature-set", "action_kinematik", "--decisions", "5"], "'action_kinematic'"),
     ],
 )
 def test_a_mistyped_name_gets_the_closest_valid_one(
     args: list[str], suggested: str, capsys: pytest.CaptureFixture, tmp_path: Path
 ) -> None:
-    if args[0] in ("train", "compare"):
+    if args[0] in ("train", "compare", "sweep"):
         args = [*args, "--run-dir" if args[0] == "train" else "--output-dir", str(tmp_path / "out")]
     line = _usage_error(args, capsys)
     assert f"did you mean {suggested}?" in line, line

@@ -18,7 +18,7 @@ from typing import Any
 
 import learners
 from crawler.envs import EnvConfig
-from crawler.errors import CrawlerError, check_names
+from crawler.errors import CrawlerError, check_names, did_you_mean
 from crawler.reading import read_document
 from crawler.runs import RunConfig, prepare
 from crawler.studies.backends import Backend, TaskTimes, run_tasks
@@ -179,8 +179,8 @@ def check_spec(spec: SweepSpec) -> None:
         if not takers:
             known = sorted(set(ENV_AXES) | set().union(*(hyperparameter_names(a) for a in agents)))
             raise CrawlerError(
-                f"grid axis {name!r} is no environment field nor a hyperparameter of {', '.join(agents)}; "
-                f"choose from {', '.join(known)}"
+                f"grid axis {name!r} is no environment field nor a hyperparameter of {', '.join(agents)}"
+                f"{did_you_mean(parameter, known)}; choose from {', '.join(known)}"
             )
 
 
