@@ -18,13 +18,13 @@ from typing import Any
 
 import learners
 from crawler.envs import EnvConfig
-from crawler.errors import CrawlerError, check_names
+from crawler.errors import CrawlerError, check_names, did_you_mean
 from crawler.limits import MAX_SWEEP_CELLS, MAX_SWEEP_CONFIGURATIONS
 from crawler.reading import read_document
 from crawler.runs import RunConfig, agent_for
 from crawler.studies.backends import Backend, TaskTimes, run_tasks
 from crawler.studies.cells import SeedResult, run_cell
-from crawler.studies.compare import AgentSummary, Comparison, effective_hyperparameters
+from crawler.studies.compare import SWEPT, AgentSummary, Comparison, effective_hyperparameters
 from crawler.studies.table import ResultsTable, cell_id
 
 AGENT_AXIS = "agent"
@@ -180,8 +180,8 @@ def check_spec(spec: SweepSpec) -> None:
         if not takers:
             known = sorted(set(ENV_AXES) | set().union(*(hyperparameter_names(a) for a in agents)))
             raise CrawlerError(
-                f"grid axis {name!r} is no environment field nor a hyperparameter of {', '.join(agents)}; "
-                f"choose from {', '.join(known)}"
+                f"grid axis {name!r} is no environment field nor a hyperparameter of {', '.join(agents)}"
+                f"{did_you_mean(parameter, known)}; choose from {', '.join(known)}"
             )
 
 
@@ -313,8 +313,12 @@ class SweepResult:
         agents = list(dict.fromkeys(c.agent for c in chosen))
         if len(chosen) == len(agents):  # one configuration per agent: show each one's settings in full
             hyperparameters = {c.label: effective_hyperparameters(c.run_config(self.spec, 0)) for c in chosen}
-        else:  # the grid's values differ per configuration (and are in the labels): show the fixed ones
+        else:  # the grid's values differ per configuration (and are in the labels): the fixed ones, and the swept
             hyperparameters = {a: dict(self.spec.hyperparameters.get(a, {})) for a in agents}
+            for c in chosen:
+                for name, _ in c.settings:
+                    if len(self.spec.axes[name]) > 1:
+                        hyperparameters[c.agent][name.rpartition(".")[2]] = SWEPT
         return Comparison(
             results=results,
             summaries=summaries,
