@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crawler.runs.loop import METRIC_COLUMNS
+from crawler.runs.history import METRIC_COLUMNS
 from hostile.commands import (
     QUICK,
     SMALL,
