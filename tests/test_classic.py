@@ -149,8 +149,9 @@ def test_rmax_learns_the_optimal_gait_in_a_few_hundred_decisions(optimum: tuple[
 
 @pytest.mark.parametrize(
     ("grid", "least"),
-    # Measured 2026-12-18: 87 %, 97 % and 100 % of the classic yardstick (deterministic robot: exact figures).
-    [((5, 7), 0.85), ((9, 13), 0.95), ((17, 25), 0.98)],
+    # Measured 2026-12-18: 87 % and 97 % of the classic yardstick (deterministic robot: exact figures); 100 % on
+    # 17 x 25, left out for its 10 s yardstick solve.
+    [((5, 7), 0.85), ((9, 13), 0.95)],
 )
 def test_demo_crawls_forward_on_the_classic_robot(
     grid: tuple[int, int], least: float, capsys: pytest.CaptureFixture
