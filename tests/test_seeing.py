@@ -21,6 +21,7 @@ from crawler.cli.viewer import free_port
 from crawler.envs import EnvConfig, scene
 from crawler.envs.rollout import rollout
 from crawler.record import MIN_SHOWN_Q, table_grids
+from crawler.record.tables import CELL, UNVISITED_RGB, heatmap, log_key, viridis
 from crawler.runs import RunConfig, resume_session, start_session
 
 SMALL_ENV = EnvConfig(arm_buckets=5, hand_buckets=7)
@@ -81,7 +82,7 @@ def test_floor_marks_every_ten_centimetres_with_metre_numbers() -> None:
 
 
 # --- recordings that read ---
-def test_tables_show_legal_actions_only_on_a_log_scale_with_the_raised_arm_on_top() -> None:
+def test_tables_show_legal_actions_only_with_the_raised_arm_on_top() -> None:
     shape = (2, 3)
     legal = np.ones((6, 4), dtype=np.int8)
     legal[:, 0] = 0  # action 0 illegal everywhere: its optimistic value must not show
@@ -91,13 +92,27 @@ def test_tables_show_legal_actions_only_on_a_log_scale_with_the_raised_arm_on_to
     visits = np.zeros((6, 4))
     visits[0, 1] = 9
     policy = np.array([1, 2, 3, 1, 2, 3])
-    max_q, shown_visits, greedy = table_grids(q, visits, policy, legal, shape, distance_scale=1000)
+    grids = table_grids(q, visits, policy, legal, shape, distance_scale=1000)
     # State 5 is (arm 1, hand 2): raised arm on the top row.
-    np.testing.assert_allclose(max_q, np.log10([[10, 10, 100], [10, 10, 10]]))
-    np.testing.assert_allclose(shown_visits, [[0, 0, 0], [1, 0, 0]])
-    np.testing.assert_array_equal(greedy, [[1, 2, 3], [1, 2, 3]])
-    floor, _, _ = table_grids(np.full((6, 4), -1.0), visits, policy, legal, shape)
-    assert (floor == np.log10(MIN_SHOWN_Q)).all()
+    np.testing.assert_allclose(grids.max_q, [[10, 10, 100], [10, 10, 10]])
+    np.testing.assert_array_equal(grids.visits, [[0, 0, 0], [9, 0, 0]])
+    np.testing.assert_array_equal(grids.visited, [[False] * 3, [True, False, False]])
+    np.testing.assert_array_equal(grids.policy, [[1, 2, 3], [1, 2, 3]])
+
+
+def test_heatmaps_grey_unvisited_states_and_carry_a_colour_key_in_mm() -> None:
+    values = np.array([[0.001, 10.0, 1000.0], [5.0, 50.0, 7.0]])
+    visited = np.array([[True, True, True], [False, True, True]])
+    key = log_key(values[visited], "mm", MIN_SHOWN_Q)
+    assert key.labels == ["≤ 0.01 mm", "0.1 mm", "1 mm", "10 mm", "100 mm", "1e+03 mm"]
+    image = heatmap(np.log10(np.maximum(values, MIN_SHOWN_Q)), visited, key)
+    cell = CELL
+    assert tuple(image[cell + 1, 1]) == UNVISITED_RGB  # (arm 0, hand 0): never visited
+    assert tuple(image[1, 2 * cell + 1]) == tuple(viridis(np.array(1.0)))  # the largest value: the top colour
+    bar = image[:, -2]  # the colour bar: high at the top, low at the bottom
+    assert tuple(bar[0]) != tuple(bar[-1]) and np.abs(bar[0].astype(int) - viridis(np.array(1.0))).max() < 20
+    counts = log_key(np.array([1.0, 9.0, 250.0]), "", 1.0)
+    assert counts.labels == ["1", "10", "100"]
 
 
 # --- run folders that repeat ---

@@ -16,7 +16,10 @@ import numpy as np
 
 SQUARE = 0.05  # floor squares (m): a gait cycle of ~13 cm crosses a few of them
 MARK_SPACING = 0.1  # a distance mark every 10 cm, with its metre number at every metre
-MARKS_FROM, MARKS_TO = -2, 50  # marked metres (x), to the floor plane's end; replays start at x = 0
+MARKS_FROM, MARKS_TO = -2, 50  # metres the video's marks span (replays start at x = 0); recordings add more
+# The drawn floor's half-length (m): past any run's reach (a 10^6-decision run crawls ~8 km). Planes collide
+# everywhere in MuJoCo, so only the drawing changes.
+FLOOR_HALF_LENGTH = 10_000.0
 # Marks lie on the floor in front of the robot (the camera looks from -y), clear of the torso (|y| < 0.08 m).
 MARK_Y = (-0.2, -0.12)  # a 10 cm mark's ends in y; a metre mark reaches MAJOR_MARK_Y
 MAJOR_MARK_Y = -0.23
@@ -54,9 +57,10 @@ class Segment:
     end: tuple[float, float]
 
 
-def distance_marks() -> Iterator[tuple[float, Segment]]:
-    """(x, mark) for every 10 cm mark; a whole metre's mark is longer."""
-    for tenth in range(MARKS_FROM * 10, MARKS_TO * 10 + 1):
+def distance_marks(first_metre: int = MARKS_FROM, last_metre: int = MARKS_TO) -> Iterator[tuple[float, Segment]]:
+    """(x, mark) for every 10 cm mark from `first_metre` up to the next metre after `last_metre` (not included:
+    consecutive spans meet without a gap or a double); a whole metre's mark is longer."""
+    for tenth in range(first_metre * 10, (last_metre + 1) * 10):
         x = tenth * MARK_SPACING
         far = MAJOR_MARK_Y if tenth % 10 == 0 else MARK_Y[0]
         yield x, Segment((x, far), (x, MARK_Y[1]))
@@ -84,18 +88,19 @@ def digit_strokes(text: str, centre_x: float) -> list[Segment]:
     return strokes
 
 
-def scene_segments() -> list[Segment]:
-    """Every stroke drawn on the floor: the distance marks and the metre numbers."""
-    strokes = [mark for _, mark in distance_marks()]
-    for metre in range(MARKS_FROM, MARKS_TO + 1):  # each metre's number under its mark
+def scene_segments(first_metre: int = MARKS_FROM, last_metre: int = MARKS_TO) -> list[Segment]:
+    """Every stroke drawn on the floor from `first_metre` to `last_metre` (`distance_marks`): the distance marks
+    and the metre numbers."""
+    strokes = [mark for _, mark in distance_marks(first_metre, last_metre)]
+    for metre in range(first_metre, last_metre + 1):  # each metre's number under its mark
         strokes.extend(digit_strokes(str(metre), float(metre)))
     return strokes
 
 
-def floor_marks() -> np.ndarray:
+def floor_marks(first_metre: int = MARKS_FROM, last_metre: int = MARKS_TO) -> np.ndarray:
     """`scene_segments` as an array (n, 2, 3) of stroke ends in world coordinates (on the floor), for drawing
     them as lines (rerun)."""
-    ends = [[(*stroke.start, 0.001), (*stroke.end, 0.001)] for stroke in scene_segments()]
+    ends = [[(*stroke.start, 0.001), (*stroke.end, 0.001)] for stroke in scene_segments(first_metre, last_metre)]
     return np.asarray(ends, dtype=np.float64)
 
 
@@ -104,8 +109,9 @@ def _floor_planes(spec: mujoco.MjSpec) -> list[mujoco.MjsGeom]:
 
 
 def add_scenery(spec: mujoco.MjSpec, marks: bool = True) -> mujoco.MjSpec:
-    """`spec` with the floor re-tiled in SQUARE squares, a sky, the follow camera on the torso and, if `marks`,
-    the distance marks as visual-only geoms (no contacts). Returns `spec`, changed in place."""
+    """`spec` with the floor re-tiled in SQUARE squares, a sky, the follow camera on
+    the torso and, if `marks`, the distance marks as visual-only geoms (no contacts). Returns `spec`, changed in
+    place."""
     textures = (
         ("scenery_sky", mujoco.mjtTexture.mjTEXTURE_SKYBOX, mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, SKY_RGB),
         ("scenery_floor", mujoco.mjtTexture.mjTEXTURE_2D, mujoco.mjtBuiltin.mjBUILTIN_CHECKER, FLOOR_RGB),
@@ -150,9 +156,15 @@ def add_scenery(spec: mujoco.MjSpec, marks: bool = True) -> mujoco.MjSpec:
 
 
 def scene_model(xml: str, from_file: bool = True, marks: bool = True) -> mujoco.MjModel:
-    """The drawing model of an MJCF file (or, with `from_file` False, MJCF text): the robot in its scenery."""
+    """The drawing model of an MJCF file (or, with `from_file` False, MJCF text): the robot in its scenery, on a
+    floor FLOOR_HALF_LENGTH long each way."""
     spec = mujoco.MjSpec.from_file(xml) if from_file else mujoco.MjSpec.from_string(xml)
-    return add_scenery(spec, marks).compile()
+    model = add_scenery(spec, marks).compile()
+    # Lengthened after compiling: a long plane in the spec would widen the model's extent, and the cameras'
+    # near plane (a fraction of it) would cut the floor off in front of the robot.
+    planes = model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
+    model.geom_size[planes, 0] = np.maximum(model.geom_size[planes, 0], FLOOR_HALF_LENGTH)
+    return model
 
 
 def copy_pose(source: mujoco.MjData, model: mujoco.MjModel, data: mujoco.MjData) -> None:

@@ -3,18 +3,24 @@ replay's robot and speed."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
+import rerun as rr
 import rerun.blueprint as rrb
 
 # The 3-D view's background, the sky of the video frames (crawler.envs.scene).
 BACKGROUND_RGB = [170, 196, 228]
-VISITS_TITLE = "visits, log10(1 + n) (arm ↑ × hand →)"
-MAX_Q_TITLE = "max Q over legal actions, log10 of {unit} (arm ↑ × hand →)"
+VISITS_TITLE = "visits per state (arm ↑ × hand →, grey: never visited)"
+MAX_Q_TITLE = "max Q over legal actions, {unit} (arm ↑ × hand →, grey: never visited)"
+GREEDY_TITLE = "greedy action (arm ↑ × hand →)"
+# The whole timeline: the viewer's default, past 2,000 decisions, is the cursor's time +- 1,000.
+WHOLE_TIMELINE = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
 
 
-def _robot_view(focus: Sequence[float]) -> rrb.Spatial3DView:
-    # The floor is long and the robot small: a fitted view would show a speck, so look at `focus` from 0.8 m.
+def _robot_view(focus: Sequence[float], tracked: str | None) -> rrb.Spatial3DView:
+    # The floor is long and the robot small: a fitted view would show a speck, so look at `focus` from 0.8 m,
+    # and, given the `tracked` entity (the torso's geometry), keep looking at it as it crawls.
     x, _, z = focus
     return rrb.Spatial3DView(
         name="crawler",
@@ -26,41 +32,51 @@ def _robot_view(focus: Sequence[float]) -> rrb.Spatial3DView:
             position=[x + 0.1, -0.75, z + 0.35],
             look_target=[x + 0.1, 0.0, z],
             eye_up=[0, 0, 1],
+            tracking_entity=tracked,
         ),
     )
 
 
-def _heatmap(name: str, origin: str) -> rrb.TensorView:
-    return rrb.TensorView(name=name, origin=origin, scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"))
+def nice_ceiling(value: float) -> float:
+    """The least of 1, 2 and 5 times a power of ten that is at least `value` (> 0)."""
+    power = 10.0 ** math.floor(math.log10(value))
+    return next(step * power for step in (1, 2, 5, 10) if step * power >= value * (1 - 1e-12))
+
+
+def _curve(name: str, origin: str, top: float | None = None) -> rrb.TimeSeriesView:
+    axis = None if top is None else rrb.ScalarAxis(range=(0.0, top))
+    return rrb.TimeSeriesView(name=name, origin=origin, axis_x=rrb.TimeAxis(view_range=WHOLE_TIMELINE), axis_y=axis)
 
 
 def training_blueprint(
-    focus: Sequence[float], feature_weights: bool = False, unit: str = "m", shown_unit: str = "mm"
+    focus: Sequence[float],
+    feature_weights: bool = False,
+    unit: str = "m",
+    shown_unit: str = "mm",
+    regret_top: float | None = None,
+    tracked: str | None = None,
 ) -> rrb.Blueprint:
-    """3-D view of the robot (looking at `focus`) beside the learning curves, with the tables underneath and,
-    for a feature agent (`feature_weights`), a bar chart of its weights; distances are in `shown_unit` (mm
-    or px), the regret in the robot's `unit`."""
+    """3-D view of the robot (looking at `focus`, then following the `tracked` entity) beside the learning curves
+    over the whole run, with the tables underneath and, for a feature agent (`feature_weights`), a bar chart of
+    its weights; distances are in `shown_unit` (mm or px), the regret in the robot's `unit`, on an axis from 0
+    to `regret_top` when given."""
     tables: list[rrb.View] = [
-        _heatmap(MAX_Q_TITLE.format(unit=shown_unit), "/tables/max_q"),
-        _heatmap(VISITS_TITLE, "/tables/visits"),
-        rrb.Spatial2DView(name="greedy action (arm ↑ × hand →; hover for the key)", origin="/tables/greedy_action"),
+        rrb.Spatial2DView(name=MAX_Q_TITLE.format(unit=shown_unit), origin="/tables/max_q"),
+        rrb.Spatial2DView(name=VISITS_TITLE, origin="/tables/visits"),
+        rrb.Spatial2DView(name=GREEDY_TITLE, origin="/tables/greedy_action"),
     ]
     if feature_weights:
         tables.append(rrb.BarChartView(name="feature weights w", origin="/tables/feature_weights"))
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
-                _robot_view(focus),
+                _robot_view(focus, tracked),
                 rrb.Vertical(
-                    rrb.TimeSeriesView(name=f"reward ({shown_unit} per decision)", origin="/metrics/reward"),
-                    rrb.TimeSeriesView(
-                        name=f"greedy speed ({shown_unit} per decision)", origin="/metrics/greedy_speed"
-                    ),
-                    rrb.TimeSeriesView(name=f"distance travelled ({shown_unit})", origin="/metrics/cumulative_reward"),
-                    rrb.TimeSeriesView(name=f"cumulative regret ({unit})", origin="/metrics/cumulative_regret"),
-                    rrb.TimeSeriesView(
-                        name="exploration (fraction of non-greedy moves)", origin="/metrics/exploration"
-                    ),
+                    _curve(f"reward ({shown_unit} per decision)", "/metrics/reward"),
+                    _curve(f"greedy speed ({shown_unit} per decision)", "/metrics/greedy_speed"),
+                    _curve(f"distance travelled ({shown_unit})", "/metrics/cumulative_reward"),
+                    _curve(f"cumulative regret ({unit})", "/metrics/cumulative_regret", regret_top),
+                    _curve("exploration (fraction of non-greedy moves)", "/metrics/exploration"),
                 ),
             ),
             rrb.Horizontal(*tables),
@@ -72,12 +88,13 @@ def training_blueprint(
     )
 
 
-def replay_blueprint(focus: Sequence[float], unit: str = "m") -> rrb.Blueprint:
-    """3-D view of the robot beside its speed; the classic robot (`unit` px) has ticks, not seconds."""
+def replay_blueprint(focus: Sequence[float], unit: str = "m", tracked: str | None = None) -> rrb.Blueprint:
+    """3-D view of the robot (following the `tracked` entity) beside its speed; the classic robot (`unit` px) has
+    ticks, not seconds."""
     speed = "speed (mm/s)" if unit == "m" else f"speed ({unit} per tick)"
     return rrb.Blueprint(
         rrb.Horizontal(
-            _robot_view(focus),
+            _robot_view(focus, tracked),
             rrb.TimeSeriesView(name=speed, origin="/replay"),
             column_shares=[3, 2],
         ),

@@ -7,7 +7,9 @@ sent in batches with `send_columns`, never one `log` call per decision.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 
 import mujoco
@@ -17,8 +19,9 @@ import rerun.blueprint as rrb
 from rerun_loader_mjcf import MJCFLogger
 
 from crawler.errors import CrawlerError, first_line
+from crawler.record.layout import nice_ceiling
 from crawler.record.live import LiveView
-from crawler.record.tables import log_action_classes, log_tables, table_grids
+from crawler.record.tables import TableGrids, log_tables, table_grids
 
 APPLICATION_ID = "crawler"
 # A training recording holds the pose of every decision of the first POSES_IN_FULL, then of the last
@@ -37,6 +40,14 @@ PATH_POINTS = 400  # most points of a torso path row: its rows grow with the run
 PATH_ROWS_PER_SECOND = 25  # a replay's torso path gets a row per 1/25 s, not per physics step
 # The hand tip counts as touching the floor within 3 mm of it (the tip's capsule end resting on the plane).
 CONTACT_MARGIN = 0.003
+# A live viewer gets an update this often (s): the latest pose, and the rewards and evaluations since the last
+# one, in one batch per entity. The web viewer takes in a few batches per frame, and a software-rendered frame
+# takes most of a second: every pose and every evaluation as their own batches kept it a minute behind. The file
+# keeps everything.
+LIVE_PERIOD = 0.5
+# Floor marks go in as spans of this many metres, the next one once the torso is within MARKS_AHEAD of the end.
+MARK_SPAN, MARKS_AHEAD = 20, 10.0
+FloorMarks = Callable[..., np.ndarray]  # (first_metre, last_metre) -> strokes (n, 2, 3); no arguments: a first span
 
 
 def thinned(count: int, most: int) -> np.ndarray:
@@ -59,8 +70,12 @@ class Recording:
             logged at its start, since rerun-loader-mjcf logs capsules at the current time, not as static.
         distance_scale: factor from the robot's distances (m or px) to the recorded ones (mm or px): rewards,
             speeds, distance travelled and Q-values.
-        live: also stream to a viewer while writing (`LiveView`); the file gets exactly the same data.
-        floor_marks: strokes drawn on the floor (n, 2, 3: their ends), the distance marks and their numbers.
+        live: also stream to a viewer while writing (`LiveView`), on a stream of its own with the same
+            recording id: an update every LIVE_PERIOD (the latest pose, the series since the last update) and
+            the latest tables at each `flush_tables`; the file gets everything.
+        floor_marks: strokes drawn on the floor (n, 2, 3: their ends), the distance marks and their numbers; or
+            a function of a span of metres giving them (`FloorMarks`), called for more as the torso advances.
+        distance_unit: the recorded distances' unit ("mm" or "px"), for the tables' colour key.
     """
 
     def __init__(
@@ -72,53 +87,84 @@ class Recording:
         timeline: str = "decision",
         distance_scale: float = 1.0,
         live: LiveView | None = None,
-        floor_marks: np.ndarray | None = None,
+        floor_marks: np.ndarray | FloorMarks | None = None,
+        distance_unit: str = "mm",
     ) -> None:
         self.path = path
         self.stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+        self._live: rr.RecordingStream | None = None
         try:
-            if live is None:
-                self.stream.save(path)
-            else:
-                self.stream.set_sinks(rr.FileSink(str(path)), *_live_sinks(live))
+            self.stream.save(path)
+            if live is not None:
+                self._live = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+                self._live.set_sinks(*_live_sinks(live))
         except Exception as exc:  # rerun raises its own error types for I/O problems
             raise CrawlerError(f"cannot write the recording {path}: {first_line(exc)}") from None
         if live is not None and live.kind == "web":
             rr.serve_web_viewer(web_port=live.web_port, open_browser=False, connect_to=live.grpc_url)
         self.model = model
         self.distance_scale = distance_scale
-        self._blueprint = blueprint
+        self.distance_unit = distance_unit
+        self._mjcf = MJCFLogger(model)
+        self._make_blueprint = partial(blueprint, tracked=self._torso_geometry())
+        self._blueprint = self._make_blueprint
+        self._regret_top = 0.0  # the largest cumulative regret logged, and the top of its axis in the blueprint
+        self._regret_axis = 0.0
+        self._live_at = -np.inf  # time.monotonic() of the live view's last update
+        self._live_pose: tuple[np.ndarray, ...] | None = None  # what the next update sends
+        self._live_strip: list[np.ndarray] = []
+        self._live_series: dict[str, tuple[list[np.ndarray], list[np.ndarray]]] = {}
         self._torso = model.body("torso").id
         self._hand = model.geom("hand").id
         # Training recordings open at their last decision, so the camera goes where the robot ended up.
         self._focus_follows = timeline == "decision"
         self._timeline = timeline
-        self._tables: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]] = []
+        self._tables: list[tuple[int, TableGrids, np.ndarray | None]] = []
         self._path: list[np.ndarray] = []  # the torso's recorded positions, for its growing path
         self._scratch = mujoco.MjData(model)
-        self._mjcf = MJCFLogger(model)
-        self.stream.set_log_time_enabled(False)  # our own timelines say when; wall-clock time is noise here
-        if timeline == "decision":
-            self.stream.set_time("decision", sequence=0)
-        else:
-            self.stream.set_time("time", duration=0.0)
-        self._mjcf.log_model(recording=self.stream)  # each file opens on its own, so each has the geometry
-        self._log_scene(floor_marks)
+        for stream in self.streams:
+            stream.set_log_time_enabled(False)  # our own timelines say when; wall-clock time is noise here
+            if timeline == "decision":
+                stream.set_time("decision", sequence=0)
+            else:
+                stream.set_time("time", duration=0.0)
+            self._mjcf.log_model(recording=stream)  # each file opens on its own, so each has the geometry
+        self._more_marks = floor_marks if callable(floor_marks) else None
+        self._marks_to = -np.inf  # the metre the logged marks reach
+        self._log_marks(floor_marks() if callable(floor_marks) else floor_marks)
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
         self._focus = data.xpos[self._torso].copy()
-        self.stream.send_blueprint(blueprint(self._focus))
+        for stream in self.streams:
+            stream.send_blueprint(self._blueprint(self._focus))
 
-    def _log_scene(self, floor_marks: np.ndarray | None) -> None:
-        """The floor's marks, and the greedy action's classes."""
-        if floor_marks is not None and len(floor_marks):
-            rr.log(
-                "scene/distance_marks",
-                rr.LineStrips3D(floor_marks, colors=[25, 25, 25], radii=0.002),
-                static=True,
-                recording=self.stream,
-            )
-        log_action_classes(self.stream)
+    def _torso_geometry(self) -> str:
+        """The entity of the torso's first geom, which the 3-D view tracks (the viewer follows an entity's own
+        bounds; the torso body's entity holds only its transform)."""
+        torso = self.model.body("torso")
+        geom = next(g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == torso.id)
+        name = self.model.geom(geom).name or f"geom_{geom}"
+        return f"/{self._mjcf.paths.visual_root}/{torso.name}/{name}"
+
+    @property
+    def streams(self) -> list[rr.RecordingStream]:
+        """The file's stream, and the live view's if there is one."""
+        return [self.stream] if self._live is None else [self.stream, self._live]
+
+    def _log_marks(self, marks: np.ndarray | None) -> None:
+        """Strokes on the floor (static: they hold at every time), each span under an entity of its own."""
+        if marks is None or not len(marks):
+            return
+        entity = "scene/distance_marks" if self._marks_to == -np.inf else f"scene/distance_marks/{self._marks_to:+.0f}"
+        for stream in self.streams:
+            rr.log(entity, rr.LineStrips3D(marks, colors=[25, 25, 25], radii=0.002), static=True, recording=stream)
+        self._marks_to = float(np.floor(marks[..., 0].max())) + 1
+
+    def _extend_marks(self, torso_x: float) -> None:
+        """Marks further on, while the torso (at `torso_x`) comes within MARKS_AHEAD of their end."""
+        while self._more_marks is not None and torso_x + MARKS_AHEAD > self._marks_to:
+            first = int(self._marks_to)
+            self._log_marks(self._more_marks(first, first + MARK_SPAN - 1))
 
     # --- poses ---
     def _body_poses(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -148,15 +194,56 @@ class Recording:
         hand tip where it touches the floor, and the torso's path so far at the rows `path_rows` of this batch
         (default: its last)."""
         positions, quaternions, tips = self._body_poses(qpos)
-        index = self._index(times)
+        times = np.asarray(times)
         if self._focus_follows:
             self._focus = positions[-1, self._torso]
+        self._extend_marks(float(positions[:, self._torso, 0].max()))
+        rows = np.array([len(qpos) - 1]) if path_rows is None else np.asarray(path_rows)
+        strips = self._path_strips(positions[:, self._torso], rows)
+        self._send_pose_rows(self.stream, times, positions, quaternions, tips, times[rows], strips)
+        if self._live is not None:
+            last = slice(len(qpos) - 1, None)
+            self._live_pose = (times[last], positions[last], quaternions[last], tips[last], times[last])
+            self._live_strip = strips[-1:]
+            self._update_live()
+
+    def _update_live(self, force: bool = False) -> None:
+        """Send the live view what it is owed, if LIVE_PERIOD has passed since its last update (or `force`): the
+        latest pose and, in one batch each, the series' values since the last update."""
+        now = time.monotonic()
+        if self._live is None or (not force and now - self._live_at < LIVE_PERIOD):
+            return
+        self._live_at = now
+        if self._live_pose is not None:
+            self._send_pose_rows(self._live, *self._live_pose, self._live_strip)
+            self._live_pose = None
+        for entity, (times, values) in self._live_series.items():
+            rr.send_columns(
+                entity,
+                indexes=[self._index(np.concatenate(times))],
+                columns=rr.Scalars.columns(scalars=np.concatenate(values)),
+                recording=self._live,
+            )
+        self._live_series.clear()
+
+    def _send_pose_rows(
+        self,
+        stream: rr.RecordingStream,
+        times: np.ndarray,
+        positions: np.ndarray,
+        quaternions: np.ndarray,
+        tips: np.ndarray,
+        path_times: np.ndarray,
+        strips: list[np.ndarray],
+    ) -> None:
+        """Body poses, the hand tip where it touches the floor, and the torso's path `strips` at `path_times`."""
+        index = self._index(times)
         for body in range(1, self.model.nbody):  # body 0 is the world
             rr.send_columns(
                 self._mjcf.paths.body_path(self.model.body(body).name),
                 indexes=[index],
                 columns=rr.Transform3D.columns(translation=positions[:, body], quaternion=quaternions[:, body]),
-                recording=self.stream,
+                recording=stream,
             )
         touching = tips[:, 2] < self.model.geom_size[self._hand, 0] + CONTACT_MARGIN
         rr.send_columns(
@@ -165,33 +252,38 @@ class Recording:
             columns=rr.Points3D.columns(
                 positions=tips[touching], colors=np.tile([220, 30, 30], (int(touching.sum()), 1)), radii=0.012
             ).partition(touching.astype(np.int64)),
-            recording=self.stream,
+            recording=stream,
         )
-        rows = np.array([len(qpos) - 1]) if path_rows is None else np.asarray(path_rows)
-        self._send_path(np.asarray(times)[rows], positions[:, self._torso], rows)
+        rr.send_columns(
+            "scene/torso_path",
+            indexes=[self._index(path_times)],
+            columns=rr.LineStrips3D.columns(strips=strips, colors=np.tile([40, 40, 160], (len(strips), 1))).partition(
+                np.ones(len(strips), dtype=np.int64)
+            ),
+            recording=stream,
+        )
 
-    def _send_path(self, times: np.ndarray, torso: np.ndarray, rows: np.ndarray) -> None:
-        """The torso's path as a line strip that grows over the timeline: at each of `times`, the whole path up
-        to the batch's row in `rows`, thinned to PATH_POINTS."""
+    def _path_strips(self, torso: np.ndarray, rows: np.ndarray) -> list[np.ndarray]:
+        """The torso's path as a line strip that grows over the timeline: at each row of `rows` of this batch's
+        `torso` positions, the whole path up to it, thinned to PATH_POINTS."""
         first = len(self._path)
         self._path.extend(torso)
         path = np.asarray(self._path)
         strips = [path[thinned(first + row + 1, PATH_POINTS)] for row in rows]
-        rr.send_columns(
-            "scene/torso_path",
-            indexes=[self._index(times)],
-            columns=rr.LineStrips3D.columns(strips=strips, colors=np.tile([40, 40, 160], (len(strips), 1))).partition(
-                np.ones(len(strips), dtype=np.int64)
-            ),
-            recording=self.stream,
-        )
         if len(self._path) > 4 * PATH_POINTS:  # bounded memory: the thinned path is all that is drawn
             self._path = list(path[thinned(len(path), 2 * PATH_POINTS)])
+        return strips
 
     def send_scalars(self, entity: str, times: np.ndarray, values: np.ndarray) -> None:
+        """A series' values at `times`, to the file, and to the live view with its next update."""
         rr.send_columns(
             entity, indexes=[self._index(times)], columns=rr.Scalars.columns(scalars=values), recording=self.stream
         )
+        if self._live is not None:
+            pending = self._live_series.setdefault(entity, ([], []))
+            pending[0].append(np.asarray(times))
+            pending[1].append(np.asarray(values, dtype=np.float64))
+            self._update_live()
 
     # --- training ---
     def log_decisions(self, first_decision: int, rewards: np.ndarray, qpos: np.ndarray) -> None:
@@ -216,6 +308,8 @@ class Recording:
                 array = array * self.distance_scale
             if np.isfinite(array).any():
                 self.send_scalars(f"metrics/{name}", np.asarray(decisions), array)
+            if name == "cumulative_regret" and np.isfinite(array).any():
+                self._regret_top = max(self._regret_top, float(np.nanmax(array)))
 
     def log_tables(
         self,
@@ -230,14 +324,29 @@ class Recording:
         """Queue the Q-table (max over the `legal` actions, an int mask like `q_values`), visit counts and greedy
         action as arm x hand grids, and a feature agent's weights."""
         grids = table_grids(q_values, visits, policy, legal, shape, self.distance_scale)
-        self._tables.append((decision, *grids, None if weights is None else np.array(weights)))
+        self._tables.append((decision, grids, None if weights is None else np.array(weights)))
 
     def flush_tables(self) -> None:
-        """Log the queued table snapshots (every fifth evaluation and the last: a few per run, never per decision)."""
-        for decision, max_q, visits, policy, weights in self._tables:
+        """Log the queued table snapshots (every fifth evaluation and the last: a few per run, never per
+        decision), and widen the regret's axis when the regret outgrew it."""
+        for decision, grids, weights in self._tables:
             self.stream.set_time("decision", sequence=decision)
-            log_tables(self.stream, max_q, visits, policy, weights)
+            log_tables(self.stream, grids, self.distance_unit, weights)
+        if self._live is not None and self._tables:  # the latest snapshot only
+            decision, grids, weights = self._tables[-1]
+            self._live.set_time("decision", sequence=decision)
+            log_tables(self._live, grids, self.distance_unit, weights)
         self._tables.clear()
+        if self._regret_top > 0 and self._timeline == "decision":
+            top = nice_ceiling(self._regret_top * 1.05)
+            if top != self._regret_axis:
+                self._regret_axis = top
+                self._blueprint = partial(self._make_blueprint, regret_top=top)
+                if self._live is not None:  # the file gets its blueprint when it closes
+                    self._live.send_blueprint(self._blueprint(self._focus))
+        if self._live is not None:
+            self._update_live(force=True)
+            self._live.flush()
 
     # --- replay ---
     def log_replay(self, times: np.ndarray, qpos: np.ndarray, x_velocity: np.ndarray, mean_speed: np.ndarray) -> None:

@@ -1,7 +1,14 @@
-"""A training recording's tables: the Q-values, visits and greedy action of every state as arm x hand images,
-and how a snapshot of them is logged."""
+"""A training recording's tables: the max Q-value, visits and greedy action of every state as arm x hand images,
+each with its key (a colour bar with numbers, or the actions' colours with their names) drawn beside it, never-
+visited states in grey.
+
+The images are coloured here (numpy, a viridis ramp) rather than by the viewer, whose tensor view has no colour
+bar; the key's numbers and the axis names are labels the viewer writes as text.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import rerun as rr
@@ -14,8 +21,43 @@ ACTION_CLASSES = (
     (2, "hand up →", (0, 158, 115)),
     (3, "hand down ←", (204, 121, 167)),
 )
-ACTION_ARROWS = np.array([(0.0, -0.35), (0.0, 0.35), (0.35, 0.0), (-0.35, 0.0)])  # image coordinates, y down
+ACTION_ARROWS = np.array([(0.0, -0.35), (0.0, 0.35), (0.35, 0.0), (-0.35, 0.0)])  # in cells, image y down
 MIN_SHOWN_Q = 1e-2  # the log colour scale's floor (mm or px): Q-values at or below it share its colour
+UNVISITED_RGB = (128, 128, 128)  # never-visited states: no colour of the scale
+CELL = 12  # pixels per state in the images (the colour bar gets one colour per pixel of its height)
+KEY_GAP = 1  # cells between a grid and its key
+# viridis at 0, 1/8, ..., 1 (matplotlib's values, rounded): the ramp is interpolated between them.
+VIRIDIS = np.array(
+    [
+        (68, 1, 84),
+        (71, 44, 122),
+        (59, 81, 139),
+        (44, 113, 142),
+        (33, 144, 141),
+        (39, 173, 129),
+        (92, 200, 99),
+        (170, 220, 50),
+        (253, 231, 37),
+    ],
+    dtype=np.float64,
+)
+LABEL_RGB = (235, 235, 235)  # the viewer's labels: light text on the label's colour, which is kept dark
+LABEL_BACKGROUND = (40, 40, 40)
+
+
+@dataclass(frozen=True)
+class TableGrids:
+    """One snapshot of an agent's tables as arm x hand grids, raised arm in row 0 and raised hand in the last
+    column: `max_q` the max Q-value over the legal actions (recorded unit), `visits` each state's visit count,
+    `policy` the greedy action's id."""
+
+    max_q: np.ndarray
+    visits: np.ndarray
+    policy: np.ndarray
+
+    @property
+    def visited(self) -> np.ndarray:
+        return self.visits > 0
 
 
 def table_grids(
@@ -25,15 +67,11 @@ def table_grids(
     legal: np.ndarray,
     shape: tuple[int, int],
     distance_scale: float = 1.0,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The three table images of a training recording, as arm x hand grids (raised arm at the top):
-    log10 of the max Q-value over the `legal` actions (in the recorded unit, floored at MIN_SHOWN_Q), log10 of
-    1 + the state's visits, and the greedy action's id."""
+) -> TableGrids:
+    """The tables of a training recording as arm x hand grids: the max Q-value over the `legal` actions (in the
+    recorded unit), the state's visits (summed over actions) and the greedy action's id."""
     max_q = np.where(legal.astype(bool), q_values, -np.inf).max(axis=1) * distance_scale
-    # A log colour scale: optimistic values of untried pairs are many times the learnt ones.
-    shown_q = np.log10(np.clip(max_q, MIN_SHOWN_Q, None))
-    shown_visits = np.log10(1 + visits.sum(axis=1))
-    return grid_image(shown_q, shape), grid_image(shown_visits, shape), grid_image(policy, shape)
+    return TableGrids(grid_image(max_q, shape), grid_image(visits.sum(axis=1), shape), grid_image(policy, shape))
 
 
 def grid_image(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -41,40 +79,121 @@ def grid_image(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return np.ascontiguousarray(values.reshape(shape)[::-1])
 
 
-def log_action_classes(stream: rr.RecordingStream) -> None:
-    """The greedy action's classes (label and colour per id), once per recording."""
-    rr.log(
-        "tables/greedy_action",
-        rr.AnnotationContext(
-            [rr.AnnotationInfo(id=i, label=label, color=colour) for i, label, colour in ACTION_CLASSES]
-        ),
-        static=True,
-        recording=stream,
+def viridis(fractions: np.ndarray) -> np.ndarray:
+    """RGB (uint8) of the viridis ramp at `fractions` in [0, 1]."""
+    position = np.clip(fractions, 0.0, 1.0) * (len(VIRIDIS) - 1)
+    low = np.minimum(position.astype(np.int64), len(VIRIDIS) - 2)
+    weight = (position - low)[..., None]
+    return ((1 - weight) * VIRIDIS[low] + weight * VIRIDIS[low + 1]).round().astype(np.uint8)
+
+
+@dataclass(frozen=True)
+class ColourKey:
+    """A log10 colour scale from `low` to `high` (log10 of the values), its `ticks` (log10 values) and their
+    labels."""
+
+    low: float
+    high: float
+    ticks: np.ndarray
+    labels: list[str]
+
+    def fractions(self, logs: np.ndarray) -> np.ndarray:
+        return (logs - self.low) / (self.high - self.low)
+
+
+def log_key(values: np.ndarray, unit: str, floor: float) -> ColourKey:
+    """The log colour key of positive `values` (at least `floor`): from the smallest to the largest, ticked at
+    whole powers of ten (and at both ends when fewer than two fall between)."""
+    logs = np.log10(np.maximum(values, floor)) if values.size else np.zeros(1)
+    low, high = float(logs.min()), float(logs.max())
+    if high - low < 1e-6:
+        low, high = low - 0.5, high + 0.5
+    ticks = np.arange(np.ceil(low - 1e-9), np.floor(high + 1e-9) + 1)
+    if len(ticks) < 2:
+        ticks = np.unique(np.concatenate([[low, high], ticks]))
+    space = " " if unit else ""
+    labels = [f"{10**tick:.3g}{space}{unit}" for tick in ticks]
+    if (values < floor).any() and ticks[0] <= low + 1e-9:  # values below the floor share its colour
+        labels[0] = f"≤ {labels[0]}"
+    return ColourKey(low, high, ticks, labels)
+
+
+def heatmap(logs: np.ndarray, visited: np.ndarray, key: ColourKey) -> np.ndarray:
+    """The image (uint8 RGB) of a grid of log10 `logs`, `CELL` pixels a state, greyed where not `visited`, with
+    its colour bar to the right (high at the top)."""
+    rows, columns = logs.shape
+    colours = np.where(visited[..., None], viridis(key.fractions(logs)), np.array(UNVISITED_RGB, np.uint8))
+    image = _canvas(rows, columns + KEY_GAP + 1)
+    image[:, : columns * CELL] = np.repeat(np.repeat(colours, CELL, axis=0), CELL, axis=1)
+    height = rows * CELL
+    bar = viridis(1.0 - (np.arange(height) + 0.5) / height)
+    image[:, (columns + KEY_GAP) * CELL :] = bar[:, None, :]
+    return image
+
+
+def _canvas(rows: int, columns: int) -> np.ndarray:
+    return np.full((rows * CELL, columns * CELL, 3), LABEL_BACKGROUND, dtype=np.uint8)
+
+
+def _label_points(positions: list[tuple[float, float]], labels: list[str]) -> rr.Points2D:
+    return rr.Points2D(
+        positions=positions, labels=labels, colors=[LABEL_BACKGROUND], radii=0.5, show_labels=True, draw_order=10
     )
 
 
-def log_tables(
-    stream: rr.RecordingStream, max_q: np.ndarray, visits: np.ndarray, policy: np.ndarray, weights: np.ndarray | None
-) -> None:
-    """One snapshot of the tables (`table_grids`' images) and a feature agent's weights, at the stream's time."""
+def _axis_labels(rows: int, columns: int) -> tuple[list[tuple[float, float]], list[str]]:
+    """Axis names outside the grid: the arm's ends to its left, the hand's below it."""
+    positions = [(-2.2 * CELL, 0.5 * CELL), (-2.2 * CELL, (rows - 0.5) * CELL), (0.0, (rows + 0.8) * CELL)]
+    positions.append((columns * CELL, (rows + 0.8) * CELL))
+    return positions, ["arm raised", "arm lowered", "← hand lowered", "hand raised →"]
+
+
+def log_heatmap(stream: rr.RecordingStream, entity: str, values: np.ndarray, visited: np.ndarray, unit: str) -> None:
+    """A grid of positive `values` on a log colour scale with its key (numbers in `unit`), at the stream's time."""
+    shown = values[visited] if visited.any() else values.ravel()
+    key = log_key(shown, unit, MIN_SHOWN_Q if unit else 1.0)
+    logs = np.log10(np.maximum(values, MIN_SHOWN_Q if unit else 1.0))
+    rows, columns = values.shape
+    rr.log(f"{entity}/image", rr.Image(heatmap(logs, visited, key)), recording=stream)
+    bar_x = (columns + KEY_GAP + 1) * CELL + 0.3 * CELL
+    positions, labels = _axis_labels(rows, columns)
+    positions += [(bar_x, (1 - key.fractions(tick)) * rows * CELL) for tick in key.ticks]
+    labels += key.labels
+    rr.log(f"{entity}/labels", _label_points(positions, labels), recording=stream)
+
+
+def log_greedy_actions(stream: rr.RecordingStream, entity: str, policy: np.ndarray, visited: np.ndarray) -> None:
+    """The greedy action of each state as its class colour and arrow (visited states only), with the classes'
+    legend to the right."""
+    rows, columns = policy.shape
+    palette = np.array([colour for _, _, colour in ACTION_CLASSES], dtype=np.uint8)
+    colours = np.where(visited[..., None], palette[policy], np.array(UNVISITED_RGB, np.uint8))
+    legend_rows = len(ACTION_CLASSES) + 1
+    image = _canvas(max(rows, legend_rows), columns + KEY_GAP + 1)
+    image[: rows * CELL, : columns * CELL] = np.repeat(np.repeat(colours, CELL, axis=0), CELL, axis=1)
+    swatch_x = (columns + KEY_GAP) * CELL
+    for row, colour in enumerate([*palette, np.array(UNVISITED_RGB, np.uint8)]):
+        image[row * CELL + 2 : (row + 1) * CELL - 2, swatch_x + 2 : swatch_x + CELL - 2] = colour
+    rr.log(f"{entity}/image", rr.Image(image), recording=stream)
+    row_index, column_index = np.nonzero(visited)
+    arrows = ACTION_ARROWS[policy[row_index, column_index]] * CELL
+    centres = np.stack([column_index + 0.5, row_index + 0.5], axis=1) * CELL
+    rr.log(
+        f"{entity}/arrows",
+        rr.Arrows2D(origins=centres - arrows / 2, vectors=arrows, colors=[20, 20, 20], radii=0.6, draw_order=5),
+        recording=stream,
+    )
+    positions, labels = _axis_labels(rows, columns)
+    names = [label for _, label, _ in ACTION_CLASSES] + ["never visited"]
+    positions += [(swatch_x + 1.3 * CELL, (row + 0.5) * CELL) for row in range(legend_rows)]
+    rr.log(f"{entity}/labels", _label_points(positions, labels + names), recording=stream)
+
+
+def log_tables(stream: rr.RecordingStream, grids: TableGrids, unit: str, weights: np.ndarray | None) -> None:
+    """One snapshot of the tables (`table_grids`) and a feature agent's weights, at the stream's time; Q-values'
+    key in `unit` (mm or px)."""
     if weights is not None:
         rr.log("tables/feature_weights", rr.BarChart(weights), recording=stream)
-    for entity, grid in (("tables/max_q", max_q), ("tables/visits", visits)):
-        low, high = float(grid.min()), float(grid.max())
-        tensor = rr.Tensor(
-            grid.astype(np.float32),
-            dim_names=["arm (raised at the top)", "hand"],
-            value_range=(low, max(high, low + 1e-9)),
-        )
-        rr.log(entity, tensor, recording=stream)
-    rr.log("tables/greedy_action", rr.SegmentationImage(policy.astype(np.uint8)), recording=stream)
-    rows, columns = np.indices(policy.shape)
-    rr.log(
-        "tables/greedy_action/arrows",
-        rr.Arrows2D(
-            origins=np.stack([columns.ravel() + 0.5, rows.ravel() + 0.5], axis=1) - ACTION_ARROWS[policy.ravel()] / 2,
-            vectors=ACTION_ARROWS[policy.ravel()],
-            colors=[20, 20, 20],
-        ),
-        recording=stream,
-    )
+    log_heatmap(stream, "tables/max_q", grids.max_q, grids.visited, unit)
+    log_heatmap(stream, "tables/visits", grids.visits.astype(np.float64), grids.visited, "")
+    log_greedy_actions(stream, "tables/greedy_action", grids.policy, grids.visited)

@@ -83,7 +83,8 @@ class RecordingObserver(RunObserver):
             blueprint,
             distance_scale=scale,
             live=live,
-            floor_marks=scene.floor_marks(),
+            floor_marks=scene.floor_marks,
+            distance_unit=shown_unit,
         )
         return cls(recording, run)
 
