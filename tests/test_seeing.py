@@ -104,7 +104,7 @@ def test_heatmaps_grey_unvisited_states_and_carry_a_colour_key_in_mm() -> None:
     values = np.array([[0.001, 10.0, 1000.0], [5.0, 50.0, 7.0]])
     visited = np.array([[True, True, True], [False, True, True]])
     key = log_key(values[visited], "mm", MIN_SHOWN_Q)
-    assert key.labels == ["≤ 0.01 mm", "0.1 mm", "1 mm", "10 mm", "100 mm", "1e+03 mm"]
+    assert key.labels == ["≤ 0.01 mm", "0.1 mm", "1 mm", "10 mm", "100 mm", "1000 mm"]
     image = heatmap(np.log10(np.maximum(values, MIN_SHOWN_Q)), visited, key)
     cell = CELL
     assert tuple(image[cell + 1, 1]) == UNVISITED_RGB  # (arm 0, hand 0): never visited
@@ -112,7 +112,7 @@ def test_heatmaps_grey_unvisited_states_and_carry_a_colour_key_in_mm() -> None:
     bar = image[:, -2]  # the colour bar: high at the top, low at the bottom
     assert tuple(bar[0]) != tuple(bar[-1]) and np.abs(bar[0].astype(int) - viridis(np.array(1.0))).max() < 20
     counts = log_key(np.array([1.0, 9.0, 250.0]), "", 1.0)
-    assert counts.labels == ["1", "10", "100"]
+    assert counts.labels == ["1", "10", "100", "250"]
 
 
 # --- run folders that repeat ---

@@ -34,6 +34,7 @@ _FACE = {
     "CONTACT_MARGIN": "recording",
     "DISTANCE_SERIES": "recording",
     "LIVE_PERIOD": "recording",
+    "LIVE_SERIES_PERIOD": "recording",
     "PATH_POINTS": "recording",
     "PATH_ROWS_PER_SECOND": "recording",
     "POSES_IN_FULL": "recording",

@@ -11,9 +11,9 @@ import rerun.blueprint as rrb
 
 # The 3-D view's background, the sky of the video frames (crawler.envs.scene).
 BACKGROUND_RGB = [170, 196, 228]
-VISITS_TITLE = "visits per state (arm ↑ × hand →, grey: never visited)"
-MAX_Q_TITLE = "max Q over legal actions, {unit} (arm ↑ × hand →, grey: never visited)"
-GREEDY_TITLE = "greedy action (arm ↑ × hand →)"
+VISITS_TITLE = "visits per state (grey: none)"
+MAX_Q_TITLE = "max Q over legal actions, {unit} (grey: never visited)"
+GREEDY_TITLE = "greedy action"
 # The whole timeline: the viewer's default, past 2,000 decisions, is the cursor's time +- 1,000.
 WHOLE_TIMELINE = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
 

@@ -45,6 +45,7 @@ CONTACT_MARGIN = 0.003
 # takes most of a second: every pose and every evaluation as their own batches kept it a minute behind. The file
 # keeps everything.
 LIVE_PERIOD = 0.5
+LIVE_SERIES_PERIOD = 2.0  # the series since the last update go with every fourth: a batch per series each time
 # Floor marks go in as spans of this many metres, the next one once the torso is within MARKS_AHEAD of the end.
 MARK_SPAN, MARKS_AHEAD = 20, 10.0
 FloorMarks = Callable[..., np.ndarray]  # (first_metre, last_metre) -> strokes (n, 2, 3); no arguments: a first span
@@ -71,8 +72,8 @@ class Recording:
         distance_scale: factor from the robot's distances (m or px) to the recorded ones (mm or px): rewards,
             speeds, distance travelled and Q-values.
         live: also stream to a viewer while writing (`LiveView`), on a stream of its own with the same
-            recording id: an update every LIVE_PERIOD (the latest pose, the series since the last update) and
-            the latest tables at each `flush_tables`; the file gets everything.
+            recording id: the latest pose every LIVE_PERIOD, the series since the last update every
+            LIVE_SERIES_PERIOD and the latest tables at each `flush_tables`; the file gets everything.
         floor_marks: strokes drawn on the floor (n, 2, 3: their ends), the distance marks and their numbers; or
             a function of a span of metres giving them (`FloorMarks`), called for more as the torso advances.
         distance_unit: the recorded distances' unit ("mm" or "px"), for the tables' colour key.
@@ -110,7 +111,7 @@ class Recording:
         self._blueprint = self._make_blueprint
         self._regret_top = 0.0  # the largest cumulative regret logged, and the top of its axis in the blueprint
         self._regret_axis = 0.0
-        self._live_at = -np.inf  # time.monotonic() of the live view's last update
+        self._live_at = self._live_series_at = -np.inf  # time.monotonic() of the live view's last updates
         self._live_pose: tuple[np.ndarray, ...] | None = None  # what the next update sends
         self._live_strip: list[np.ndarray] = []
         self._live_series: dict[str, tuple[list[np.ndarray], list[np.ndarray]]] = {}
@@ -208,8 +209,9 @@ class Recording:
             self._update_live()
 
     def _update_live(self, force: bool = False) -> None:
-        """Send the live view what it is owed, if LIVE_PERIOD has passed since its last update (or `force`): the
-        latest pose and, in one batch each, the series' values since the last update."""
+        """Send the live view what it is owed (all of it if `force`): the latest pose if LIVE_PERIOD has passed
+        since the last, and, in one batch each, the series' values since the last update if LIVE_SERIES_PERIOD
+        has."""
         now = time.monotonic()
         if self._live is None or (not force and now - self._live_at < LIVE_PERIOD):
             return
@@ -217,6 +219,9 @@ class Recording:
         if self._live_pose is not None:
             self._send_pose_rows(self._live, *self._live_pose, self._live_strip)
             self._live_pose = None
+        if not force and now - self._live_series_at < LIVE_SERIES_PERIOD:
+            return
+        self._live_series_at = now
         for entity, (times, values) in self._live_series.items():
             rr.send_columns(
                 entity,

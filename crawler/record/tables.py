@@ -24,7 +24,7 @@ ACTION_CLASSES = (
 ACTION_ARROWS = np.array([(0.0, -0.35), (0.0, 0.35), (0.35, 0.0), (-0.35, 0.0)])  # in cells, image y down
 MIN_SHOWN_Q = 1e-2  # the log colour scale's floor (mm or px): Q-values at or below it share its colour
 UNVISITED_RGB = (128, 128, 128)  # never-visited states: no colour of the scale
-CELL = 12  # pixels per state in the images (the colour bar gets one colour per pixel of its height)
+CELL = 6  # pixels per state in the images (the colour bar gets one colour per pixel of its height)
 KEY_GAP = 1  # cells between a grid and its key
 # viridis at 0, 1/8, ..., 1 (matplotlib's values, rounded): the ramp is interpolated between them.
 VIRIDIS = np.array(
@@ -101,19 +101,27 @@ class ColourKey:
         return (logs - self.low) / (self.high - self.low)
 
 
+def number(value: float) -> str:
+    """`value` with three significant figures at most and no exponent: 0.012, 4.5, 846, 1020, 250000."""
+    if value >= 100:
+        return f"{value:.0f}" if value < 1e4 else f"{float(f'{value:.3g}'):.0f}"
+    return f"{float(f'{value:.3g}'):g}" if value >= 1e-4 else f"{value:.1e}"
+
+
 def log_key(values: np.ndarray, unit: str, floor: float) -> ColourKey:
     """The log colour key of positive `values` (at least `floor`): from the smallest to the largest, ticked at
-    whole powers of ten (and at both ends when fewer than two fall between)."""
+    both ends and at the whole powers of ten between that are not crowding them."""
     logs = np.log10(np.maximum(values, floor)) if values.size else np.zeros(1)
     low, high = float(logs.min()), float(logs.max())
     if high - low < 1e-6:
         low, high = low - 0.5, high + 0.5
-    ticks = np.arange(np.ceil(low - 1e-9), np.floor(high + 1e-9) + 1)
-    if len(ticks) < 2:
-        ticks = np.unique(np.concatenate([[low, high], ticks]))
+    span = high - low
+    decades = np.arange(np.ceil(low), np.floor(high) + 1)
+    inner = decades[(decades - low > 0.12 * span) & (high - decades > 0.12 * span)]
+    ticks = np.concatenate([[low], inner, [high]])
     space = " " if unit else ""
-    labels = [f"{10**tick:.3g}{space}{unit}" for tick in ticks]
-    if (values < floor).any() and ticks[0] <= low + 1e-9:  # values below the floor share its colour
+    labels = [f"{number(10**tick)}{space}{unit}" for tick in ticks]
+    if (values < floor).any():  # values below the floor share its colour
         labels[0] = f"≤ {labels[0]}"
     return ColourKey(low, high, ticks, labels)
 
@@ -126,7 +134,7 @@ def heatmap(logs: np.ndarray, visited: np.ndarray, key: ColourKey) -> np.ndarray
     image = _canvas(rows, columns + KEY_GAP + 1)
     image[:, : columns * CELL] = np.repeat(np.repeat(colours, CELL, axis=0), CELL, axis=1)
     height = rows * CELL
-    bar = viridis(1.0 - (np.arange(height) + 0.5) / height)
+    bar = viridis(1.0 - np.arange(height) / max(height - 1, 1))  # its ends: the highest and the lowest value
     image[:, (columns + KEY_GAP) * CELL :] = bar[:, None, :]
     return image
 
@@ -142,9 +150,11 @@ def _label_points(positions: list[tuple[float, float]], labels: list[str]) -> rr
 
 
 def _axis_labels(rows: int, columns: int) -> tuple[list[tuple[float, float]], list[str]]:
-    """Axis names outside the grid: the arm's ends to its left, the hand's below it."""
-    positions = [(-2.2 * CELL, 0.5 * CELL), (-2.2 * CELL, (rows - 0.5) * CELL), (0.0, (rows + 0.8) * CELL)]
-    positions.append((columns * CELL, (rows + 0.8) * CELL))
+    """Axis names outside the grid (the viewer centres a label on its point): the arm's ends to its left, the
+    hand's below it."""
+    below = (rows + 1.0) * CELL
+    positions = [(-3.0 * CELL, 0.3 * CELL), (-3.0 * CELL, (rows - 0.7) * CELL), (1.5 * CELL, below)]
+    positions.append(((columns - 1.5) * CELL, below))
     return positions, ["arm raised", "arm lowered", "← hand lowered", "hand raised →"]
 
 
@@ -155,7 +165,7 @@ def log_heatmap(stream: rr.RecordingStream, entity: str, values: np.ndarray, vis
     logs = np.log10(np.maximum(values, MIN_SHOWN_Q if unit else 1.0))
     rows, columns = values.shape
     rr.log(f"{entity}/image", rr.Image(heatmap(logs, visited, key)), recording=stream)
-    bar_x = (columns + KEY_GAP + 1) * CELL + 0.3 * CELL
+    bar_x = (columns + KEY_GAP + 1) * CELL + 3.2 * CELL
     positions, labels = _axis_labels(rows, columns)
     positions += [(bar_x, (1 - key.fractions(tick)) * rows * CELL) for tick in key.ticks]
     labels += key.labels
@@ -168,24 +178,28 @@ def log_greedy_actions(stream: rr.RecordingStream, entity: str, policy: np.ndarr
     rows, columns = policy.shape
     palette = np.array([colour for _, _, colour in ACTION_CLASSES], dtype=np.uint8)
     colours = np.where(visited[..., None], palette[policy], np.array(UNVISITED_RGB, np.uint8))
-    legend_rows = len(ACTION_CLASSES) + 1
-    image = _canvas(max(rows, legend_rows), columns + KEY_GAP + 1)
+    legend = [*palette, np.array(UNVISITED_RGB, np.uint8)]
+    spacing = max(2, rows // len(legend))  # cells between legend entries: a label is taller than a cell
+    image = _canvas(max(rows, spacing * len(legend)), columns + KEY_GAP + 1)
     image[: rows * CELL, : columns * CELL] = np.repeat(np.repeat(colours, CELL, axis=0), CELL, axis=1)
     swatch_x = (columns + KEY_GAP) * CELL
-    for row, colour in enumerate([*palette, np.array(UNVISITED_RGB, np.uint8)]):
-        image[row * CELL + 2 : (row + 1) * CELL - 2, swatch_x + 2 : swatch_x + CELL - 2] = colour
+    for entry, colour in enumerate(legend):
+        top = entry * spacing * CELL
+        image[top : top + CELL, swatch_x : swatch_x + CELL] = colour
     rr.log(f"{entity}/image", rr.Image(image), recording=stream)
     row_index, column_index = np.nonzero(visited)
     arrows = ACTION_ARROWS[policy[row_index, column_index]] * CELL
     centres = np.stack([column_index + 0.5, row_index + 0.5], axis=1) * CELL
     rr.log(
         f"{entity}/arrows",
-        rr.Arrows2D(origins=centres - arrows / 2, vectors=arrows, colors=[20, 20, 20], radii=0.6, draw_order=5),
+        rr.Arrows2D(
+            origins=centres - arrows / 2, vectors=arrows, colors=[20, 20, 20], radii=0.075 * CELL, draw_order=5
+        ),
         recording=stream,
     )
     positions, labels = _axis_labels(rows, columns)
     names = [label for _, label, _ in ACTION_CLASSES] + ["never visited"]
-    positions += [(swatch_x + 1.3 * CELL, (row + 0.5) * CELL) for row in range(legend_rows)]
+    positions += [(swatch_x + 4.5 * CELL, (entry * spacing + 0.5) * CELL) for entry in range(len(legend))]
     rr.log(f"{entity}/labels", _label_points(positions, labels + names), recording=stream)
 
 

@@ -1,0 +1,41 @@
+"""Redraw the live view's pictures: `docs/live_view.png`, `crawler train --web` in rerun's web viewer mid-run,
+and `docs/heatmaps.png`, its tables with their keys at the end, as the browser test watches it (headless
+Chromium, tests/test_browser.py).
+
+    .venv/bin/python docs/live_pictures.py            # trains 4,000 decisions in logs/live-pictures-<time>/
+
+Needs Debian's chromium (`apt-get install -y chromium`) and the dev extra (playwright).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from test_browser import TABLES_REGION, _png, latency_summary, watch_live_training  # noqa: E402
+
+MID_RUN = 3500  # the decision of the live view's picture
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scratch", default=f"logs/live-pictures-{time.strftime('%Y%m%d-%H%M%S')}")
+    args = parser.parse_args()
+    scratch = Path(args.scratch)
+    scratch.mkdir(parents=True, exist_ok=True)
+    watch = watch_live_training(scratch, 4000, [MID_RUN])
+    shutil.copyfile(watch.shots[MID_RUN], ROOT / "docs" / "live_view.png")
+    import matplotlib.image
+
+    matplotlib.image.imsave(ROOT / "docs" / "heatmaps.png", _png(watch.end)[TABLES_REGION])
+    print(f"wrote docs/live_view.png (decision {MID_RUN}) and docs/heatmaps.png; {latency_summary(watch.latencies)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
