@@ -17,9 +17,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-from test_browser import TABLES_REGION, _png, latency_summary, watch_live_training  # noqa: E402
+from test_browser import _png, latency_summary, watch_live_training  # noqa: E402
 
-MID_RUN = 3500  # the decision of the live view's picture
+MID_RUN = 3500  # the decision of the live view's picture (the first the viewer shows from it on)
+HEATMAP_ROWS = slice(478, 740)  # the tables' row of the page (1280 x 800), with the views' titles
 
 
 def main() -> int:
@@ -32,8 +33,9 @@ def main() -> int:
     shutil.copyfile(watch.shots[MID_RUN], ROOT / "docs" / "live_view.png")
     import matplotlib.image
 
-    matplotlib.image.imsave(ROOT / "docs" / "heatmaps.png", _png(watch.end)[TABLES_REGION])
-    print(f"wrote docs/live_view.png (decision {MID_RUN}) and docs/heatmaps.png; {latency_summary(watch.latencies)}")
+    matplotlib.image.imsave(ROOT / "docs" / "heatmaps.png", _png(watch.end)[HEATMAP_ROWS])
+    print(f"wrote docs/live_view.png (decision {MID_RUN}) and docs/heatmaps.png")
+    print(latency_summary(watch.latencies, watch.running))
     return 0
 
 

@@ -56,6 +56,12 @@ FIGURES = (
         "not timed: a default crawler train, a replay, then 60 s for the web viewer to load in Chromium",
     ),
     Figure(
+        "live",
+        ("live_view.png", "heatmaps.png"),
+        ("python docs/live_pictures.py --scratch {scratch}/live",),
+        "52 s on a loaded machine (2026-12-18): crawler train --web for 4,000 decisions, watched in Chromium",
+    ),
+    Figure(
         "overfitting", ("overfitting.png",), ("python docs/overfitting.py",), "13 s (2026-12-18, --only overfitting)"
     ),
     Figure(

@@ -46,11 +46,13 @@ TORSO_PIXELS = 400  # a torso seen from 0.8 m covers tens of thousands; the sky,
 LOAD_SECONDS = 150  # software rendering of the viewer is slow: the robot showed after 10-15 s here (2026-12-16)
 LIVE_VIEW_REGION = (slice(40, 540), slice(0, 620))  # the training blueprint's 3-D view, top left
 TABLES_REGION = slice(560, 770)  # the rows of the training blueprint's tables
-LIVE_DECISIONS = 8000  # crawls ~70 m, past the 50 m the floor's marks once stopped at
+# Long enough (~70 s of training here) for the viewer to start (~20-30 s of software rendering) and work off
+# what it missed while training still runs; it crawls ~270 m, past the 50 m the floor's marks once stopped at.
+LIVE_DECISIONS = 30_000
 MID_RUN = (1500, 3500)  # decisions the viewer shows when the live view is screenshotted (the robot metres on)
-# Seconds (median) the viewer shows a decision after training logged it, once it shows the run, and seconds it
-# takes to show anything: software rendering on a loaded 2-core machine (measured in docs/watching.md).
-LIVE_LATENCY_LIMIT, VIEWER_START_LIMIT = 60.0, 150.0
+# Seconds the viewer shows a decision after training logged it, at best while training runs (1.2 s measured on
+# 2026-12-18, load average 8 on 2 cores), and seconds it takes to show anything.
+LIVE_LATENCY_LIMIT, VIEWER_START_LIMIT = 5.0, 150.0
 # What the viewer reports, read from the page: `window._handle.viewer_state()` is a GetViewerStateResponse
 # (rerun's viewer.proto): recordings (3) -> timelines (2) -> timeline name (1, 1) and range (3, end 2); the time
 # cursor (3) -> timeline (1, 1) and time (3, 1).
@@ -224,12 +226,14 @@ def near(image: np.ndarray, colour: tuple[int, int, int], within: int = 12) -> i
 class LiveWatch:
     """What a browser saw of `crawler train --web`: screenshots at decisions (`shots`, decision -> file), the
     last one `end` once the viewer showed the last decision, seconds from opening the page to the first decision
-    shown (`start`), and then, once a second, how long ago training logged the decision shown (`latencies`)."""
+    shown (`start`), and then, once a second, how long ago training logged the decision shown (`latencies`),
+    those while training still ran in `running`."""
 
     shots: dict[int, Path]
     end: Path
     start: float
     latencies: list[float]
+    running: list[float]
 
 
 def watch_live_training(folder: Path, decisions: int, shots_at: Sequence[int], extra: Sequence[str] = ()) -> LiveWatch:
@@ -258,6 +262,7 @@ def watch_live_training(folder: Path, decisions: int, shots_at: Sequence[int], e
 
     shots: dict[int, Path] = {}
     latencies: list[float] = []
+    running: list[float] = []
     try:
         wait_for(lambda: any("web viewer" in line for _, line in printed), 120, "the viewer's address", process)
         url = next(line for _, line in printed if "web viewer" in line).split("(live):")[1].split()[0]
@@ -278,6 +283,8 @@ def watch_live_training(folder: Path, decisions: int, shots_at: Sequence[int], e
                     first_shown = time.monotonic()
                 elif sent is not None:
                     latencies.append(time.monotonic() - sent)
+                    if logged_at(decisions) is None:
+                        running.append(latencies[-1])
                 due = [at for at in shots_at if at not in shots and shown is not None and shown >= at]
                 if due:
                     shots[due[0]] = folder / f"live-{shown}.png"
@@ -295,7 +302,7 @@ def watch_live_training(folder: Path, decisions: int, shots_at: Sequence[int], e
             process.kill()
             raise
     assert first_shown is not None and latencies, "the viewer showed no decision while watched"
-    return LiveWatch(shots, folder / "live-end.png", first_shown - opened, latencies)
+    return LiveWatch(shots, folder / "live-end.png", first_shown - opened, latencies, running)
 
 
 @pytest.mark.slow  # 1.5 min of software rendering on a loaded machine (2026-12-18)
@@ -306,7 +313,7 @@ def test_the_live_view_keeps_the_robot_in_sight_and_the_tables_carry_their_keys(
     # The robot in the 3-D view mid-run, metres from where it started: the camera followed it.
     for shot in [*watch.shots.values(), watch.end]:
         assert torso_pixels(_png(shot)[LIVE_VIEW_REGION]) >= TORSO_PIXELS, f"no torso in {shot}"
-    # ~70 m on, the floor is still under the robot: the 3-D view's bottom rows are floor, not sky.
+    # ~270 m on, the floor is still under the robot: the 3-D view's bottom rows are floor, not sky.
     floor_rows = _png(watch.end)[LIVE_VIEW_REGION][-60:]
     assert near(floor_rows, (170, 196, 228), 20) < 0.05 * floor_rows[..., 0].size
     tables = _png(watch.end)[TABLES_REGION]
@@ -314,15 +321,18 @@ def test_the_live_view_keeps_the_robot_in_sight_and_the_tables_carry_their_keys(
     assert near(tables, (253, 231, 37), 30) >= 20 and near(tables, (68, 1, 84), 30) >= 20
     for colour in ((230, 159, 0), (86, 180, 233), (0, 158, 115), (204, 121, 167)):
         assert near(tables, colour) >= 20, colour
-    print(f"viewer start {watch.start:.1f} s; {latency_summary(watch.latencies)}; screenshots in {tmp_path}")
+    print(f"viewer start {watch.start:.1f} s; {latency_summary(watch.latencies, watch.running)}; shots in {tmp_path}")
     assert watch.start < VIEWER_START_LIMIT
-    assert statistics.median(watch.latencies) < LIVE_LATENCY_LIMIT
+    assert watch.running and min(watch.running) < LIVE_LATENCY_LIMIT, latency_summary(watch.latencies, watch.running)
 
 
-def latency_summary(latencies: Sequence[float]) -> str:
+def latency_summary(latencies: Sequence[float], running: Sequence[float]) -> str:
+    """The lags a `LiveWatch` measured, all and the last five while training ran."""
+    last = running[-5:] or [float("nan")]
     return (
         f"live latency over {len(latencies)} samples: median {statistics.median(latencies):.1f} s, "
-        f"min {min(latencies):.1f} s, max {max(latencies):.1f} s"
+        f"max {max(latencies):.1f} s; the last {len(running[-5:])} while training ran: "
+        f"median {statistics.median(last):.1f} s, min {min(last):.1f} s"
     )
 
 
