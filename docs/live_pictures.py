@@ -2,7 +2,7 @@
 and `docs/heatmaps.png`, its tables with their keys at the end, as the browser test watches it (headless
 Chromium, tests/test_browser.py).
 
-    .venv/bin/python docs/live_pictures.py            # trains 4,000 decisions in logs/live-pictures-<time>/
+    .venv/bin/python docs/live_pictures.py            # trains 30,000 decisions in logs/live-pictures-<time>/
 
 Needs Debian's chromium (`apt-get install -y chromium`) and the dev extra (playwright).
 """
@@ -19,7 +19,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 from test_browser import _png, latency_summary, watch_live_training  # noqa: E402
 
-MID_RUN = 3500  # the decision of the live view's picture (the first the viewer shows from it on)
+MID_RUN = 20_000  # the decision of the live view's picture (the first the viewer shows from it on): mid-run, caught up
+DECISIONS = 30_000  # long enough for the viewer to start and catch up (docs/watching.md)
 HEATMAP_ROWS = slice(478, 740)  # the tables' row of the page (1280 x 800), with the views' titles
 
 
@@ -29,7 +30,7 @@ def main() -> int:
     args = parser.parse_args()
     scratch = Path(args.scratch)
     scratch.mkdir(parents=True, exist_ok=True)
-    watch = watch_live_training(scratch, 4000, [MID_RUN])
+    watch = watch_live_training(scratch, DECISIONS, [MID_RUN], ["--no-regret"])
     shutil.copyfile(watch.shots[MID_RUN], ROOT / "docs" / "live_view.png")
     import matplotlib.image
 

@@ -59,7 +59,7 @@ FIGURES = (
         "live",
         ("live_view.png", "heatmaps.png"),
         ("python docs/live_pictures.py --scratch {scratch}/live",),
-        "52 s on a loaded machine (2026-12-18): crawler train --web for 4,000 decisions, watched in Chromium",
+        "97 s (2026-12-18): crawler train --web for 30,000 decisions, watched in Chromium",
     ),
     Figure(
         "overfitting", ("overfitting.png",), ("python docs/overfitting.py",), "13 s (2026-12-18, --only overfitting)"
