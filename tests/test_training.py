@@ -115,9 +115,10 @@ def test_recording_holds_the_expected_entities_and_rows(tmp_path: Path) -> None:
     assert rows["/bodies/torso"] >= 300 and rows["/bodies/hand"] >= 300  # + the initial pose
     assert rows["/metrics/greedy_speed"] == evaluations
     assert rows["/metrics/exploration"] == evaluations
-    # Tables at every 5th evaluation (decision 250) and at the end (300); the greedy action's classes once.
-    assert rows["/tables/max_q"] == 2 and rows["/tables/visits"] == 2
-    assert rows["/tables/greedy_action"] == 2 + 1 and rows["/tables/greedy_action/arrows"] == 2
+    # Tables at every 5th evaluation (decision 250) and at the end (300): each an image and its key's labels.
+    for table in ("max_q", "visits", "greedy_action"):
+        assert rows[f"/tables/{table}/image"] == rows[f"/tables/{table}/labels"] == 2
+    assert rows["/tables/greedy_action/arrows"] == 2
     # The scene: marks once, the torso's path at every evaluation's batch, the hand tip at every pose.
     assert rows["/scene/distance_marks"] == 1
     assert rows["/scene/torso_path"] >= evaluations

@@ -208,6 +208,16 @@ class Recording:
             self._live_strip = strips[-1:]
             self._update_live()
 
+    def _queue_live_pose(self, time_: int, qpos: np.ndarray) -> None:
+        """The pose at `time_` for the live view alone (the file keeps no pose there), after the path so far."""
+        positions, quaternions, tips = self._body_poses(qpos[None])
+        self._extend_marks(float(positions[0, self._torso, 0]))
+        times = np.array([time_])
+        self._live_pose = (times, positions, quaternions, tips, times)
+        path = np.asarray(self._path).reshape(-1, 3)
+        self._live_strip = [np.vstack([path[thinned(len(path), PATH_POINTS - 1)], positions[0, self._torso]])]
+        self._update_live()
+
     def _update_live(self, force: bool = False) -> None:
         """Send the live view what it is owed (all of it if `force`): the latest pose if LIVE_PERIOD has passed
         since the last, and, in one batch each, the series' values since the last update if LIVE_SERIES_PERIOD
@@ -301,6 +311,8 @@ class Recording:
         kept = recorded_poses(decisions)
         if kept.any():
             self.send_poses(decisions[kept], qpos[kept])
+        if self._live is not None and not kept[-1]:  # between the file's pose windows the live view moves on
+            self._queue_live_pose(int(decisions[-1]), qpos[-1])
 
     def log_evaluations(self, decisions: Sequence[int], series: dict[str, Sequence[float]]) -> None:
         """Evaluation-point series (greedy speed, exploration, cumulative reward and regret), in one batch;
