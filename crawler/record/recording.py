@@ -40,12 +40,11 @@ PATH_POINTS = 400  # most points of a torso path row: its rows grow with the run
 PATH_ROWS_PER_SECOND = 25  # a replay's torso path gets a row per 1/25 s, not per physics step
 # The hand tip counts as touching the floor within 3 mm of it (the tip's capsule end resting on the plane).
 CONTACT_MARGIN = 0.003
-# A live viewer gets an update this often (s): the latest pose, and the rewards and evaluations since the last
-# one, in one batch per entity. The web viewer takes in a few batches per frame, and a software-rendered frame
-# takes most of a second: every pose and every evaluation as their own batches kept it a minute behind. The file
+# A live viewer gets the latest pose this often (s), and the series since their last update every
+# LIVE_SERIES_PERIOD, one batch per entity: the web viewer takes data in between its frames, which software
+# rendering makes slow, and every pose and evaluation as a batch of its own kept it a minute behind. The file
 # keeps everything.
-LIVE_PERIOD = 0.5
-LIVE_SERIES_PERIOD = 2.0  # the series since the last update go with every fourth: a batch per series each time
+LIVE_PERIOD, LIVE_SERIES_PERIOD = 0.5, 2.0
 # Floor marks go in as spans of this many metres, the next one once the torso is within MARKS_AHEAD of the end.
 MARK_SPAN, MARKS_AHEAD = 20, 10.0
 FloorMarks = Callable[..., np.ndarray]  # (first_metre, last_metre) -> strokes (n, 2, 3); no arguments: a first span
