@@ -1,6 +1,7 @@
 """crawler: a physics-based (MuJoCo) crawler-robot learning testbed.
 
-Importing the package registers the Gymnasium environment `Crawler-v0`. Layers, each a sub-package:
+Importing the package registers the Gymnasium environments `Crawler-v0`, `CrawlerClassic-v0` and
+`CrawlerContinuous-v0`. Layers, each a sub-package:
 `envs` (robots), `oracle` (the optimal gait), `runs` (the training loop, run folders), `studies` (many runs),
 `cli` (the `crawler` command); `record` is the one package that talks to rerun, `learners` (beside this
 package) the agents. The names below are the Python API; the training ones load on first use.
@@ -37,3 +38,7 @@ if "Crawler-v0" not in registry:
     register(id="Crawler-v0", entry_point="crawler.envs.crawler_env:CrawlerEnv", max_episode_steps=1000)
 if "CrawlerClassic-v0" not in registry:
     register(id="CrawlerClassic-v0", entry_point="crawler.envs.classic:ClassicCrawlerEnv", max_episode_steps=1000)
+if "CrawlerContinuous-v0" not in registry:
+    register(
+        id="CrawlerContinuous-v0", entry_point="crawler.envs.continuous:CrawlerContinuousEnv", max_episode_steps=1000
+    )

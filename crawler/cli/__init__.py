@@ -10,12 +10,12 @@ import sys
 from collections.abc import Callable, Sequence
 
 from crawler import stopping
-from crawler.cli import bench, compare, demo, lecture, optimal, replay, sweep, train, transfer
+from crawler.cli import bench, compare, demo, gait_search, lecture, optimal, replay, sweep, train, transfer
 from crawler.cli.console import EXIT_SIGINT, EXIT_USAGE
 from crawler.cli.flags import Parser
 from crawler.errors import CrawlerError
 
-COMMANDS = (train, replay, optimal, compare, sweep, lecture, demo, bench, transfer)
+COMMANDS = (train, replay, optimal, compare, sweep, lecture, demo, bench, transfer, gait_search)
 
 
 def build_parser() -> argparse.ArgumentParser:
