@@ -51,6 +51,11 @@ def test_action_box_is_the_joint_ranges_and_targets_outside_are_clipped() -> Non
             env.step([0.0])
     finally:
         env.close()
+    narrow = CrawlerContinuousEnv(arm_range=(-30, 30), hand_range=(-150, 0))
+    np.testing.assert_allclose(np.degrees(narrow.action_space.high), [30, 0], atol=1e-4)
+    narrow.close()
+    with pytest.raises(crawler.CrawlerError, match="leaves the arm joint's range"):
+        CrawlerContinuousEnv(arm_range=(-90, 30))
 
 
 def _run(env: CrawlerContinuousEnv, gait: PeriodicGait, steps: int) -> tuple[np.ndarray, np.ndarray]:

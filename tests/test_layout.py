@@ -208,6 +208,7 @@ def test_one_yardstick_function_which_everything_calls() -> None:
         ROOT / "crawler" / "cli" / "optimal.py",
         ROOT / "crawler" / "studies" / "yardstick.py",
         ROOT / "docs" / "attractor.py",  # draws the oracle's gait beside the attractor
+        ROOT / "docs" / "bucket_cost.py",  # runs each grid's best gait for its seconds per decision
     }
     for path, text in sources.items():
         if path.parent.name == "oracle":

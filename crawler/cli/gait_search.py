@@ -17,7 +17,17 @@ from crawler.cli.console import installed_command, phase_progress
 from crawler.errors import CrawlerError
 
 # The search flags, each a GaitSearchSettings field; a resumed search takes them from its state file.
-SEARCH_FLAGS = ("seed", "restarts", "evaluations", "harmonics", "control_period", "warmup_seconds", "window_seconds")
+SEARCH_FLAGS = (
+    "seed",
+    "restarts",
+    "evaluations",
+    "harmonics",
+    "control_period",
+    "arm_range",
+    "hand_range",
+    "warmup_seconds",
+    "window_seconds",
+)
 
 
 def _number(text: str) -> float:
@@ -48,6 +58,14 @@ def add_parser(commands: Any) -> None:
     parser.add_argument(
         "--control-period", type=_number, default=None, help="simulated seconds per control step (default 0.06)"
     )
+    for joint, grid in (("arm", "-30,30"), ("hand", "-150,0")):
+        parser.add_argument(
+            f"--{joint}-range",
+            type=flags.number_pair,
+            default=None,
+            metavar="LOW,HIGH",
+            help=f"{joint} targets the gaits may use, degrees (default: the joint's range; the 9 x 13 grid's: {grid})",
+        )
     parser.add_argument(
         "--warmup-seconds", type=_number, default=None, help="unmeasured seconds before the windows (default 2)"
     )

@@ -13,7 +13,12 @@ from crawler.envs import EnvConfig
 
 def add_parser(commands: Any) -> None:
     parser = commands.add_parser("replay", help="replay a learned gait into a rerun recording", description=run.__doc__)
-    parser.add_argument("run_dir", metavar="RUN_DIR", type=flags.text, help="a run folder written by crawler train")
+    parser.add_argument(
+        "run_dir",
+        metavar="RUN_DIR",
+        type=flags.text,
+        help="a run folder written by crawler train (or crawler gait-search)",
+    )
     parser.add_argument(
         "--decisions",
         type=flags.decision_count(1),
@@ -37,6 +42,10 @@ def run(args: argparse.Namespace) -> int:
     from crawler.runs import RunFolder
     from crawler.runs.replay import replay
 
+    if (Path(args.run_dir) / "gait_search.json").is_file():  # a gait search's folder: its best gait
+        from crawler.cli.gait_search import replay as replay_gait
+
+        return replay_gait(Path(args.run_dir))
     live = viewer.live_view(args)  # ports and display checked before simulating
     folder = RunFolder.open(Path(args.run_dir), write=False)
     output = Path(args.output) if args.output else None

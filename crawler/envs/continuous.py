@@ -39,7 +39,8 @@ class CrawlerContinuousEnv(gym.Env):
 
     ## Action Space
 
-    `Box(low, high, (2,), float32)`, radians, the joints' ranges from the MJCF (the position servos' targets):
+    `Box(low, high, (2,), float32)`, radians: the position servos' targets, within the joints' ranges from the
+    MJCF (or the narrower `arm_range` and `hand_range`):
 
     | Num | Action             | Joint in the XML | Default range | Unit   |
     |-----|--------------------|------------------|---------------|--------|
@@ -93,6 +94,8 @@ class CrawlerContinuousEnv(gym.Env):
     |------------------|--------------|----------------|---------------------------------------------------------|
     | `xml_file`       | str or Path  | packaged model | MJCF model (as `Crawler-v0`'s)                          |
     | `control_period` | float        | 0.06           | simulated seconds per step (whole 4 ms physics steps) |
+    | `arm_range`      | (float, float) or None | the joint's | arm targets allowed, degrees, inside the joint's range |
+    | `hand_range`     | (float, float) or None | the joint's | hand targets allowed, degrees (the grid's: −150, 0) |
     | `friction_scale` | float        | 1.0            | multiplies all friction coefficients (> 0)              |
     | `mass_scale`     | float        | 1.0            | multiplies all masses and inertias (> 0)                |
     | `render_mode`    | str or None  | None           | `"rgb_array"` for frames from a camera following the torso |
@@ -112,6 +115,8 @@ class CrawlerContinuousEnv(gym.Env):
         self,
         xml_file: str | Path | None = None,
         control_period: float = 0.06,
+        arm_range: tuple[float, float] | None = None,
+        hand_range: tuple[float, float] | None = None,
         friction_scale: float = 1.0,
         mass_scale: float = 1.0,
         render_mode: str | None = None,
@@ -136,7 +141,9 @@ class CrawlerContinuousEnv(gym.Env):
         self.control_period = float(control_period)
         self.step_seconds = self.steps_per_control * dt  # what a step simulates (whole physics steps)
         self.friction_scale, self.mass_scale = float(friction_scale), float(mass_scale)
-        ranges = np.array([self.physics.joint_range("arm"), self.physics.joint_range("hand")], dtype=np.float32)
+        self.arm_range = self._target_range("arm", arm_range)
+        self.hand_range = self._target_range("hand", hand_range)
+        ranges = np.radians(np.array([self.arm_range, self.hand_range])).astype(np.float32)
         self.action_space = spaces.Box(ranges[:, 0], ranges[:, 1], dtype=np.float32)
         # The float32 box's own bounds, so a clipped target is always inside the box a policy sees.
         self._low, self._high = self.action_space.low.astype(np.float64), self.action_space.high.astype(np.float64)
@@ -155,6 +162,24 @@ class CrawlerContinuousEnv(gym.Env):
         self._reset_done = False
         # Called with the MjData after every physics step of step() when set (replays record at physics rate).
         self.frame_callback: Callable[[Any], None] | None = None
+
+    def _target_range(self, joint: str, degrees: tuple[float, float] | None) -> tuple[float, float]:
+        """The targets a joint may be given, in degrees: its MJCF range, or a range inside it."""
+        joint_lo, joint_hi = (float(v) for v in np.degrees(self.physics.joint_range(joint)))
+        if degrees is None:
+            return joint_lo, joint_hi
+        try:
+            lo, hi = (float(v) for v in degrees)
+        except (TypeError, ValueError):
+            raise CrawlerError(f"{joint}_range must be two numbers (degrees), got {degrees!r}") from None
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
+            raise CrawlerError(f"{joint}_range must be (low, high) degrees with low < high, got {degrees!r}")
+        if lo < joint_lo - 1e-9 or hi > joint_hi + 1e-9:
+            raise CrawlerError(
+                f"{joint}_range {degrees!r} leaves the {joint} joint's range [{joint_lo:.1f}, {joint_hi:.1f}] "
+                f"degrees in {self.physics.xml_file}"
+            )
+        return lo, hi
 
     # --- Gymnasium API ---
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 
 from crawler.envs import scene
-from crawler.envs.continuous import CrawlerContinuousEnv
 from crawler.envs.periodic_gait import PeriodicGait, measure_periodic_gait
 from crawler.errors import CrawlerError
 from crawler.limits import check_allocation
@@ -49,7 +48,7 @@ def replay_best_gait(folder: Path, windows: int = 5, output: Path | None = None)
         raise CrawlerError(f"cannot write {output}: its folder {output.parent} does not exist")
     seconds = settings.warmup_seconds + windows * settings.window_seconds + 2 * settings.window_seconds
     check_allocation(f"a replay of {seconds:,.0f} simulated seconds", int(seconds * REPLAY_BYTES_PER_SECOND))
-    env = CrawlerContinuousEnv(control_period=settings.control_period)
+    env = settings.make_env()
     times: list[float] = []
     poses: list[np.ndarray] = []
     torso_x: list[float] = []

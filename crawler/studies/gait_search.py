@@ -45,6 +45,9 @@ class GaitSearchSettings:
         evaluations: most gaits one restart executes (whole CMA-ES generations).
         harmonics: Fourier terms per joint (1: a sine per joint; 2 lets a stroke be slower than its return).
         control_period: simulated seconds per control step of `CrawlerContinuous-v0`.
+        arm_range: arm targets the gaits may use, degrees (None: the joint's range); `Crawler-v0`'s grid spans
+            (-30, 30).
+        hand_range: hand targets the gaits may use, degrees (None: the joint's range); the grid's: (-150, 0).
         warmup_seconds: whole periods covering this long are run from the settled start before measuring.
         window_seconds: one measured window (whole periods covering at least this long); a gait is scored
             over `SCREEN_WINDOWS` of them, and certified over `CERTIFICATE_WINDOWS`.
@@ -56,6 +59,8 @@ class GaitSearchSettings:
     evaluations: int = 400
     harmonics: int = 2
     control_period: float = 0.06
+    arm_range: tuple[float, float] | None = None
+    hand_range: tuple[float, float] | None = None
     warmup_seconds: float = 2.0
     window_seconds: float = 2.0
     sigma: float = 0.25
@@ -80,7 +85,21 @@ class GaitSearchSettings:
             value = getattr(self, name)
             if type(value) not in (int, float) or not math.isfinite(value) or not low <= value <= high:
                 raise CrawlerError(f"{name} must be a number in [{low}, {high}], got {value!r}")
+        for name in ("arm_range", "hand_range"):
+            value = getattr(self, name)
+            if value is not None and not (
+                isinstance(value, (list, tuple))
+                and len(value) == 2
+                and all(type(v) in (int, float) and math.isfinite(v) for v in value)
+            ):
+                raise CrawlerError(f"{name} must be two numbers LOW,HIGH (degrees), got {value!r}")
         return self
+
+    def make_env(self) -> CrawlerContinuousEnv:
+        """The robot these settings search on."""
+        return CrawlerContinuousEnv(
+            control_period=self.control_period, arm_range=self.arm_range, hand_range=self.hand_range
+        )
 
 
 class GaitCoding:
@@ -137,9 +156,11 @@ def search_gaits(
     else:
         if path.exists():
             raise CrawlerError(f"{folder} already holds a gait search; resume it with --resume {folder}")
-        state = {"format": STATE_FORMAT, "settings": dataclasses.asdict(settings.check()), "restarts": []}
+        # Through JSON, so a search's state in memory equals the one a resume reads back (lists, not tuples).
+        as_json = json.loads(json.dumps(dataclasses.asdict(settings.check())))
+        state = {"format": STATE_FORMAT, "settings": as_json, "restarts": []}
         write_text_atomically(path, json.dumps(state, indent=1) + "\n")
-    env = CrawlerContinuousEnv(control_period=settings.control_period)
+    env = settings.make_env()
     try:
         coding = GaitCoding(env, settings.harmonics)
         total = settings.restarts * settings.evaluations
