@@ -88,6 +88,17 @@ FIGURES = (
         "4.0 min on a loaded machine (2026-12-18: the oracle's walk of 19,392 decisions, then 4 learning runs)",
     ),
     Figure(
+        "peers",
+        ("peers.png",),
+        (
+            "crawler gait-search --seed 0 --output {scratch}/gait-search",
+            "python docs/peers.py --gait-search {scratch}/gait-search --output-dir {scratch}/peers"
+            " --figure {scratch}/peers/peers.png",
+        ),
+        "TOOK_PEERS",
+        (("peers.png", "peers/peers.png"),),
+    ),
+    Figure(
         "lecture_classic",
         ("lecture_classic.png",),
         ("crawler lecture --seeds 20 --first-seed 2000 --robot classic --output-dir {scratch}/lecture_classic",),

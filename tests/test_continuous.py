@@ -175,3 +175,25 @@ def test_bad_input_is_one_line_and_exit_2(
     error = capsys.readouterr().err
     assert message in error and "Traceback" not in error
     assert len(error.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_the_peers_script_trains_and_evaluates_a_peer() -> None:
+    pytest.importorskip(
+        "stable_baselines3", reason="the peers extra is not installed (pip install '.[peers]'): docs/peers.py untested"
+    )
+    import importlib.util
+    import sys
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    sys.path.insert(0, str(docs))  # docs/peers.py imports docs/bucket_cost.py beside it
+    try:
+        spec = importlib.util.spec_from_file_location("peers", docs / "peers.py")
+        assert spec is not None and spec.loader is not None
+        peers = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(peers)
+        curve = peers.train_peer("SAC", seed=0, seconds=12.0, every=6.0)  # 200 steps, SAC learns from step 100
+    finally:
+        sys.path.remove(str(docs))
+    assert [seconds for seconds, _ in curve] == pytest.approx([6.0, 12.0])
+    assert all(math.isfinite(speed) for _, speed in curve)

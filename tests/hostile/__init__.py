@@ -30,4 +30,6 @@ The 169 cases, by section (what is hostile) and file:
   without finished cells), scales that are no positive numbers or no list, and output folders it cannot make.
 - review (5) `test_review.py` found by a reviewer: a planted `.lock` symlink, replay bounds and output folder,
   `--jobs 100000`, a config that disagrees with its checkpoint, SIGTERM to a serial compare.
+- gait search (3) `test_gait_search.py` a damaged or foreign `gait_search.json` under `--resume` and `--replay`
+  (refused, the file kept), SIGINT during a search (exit 130, finished restarts kept, `--resume` finishes it).
 """
