@@ -15,14 +15,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from crawler.envs.grid import check_frame_settings, check_positive
+from crawler.envs.crawler_env import MAX_DIVERGENCES_IN_A_ROW
+from crawler.envs.grid import check_angle_range, check_frame_settings, check_positive
 from crawler.envs.physics import CrawlerPhysics, default_xml_file, mujoco_warnings
 from crawler.errors import CrawlerError
 
 # Where a reset places the joints before the robot drops and settles: the bucket robot's middle state.
 START_ARM, START_HAND = 0.0, math.radians(-75.0)
 SETTLE_SECONDS = 1.0  # a reset drops the robot onto the floor and lets it come to rest this long
-MAX_DIVERGENCES_IN_A_ROW = 20  # as the bucket robot: past this, recovery only repeats the failure
 # A control period is at most this many physics steps: a stop signal is honoured between steps.
 MAX_STEPS_PER_CONTROL = 25_000
 N_OBSERVATIONS = 7
@@ -165,21 +165,10 @@ class CrawlerContinuousEnv(gym.Env):
 
     def _target_range(self, joint: str, degrees: tuple[float, float] | None) -> tuple[float, float]:
         """The targets a joint may be given, in degrees: its MJCF range, or a range inside it."""
-        joint_lo, joint_hi = (float(v) for v in np.degrees(self.physics.joint_range(joint)))
+        joint_range = self.physics.joint_range(joint)
         if degrees is None:
-            return joint_lo, joint_hi
-        try:
-            lo, hi = (float(v) for v in degrees)
-        except (TypeError, ValueError):
-            raise CrawlerError(f"{joint}_range must be two numbers (degrees), got {degrees!r}") from None
-        if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
-            raise CrawlerError(f"{joint}_range must be (low, high) degrees with low < high, got {degrees!r}")
-        if lo < joint_lo - 1e-9 or hi > joint_hi + 1e-9:
-            raise CrawlerError(
-                f"{joint}_range {degrees!r} leaves the {joint} joint's range [{joint_lo:.1f}, {joint_hi:.1f}] "
-                f"degrees in {self.physics.xml_file}"
-            )
-        return lo, hi
+            return float(np.degrees(joint_range[0])), float(np.degrees(joint_range[1]))
+        return check_angle_range(joint, degrees, joint_range, self.physics.xml_file)
 
     # --- Gymnasium API ---
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:

@@ -17,7 +17,13 @@ from gymnasium import spaces
 
 from crawler.envs import grid
 from crawler.envs.actions import N_ACTIONS
-from crawler.envs.grid import BucketGrid, check_bucket_count, check_frame_settings, check_positive
+from crawler.envs.grid import (
+    BucketGrid,
+    check_angle_range,
+    check_bucket_count,
+    check_frame_settings,
+    check_positive,
+)
 from crawler.envs.physics import CrawlerPhysics, default_xml_file, mujoco_warnings
 from crawler.errors import CrawlerError
 
@@ -217,18 +223,7 @@ class CrawlerEnv(BucketGrid, gym.Env):
 
     # --- buckets ---
     def _bucket_angles(self, joint: str, angle_range: tuple[float, float], count: int) -> np.ndarray:
-        try:
-            lo, hi = (float(a) for a in angle_range)
-        except (TypeError, ValueError):
-            raise CrawlerError(f"{joint}_range must be two numbers (degrees), got {angle_range!r}") from None
-        if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
-            raise CrawlerError(f"{joint}_range must be (low, high) degrees with low < high, got {angle_range!r}")
-        joint_lo, joint_hi = np.degrees(self.physics.joint_range(joint))
-        if lo < joint_lo - 1e-9 or hi > joint_hi + 1e-9:
-            raise CrawlerError(
-                f"{joint}_range {angle_range!r} leaves the {joint} joint's range "
-                f"[{joint_lo:.1f}, {joint_hi:.1f}] degrees in {self.physics.xml_file}"
-            )
+        lo, hi = check_angle_range(joint, angle_range, self.physics.joint_range(joint), self.physics.xml_file)
         return np.radians(np.linspace(lo, hi, count))
 
     # --- Gymnasium API ---

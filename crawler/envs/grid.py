@@ -31,6 +31,26 @@ def check_positive(name: str, value: object) -> None:
         raise CrawlerError(f"{name} must be a positive number, got {value!r}")
 
 
+def check_angle_range(
+    joint: str, angle_range: Any, joint_range: tuple[float, float], xml_file: object
+) -> tuple[float, float]:
+    """`angle_range` (degrees) as (low, high), or a CrawlerError unless it is two finite numbers, low < high,
+    inside the joint's range (radians, from the MJCF `xml_file`)."""
+    try:
+        lo, hi = (float(a) for a in angle_range)
+    except (TypeError, ValueError):
+        raise CrawlerError(f"{joint}_range must be two numbers (degrees), got {angle_range!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
+        raise CrawlerError(f"{joint}_range must be (low, high) degrees with low < high, got {angle_range!r}")
+    joint_lo, joint_hi = np.degrees(joint_range)
+    if lo < joint_lo - 1e-9 or hi > joint_hi + 1e-9:
+        raise CrawlerError(
+            f"{joint}_range {angle_range!r} leaves the {joint} joint's range "
+            f"[{joint_lo:.1f}, {joint_hi:.1f}] degrees in {xml_file}"
+        )
+    return lo, hi
+
+
 def check_frame_settings(render_mode: Any, render_modes: list[str], width: Any, height: Any) -> None:
     """A CrawlerError unless `render_mode` is None or one of `render_modes` and the frame size is sane."""
     if render_mode is not None and render_mode not in render_modes:
