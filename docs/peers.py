@@ -135,22 +135,30 @@ def main() -> None:
     parser.add_argument("--eval-every", type=float, default=30.0, help="simulated seconds between evaluations")
     parser.add_argument("--gait-search", type=Path, required=True, help="a finished gait search (the top speed)")
     parser.add_argument("--output-dir", type=Path, default=None)
-    parser.add_argument("--replot", type=Path, default=None, help="a curves.json of an earlier run: draw only")
+    parser.add_argument(
+        "--learners", default=",".join(TABULAR + PEERS), help=f"which to train (default {','.join(TABULAR + PEERS)})"
+    )
+    parser.add_argument(
+        "--replot", type=Path, action="append", default=[], help="curves.json of earlier runs (repeatable): draw only"
+    )
     parser.add_argument("--figure", type=Path, default=ROOT / "docs" / "peers.png")
     args = parser.parse_args()
     top = 1000 * load_state(args.gait_search)["result"]["speed"]
     limits = {"fastest steady gait (gait-search)": top, "9 × 13 optimum": bucket_optimum(EnvConfig())[2]}
-    if args.replot is not None:
-        curves = json.loads(args.replot.read_text())
+    learners = [name for name in args.learners.split(",") if name]
+    if unknown := sorted(set(learners) - set(TABULAR + PEERS)):
+        parser.error(f"unknown learners {', '.join(unknown)}; choose from {', '.join(TABULAR + PEERS)}")
+    if args.replot:
+        curves = {name: runs for path in args.replot for name, runs in json.loads(path.read_text()).items()}
     else:
         output = args.output_dir or ROOT / "logs" / f"peers-{time.strftime('%Y%m%d-%H%M%S')}"
         output.mkdir(parents=True, exist_ok=True)
         curves = {}
         seeds = range(args.first_seed, args.first_seed + args.seeds)
-        for agent in TABULAR:
+        for agent in (name for name in TABULAR if name in learners):
             curves[agent] = [train_tabular(agent, seed, args.tabular_seconds, args.eval_every) for seed in seeds]
             print(agent, "final mm/s:", [round(run[-1][1], 1) for run in curves[agent]], flush=True)
-        for name in PEERS:
+        for name in (name for name in PEERS if name in learners):
             began = time.perf_counter()
             curves[name] = [train_peer(name, seed, args.peer_seconds, args.eval_every) for seed in seeds]
             print(name, "final mm/s:", [round(run[-1][1], 1) for run in curves[name]],

@@ -128,7 +128,7 @@ def test_a_periodic_gait_is_measured_over_whole_periods_and_its_json_round_trips
         PeriodicGait.from_json({**FORWARD.to_json(), "period_steps": 0})
 
 
-def test_gait_search_is_deterministic_and_a_resumed_search_ends_as_an_unbroken_one(tmp_path: Path) -> None:
+def test_gait_search_is_deterministic_a_resumed_search_ends_as_an_unbroken_one_and_replays(tmp_path: Path) -> None:
     (tmp_path / "unbroken").mkdir()
     unbroken = search_gaits(tmp_path / "unbroken", TINY)
     assert len(unbroken["restarts"]) == 2 and unbroken["result"]["evaluations"] == 18
@@ -146,6 +146,8 @@ def test_gait_search_is_deterministic_and_a_resumed_search_ends_as_an_unbroken_o
     resumed = search_gaits(tmp_path / "broken")
     assert resumed == unbroken
     assert (tmp_path / "broken" / STATE_FILE).read_text() == (tmp_path / "unbroken" / STATE_FILE).read_text()
+    assert main(["replay", str(tmp_path / "unbroken")]) == 0  # a gait search's folder replays its best gait
+    assert (tmp_path / "unbroken" / "replay.rrd").stat().st_size > 0
 
 
 def _exit_code(argv: list[str]) -> int:

@@ -9,6 +9,7 @@ from typing import Any
 from crawler.cli import flags, viewer
 from crawler.cli.console import installed_command
 from crawler.envs import EnvConfig
+from crawler.errors import CrawlerError
 
 
 def add_parser(commands: Any) -> None:
@@ -45,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
     if (Path(args.run_dir) / "gait_search.json").is_file():  # a gait search's folder: its best gait
         from crawler.cli.gait_search import replay as replay_gait
 
+        if args.video or args.output:
+            raise CrawlerError("a gait search replays to RUN_DIR/replay.rrd; drop --video and --output")
         return replay_gait(Path(args.run_dir))
     live = viewer.live_view(args)  # ports and display checked before simulating
     folder = RunFolder.open(Path(args.run_dir), write=False)
