@@ -95,7 +95,7 @@ FIGURES = (
             "python docs/peers.py --gait-search {scratch}/gait-search --output-dir {scratch}/peers"
             " --figure {scratch}/peers/peers.png",
         ),
-        "TOOK_PEERS",
+        "not timed end to end (2026-12-18): the tables and SAC 49 min, PPO for 3,000 s another 10, loaded machine",
         (("peers.png", "peers/peers.png"),),
     ),
     Figure(

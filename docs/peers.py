@@ -118,8 +118,10 @@ def plot(curves: dict[str, list[list[tuple[float, float]]]], limits: dict[str, f
         axes.annotate(f"{label}: {speed:.0f} mm/s", (1.0, speed), xycoords=("axes fraction", "data"), ha="right",
                       va="bottom", fontsize=8, color="dimgrey")  # fmt: skip
     axes.set_xscale("log")
+    axes.set_yscale("symlog", linthresh=10)  # the bucket agents' tens of mm/s beside the peers' hundreds
+    axes.set_ylim(-20, 3000)
     axes.set_xlabel("simulated seconds of training")
-    axes.set_ylabel("greedy speed (mm/s)")
+    axes.set_ylabel("greedy speed (mm/s, linear below 10)")
     axes.set_title("SAC and PPO on CrawlerContinuous-v0, tabular agents on 9 × 13 buckets")
     axes.legend(fontsize=8, loc="upper left")
     figure.tight_layout()
