@@ -199,3 +199,11 @@ def test_the_peers_script_trains_and_evaluates_a_peer() -> None:
         sys.path.remove(str(docs))
     assert [seconds for seconds, _ in curve] == pytest.approx([6.0, 12.0])
     assert all(math.isfinite(speed) for _, speed in curve)
+
+
+def test_the_cli_writes_a_default_folder_under_logs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    tiny = ["--restarts", "1", "--evaluations", "9", "--harmonics", "1", "--warmup-seconds", "0.3"]
+    assert main(["gait-search", *tiny, "--window-seconds", "0.3"]) == 0
+    (folder,) = (tmp_path / "logs").glob("gait-search-seed0-*")
+    assert "result" in json.loads((folder / STATE_FILE).read_text())

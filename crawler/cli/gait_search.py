@@ -81,13 +81,14 @@ def run(args: argparse.Namespace) -> int:
     """Find the continuous crawler's fastest steady open-loop gait (CMA-ES with restarts over a few Fourier
     terms per joint, each gait executed in the simulator) and certify it over five windows."""
     from crawler import stopping
-    from crawler.studies.gait_search import GaitSearchSettings, search_gaits
+    from crawler.studies.gait_search import GaitSearchSettings, require_cma, search_gaits
 
     given = {name: getattr(args, name) for name in SEARCH_FLAGS if getattr(args, name) is not None}
     if args.replay:
         if given or args.resume or args.output:
             raise CrawlerError("--replay takes only the search's folder; drop the other flags")
         return replay(Path(args.replay))
+    require_cma()  # before any folder is made
     if args.resume:
         if given or args.output:
             flags_given = ", ".join(flags.flag_name(name) for name in given) or "--output"
@@ -95,11 +96,8 @@ def run(args: argparse.Namespace) -> int:
         folder, settings = Path(args.resume), None
     else:
         settings = GaitSearchSettings(**given).check()
-        folder = (
-            Path(args.output)
-            if args.output
-            else Path("logs") / f"gait-search-seed{settings.seed}-" + (time.strftime("%Y%m%d-%H%M%S"))
-        )
+        default = Path("logs") / f"gait-search-seed{settings.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
+        folder = Path(args.output) if args.output else default
         _make_folder(folder)
     began = time.perf_counter()
     try:

@@ -138,6 +138,15 @@ class GaitCoding:
         )
 
 
+def require_cma() -> Any:
+    """The `cma` module (loaded here: only a gait search needs it), or a `CrawlerError` saying how to get it."""
+    try:
+        import cma
+    except ImportError:  # an environment installed before cma became a dependency
+        raise CrawlerError("crawler gait-search needs the cma package: pip install 'cma>=4.5,<5'") from None
+    return cma
+
+
 def search_gaits(
     folder: Path,
     settings: GaitSearchSettings | None = None,
@@ -147,7 +156,7 @@ def search_gaits(
     """Run (or, if `folder` holds a state file and `settings` is None, resume) a gait search and return its
     final state: each restart's best, the best gait and its certificate. `on_progress(done, total)` after each
     generation counts evaluations; `on_restart(row)` after each restart, once its row is saved."""
-    import cma  # loaded here: only a gait search needs it
+    cma = require_cma()
 
     path = folder / STATE_FILE
     if settings is None:
