@@ -10,12 +10,18 @@ they would need more than a quarter of memory.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 from crawler.errors import CrawlerError
 
 HISTORY_BYTES_PER_DECISION = 48  # one float64 reward and five float64 joint positions
 MAX_BUCKETS = 1000  # per joint: finer than a tenth of a degree over the arm's range is not a crawler
 MAX_SEEDS = 100_000  # per configuration of a study: each is a training run, and the seed lists are built up front
+# A sweep's grid, counted from its axes' lengths before anything is expanded: its configurations are built and
+# checked up front (0.2-2 ms each: 20,000 take up to 40 s), and its cells (configurations × seeds, each a training
+# run) listed with their table keys (about 1 kB and 0.1 ms each: 200,000 take 200 MB and 20 s before the first runs).
+MAX_SWEEP_CONFIGURATIONS = 20_000
+MAX_SWEEP_CELLS = 200_000
 
 
 def physical_memory() -> int:
@@ -51,3 +57,23 @@ def check_allocation(what: str, nbytes: float) -> None:
             f"{what} would need {nbytes / 2**30:,.1f} GiB, more than the {memory_budget() / 2**30:,.1f} GiB "
             "allowed (a quarter of this machine's memory); use fewer buckets"
         )
+
+
+NAME_MAX = 255  # bytes of one file or folder name on Linux file systems (ext4, xfs, btrfs, tmpfs)
+PATH_MAX = 4096  # bytes of a whole path the kernel takes
+
+
+def check_path(path: Path, what: str = "path") -> Path:
+    """`path` if the system can name it, else a `CrawlerError` (not ENAMETOOLONG tracebacks from pathlib's
+    `exists()` or `is_dir()`, which pass that error on)."""
+    shown = str(path) if len(str(path)) <= 60 else f"{str(path)[:60]}…"
+    longest = max((len(os.fsencode(part)) for part in path.parts), default=0)
+    if longest > NAME_MAX:
+        raise CrawlerError(
+            f"{what} {shown} has a name of {longest:,} bytes; a file or folder name takes at most {NAME_MAX}"
+        )
+    if len(os.fsencode(str(path))) >= PATH_MAX:
+        raise CrawlerError(
+            f"{what} {shown} is {len(os.fsencode(str(path))):,} bytes long; a path takes under {PATH_MAX}"
+        )
+    return path

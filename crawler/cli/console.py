@@ -23,10 +23,20 @@ def installed_command(name: str) -> str:
     return str(beside) if beside.exists() else name
 
 
+def rich_console(stderr: bool = False) -> Any:
+    """A rich console on stdout or stderr; off a terminal (a pipe, a log file) as wide as what it prints, so that
+    tables and per-cell lines are neither cut nor wrapped at rich's default of 80 columns."""
+    from rich.console import Console
+
+    stream = sys.stderr if stderr else sys.stdout
+    return Console(stderr=stderr, width=None if stream.isatty() else 1_000)
+
+
 @contextlib.contextmanager
-def phase_progress(description: str) -> Iterator[Callable[[int, int], None] | None]:
-    """A rich progress bar on stderr for a long phase, as a callback `(done, total)`; None when stderr is not a
-    terminal (logs and pipes get the result lines only)."""
+def phase_progress(description: str) -> Iterator[Callable[[int, int | None], None] | None]:
+    """A rich progress bar on stderr for a long phase, as a callback `(done, total)`, total None for an
+    open-ended stage (a pulsing bar that counts); None when stderr is not a terminal (logs and pipes get the
+    result lines only)."""
     if not sys.stderr.isatty():
         yield None
         return
@@ -37,7 +47,7 @@ def phase_progress(description: str) -> Iterator[Callable[[int, int], None] | No
     with Progress(*columns, console=Console(stderr=True), transient=True) as progress:
         task = progress.add_task(description, total=None)
 
-        def update(done: int, total: int) -> None:
+        def update(done: int, total: int | None) -> None:
             progress.update(task, completed=done, total=total)
 
         yield update
@@ -52,7 +62,7 @@ def solve_yardstick(env_config: Any, description: str) -> tuple[float, float | N
     began = time.perf_counter()
     with phase_progress(description) as bar:
 
-        def on_progress(done: int, total: int) -> None:
+        def on_progress(done: int, total: int | None) -> None:
             nonlocal solved
             solved = True
             if bar is not None:

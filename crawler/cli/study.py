@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -15,9 +16,10 @@ from typing import Any
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags
-from crawler.cli.console import solve_yardstick
+from crawler.cli.console import rich_console, solve_yardstick
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
+from crawler.limits import check_path
 from crawler.runs.config import RunConfig
 from crawler.studies.backends import BACKENDS, Backend
 
@@ -99,7 +101,8 @@ def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any, Any]:
     from crawler.studies.table import TABLE_FILE, ResultsTable
 
     output = Path(output_dir) if output_dir else Path("logs") / f"{what}-{time.strftime('%Y%m%d-%H%M%S')}"
-    if (output / TABLE_FILE).is_file():
+    # any kind of file: the table's reader says what is wrong with it
+    if os.path.lexists(check_path(output, "output folder") / TABLE_FILE):
         lock = FolderLock.take(output)
     else:
         lock = RunFolder.create(output, hint="pick another --output-dir").lock
@@ -191,8 +194,6 @@ class CellProgress:
 
 def write_reports(comparison: Any, output: Path, log_x: bool, console: Any, curves: bool = True) -> None:
     """summary.md, curves.png, the rich table, and loud warnings (stderr too) when a gait beat its yardstick."""
-    from rich.console import Console
-
     from crawler.studies.reports import (
         above_yardstick_line,
         few_seeds_warning,
@@ -205,7 +206,7 @@ def write_reports(comparison: Any, output: Path, log_x: bool, console: Any, curv
     write_text_atomically(output / "summary.md", summary_markdown(comparison))
     if curves:
         plot_curves(comparison, output / "curves.png", log_x=log_x)
-    Console().print(summary_table(comparison))
+    rich_console().print(summary_table(comparison))
     warning = few_seeds_warning(comparison)
     if warning:
         console.print(f"warning: {warning}")
@@ -226,14 +227,12 @@ def stopped_hint(table: Any, output: Path) -> str:
 
 def run_study(args: argparse.Namespace, spec: Any, what: str, tuning_seeds: list[int] | None = None) -> int:
     """Check everything, open the folder, then sweep `spec` (or tune it on `tuning_seeds`) and write the reports."""
-    from rich.console import Console
-
     from crawler.stopping import Stopped
     from crawler.studies.sweep import check_configurations, configurations, run_sweep
     from crawler.studies.sweep_reports import plot_sensitivity, tuning_markdown, varying_axes
     from crawler.studies.tuning import check_equal_budget, tune
 
-    console = Console(stderr=True)
+    console = rich_console(stderr=True)
     backend = backend_of(args)
     found = configurations(spec)  # the spec's own checks first (threshold, budget, names)
     if tuning_seeds is not None:

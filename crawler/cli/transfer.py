@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -17,8 +18,10 @@ import numpy as np
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags, study
+from crawler.cli.console import rich_console
 from crawler.envs import EnvConfig
 from crawler.envs.gaits import Gait
+from crawler.limits import check_path
 from crawler.studies.transfer import DEFAULT_FRICTIONS, DEFAULT_MASSES
 
 
@@ -78,9 +81,8 @@ def add_parser(commands: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run each run's learned greedy gait on a grid of friction × mass variants of its robot and measure it
     against each variant's own optimum (the oracle's yardstick, solved once per variant and cached)."""
-    from rich.console import Console
-
     from crawler.runs import RunFolder
+    from crawler.studies.reports import save_figure
     from crawler.studies.transfer import check_grid, median_table, transfer_table
     from crawler.studies.transfer_reports import (
         above_yardstick_lines,
@@ -117,8 +119,8 @@ def run(args: argparse.Namespace) -> int:
         shown.append(mine[0] if len(mine) == 1 else median_table(group.label, group.description, mine))
     write_csv(tables, output / "transfer.csv")
     write_text_atomically(output / "transfer.md", transfer_markdown(shown, tables))
-    transfer_figure(shown).savefig(output / "transfer.png", dpi=110)
-    Console().print(transfer_rich_table(shown))
+    save_figure(transfer_figure(shown), output / "transfer.png")
+    rich_console().print(transfer_rich_table(shown))
     for line in above_yardstick_lines(tables):  # one line each, never wrapped, so a log shows it whole
         print(f"warning: {line.replace('`', '')}", file=sys.stderr)
     print(f"per-variant results: {output / 'transfer.csv'}")
@@ -167,10 +169,11 @@ def _learned_gaits(path: Path, given: list[str]) -> list[GaitGroup]:
     from crawler.runs import load_run
     from crawler.studies.table import TABLE_FILE, ResultsTable
 
+    check_path(path, "run folder")
     names = [Path(other).name for other in given]
     label = path.name if path.name and names.count(path.name) == 1 else str(path)
-    if (path / TABLE_FILE).is_file() and not (path / "config.json").exists():
-        return _study_groups(label, ResultsTable(path / TABLE_FILE), path)
+    if os.path.lexists(path / TABLE_FILE) and not (path / "config.json").exists():
+        return _study_groups(label, ResultsTable(path / TABLE_FILE, write=False), path)
     run = load_run(path)
     try:
         policy, config, decision = run.greedy_policy(), run.config, run.decision

@@ -9,7 +9,6 @@ import hashlib
 import json
 import math
 import os
-import re
 import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -20,6 +19,7 @@ from crawler import schema
 from crawler.atomic import write_text_atomically
 from crawler.envs import EnvConfig
 from crawler.envs.gaits import Gait
+from crawler.envs.model_files import model_file_digest
 from crawler.errors import CrawlerError
 
 # Bump when a change here (or in the env's physics) changes what a solve returns: old cache files stop matching.
@@ -189,19 +189,6 @@ def default_cache_dir() -> Path:
     return Path(configured) if configured else Path.home() / ".cache" / "crawler"
 
 
-def _model_file_digest(xml_file: Path) -> str:
-    """SHA-256 of the MJCF file and of the files it names (includes, meshes) that exist beside it."""
-    digest = hashlib.sha256()
-    text = xml_file.read_bytes()
-    digest.update(text)
-    for name in sorted(set(re.findall(rb'\bfile\s*=\s*"([^"]+)"', text))):
-        referenced = xml_file.parent / name.decode(errors="replace")
-        if referenced.is_file():
-            digest.update(name)
-            digest.update(referenced.read_bytes())
-    return digest.hexdigest()
-
-
 def oracle_cache_key(env_config: EnvConfig, method: OracleMethod | None = None) -> str:
     """Hash of everything a solve depends on: the MJCF bytes, every EnvConfig field, every method field."""
     import mujoco
@@ -212,7 +199,7 @@ def oracle_cache_key(env_config: EnvConfig, method: OracleMethod | None = None) 
         identity = {
             "oracle_version": ORACLE_VERSION,
             # The classic robot is geometry in code, which ORACLE_VERSION covers.
-            "mjcf_sha256": None if model_file is None else _model_file_digest(model_file),
+            "mjcf_sha256": None if model_file is None else model_file_digest(model_file),
             "env_config": env_config.identity(),  # every field, defaults included
             "mujoco": mujoco.__version__,
             "method": (method or OracleMethod()).to_json(),

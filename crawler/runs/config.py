@@ -5,19 +5,21 @@ builds its environment and agent. `agent_for` sizes and bounds a learner for a c
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import learners
 from crawler import schema
 from crawler.envs import N_ACTIONS, CrawlerRobot, EnvConfig
-from crawler.errors import CrawlerError
+from crawler.errors import CrawlerError, check_names, did_you_mean
 from crawler.limits import check_decisions
+from crawler.reading import read_document
 from crawler.runs.features import FEATURE_SETS, feature_matrix, move_model
+
+if TYPE_CHECKING:
+    import numpy as np
 
 # The feature agents' features on the crawler (see crawler.runs.features), each the best of those measured for it
 # on seeds 100-101 (README, "Feature agents").
@@ -111,8 +113,7 @@ class RunConfig:
                 check_count(item.name, getattr(self, item.name), item.metadata["min"])
             if item.metadata.get("decisions"):
                 check_decisions(item.name, getattr(self, item.name))
-        if self.agent not in learners.AGENTS:
-            raise CrawlerError(f"unknown agent {self.agent!r}; choose one of {', '.join(learners.AGENTS)}")
+        check_names("agent", [self.agent], learners.AGENTS)
         if not isinstance(self.hyperparameters, dict):
             raise CrawlerError(f"hyperparameters must be a mapping of names to values, got {self.hyperparameters!r}")
         if not isinstance(self.env_config, EnvConfig):
@@ -123,8 +124,8 @@ class RunConfig:
         foreign = sorted(set(self.hyperparameters) - set(accepted))
         if foreign:
             raise CrawlerError(
-                f"unknown hyperparameter(s) {', '.join(foreign)} for agent {self.agent!r} "
-                f"(does not apply; valid: {', '.join(accepted)})"
+                f"unknown hyperparameter(s) {', '.join(foreign)} for agent {self.agent!r}"
+                f"{did_you_mean(foreign[0], accepted)} (does not apply; valid: {', '.join(accepted)})"
             )
 
     def _check_randomisation(self) -> None:
@@ -168,15 +169,7 @@ def load_run_config(path: Path) -> RunConfig:
     """The run a file describes, for `crawler train --config`: a run folder's config.json (its effective
     hyperparameters, so the new run repeats it exactly), or a TOML (or JSON) file of `RunConfig`'s fields
     with `[hyperparameters]` and `[env]` tables. Checked in full; else one `CrawlerError`."""
-    try:
-        if path.stat().st_size > MAX_CONFIG_BYTES:
-            raise CrawlerError(f"{path} is larger than {MAX_CONFIG_BYTES:,} bytes: not a run configuration")
-        text = path.read_text()
-        data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CrawlerError(f"cannot read the configuration {path}: {getattr(exc, 'strerror', None) or exc}") from None
-    except (ValueError, RecursionError) as exc:  # tomllib.TOMLDecodeError and json.JSONDecodeError are ValueErrors
-        raise CrawlerError(f"{path} is not a valid {path.suffix.lstrip('.') or 'JSON'} file ({exc})") from None
+    data = read_document(path, "the configuration", MAX_CONFIG_BYTES, toml=path.suffix.lower() == ".toml")
     if not isinstance(data, dict):
         raise CrawlerError(f"{path}: the document must be a table of settings")
     if "run" in data:  # a run folder's config.json
@@ -199,20 +192,31 @@ def check_count(name: str, value: object, low: int) -> int:
     return value
 
 
-def agent_for(env: CrawlerRobot, agent: str, seed: int | None = None, **hyperparameters: Any) -> learners.Agent:
+def agent_for(
+    env: CrawlerRobot,
+    agent: str,
+    seed: int | None = None,
+    *,
+    feature_cache: dict[str, np.ndarray] | None = None,
+    **hyperparameters: Any,
+) -> learners.Agent:
     """The learner `agent` sized for `env`, with its optimism bound (`reward_bound`, for the agents that
     take one) defaulting to `env.max_step_reward`: how far one bucket move can carry the body, and a feature
-    agent's feature matrix built from `env` by its `feature_set` (default DEFAULT_FEATURE_SETS).
+    agent's feature matrix built from `env` by its `feature_set` (default DEFAULT_FEATURE_SETS), or taken from
+    `feature_cache` (feature set → matrix, of this `env`), which it fills.
     """
-    if agent not in learners.AGENTS:
-        raise CrawlerError(f"unknown agent {agent!r}; choose one of {', '.join(learners.AGENTS)}")
+    check_names("agent", [agent], learners.AGENTS)
     agent_class = learners.AGENTS[agent]
     if "reward_bound" in learners.hyperparameter_names(agent_class):  # see DERIVED_DEFAULTS
         hyperparameters.setdefault("reward_bound", env.max_step_reward)
     features = None
     if issubclass(agent_class, learners.FeatureAgent):
         hyperparameters.setdefault("feature_set", DEFAULT_FEATURE_SETS.get(agent, "tiles"))
-        features = feature_matrix(env, hyperparameters["feature_set"])
+        feature_set = hyperparameters["feature_set"]
+        cache = feature_cache if feature_cache is not None and isinstance(feature_set, str) else {}
+        features = cache.get(feature_set)
+        if features is None:
+            features = cache[feature_set] = feature_matrix(env, feature_set)
     moves = move_model(env) if agent_class.uses_move_model else None
     try:
         return learners.make_agent(agent, env.n_states, N_ACTIONS, features, moves, seed=seed, **hyperparameters)

@@ -11,7 +11,6 @@ import inspect
 import itertools
 import json
 import math
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,11 +18,13 @@ from typing import Any
 
 import learners
 from crawler.envs import EnvConfig
-from crawler.errors import CrawlerError
-from crawler.runs import RunConfig, prepare
+from crawler.errors import CrawlerError, check_names, did_you_mean
+from crawler.limits import MAX_SWEEP_CELLS, MAX_SWEEP_CONFIGURATIONS
+from crawler.reading import read_document
+from crawler.runs import RunConfig, agent_for
 from crawler.studies.backends import Backend, TaskTimes, run_tasks
 from crawler.studies.cells import SeedResult, run_cell
-from crawler.studies.compare import AgentSummary, Comparison, effective_hyperparameters
+from crawler.studies.compare import SWEPT, AgentSummary, Comparison, effective_hyperparameters
 from crawler.studies.table import ResultsTable, cell_id
 
 AGENT_AXIS = "agent"
@@ -31,6 +32,7 @@ AGENT_AXIS = "agent"
 ENV_AXES = tuple(
     f.name for f in dataclasses.fields(EnvConfig) if str(f.type) in ("int", "float", "str") and f.name != "robot"
 )
+MAX_GRID_FILE_BYTES = 1 << 20  # a sweep file names a few axes; anything larger is not one
 SPEC_KEYS = ("seeds", "first_seed", "decisions", "eval_interval", "threshold")  # a TOML file's top-level keys
 
 
@@ -128,12 +130,7 @@ def parse_grid_flag(item: str) -> tuple[str, list[Any]]:
 
 def read_grid_file(path: Path) -> tuple[dict[str, list[Any]], dict[str, Any]]:
     """A TOML sweep file: its `[grid]` axes, and its top-level settings (seeds, decisions, …)."""
-    try:
-        document = tomllib.loads(Path(path).read_text())
-    except OSError as exc:
-        raise CrawlerError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise CrawlerError(f"{path} is not valid TOML: {exc}") from None
+    document = read_document(Path(path), "the sweep file", MAX_GRID_FILE_BYTES, toml=True)
     grid = document.pop("grid", {})
     if not isinstance(grid, dict):
         raise CrawlerError(f"{path}: [grid] must be a table of NAME = [values]")
@@ -159,9 +156,7 @@ def check_spec(spec: SweepSpec) -> None:
     agents = spec.agents
     if not agents:
         raise CrawlerError("give at least one agent (in a sweep: --grid agent=qlearning,explore)")
-    unknown = [a for a in agents if a not in learners.AGENTS]
-    if unknown:
-        raise CrawlerError(f"unknown agent(s) {', '.join(map(str, unknown))}; choose from {', '.join(learners.AGENTS)}")
+    check_names("agent", map(str, agents), learners.AGENTS)
     if not spec.seeds or len(set(spec.seeds)) != len(spec.seeds):
         raise CrawlerError("give at least one seed, none repeated")
     strays = sorted(set(spec.hyperparameters) - set(agents))
@@ -185,14 +180,34 @@ def check_spec(spec: SweepSpec) -> None:
         if not takers:
             known = sorted(set(ENV_AXES) | set().union(*(hyperparameter_names(a) for a in agents)))
             raise CrawlerError(
-                f"grid axis {name!r} is no environment field nor a hyperparameter of {', '.join(agents)}; "
-                f"choose from {', '.join(known)}"
+                f"grid axis {name!r} is no environment field nor a hyperparameter of {', '.join(agents)}"
+                f"{did_you_mean(parameter, known)}; choose from {', '.join(known)}"
             )
 
 
+def count_configurations(spec: SweepSpec) -> int:
+    """How many configurations the grid makes, counted from its axes' lengths (nothing is expanded)."""
+    return sum(
+        math.prod(len(v) for n, v in spec.axes.items() if n != AGENT_AXIS and _applies(n, a)) for a in spec.agents
+    )
+
+
+def check_grid_size(spec: SweepSpec) -> None:
+    """Refuse a grid above MAX_SWEEP_CONFIGURATIONS configurations or MAX_SWEEP_CELLS cells before any is built."""
+    count = count_configurations(spec)
+    cells = count * len(spec.seeds)
+    if count > MAX_SWEEP_CONFIGURATIONS or cells > MAX_SWEEP_CELLS:
+        raise CrawlerError(
+            f"the grid makes {count:,} configurations × {len(spec.seeds):,} seeds = {cells:,} cells; a sweep takes "
+            f"at most {MAX_SWEEP_CONFIGURATIONS:,} configurations and {MAX_SWEEP_CELLS:,} cells: give fewer values"
+        )
+
+
 def configurations(spec: SweepSpec) -> list[Configuration]:
-    """Every configuration of the grid, agent by agent, each axis's values in the order given."""
+    """Every configuration of the grid, agent by agent, each axis's values in the order given (its size checked
+    first, `check_grid_size`)."""
     check_spec(spec)
+    check_grid_size(spec)
     found = []
     for agent in spec.agents:
         names = [n for n in spec.axes if n != AGENT_AXIS and _applies(n, agent)]
@@ -252,13 +267,28 @@ def _shown(value: Any) -> str:
 
 
 def check_configurations(found: Sequence[Configuration], spec: SweepSpec) -> None:
-    """Build each configuration's environment and agent once, so a bad value fails before any worker starts."""
+    """Check each configuration and build its agent once, so a bad value fails before any worker starts.
+
+    One robot, and each feature matrix, is built once per distinct environment (a robot takes about 10 ms, an
+    agent much less), so the checks of a 2,000-configuration grid on one robot take seconds, not minutes.
+    """
+    by_robot: dict[str, list[tuple[Configuration, RunConfig]]] = {}
     for configuration in found:
+        config = configuration.run_config(spec, spec.seeds[0])
+        by_robot.setdefault(_robot_key(config.env_config), []).append((configuration, config))
+    for members in by_robot.values():
+        env, feature_cache = None, {}
         try:
-            env, _ = prepare(configuration.run_config(spec, spec.seeds[0]))
-        except CrawlerError as exc:
-            raise CrawlerError(f"{configuration.label}: {exc}") from None
-        env.close()
+            for configuration, config in members:
+                try:
+                    config.check()
+                    env = env or config.env_config.make()
+                    agent_for(env, config.agent, config.seed, feature_cache=feature_cache, **config.hyperparameters)
+                except CrawlerError as exc:
+                    raise CrawlerError(f"{configuration.label}: {exc}") from None
+        finally:
+            if env is not None:
+                env.close()
 
 
 # --- running ---
@@ -283,8 +313,12 @@ class SweepResult:
         agents = list(dict.fromkeys(c.agent for c in chosen))
         if len(chosen) == len(agents):  # one configuration per agent: show each one's settings in full
             hyperparameters = {c.label: effective_hyperparameters(c.run_config(self.spec, 0)) for c in chosen}
-        else:  # the grid's values differ per configuration (and are in the labels): show the fixed ones
+        else:  # the grid's values differ per configuration (and are in the labels): the fixed ones, and the swept
             hyperparameters = {a: dict(self.spec.hyperparameters.get(a, {})) for a in agents}
+            for c in chosen:
+                for name, _ in c.settings:
+                    if len(self.spec.axes[name]) > 1:
+                        hyperparameters[c.agent][name.rpartition(".")[2]] = SWEPT
         return Comparison(
             results=results,
             summaries=summaries,
