@@ -164,7 +164,7 @@ def _exit_code(argv: list[str]) -> int:
         (["--window-seconds", "nan"], "finite number"),
         (["--harmonics", "9"], "harmonics must be an integer in"),
         (["--resume", "{tmp}/missing"], "is not a folder"),
-        (["--replay", "{tmp}/damaged"], "is not JSON"),
+        (["--replay", "{tmp}/damaged"], "is not valid JSON"),
         (["--resume", "{tmp}/damaged", "--seed", "3"], "drop --seed"),
     ],
 )

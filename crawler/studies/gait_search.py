@@ -19,6 +19,7 @@ from crawler.atomic import write_text_atomically
 from crawler.envs.continuous import CrawlerContinuousEnv
 from crawler.envs.periodic_gait import PeriodicGait, measure_periodic_gait
 from crawler.errors import CrawlerError
+from crawler.reading import read_document
 
 STATE_FILE = "gait_search.json"
 STATE_FORMAT = "crawler gait-search 1"
@@ -270,17 +271,10 @@ def load_state(folder: Path) -> dict[str, Any]:
     path = folder / STATE_FILE
     if not folder.is_dir():
         raise CrawlerError(f"{folder} is not a folder; give a folder written by crawler gait-search")
-    try:
-        if path.stat().st_size > MAX_STATE_BYTES:
-            raise CrawlerError(f"{path} is over {MAX_STATE_BYTES >> 20} MB, not a gait search's state")
-        with open(path, "rb") as handle:
-            state = json.loads(handle.read(MAX_STATE_BYTES + 1))
-    except FileNotFoundError:
-        raise CrawlerError(f"{folder} holds no {STATE_FILE}; give a folder written by crawler gait-search") from None
-    except OSError as error:
-        raise CrawlerError(f"cannot read {path}: {error.strerror or error}") from None
-    except (ValueError, RecursionError):
-        raise CrawlerError(f"{path} is not JSON; it is damaged (start a new search)") from None
+    if not path.exists() and not path.is_symlink():
+        raise CrawlerError(f"{folder} holds no {STATE_FILE}; give a folder written by crawler gait-search")
+    # The one reader of files a user names: a regular file, its size limited before reading, nesting checked.
+    state = read_document(path, "the gait search's state", MAX_STATE_BYTES, toml=False)
     if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
         raise CrawlerError(f"{path} is not a gait search's state (its format is not {STATE_FORMAT!r})")
     try:

@@ -20,7 +20,7 @@ SHORT_WINDOWS = ["--warmup-seconds", "0.3", "--window-seconds", "0.3"]
     ("flag", "content", "message"),
     [
         ("--resume", '{"format": "crawler gait-search 1", "settings": {"seed": -1}, "restarts": []}', "is damaged"),
-        ("--replay", "[1, 2", "is not JSON"),
+        ("--replay", "[1, 2", "is not valid JSON"),
     ],
 )
 def test_a_damaged_state_is_refused_in_one_line_and_kept(flag: str, content: str, message: str, tmp_path: Path) -> None:
