@@ -9,6 +9,7 @@ from typing import Any
 from crawler.cli import flags, viewer
 from crawler.cli.console import installed_command
 from crawler.envs import EnvConfig
+from crawler.errors import CrawlerError
 
 
 def add_parser(commands: Any) -> None:
@@ -17,7 +18,8 @@ def add_parser(commands: Any) -> None:
         "run_dir",
         metavar="RUN_DIR",
         type=flags.text,
-        help="a run folder written by crawler train, or a study folder of crawler compare or sweep (with --seed)",
+        help="a run folder written by crawler train or crawler gait-search, or a study folder of crawler compare or "
+        "sweep (with --seed)",
     )
     study = parser.add_argument_group("a cell of a study folder")
     flags.add_text_option(
@@ -63,6 +65,12 @@ def run(args: argparse.Namespace) -> int:
     from crawler.runs import RunFolder
     from crawler.runs.replay import replay
 
+    if (Path(args.run_dir) / "gait_search.json").is_file():  # a gait search's folder: its best gait
+        from crawler.cli.gait_search import replay as replay_gait
+
+        if args.video or args.output or args.agent or args.seed is not None:
+            raise CrawlerError("a gait search replays to RUN_DIR/replay.rrd; drop --video, --output, --agent, --seed")
+        return replay_gait(Path(args.run_dir))
     live = viewer.live_view(args)  # ports and display checked before simulating
     changes = {name: getattr(args, name) for name in VARIANT_FIELDS if getattr(args, name) is not None}
     video = Path(args.video) if args.video else None

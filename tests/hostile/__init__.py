@@ -43,4 +43,6 @@ The 236 cases, by section (what is hostile) and file:
   row or a table over the table's limit; includes of includes hashed.
 - review (5) `test_review.py` found by a reviewer: a planted `.lock` symlink, replay bounds and output folder,
   `--jobs 100000`, a config that disagrees with its checkpoint, SIGTERM to a serial compare.
+- gait search (3) `test_gait_search.py` a damaged or foreign `gait_search.json` under `--resume` and `--replay`
+  (refused, the file kept), SIGINT during a search (exit 130, finished restarts kept, `--resume` finishes it).
 """
