@@ -267,7 +267,9 @@ class Recording:
             "scene/hand_contact",
             indexes=[index],
             columns=rr.Points3D.columns(
-                positions=tips[touching], colors=np.tile([220, 30, 30], (int(touching.sum()), 1)), radii=0.012
+                positions=tips[touching],
+                colors=np.tile([220, 30, 30], (int(touching.sum()), 1)),
+                radii=np.full(int(touching.sum()), 0.012),  # one per point: a single radius fails a batch
             ).partition(touching.astype(np.int64)),
             recording=stream,
         )
