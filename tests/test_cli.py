@@ -7,22 +7,11 @@ import json
 from pathlib import Path
 
 import pytest
+from usage import usage_error
 
 from crawler.cli import main
 
 SMALL = ["--arm-buckets", "5", "--hand-buckets", "7"]
-
-
-def _usage_error(args: list[str], capsys: pytest.CaptureFixture) -> str:
-    try:
-        code = main(args)
-    except SystemExit as exit_:
-        code = exit_.code
-    err = capsys.readouterr().err
-    assert code == 2, err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 def test_optimal_prints_the_yardstick_certificate_gamma_table_and_markov_figures(
@@ -63,7 +52,7 @@ def test_optimal_takes_a_run_folder_and_a_gaits_file_as_candidates(
     out = capsys.readouterr().out
     assert f"fed gait {run}:" in out and f"fed gait {gaits}:" in out
     # A run of another robot is refused with one line.
-    line = _usage_error(["optimal", "--candidate", str(run)], capsys)
+    line = usage_error(["optimal", "--candidate", str(run)], capsys)
     assert "another robot or grid" in line
 
 
@@ -119,7 +108,7 @@ def test_bad_input_is_one_line_and_exit_2(
 ) -> None:
     if args[0] == "compare":
         args = [*args, "--output-dir", str(tmp_path / "cmp"), "--decisions", "200", *SMALL]
-    assert needle in _usage_error(args, capsys)
+    assert needle in usage_error(args, capsys)
 
 
 def test_demo_and_bench_run(capsys: pytest.CaptureFixture) -> None:
@@ -148,5 +137,5 @@ def test_a_bad_candidate_file_is_one_line(
 ) -> None:
     gaits = tmp_path / "gaits.json"
     gaits.write_text(content)
-    line = _usage_error(["optimal", *SMALL, "--candidate", str(gaits)], capsys)
+    line = usage_error(["optimal", *SMALL, "--candidate", str(gaits)], capsys)
     assert expected in line, line

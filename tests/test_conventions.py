@@ -8,21 +8,11 @@ from pathlib import Path
 
 import gymnasium as gym
 import pytest
+from usage import usage_error
 
 import crawler  # noqa: F401  (registers the environments)
 from crawler.cli import build_parser, main
 from crawler.runs.history import METRIC_COLUMNS, metrics_header
-
-
-def _usage_error(args: list[str], capsys: pytest.CaptureFixture) -> str:
-    try:
-        code = main(args)
-    except SystemExit as exit_:
-        code = exit_.code
-    err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 @pytest.mark.parametrize(
@@ -44,12 +34,12 @@ def test_a_mistyped_name_gets_the_closest_valid_one(
 ) -> None:
     if args[0] in ("train", "compare", "sweep"):
         args = [*args, "--run-dir" if args[0] == "train" else "--output-dir", str(tmp_path / "out")]
-    line = _usage_error(args, capsys)
+    line = usage_error(args, capsys)
     assert f"did you mean {suggested}?" in line, line
 
 
 def test_a_name_far_from_every_choice_gets_no_guess(capsys: pytest.CaptureFixture) -> None:
-    assert "did you mean" not in _usage_error(["train", "--agent", "zzzzzz"], capsys)
+    assert "did you mean" not in usage_error(["train", "--agent", "zzzzzz"], capsys)
 
 
 def test_a_range_flag_takes_a_negative_low_with_or_without_equals() -> None:

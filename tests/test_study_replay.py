@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 
 import pytest
+from usage import usage_error
 
 from crawler.cli import main
 from crawler.studies.table import COLUMNS, COLUMNS_WITHOUT_POLICY, ResultsTable
@@ -23,14 +24,6 @@ def study(tmp_path_factory: pytest.TempPathFactory) -> Path:
         main(["compare", *STUDY, "--agents", "rmax,qlearning", "--decisions", "300", "--output-dir", str(folder)]) == 0
     )
     return folder
-
-
-def _usage_error(args: list[str], capsys: pytest.CaptureFixture) -> str:
-    code = main(args)
-    err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 def test_a_study_cell_replays_its_final_gait_at_the_speed_the_table_measured(
@@ -61,7 +54,7 @@ def test_a_cell_the_study_does_not_hold_is_one_line(
     study: Path, args: list[str], said: str, capsys: pytest.CaptureFixture
 ) -> None:
     capsys.readouterr()
-    assert said in _usage_error(["replay", str(study), *args], capsys)
+    assert said in usage_error(["replay", str(study), *args], capsys)
 
 
 def test_a_table_from_before_policies_were_kept_is_read_and_its_cells_refused(
@@ -77,6 +70,6 @@ def test_a_table_from_before_policies_were_kept_is_read_and_its_cells_refused(
     table = ResultsTable(old / "results.csv", write=False)
     assert len(table.results) == 4 and table.columns == COLUMNS_WITHOUT_POLICY
     capsys.readouterr()
-    assert "before studies kept their final policies" in _usage_error(
+    assert "before studies kept their final policies" in usage_error(
         ["replay", str(old), "--agent", "rmax", "--seed", "0"], capsys
     )
