@@ -62,9 +62,11 @@ def study_cell_given(args: argparse.Namespace) -> bool:
 def run(args: argparse.Namespace) -> int:
     """Replay a run's learned greedy gait, or a study cell's final one (--agent, --seed), and record it at
     physics rate for the rerun viewer."""
+    from crawler.limits import check_path
     from crawler.runs import RunFolder
     from crawler.runs.replay import replay
 
+    check_path(Path(args.run_dir), "run folder")  # before any look inside: a name too long is one line
     if (Path(args.run_dir) / "gait_search.json").is_file():  # a gait search's folder: its best gait
         from crawler.cli.gait_search import replay as replay_gait
 
