@@ -6,7 +6,7 @@ most 3 non-empty lines on stderr, never a "Traceback", and a run folder's previo
 One small base run is trained per worker (conftest.py); a case that changes a run folder works on a copy of it.
 The cases live in one file per section, so pytest-xdist's workers share them; `commands.py` runs the command.
 
-The 236 cases, by section (what is hostile) and file:
+The 275 cases, by section (what is hostile) and file:
 
 - A (61) `test_checkpoints.py` checkpoint metadata and arrays that lie: 28 rewritten checkpoints ×
   (`train --resume`, `replay`), 7 of them values that pass the schema (NaN counters, 1e308 values, negative or
@@ -22,10 +22,12 @@ The 236 cases, by section (what is hostile) and file:
   sets, sweep grids of 1e9 configurations and 1e8 cells, a 2,000-configuration grid checked in seconds, and
   bench's `--sweep`, `--rounds`, `--seeds` and `--jobs`.
 - D (4) `test_sizes.py` hyperparameters whose products overflow float64.
-- E (4) `test_signals.py` SIGINT / SIGTERM while the process is deep in one long call (an evaluation, the oracle's
-  walk, workers).
-- F (26) `test_models.py` broken or stiff MJCF models (13 files, a 1e-9 s timestep and a 200,000-fold replicate
-  among them) × (`train`, `bench`).
+- E (25) `test_signals.py` SIGINT / SIGTERM while the process is deep in one long call (an evaluation, the oracle's
+  walk, workers: 4), and while it is still starting (train, optimal and sweep × SIGINT, SIGTERM × 0–1 s after the
+  stop handling is armed: 12, the later moments slow; a plain `import crawler` leaves a program's handling
+  alone: 1; which processes arm it: 8).
+- F (28) `test_models.py` broken or stiff MJCF models (13 files, a 1e-9 s timestep and a 200,000-fold replicate
+  among them) × (`train`, `bench`), and an arena too small for the model (`<size memory="2K"/>`) × the same.
 - G (23) `test_disk.py` a read-only run folder, a file-size limit (a full disk) on checkpoint / recording / video
   writes, a damaged oracle cache (7 kinds, must re-solve: exit 0), an orphan temporary checkpoint (exit 0, removed),
   a full disk on a sweep's report (its table kept) and on a replay's recording, 4 planted symlinks (replay.rrd,
@@ -41,6 +43,11 @@ The 236 cases, by section (what is hostile) and file:
   table's curve under compare and transfer); partial and unterminated last rows, each under reader and writer;
   UTF-16 and read-only tables under both; a symlinked table; rows over the CSV field limit (one case slow); a
   row or a table over the table's limit; includes of includes hashed.
+- J (7, cont.) `test_processes.py` processes left behind: a kill -9 of a sweep leaves no pool worker (and the
+  fallback watch on its own); Ray addresses that are no Ray (an HTTP server, a silent port, nothing listening,
+  a bad `RAY_ADDRESS`: one line within 5 s); a kill -9 of a local-Ray sweep leaves no Ray process.
+- cache (6) `test_cache.py` oracle-cache entries with a field missing or lying (each solved again, one warning
+  naming the file).
 - review (5) `test_review.py` found by a reviewer: a planted `.lock` symlink, replay bounds and output folder,
   `--jobs 100000`, a config that disagrees with its checkpoint, SIGTERM to a serial compare.
 - gait search (3) `test_gait_search.py` a damaged or foreign `gait_search.json` under `--resume` and `--replay`
