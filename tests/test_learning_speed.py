@@ -1,6 +1,6 @@
 """Learning-speed regression tests on Crawler-v0 (default 9 x 13 buckets), against the oracle's yardstick.
 
-Fixed seeds (0-9 for rmax, 0-5 for the slower 10,000-decision model-free runs), default hyperparameters, the one
+Fixed seeds (0-9 for rmax, 0-3 for the slower 10,000-decision model-free runs), default hyperparameters, the one
 training loop (through the sweep engine, as `crawler compare`). Thresholds sit at a margin from the figures
 measured on this machine, quoted per test.
 """
@@ -17,12 +17,18 @@ from crawler.envs.gaits import SPEED_RESOLUTION
 from crawler.oracle import yardstick as yardstick_of
 from crawler.studies import Backend, Comparison, ResultsTable, SweepSpec, run_sweep
 
-# Minutes of physics (the default robot's oracle, then 10 rmax and 12 model-free runs): `pytest -m "not slow"`
+# Minutes of physics (the default robot's oracle, then 10 rmax and 8 model-free runs): `pytest -m "not slow"`
 # leaves the module out.
 pytestmark = pytest.mark.slow
 
 SEEDS = list(range(10))
-MODEL_FREE_SEEDS = list(range(6))  # 10,000 decisions each: the suite's largest cost
+# 10,000 decisions each, the suite's largest cost: 4 seeds. Measured 2026-12-18 on seeds 0-5 (10,000 decisions):
+# seed:                0      1      2      3      4      5
+# explore   stable  10,000  9,800  8,600  8,700  9,700  9,300   forward 1,300 300 100 200 300 200
+#           regret   58.32  54.75  54.69  53.30  55.45  51.82 m final 94-98 %
+# qlearning stable   8,900  7,100  7,500  8,100  7,400  6,800   forward 300 100 100 800 100 200
+#           regret   87.68  88.17  85.64  89.22  86.75  87.21 m final 93-94 %
+MODEL_FREE_SEEDS = list(range(4))
 LINUCB_SEEDS = list(range(6))
 LINUCB_FINE_DECISIONS = 2500
 
@@ -97,8 +103,8 @@ def test_rmax_is_stable_at_90_percent_within_a_few_hundred_decisions(rmax: Compa
 
 
 def test_every_agent_learns_a_forward_gait_quickly(rmax: Comparison, model_free: Comparison) -> None:
-    # Measured first forward greedy gait (> 0.5 mm/decision): rmax median 100 (100-300, seeds 0-9); seeds 0-5:
-    # explore median 250 (100-1,300), qlearning median 150 (100-800).
+    # Measured first forward greedy gait (> 0.5 mm/decision): rmax median 100 (100-300, seeds 0-9); seeds 0-3:
+    # explore median 250 (100-1,300), qlearning median 200 (100-800).
     for comparison, agent, limit in ((rmax, "rmax", 300), (model_free, "explore", 800), (model_free, "qlearning", 600)):
         forward = _per_seed(comparison, agent, "decisions_to_forward")
         assert np.isfinite(forward).all(), agent
@@ -106,10 +112,10 @@ def test_every_agent_learns_a_forward_gait_quickly(rmax: Comparison, model_free:
 
 
 def test_model_free_agents_reach_most_of_the_optimal_speed(model_free: Comparison) -> None:
-    # Measured after 10,000 decisions, seeds 0-5: final greedy speed median 94 % (qlearning, 93-94 %; explore,
-    # 94-98 %); stable at >= 90 % on 6/6 seeds for both, but late: qlearning from 6,800-8,900, explore from
+    # Measured after 10,000 decisions, seeds 0-3: final greedy speed median 94 % (qlearning 94 %; explore,
+    # 94-98 %); stable at >= 90 % on 4/4 seeds for both, but late: qlearning from 7,100-8,900, explore from
     # 8,600-10,000. On seeds 0-9 earlier: 7/10 (qlearning) and 5/10 (explore).
-    for agent, reached_at_least in (("qlearning", 4), ("explore", 2)):
+    for agent, reached_at_least in (("qlearning", 3), ("explore", 2)):
         assert np.median(_per_seed(model_free, agent, "final_fraction")) >= 0.8, agent
         assert np.isfinite(_per_seed(model_free, agent, "decisions_to_stable")).sum() >= reached_at_least, agent
 
@@ -117,9 +123,9 @@ def test_model_free_agents_reach_most_of_the_optimal_speed(model_free: Compariso
 def test_exploration_pays_off(rmax: Comparison, model_free: Comparison, yardstick: float) -> None:
     # What the measurements show, on the same seeds:
     # - the exploration function pays far less regret than epsilon-greedy (epsilon = 0.8 keeps wandering):
-    #   median 54.7 m against 87.4 m after 10,000 decisions (seeds 0-5); every explore seed below every
+    #   median 54.7 m against 87.9 m after 10,000 decisions (seeds 0-3); every explore seed below every
     #   qlearning seed;
-    # - but it does NOT reach a stable 90 % gait sooner (8,600-10,000 against 6,800-8,900), so that is not asserted;
+    # - but it does NOT reach a stable 90 % gait sooner (8,600-10,000 against 7,100-8,900), so that is not asserted;
     # - the model-based agent beats both on both: regret 4.6 m after 1,500 decisions (and 4.5 m after 10,000).
     explore_regret = _per_seed(model_free, "explore", "cumulative_regret")
     qlearning_regret = _per_seed(model_free, "qlearning", "cumulative_regret")
