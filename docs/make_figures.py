@@ -51,9 +51,10 @@ class Figure:
 FIGURES = (
     Figure(
         "pictures",
-        ("replay_frames.png", "recording.png"),
+        ("replay_frames.png", "recording.png", "study_replay.png"),
         ("python docs/pictures.py --run-dir {scratch}/pictures",),
-        "not timed: a default crawler train, a replay, then 60 s for the web viewer to load in Chromium",
+        "4 min (2026-12-18, tests running beside it): a default crawler train, a replay, a 2-seed compare and one "
+        "seed replayed, each screenshot after 60 s for the web viewer to load in Chromium",
     ),
     Figure(
         "live",

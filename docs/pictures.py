@@ -1,5 +1,6 @@
 """Regenerate the README's pictures of a run: `docs/recording.png`, the training recording in rerun's web viewer
-(headless Chromium, as the browser test drives it), and `docs/replay_frames.png`, frames of the replay video.
+(headless Chromium, as the browser test drives it), `docs/replay_frames.png`, frames of the replay video, and
+`docs/study_replay.png`, one seed of a `crawler compare` replayed (`crawler replay STUDY --agent rmax --seed 1`).
 
     .venv/bin/python docs/pictures.py            # trains with the defaults in logs/pictures-<time>/
 
@@ -97,7 +98,13 @@ def main() -> int:
     crawler("replay", str(run), "--decisions", "28", "--video", str(run / "gait.mp4"))
     screenshot(run / "recording.rrd", ROOT / "docs" / "recording.png", args.settle)
     video_frames(run / "gait.mp4", ROOT / "docs" / "replay_frames.png")
-    print(f"wrote {ROOT / 'docs' / 'recording.png'} and {ROOT / 'docs' / 'replay_frames.png'} from {run}")
+    study = run / "study"
+    crawler(
+        "compare", "--agents", "rmax", "--seeds", "2", "--decisions", "600", "--jobs", "1", "--output-dir", f"{study}"
+    )
+    crawler("replay", str(study), "--agent", "rmax", "--seed", "1")
+    screenshot(study / "replay-rmax-seed1.rrd", ROOT / "docs" / "study_replay.png", args.settle)
+    print(f"wrote docs/recording.png, docs/replay_frames.png and docs/study_replay.png from {run}")
     return 0
 
 
