@@ -173,10 +173,12 @@ class CellProgress:
         self.done += 1
         if self.task is not None:
             self.progress.advance(self.task)
+        from crawler.studies.reports import percent
+
         stable = result.decisions_to_stable if result.decisions_to_stable is not None else "never"
-        self.progress.console.print(
+        self.progress.console.print(  # percent: a slightly negative speed is "0 %", not "-0%"
             f"[{self.done}/{self.total}] {result.label} seed {result.seed}: stable at {self.threshold:.0%} "
-            f"from {stable}, final {result.final_fraction:.0%} of optimal"
+            f"from {stable}, final {percent(result.final_fraction)} of optimal"
         )
 
     def on_retry(self, cells: int) -> None:

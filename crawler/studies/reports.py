@@ -31,7 +31,7 @@ def _rows(comparison: Comparison) -> Iterator[list[str]]:
             s.label,
             f"{s.reached}/{s.seeds} [{low:.2f}, {high:.2f}]",
             stable,
-            _percent(s.final_fraction_median) + warning,
+            percent(s.final_fraction_median) + warning,
             f"{s.regret_median:.2f} [{s.regret_ci[0]:.2f}, {s.regret_ci[1]:.2f}]",
             f"{s.decisions_per_second_median:,.0f}",
         ]
@@ -272,6 +272,6 @@ def yardstick_text(comparison: Comparison, digits: int) -> str:
     return f"each robot's own, {scale * low:.{digits}f}–{scale * high:.{digits}f} {unit}/decision"
 
 
-def _percent(fraction: float) -> str:
+def percent(fraction: float) -> str:
     # round() gives an int, so a slightly negative speed prints as "0 %", not "-0 %".
     return f"{round(100 * fraction)} %" if math.isfinite(fraction) else "–"
