@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import re
 from pathlib import Path
 
@@ -66,9 +67,17 @@ def test_a_table_from_before_policies_were_kept_is_read_and_its_cells_refused(
     old = tmp_path / "old"
     old.mkdir()
     with open(old / "results.csv", "w", newline="") as handle:
-        csv.writer(handle, lineterminator="\n").writerows(row[: len(COLUMNS_WITHOUT_POLICY)] for row in rows)
+        policy = COLUMNS.index("final_policy")
+        csv.writer(handle, lineterminator="\n").writerows(row[:policy] + row[policy + 1 :] for row in rows)
     table = ResultsTable(old / "results.csv", write=False)
     assert len(table.results) == 4 and table.columns == COLUMNS_WITHOUT_POLICY
+    # Its writer appends in its layout: a new cell, read back with the others.
+    cell = next(iter(table.results.values()))
+    assert cell.config is not None
+    moved = dataclasses.replace(cell, seed=99, config=dataclasses.replace(cell.config, seed=99))
+    assert ResultsTable(old / "results.csv").append(moved, 0.9)
+    again = ResultsTable(old / "results.csv", write=False)
+    assert len(again.results) == 5 and again.columns == COLUMNS_WITHOUT_POLICY
     capsys.readouterr()
     assert "before studies kept their final policies" in usage_error(
         ["replay", str(old), "--agent", "rmax", "--seed", "0"], capsys

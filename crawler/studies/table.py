@@ -51,14 +51,14 @@ COLUMNS = [
     "env",  # JSON: EnvConfig
     "run",  # JSON: the other RunConfig fields (evaluation settings)
     "final_gait",  # JSON
+    "final_policy",  # the final greedy action of every state, one digit each (ACTION_NAMES' order)
     "curve",  # JSON: decisions, greedy speeds, cumulative regret and reward at each evaluation
     "versions",  # JSON
-    "worker",  # host:pid that trained the cell
-    "final_policy",  # the final greedy action of every state, one digit each (ACTION_NAMES' order)
+    "worker",  # host:pid that trained the cell (last: an append cut short inside it harms nothing)
 ]
 # Tables written before final policies were kept: read and appended to in their own layout; their cells
 # cannot be replayed.
-COLUMNS_WITHOUT_POLICY = COLUMNS[:-1]
+COLUMNS_WITHOUT_POLICY = [column for column in COLUMNS if column != "final_policy"]
 
 
 def cell_id(config: RunConfig, threshold: float, yardstick: float) -> str:
@@ -123,10 +123,10 @@ def table_row(result: SeedResult, threshold: float, worker: str = "") -> list[st
         _json(dataclasses.asdict(config.env_config)),
         _json(run),
         _json(result.final_gait),
+        "".join(map(str, result.final_policy.tolist())),
         _json(curve),
         _json(software_versions()),
         worker,
-        "".join(map(str, result.final_policy.tolist())),
     ]
 
 
@@ -139,7 +139,8 @@ def _csv_text(rows: Iterable[list[str]], header: bool, columns: list[str] = COLU
     writer = csv.writer(buffer, lineterminator="\n")
     if header:
         writer.writerow(columns)
-    writer.writerows(row[: len(columns)] for row in rows)
+    kept = [index for index, column in enumerate(COLUMNS) if column in columns]  # an older table's layout
+    writer.writerows([row[index] for index in kept] for row in rows)
     return buffer.getvalue()
 
 
@@ -263,14 +264,15 @@ def _result_of(fields: list[str], where: str, columns: list[str] = COLUMNS) -> t
         raise CrawlerError(f"{where}: a damaged row ({len(fields)} fields, not {len(columns)}); mend or remove it")
     row = dict(zip(columns, fields, strict=True))
     try:
-        policy = row.get("final_policy", "")
-        if not policy.isdigit() and policy != "":
-            raise ValueError("final_policy holds a character that is not an action's digit")
         run = _json_field(row["run"])
         config = RunConfig(
             **run, hyperparameters=_json_field(row["hyperparameters"]), env_config=EnvConfig(**_json_field(row["env"]))
         )
         curve = _json_field(row["curve"])
+        policy = row.get("final_policy", "")
+        states = config.env_config.arm_buckets * config.env_config.hand_buckets
+        if policy and not (policy.isdigit() and len(policy) == states):
+            raise ValueError("final_policy is not an action's digit for each of the robot's states")
         result = SeedResult(
             agent=row["agent"],
             seed=int(row["seed"]),
