@@ -81,24 +81,29 @@ def run(args: argparse.Namespace) -> int:
     """Find the continuous crawler's fastest steady open-loop gait (CMA-ES with restarts over a few Fourier
     terms per joint, each gait executed in the simulator) and certify it over five windows."""
     from crawler import stopping
-    from crawler.studies.gait_search import GaitSearchSettings, require_cma, search_gaits
+    from crawler.limits import check_path
+    from crawler.runs.folder import FolderLock, RunFolder
+    from crawler.studies.gait_search import GaitSearchSettings, load_state, require_cma, search_gaits
 
     given = {name: getattr(args, name) for name in SEARCH_FLAGS if getattr(args, name) is not None}
     if args.replay:
         if given or args.resume or args.output:
             raise CrawlerError("--replay takes only the search's folder; drop the other flags")
-        return replay(Path(args.replay))
+        return replay(check_path(Path(args.replay), "gait search folder"))
     require_cma()  # before any folder is made
     if args.resume:
         if given or args.output:
             flags_given = ", ".join(flags.flag_name(name) for name in given) or "--output"
             raise CrawlerError(f"--resume takes the settings of its search; drop {flags_given}")
-        folder, settings = Path(args.resume), None
+        folder, settings = check_path(Path(args.resume), "gait search folder"), None
+        load_state(folder)  # a damaged state is refused before the folder gets a lock file
+        lock = FolderLock.take(folder)  # one search writes a folder at a time
     else:
         settings = GaitSearchSettings(**given).check()
+        settings.make_env().close()  # the robot and its ranges checked before a folder is made
         default = Path("logs") / f"gait-search-seed{settings.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
-        folder = Path(args.output) if args.output else default
-        _make_folder(folder)
+        folder = check_path(Path(args.output) if args.output else default, "gait search folder")
+        lock = RunFolder.create(folder, hint="pick another --output, or --resume it").lock
     began = time.perf_counter()
     try:
         with phase_progress("searching gaits") as bar:
@@ -109,6 +114,9 @@ def run(args: argparse.Namespace) -> int:
             f"crawler gait-search: stopped by {name}; resume with: crawler gait-search --resume {folder}\n"
         )
         return stop.exit_code
+    finally:
+        if lock is not None:
+            lock.release()
     if args.json:
         print(json.dumps(state, indent=1))
         return 0
@@ -116,15 +124,6 @@ def run(args: argparse.Namespace) -> int:
         print(line)
     print(f"  folder: {folder}   (replay it: crawler gait-search --replay {folder})")
     return 0
-
-
-def _make_folder(folder: Path) -> None:
-    if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
-        raise CrawlerError(f"{folder} exists and is not an empty folder; pick another --output, or --resume it")
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise CrawlerError(f"cannot make the folder {folder}: {error.strerror or error}") from None
 
 
 def report_lines(state: dict[str, Any], wall_seconds: float) -> list[str]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 from typing import Any
 
@@ -47,13 +48,14 @@ VARIANT_FIELDS = ("friction_scale", "mass_scale", "control_period", "settle_limi
 def study_cell_given(args: argparse.Namespace) -> bool:
     """Whether RUN_DIR names a cell of a study (a folder with results.csv and no run of its own), or --agent and
     --seed were given; a study folder without both is one line saying which cells it holds."""
-    from crawler.errors import CrawlerError
     from crawler.studies.table import TABLE_FILE
 
     folder = Path(args.run_dir)
-    is_study = (folder / TABLE_FILE).exists() and not (folder / "config.json").exists()
+    is_study = os.path.lexists(folder / TABLE_FILE) and not (folder / "config.json").exists()
     if not is_study and args.agent is None and args.seed is None:
         return False
+    if not is_study:
+        raise CrawlerError(f"{folder} is not a study folder (it holds no {TABLE_FILE}): drop --agent and --seed")
     if args.agent is None or args.seed is None:
         raise CrawlerError(f"{folder} is a study: name a cell with --agent LABEL and --seed N")
     return True
@@ -67,11 +69,17 @@ def run(args: argparse.Namespace) -> int:
     from crawler.runs.replay import replay
 
     check_path(Path(args.run_dir), "run folder")  # before any look inside: a name too long is one line
-    if (Path(args.run_dir) / "gait_search.json").is_file():  # a gait search's folder: its best gait
+    from crawler.studies.gait_search import STATE_FILE
+
+    if (Path(args.run_dir) / STATE_FILE).is_file():  # a gait search's folder: its best gait
         from crawler.cli.gait_search import replay as replay_gait
 
-        if args.video or args.output or args.agent or args.seed is not None:
-            raise CrawlerError("a gait search replays to RUN_DIR/replay.rrd; drop --video, --output, --agent, --seed")
+        variants = [flags.flag_name(name) for name in VARIANT_FIELDS if getattr(args, name) is not None]
+        dropped = [*(["--video"] if args.video else []), *(["--output"] if args.output else [])]
+        dropped += [*(["--agent"] if args.agent else []), *(["--seed"] if args.seed is not None else [])]
+        dropped += [*variants, *(["--web"] if args.web else []), *(["--spawn"] if args.spawn else [])]
+        if dropped:
+            raise CrawlerError(f"a gait search replays its best gait to RUN_DIR/replay.rrd; drop {', '.join(dropped)}")
         return replay_gait(Path(args.run_dir))
     live = viewer.live_view(args)  # ports and display checked before simulating
     changes = {name: getattr(args, name) for name in VARIANT_FIELDS if getattr(args, name) is not None}

@@ -139,8 +139,8 @@ class CrawlerContinuousEnv(gym.Env):
                 f"than the limit {MAX_STEPS_PER_CONTROL:,}; use a shorter control_period"
             )
         self.control_period = float(control_period)
-        self.metadata = {**self.metadata, "render_fps": 1.0 / self.control_period}  # a frame per step: real time
         self.step_seconds = self.steps_per_control * dt  # what a step simulates (whole physics steps)
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.step_seconds}  # a frame per step: real time
         self.friction_scale, self.mass_scale = float(friction_scale), float(mass_scale)
         self.arm_range = self._target_range("arm", arm_range)
         self.hand_range = self._target_range("hand", hand_range)

@@ -163,15 +163,15 @@ def search_gaits(
     if settings is None:
         state = load_state(folder)
         settings = GaitSearchSettings(**state["settings"])
-    else:
-        if path.exists():
-            raise CrawlerError(f"{folder} already holds a gait search; resume it with --resume {folder}")
-        # Through JSON, so a search's state in memory equals the one a resume reads back (lists, not tuples).
-        as_json = json.loads(json.dumps(dataclasses.asdict(settings.check())))
-        state = {"format": STATE_FORMAT, "settings": as_json, "restarts": []}
-        write_text_atomically(path, json.dumps(state, indent=1) + "\n")
-    env = settings.make_env()
+    elif path.exists():
+        raise CrawlerError(f"{folder} already holds a gait search; resume it with --resume {folder}")
+    env = settings.check().make_env()  # the robot and its ranges checked before a state file is written
     try:
+        if not path.exists():
+            # Through JSON, so a search's state in memory equals the one a resume reads back (lists, not tuples).
+            as_json = json.loads(json.dumps(dataclasses.asdict(settings)))
+            state = {"format": STATE_FORMAT, "settings": as_json, "restarts": []}
+            write_text_atomically(path, json.dumps(state, indent=1) + "\n")
         coding = GaitCoding(env, settings.harmonics)
         total = settings.restarts * settings.evaluations
         done = sum(row["evaluations"] for row in state["restarts"])

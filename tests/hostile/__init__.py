@@ -6,7 +6,7 @@ most 3 non-empty lines on stderr, never a "Traceback", and a run folder's previo
 One small base run is trained per worker (conftest.py); a case that changes a run folder works on a copy of it.
 The cases live in one file per section, so pytest-xdist's workers share them; `commands.py` runs the command.
 
-The 275 cases, by section (what is hostile) and file:
+The 279 cases, by section (what is hostile) and file:
 
 - A (61) `test_checkpoints.py` checkpoint metadata and arrays that lie: 28 rewritten checkpoints ×
   (`train --resume`, `replay`), 7 of them values that pass the schema (NaN counters, 1e308 values, negative or
@@ -50,6 +50,7 @@ The 275 cases, by section (what is hostile) and file:
   naming the file).
 - review (5) `test_review.py` found by a reviewer: a planted `.lock` symlink, replay bounds and output folder,
   `--jobs 100000`, a config that disagrees with its checkpoint, SIGTERM to a serial compare.
-- gait search (3) `test_gait_search.py` a damaged or foreign `gait_search.json` under `--resume` and `--replay`
-  (refused, the file kept), SIGINT during a search (exit 130, finished restarts kept, `--resume` finishes it).
+- gait search (7) `test_gait_search.py` a damaged or foreign `gait_search.json` under `--resume` and `--replay`
+  (refused, the file kept), SIGINT during a search (exit 130, finished restarts kept, `--resume` finishes it),
+  folder names over 255 bytes (× `--output`, `--resume`, `--replay`), a bad angle range (no folder left behind).
 """

@@ -53,3 +53,16 @@ def test_a_stopped_search_keeps_its_finished_restarts_and_resumes(tmp_path: Path
     state = json.loads(state_file.read_text())
     assert len(state["restarts"]) == 3 and "result" in state
     assert not [p.name for p in folder.iterdir() if p.name.endswith(".tmp")]
+
+
+@pytest.mark.parametrize("flag", ["--output", "--resume", "--replay"])
+def test_a_folder_name_over_255_bytes_is_one_line(flag: str, tmp_path: Path) -> None:
+    result = crawler("gait-search", flag, tmp_path / ("a" * 300), cwd=tmp_path, timeout=QUICK)
+    assert "at most 255" in assert_one_line_error(result), why(result)
+
+
+def test_a_bad_angle_range_leaves_no_folder_behind(tmp_path: Path) -> None:
+    folder = tmp_path / "search"
+    result = crawler("gait-search", "--arm-range=40,-40", "--output", folder, cwd=tmp_path, timeout=QUICK)
+    assert_one_line_error(result)
+    assert not folder.exists() and not (tmp_path / "logs").exists()
