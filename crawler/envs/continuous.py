@@ -201,8 +201,8 @@ class CrawlerContinuousEnv(gym.Env):
         x_before = physics.torso_x()
         physics.set_targets(float(target[0]), float(target[1]))
         steps = self.steps_per_control
-        result = physics.move(steps, steps, steps, math.inf, self.frame_callback)
-        diverged = result.diverged or not physics.is_finite()
+        # move checks the state is finite after its steps: `diverged` says it, no second check per step.
+        diverged = physics.move(steps, steps, steps, math.inf, self.frame_callback).diverged
         if diverged:
             self.divergences += 1
             self._divergences_in_a_row += 1
