@@ -151,10 +151,11 @@ def start_up_seconds(tmp_path_factory: pytest.TempPathFactory) -> float:
 def _ray_sweep_refusing(
     address: str, tmp_path: Path, start_up_seconds: float, env_extra: dict[str, str] | None = None
 ) -> str:
-    """Refused in one line, within 5 s; on a loaded machine, within the address check's 2 s (and 1 s to spare)
-    beyond what the command's start-up alone takes now."""
+    """Refused in one line, within 5 s; on a loaded machine, within the address check's 2 s (and 2 s to spare)
+    beyond twice what the command's start-up alone takes now (a start-up varies with the load by that much):
+    far below the 22 s to 150 s Ray itself took to give up."""
     line, seconds = _timed_refusal(address, tmp_path, env_extra)
-    allowed = max(ANSWER_SECONDS, start_up_seconds + ADDRESS_TIMEOUT + 1)
+    allowed = max(ANSWER_SECONDS, 2 * start_up_seconds + ADDRESS_TIMEOUT + 2)
     assert seconds <= allowed, f"refused after {seconds:.1f} s (at most {allowed:.1f}): {line}"
     return line
 
