@@ -1,6 +1,6 @@
 """Learning-speed regression tests on Crawler-v0 (default 9 x 13 buckets), against the oracle's yardstick.
 
-Fixed seeds (0-9 for rmax, 0-3 for the slower 10,000-decision model-free runs), default hyperparameters, the one
+Fixed seeds (0-9 for rmax, 0-3 for the slower model-free runs), default hyperparameters, the one
 training loop (through the sweep engine, as `crawler compare`). Thresholds sit at a margin from the figures
 measured on this machine, quoted per test.
 """
@@ -22,13 +22,17 @@ from crawler.studies import Backend, Comparison, ResultsTable, SweepSpec, run_sw
 pytestmark = pytest.mark.slow
 
 SEEDS = list(range(10))
-# 10,000 decisions each, the suite's largest cost: 4 seeds. Measured 2026-12-18 on seeds 0-5 (10,000 decisions):
-# seed:                0      1      2      3      4      5
-# explore   stable  10,000  9,800  8,600  8,700  9,700  9,300   forward 1,300 300 100 200 300 200
-#           regret   58.32  54.75  54.69  53.30  55.45  51.82 m final 94-98 %
-# qlearning stable   8,900  7,100  7,500  8,100  7,400  6,800   forward 300 100 100 800 100 200
-#           regret   87.68  88.17  85.64  89.22  86.75  87.21 m final 93-94 %
+# The suite's largest cost: 4 seeds; qlearning needs 10,000 decisions to leave its 49 % gait, explore is run for
+# 5,000 (it oscillates around 90 % of the optimum whatever its budget: stable only over the last few hundred).
+# Measured 2026-12-18:
+# qlearning, 10,000 decisions, seeds 0-5: stable from 8,900 7,100 7,500 8,100 7,400 6,800; forward from 300 100
+#   100 800 100 200; final 93-94 %; regret 87.68 88.17 85.64 89.22 86.75 87.21 m. After 5,000 decisions every
+#   seed 0-9 sits at 49 % and has paid 43.3-45.4 m (seeds 0-3: 44.54 45.35 43.31 45.10).
+# explore, 5,000 decisions, seeds 0-9: stable from never 4,900 4,500 4,100 4,600 4,300 5,000 4,700 never 5,000;
+#   forward from 1,300 300 100 200 300 200 800 600 100 500; final 92-95 % (0 % on seeds 0 and 8); regret
+#   33.0-34.9 m (seeds 0-3: 33.30 33.01 34.42 33.23).
 MODEL_FREE_SEEDS = list(range(4))
+EXPLORE_DECISIONS, QLEARNING_DECISIONS = 5000, 10000
 LINUCB_SEEDS = list(range(6))
 LINUCB_FINE_DECISIONS = 2500
 
@@ -59,8 +63,14 @@ def rmax(yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparis
 
 
 @pytest.fixture(scope="module")
-def model_free(yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparison:
-    return _compare(tmp_path_factory.mktemp("model_free"), ["explore", "qlearning"], MODEL_FREE_SEEDS, 10000, yardstick)
+def explore(yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparison:
+    return _compare(tmp_path_factory.mktemp("explore"), ["explore"], MODEL_FREE_SEEDS, EXPLORE_DECISIONS, yardstick)
+
+
+@pytest.fixture(scope="module")
+def qlearning(yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparison:
+    folder = tmp_path_factory.mktemp("qlearning")
+    return _compare(folder, ["qlearning"], MODEL_FREE_SEEDS, QLEARNING_DECISIONS, yardstick)
 
 
 FINE = EnvConfig(arm_buckets=17, hand_buckets=25)
@@ -68,8 +78,7 @@ FINE = EnvConfig(arm_buckets=17, hand_buckets=25)
 
 @pytest.fixture(scope="module")
 def fine_yardstick() -> float:
-    # Measured: 4.757 mm per decision (a 20-move 3 x 7 stroke found by the local search). Solved once per suite:
-    # test_yardstick.py solves the same robot, and the session's oracle cache is shared by every worker.
+    # Measured: 4.757 mm per decision (a 20-move 3 x 7 stroke found by the local search).
     return yardstick_of(FINE)
 
 
@@ -102,39 +111,50 @@ def test_rmax_is_stable_at_90_percent_within_a_few_hundred_decisions(rmax: Compa
     assert np.median(_per_seed(rmax, "rmax", "final_fraction")) >= 0.95
 
 
-def test_every_agent_learns_a_forward_gait_quickly(rmax: Comparison, model_free: Comparison) -> None:
+def test_every_agent_learns_a_forward_gait_quickly(
+    rmax: Comparison, explore: Comparison, qlearning: Comparison
+) -> None:
     # Measured first forward greedy gait (> 0.5 mm/decision): rmax median 100 (100-300, seeds 0-9); seeds 0-3:
     # explore median 250 (100-1,300), qlearning median 200 (100-800).
-    for comparison, agent, limit in ((rmax, "rmax", 300), (model_free, "explore", 800), (model_free, "qlearning", 600)):
+    for comparison, agent, limit in ((rmax, "rmax", 300), (explore, "explore", 800), (qlearning, "qlearning", 600)):
         forward = _per_seed(comparison, agent, "decisions_to_forward")
         assert np.isfinite(forward).all(), agent
         assert np.median(forward) <= limit, agent
 
 
-def test_model_free_agents_reach_most_of_the_optimal_speed(model_free: Comparison) -> None:
-    # Measured after 10,000 decisions, seeds 0-3: final greedy speed median 94 % (qlearning 94 %; explore,
-    # 94-98 %); stable at >= 90 % on 4/4 seeds for both, but late: qlearning from 7,100-8,900, explore from
-    # 8,600-10,000. On seeds 0-9 earlier: 7/10 (qlearning) and 5/10 (explore).
-    for agent, reached_at_least in (("qlearning", 3), ("explore", 2)):
-        assert np.median(_per_seed(model_free, agent, "final_fraction")) >= 0.8, agent
-        assert np.isfinite(_per_seed(model_free, agent, "decisions_to_stable")).sum() >= reached_at_least, agent
+def test_model_free_agents_reach_most_of_the_optimal_speed(explore: Comparison, qlearning: Comparison) -> None:
+    # Measured, seeds 0-3: qlearning after 10,000 decisions ends at 93-94 %, stable at >= 90 % on 4/4 (from
+    # 7,100-8,900; 7/10 on seeds 0-9 earlier); explore after 5,000 ends at 92-93 % on 3/4 (median 92.5 %), stable
+    # on 3/4 (8/10 on seeds 0-9).
+    for comparison, agent, reached_at_least in ((qlearning, "qlearning", 3), (explore, "explore", 2)):
+        assert np.median(_per_seed(comparison, agent, "final_fraction")) >= 0.8, agent
+        assert np.isfinite(_per_seed(comparison, agent, "decisions_to_stable")).sum() >= reached_at_least, agent
 
 
-def test_exploration_pays_off(rmax: Comparison, model_free: Comparison, yardstick: float) -> None:
+def _regret_at(comparison: Comparison, agent: str, decision: int) -> np.ndarray:
+    """Each seed's cumulative regret (m) at the evaluation at `decision`."""
+    results = [r for r in comparison.results if r.agent == agent]
+    return np.array([r.curve_regret[list(r.curve_decisions).index(decision)] for r in results])
+
+
+def test_exploration_pays_off(rmax: Comparison, explore: Comparison, qlearning: Comparison) -> None:
     # What the measurements show, on the same seeds:
     # - the exploration function pays far less regret than epsilon-greedy (epsilon = 0.8 keeps wandering):
-    #   median 54.7 m against 87.9 m after 10,000 decisions (seeds 0-3); every explore seed below every
-    #   qlearning seed;
-    # - but it does NOT reach a stable 90 % gait sooner (8,600-10,000 against 7,100-8,900), so that is not asserted;
-    # - the model-based agent beats both on both: regret 4.6 m after 1,500 decisions (and 4.5 m after 10,000).
-    explore_regret = _per_seed(model_free, "explore", "cumulative_regret")
-    qlearning_regret = _per_seed(model_free, "qlearning", "cumulative_regret")
-    assert np.median(explore_regret) < 0.8 * np.median(qlearning_regret)
+    #   after 5,000 decisions median 33.3 m against 44.8 m (seeds 0-3, 0.74 of it); every explore seed below
+    #   every qlearning seed (and after 10,000 decisions 54.7 m against 87.9 m);
+    # - but it does NOT reach a stable 90 % gait sooner, so that is not asserted;
+    # - the model-based agent beats both on both: regret 4.6 m after 1,500 decisions, stable 15 times sooner.
+    explore_regret = _per_seed(explore, "explore", "cumulative_regret")
+    qlearning_regret = _regret_at(qlearning, "qlearning", EXPLORE_DECISIONS)
+    assert np.median(explore_regret) < 0.85 * np.median(qlearning_regret)
     rmax_regret = _per_seed(rmax, "rmax", "cumulative_regret")
     assert np.median(rmax_regret) < 0.25 * np.median(explore_regret)
     rmax_stable = np.nan_to_num(_per_seed(rmax, "rmax", "decisions_to_stable"), nan=1500)
-    for agent in ("explore", "qlearning"):
-        stable = np.nan_to_num(_per_seed(model_free, agent, "decisions_to_stable"), nan=10000)
+    for comparison, agent, budget in (
+        (explore, "explore", EXPLORE_DECISIONS),
+        (qlearning, "qlearning", QLEARNING_DECISIONS),
+    ):
+        stable = np.nan_to_num(_per_seed(comparison, agent, "decisions_to_stable"), nan=budget)
         assert np.median(rmax_stable) * 5 < np.median(stable), agent
 
 

@@ -213,13 +213,13 @@ def _ray_tasks_running(pid: int) -> bool:
 
 
 def _into_their_cells(pid: int) -> bool:
-    """Both pool workers of `pid` have used 1.5 s of CPU: imports take about 0.5 s, a cell here about 3 s."""
+    """Both pool workers of `pid` have used 1 s of CPU: imports take about 0.5 s, a cell here about 2 s."""
     workers = _children(pid)
-    return len(workers) == 2 and all(cpu_seconds(worker) >= 1.5 for worker in workers)
+    return len(workers) == 2 and all(cpu_seconds(worker) >= 1.0 for worker in workers)
 
 
-# Two cells of a few seconds each (3 s at 2,000 decisions/s): long enough to be killed or stopped mid-cell.
-SLOW_CELLS = ["--grid", "agent=qlearning", "--seeds", "2", "--decisions", "6000", "--eval-interval", "1000", *SMALL]
+# Two cells of a few seconds each (2 s at 2,000 decisions/s): long enough to be killed or stopped mid-cell.
+SLOW_CELLS = ["--grid", "agent=qlearning", "--seeds", "2", "--decisions", "4000", "--eval-interval", "1000", *SMALL]
 
 
 def _disturbed_sweep(
@@ -249,7 +249,7 @@ def test_a_killed_worker_is_retried_and_the_table_holds_each_cell_once(tmp_path:
     assert sorted(int(row["seed"]) for row in rows) == [0, 1]  # each cell once, none lost
     # A retried cell gives what an undisturbed run gives: the physics and the agent are deterministic.
     reference = run_sweep(
-        SweepSpec({"agent": ["qlearning"]}, [0, 1], 6000, 1000, env_config=SMALL_ENV),
+        SweepSpec({"agent": ["qlearning"]}, [0, 1], 4000, 1000, env_config=SMALL_ENV),
         _table(),
         Backend(),
         lambda _: float(rows[0]["yardstick_m_per_decision"]),
