@@ -139,7 +139,7 @@ FIGURES = (
             "crawler sweep --tune --grid-file docs/tuned.toml --tune-seeds 5 --seeds 20 --first-seed 1000 --jobs 2"
             " --output-dir {scratch}/tuned",
         ),
-        "18 min on 2 cores (2026-12-17, tests running beside it)",
+        "24.5 min on 2 cores (2026-12-18, tests and other figures running beside it; 18 min on 2026-12-17)",
         (("tuned_curves.png", "tuned/curves.png"), ("tuned_sensitivity.png", "tuned/sensitivity.png")),
     ),
 )

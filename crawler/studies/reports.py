@@ -195,7 +195,8 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
             log_decision_axis(axis)
         axis.grid(alpha=0.3, which="both" if log_x else "major")
     handles, labels = speed_axis.get_legend_handles_labels()
-    figure.legend(handles, labels, loc="outside right upper", fontsize="small")
+    # Beside the panels at mid-height: at the top it sat over the header's long lines.
+    figure.legend(handles, labels, loc="outside right center", fontsize="small")
     seeds = sorted({r.seed for r in comparison.results})
     budgets = ", ".join(f"{s.label} {s.budget:,}" for s in comparison.summaries)
     if len({s.budget for s in comparison.summaries}) == 1:
