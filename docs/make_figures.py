@@ -69,7 +69,7 @@ FIGURES = (
         "compare",
         ("compare.png",),
         ("crawler compare --output-dir {scratch}/compare",),
-        "17 min on 2 cores (2026-12-16, --jobs 2, another process beside it)",
+        "12.3 min on 2 cores (2026-12-18, default --jobs, other figures beside it)",
         (("compare.png", "compare/curves.png"),),
     ),
     Figure(
@@ -84,7 +84,8 @@ FIGURES = (
         "compare_fine",
         ("compare_fine.png",),
         (f"{FINE} {FIVE_SEEDS} --output-dir {{scratch}}/fine",),
-        "10 min on a loaded machine, the 17 × 25 yardstick solved first (2026-12-18, 5 seeds, --jobs 1)",
+        "1.8 min on a loaded machine with the 17 × 25 yardstick cached, 10 min solving it first (2026-12-18, 5 seeds,"
+        " --jobs 1)",
         (("compare_fine.png", "fine/curves.png"),),
         (f"{FINE} {TWENTY_SEEDS} --output-dir {{scratch}}/fine",),
     ),
