@@ -130,7 +130,8 @@ FIGURES = (
             "crawler transfer {scratch}/qlearning-nominal {scratch}/qlearning-randomised"
             " --output-dir {scratch}/transfer",
         ),
-        "not timed (2026-12-17): 20 trainings of 10,000 decisions, then 20 variants each solved once",
+        "12.1 min (2026-12-18, other figures beside it): 20 trainings of 10,000 decisions, then 20 variants each solved"
+        " once",
         (("transfer.png", "transfer/transfer.png"),),
     ),
     Figure(

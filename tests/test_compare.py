@@ -31,6 +31,7 @@ from crawler.studies import (
 )
 from crawler.studies.reports import (
     few_seeds_warning,
+    log_decision_axis,
     plot_curves,
     settings_text,
     summary_markdown,
@@ -274,3 +275,23 @@ def test_parallel_gives_the_same_numbers(serial: tuple[Comparison, list[SeedResu
                 continue
             a, b = getattr(one, f.name), getattr(two, f.name)
             assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b, f.name
+
+
+@pytest.mark.parametrize(
+    ("limits", "labels"),
+    [
+        ((50, 5000), ["50", "100", "200", "500", "1,000", "2,000", "5,000"]),
+        ((500, 1_000_000), ["1,000", "10k", "100k", "1M"]),  # six decades at 1-2-5 collided (lecture_classic.png)
+    ],
+)
+def test_a_log_decision_axis_is_labelled_in_plain_numbers_that_fit(limits: tuple[int, int], labels: list[str]) -> None:
+    from matplotlib.figure import Figure
+
+    axis = Figure().subplots()
+    axis.plot(limits, [0, 1])
+    axis.set_xlim(*limits)
+    log_decision_axis(axis)
+    axis.figure.canvas.draw()
+    low, high = limits
+    shown = [t.get_text() for t in axis.get_xticklabels() if low <= t.get_position()[0] <= high and t.get_text()]
+    assert shown == labels

@@ -234,14 +234,29 @@ PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e
 LINE_STYLES = ("-", "--", ":", "-.")
 
 
+LABELLED_DECADES = 3.2  # a log axis up to this many decades wide is labelled at 1, 2 and 5 of each; wider, at 1
+
+
+def decision_label(value: float) -> str:
+    """A decision count as an axis label, short and in plain numbers: 500, 5,000, 50k, 1M."""
+    if value >= 1e6:
+        return f"{value / 1e6:,.3g}M"
+    if value >= 1e4:
+        return f"{value / 1e3:,.0f}k"
+    return f"{value:,.0f}"
+
+
 def log_decision_axis(axis: Any) -> None:
-    """A log decision axis labelled at 1, 2 and 5 of each decade in plain numbers (1,000 not 10³), the minor
-    ticks unlabelled: matplotlib's default labels its minor ticks too, and they collide."""
+    """A log decision axis (call it once the data are plotted) labelled in plain numbers (1,000 not 10³): at 1, 2
+    and 5 of each decade, or at each decade alone past LABELLED_DECADES, the minor ticks unlabelled.
+    matplotlib's default labels its minor ticks too, and 1-2-5 labels over six decades collide."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     axis.set_xscale("log")
-    axis.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
-    axis.xaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:,.0f}"))
+    low, high = axis.get_xlim()
+    wide = low > 0 and math.log10(high / low) > LABELLED_DECADES
+    axis.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0,) if wide else (1.0, 2.0, 5.0)))
+    axis.xaxis.set_major_formatter(FuncFormatter(lambda value, _: decision_label(value)))
     axis.xaxis.set_minor_formatter(NullFormatter())
 
 
