@@ -110,7 +110,7 @@ FIGURES = (
         "lecture_classic",
         ("lecture_classic.png",),
         ("crawler lecture --seeds 20 --first-seed 2000 --robot classic --output-dir {scratch}/lecture_classic",),
-        "not timed (2026-12-16); qlearning runs 10⁶ decisions per seed",
+        "10.5 min on 2 cores (2026-12-18, quiet); qlearning runs 10⁶ decisions per seed",
         (("lecture_classic.png", "lecture_classic/lecture.png"),),
     ),
     Figure(
