@@ -206,12 +206,21 @@ def test_e_import_crawler_leaves_a_programs_signal_handling_alone() -> None:
     Python's KeyboardInterrupt, and `gymnasium.make` still finds the environment."""
     code = (
         "import signal, gymnasium, crawler; "
-        "assert signal.getsignal(signal.SIGINT) is signal.default_int_handler; "
-        "assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL; "
-        "assert 'mujoco' not in __import__('sys').modules; "
+        "handlers = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM); "
+        "assert handlers == (signal.default_int_handler, signal.SIG_DFL), handlers; "
+        "assert 'mujoco' not in __import__('sys').modules, 'import crawler loaded mujoco'; "
         "gymnasium.make('Crawler-v0').close()"
     )
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=TIMEOUT)
+
+    def default_stop_signals() -> None:
+        # A shell's background job (`pytest &`) ignores SIGINT, and the child would inherit that: it starts from
+        # the defaults, as a program run from a terminal does.
+        for stop_signal in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(stop_signal, signal.SIG_DFL)
+
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=TIMEOUT, preexec_fn=default_stop_signals
+    )
     assert result.returncode == 0, why(result)
 
 
