@@ -36,9 +36,17 @@ OPTIONAL_PARTS: dict[str, tuple[Callable[[], bool], str]] = {
 REQUIRE_ALL = "CRAWLER_REQUIRE_ALL"
 
 
-# The longest files, longest first (measured in a fresh clone on 2026-12-18: the yardstick variants 165 s, the
-# learning-speed runs 148 s): each starts at once on a worker of its own, not late beside an idle worker.
-LONGEST_FILES = ("test_yardstick.py", "test_learning_speed.py")
+# The longest files, longest first (summed test times of one suite run on 2026-12-18, under load: the
+# learning-speed runs 382 s, the sweep engine 323 s, the browser 160 s, training 107 s, the yardstick 58 s,
+# transfer 54 s): each starts early, not last beside an idle worker (the suite's last 3 minutes had one busy).
+LONGEST_FILES = (
+    "test_learning_speed.py",
+    "test_sweep.py",
+    "test_browser.py",
+    "test_training.py",
+    "test_yardstick.py",
+    "test_transfer.py",
+)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
