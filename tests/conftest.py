@@ -52,7 +52,7 @@ LONGEST_FILES = (
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """The longest files first, then the other files that hold slow tests (in their order otherwise): with
     `--dist loadfile` a worker takes one file at a time, so the long ones start at once instead of last, when the
-    other worker has nothing left to do."""
+    other worker has nothing left to do. `--no-loadscope-reorder` (pyproject.toml) keeps xdist to this order."""
     slow_files = {item.path for item in items if item.get_closest_marker("slow")}
 
     def order(item: pytest.Item) -> int:
