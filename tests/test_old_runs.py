@@ -1,0 +1,90 @@
+"""Run folders, a config file and study tables written by main on 2026-12-22 (tests/data/main-2026-12-22/, made
+with `crawler train --decisions 100 --arm-buckets 3 --hand-buckets 3`, `compare` and `sweep` at 1 seed) still
+load: each run resumes and replays, the config file trains, and the tables resume and replay their cells."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from crawler.cli import main
+
+FIXTURES = Path(__file__).parent / "data" / "main-2026-12-22"
+AGENT_NAMES = ("qlearning", "explore", "rmax", "approx", "lspi", "search", "linucb")
+SMALL = ["--arm-buckets", "3", "--hand-buckets", "3"]
+
+
+def _copy(name: str, tmp_path: Path) -> Path:
+    target = tmp_path / name.replace("/", "-")
+    shutil.copytree(FIXTURES / name, target)
+    return target
+
+
+@pytest.mark.parametrize("agent", AGENT_NAMES)
+def test_a_run_folder_of_each_agent_resumes_and_replays(agent: str, tmp_path: Path) -> None:
+    run = _copy(f"runs/{agent}", tmp_path)
+    before = json.loads((run / "config.json").read_text())["effective"]["hyperparameters"]
+    assert main(["train", "--resume", str(run), "--decisions", "150", "--no-record", "--quiet"]) == 0
+    after = json.loads((run / "config.json").read_text())
+    assert after["run"]["agent"] == agent and after["run"]["decisions"] == 150
+    assert after["effective"]["hyperparameters"] == before
+    assert (run / "metrics.csv").read_text().count("\n") == 4  # header, 50, 100, 150
+    recording = tmp_path / "replay.rrd"
+    assert main(["replay", str(_copy(f"runs/{agent}", tmp_path / "again")), "--output", str(recording)]) == 0
+    assert recording.stat().st_size > 0
+
+
+def test_the_toml_config_file_trains_with_its_hyperparameters(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    argv = ["train", "--config", str(FIXTURES / "train.toml"), "--no-record", "--no-regret", "--quiet"]
+    assert main([*argv, "--run-dir", str(run)]) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert config["run"]["seed"] == 3 and config["run"]["env"]["arm_buckets"] == 3
+    # What main resolved for this file (its config.json's "effective" section).
+    assert config["effective"]["hyperparameters"] == {
+        "epsilon": 0.3,
+        "epsilon_schedule": "linear",
+        "epsilon_final": 0.1,
+        "epsilon_decay_decisions": 80.0,
+        "alpha": 0.4,
+        "alpha_schedule": "constant",
+        "omega": 0.8,
+        "gamma": 0.95,
+        "initial_q": 0.0,
+    }
+
+
+@pytest.mark.parametrize("agent", ["rmax", "lspi"])
+def test_a_run_folders_config_json_is_a_config_file(agent: str, tmp_path: Path) -> None:
+    old = FIXTURES / "runs" / agent / "config.json"
+    run = tmp_path / "run"
+    assert main(["train", "--config", str(old), "--no-record", "--no-regret", "--quiet", "--run-dir", str(run)]) == 0
+    new = json.loads((run / "config.json").read_text())
+    assert new["effective"]["hyperparameters"] == json.loads(old.read_text())["effective"]["hyperparameters"]
+
+
+def _rows(path: Path) -> int:
+    return path.read_text().count("\n")
+
+
+def test_a_compare_table_resumes_with_nothing_left_to_run_and_replays_a_cell(tmp_path: Path) -> None:
+    study = _copy("compare", tmp_path)
+    rows = _rows(study / "results.csv")
+    argv = ["compare", "--agents", ",".join(AGENT_NAMES), "--seeds", "1", "--jobs", "1", "--decisions", "100"]
+    assert main([*argv, "--eval-interval", "50", *SMALL, "--output-dir", str(study)]) == 0
+    assert _rows(study / "results.csv") == rows  # every cell was found done: its id is unchanged
+    assert main(["replay", str(study), "--agent", "linucb", "--seed", "0", "--output", str(tmp_path / "r.rrd")]) == 0
+
+
+def test_a_sweep_table_resumes_with_nothing_left_to_run_and_replays_a_cell(tmp_path: Path) -> None:
+    study = _copy("sweep", tmp_path)
+    rows = _rows(study / "results.csv")
+    argv = ["sweep", "--grid", "agent=qlearning,explore,rmax", "--grid", "gamma=0.9,0.99", "--seeds", "1"]
+    argv += ["--jobs", "1", "--decisions", "100", "--eval-interval", "50", *SMALL, "--output-dir", str(study)]
+    assert main(argv) == 0
+    assert _rows(study / "results.csv") == rows
+    output = str(tmp_path / "r.rrd")
+    assert main(["replay", str(study), "--agent", "rmax gamma=0.99", "--seed", "0", "--output", output]) == 0
