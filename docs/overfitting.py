@@ -17,7 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from learners import LSPIAgent
+from learners import LSPI
 
 DEGREES = (1, 2, 3, 5, 9, 15)
 SAMPLES = 16
@@ -34,7 +34,7 @@ def polynomial(x: np.ndarray, degree: int) -> np.ndarray:
 
 def fit(x: np.ndarray, y: np.ndarray, degree: int) -> np.ndarray:
     """Weights of the degree-`degree` least-squares fit, learnt by LSPI from one sample per point."""
-    agent = LSPIAgent(len(x), 1, polynomial(x, degree), seed=0, gamma=0.0, ridge=1e-12, k=0.0, refit_every=len(x))
+    agent = LSPI(len(x), 1, polynomial(x, degree), seed=0, gamma=0.0, ridge=1e-12, k=0.0, refit_every=len(x))
     mask = np.ones(1, dtype=np.int8)
     for state, reward in enumerate(y):
         agent.act(state, mask)

@@ -28,7 +28,7 @@ from crawler.envs import EnvConfig
 from crawler.envs.gaits import Gait, policy_gait, steady_speed
 from crawler.oracle import yardstick as solve_yardstick
 from crawler.runs import RunConfig, TrainingRun
-from learners import PolicySearchAgent
+from learners import Search
 
 # Seeds whose start is at least this fraction of the yardstick have no gap worth closing.
 BELOW = 0.9
@@ -77,7 +77,7 @@ def main() -> None:
         run = TrainingRun.from_config(config, optimal_speed=yardstick)
         try:
             agent = run.agent
-            assert isinstance(agent, PolicySearchAgent)
+            assert isinstance(agent, Search)
             run.run(until=args.learn_decisions)
             start = steady_speed(run.eval_env, policy_gait(run.eval_env, run.greedy_policy())) / yardstick
             loops = [Gait(run.env.buckets(states[0]), actions) for states, actions in agent.greedy_loops()]

@@ -8,20 +8,17 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
-from functools import partial
+from collections.abc import Mapping
 from numbers import Integral, Real
 from typing import Any, ClassVar
 
 import numpy as np
 
+from learners.settings import JSONScalar, LearnerConfigError, Settings, check_int
+
 # Values this close to the maximum count as ties; exact ties (e.g. untouched initial values) are the
 # common case, the slack only absorbs rounding noise from planning.
 TIE_RTOL = 1e-12
-
-
-class LearnerConfigError(ValueError):
-    """A hyperparameter or checkpoint is invalid; the message says what to change."""
 
 
 class NonFiniteRewardError(ValueError):
@@ -32,66 +29,10 @@ class InvalidMaskError(ValueError):
     """An action mask has the wrong shape or allows no action."""
 
 
-def check_real(
-    name: str,
-    value: Any,
-    low: float | None = None,
-    high: float | None = None,
-    *,
-    low_open: bool = False,
-    high_open: bool = False,
-) -> float:
-    """Return ``value`` as a Python float, or raise LearnerConfigError naming the allowed interval."""
-    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(float(value)):
-        raise LearnerConfigError(f"{name} must be a finite number, got {value!r}")
-    value = float(value)
-    too_low = low is not None and (value <= low if low_open else value < low)
-    too_high = high is not None and (value >= high if high_open else value > high)
-    if too_low or too_high:
-        left = "(" if low_open else "["
-        right = ")" if high_open else "]"
-        low_text = "-inf" if low is None else f"{low:g}"
-        high_text = "inf" if high is None else f"{high:g}"
-        raise LearnerConfigError(f"{name} must be in {left}{low_text}, {high_text}{right}, got {value:g}")
-    return value
-
-
-# Integer hyperparameters (counts of decisions, visits, rounds, edits) stay at most this: far above any run, and
-# far from int64 overflow in the tables that count them.
-MAX_INT_SETTING = 10**12
-
-
-def check_int(name: str, value: Any, low: int, high: int = MAX_INT_SETTING) -> int:
-    """Return ``value`` as a Python int in [``low``, ``high``], or raise LearnerConfigError."""
-    if isinstance(value, bool) or not isinstance(value, Integral):
-        raise LearnerConfigError(f"{name} must be an integer >= {low}, got {value!r}")
-    if not low <= int(value) <= high:
-        raise LearnerConfigError(f"{name} must be an integer in [{low}, {high:.0e}], got {int(value):.3g}")
-    return int(value)
-
-
-def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
-    """Return ``value`` if it is one of ``choices``, or raise LearnerConfigError listing them."""
-    if value not in choices:
-        raise LearnerConfigError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
-    return str(value)
-
-
-# A hyperparameter check: ``check(name, value)`` returns the value to store or raises LearnerConfigError.
-Checker = Callable[[str, Any], Any]
-
-# Value-scale hyperparameters (reward bounds, bonuses, initial values) stay within ±1e12: far above any task's
-# values, and since 1 / (1 - gamma) <= 1e16 for a float gamma < 1, their products stay below 1e28, nowhere
-# near float overflow, so no table can ever hold inf.
-VALUE_LIMIT = 1e12
 # What a loaded table may hold: values up to VALUE_LIMIT / (1 - gamma) (< 1e28) with room to spare, and
 # counts far below int64 overflow.
 MAX_TABLE_VALUE = 1e30
 MAX_COUNT = 2**62
-DISCOUNT: Checker = partial(check_real, low=0.0, high=1.0, high_open=True)
-SCALE: Checker = partial(check_real, low=0.0, high=VALUE_LIMIT, low_open=True)
-BONUS: Checker = partial(check_real, low=0.0, high=VALUE_LIMIT)
-VALUE: Checker = partial(check_real, low=-VALUE_LIMIT, high=VALUE_LIMIT)
 
 
 class Agent(ABC):
@@ -100,65 +41,95 @@ class Agent(ABC):
     Arguments:
         n_states: number of states (>= 1); states are ``0 .. n_states - 1``.
         n_actions: number of actions (>= 1); masks are ``np.int8`` arrays of this length, 1 = legal.
+        features: the (n_states, n_actions, n_features) feature matrix of an agent with ``uses_features``
+            (None: one-hot); a tabular agent takes none.
+        move_model: the task's predicted next states, (n_states, n_actions) ints, -1 for none, for an agent with
+            ``uses_move_model``; others take none.
+        settings: the hyperparameters, an instance of the class's ``settings_class`` (a frozen dataclass whose
+            fields say each one's default, bounds and why). Default None: built from ``hyperparameters``.
         seed: seed of ``self.rng``, the agent's only source of randomness (exploration and tie-breaking).
             Default None, fresh entropy; pass an int to reproduce a run.
+        hyperparameters: the fields of ``settings_class`` by name, instead of ``settings`` (unknown names and
+            values out of bounds raise LearnerConfigError).
 
     Legal actions are learnt from the masks the agent is shown: ``act`` records the mask of its
     state and ``update`` the mask of the next state. A state never shown has all actions assumed
     legal, so it is planned over optimistically rather than ignored.
 
-    Subclasses set ``name`` and ``_hyperparameter_checks`` (one ``Checker`` per hyperparameter, i.e.
-    keyword argument but ``seed``, in the order ``hyperparameters()`` lists them), call
-    ``self._set_hyperparameters(locals())`` from their constructor (``TDAgent`` does it for the TD
-    learners), and implement ``_choose``
+    Subclasses set ``name`` and ``settings_class`` (and annotate ``settings`` with it, so that its fields are
+    typed), and implement ``_choose``
     (behaviour action), ``_greedy_table`` (values exploited by greedy actions), ``_learn`` and
     ``exploration_level``. Extra arrays listed in ``_array_names`` (attribute ``"_" + key``) and
-    scalars in ``_scalar_names`` are checkpointed automatically.
+    scalars in ``_scalar_names`` are checkpointed automatically. Tables are made in ``_build`` and what derives
+    from them in ``_after_load``, which both a fresh agent and a loaded checkpoint run.
     """
 
     name: ClassVar[str] = ""
+    # True for agents built on a task's feature matrix (the constructor's third argument).
+    uses_features: ClassVar[bool] = False
     # True for agents built with a task's move model (predicted next states) after their features.
     uses_move_model: ClassVar[bool] = False
     _array_names: ClassVar[tuple[str, ...]] = ("q", "counts", "legal_masks", "seen_states")
     _scalar_names: ClassVar[tuple[str, ...]] = ("decisions",)
     # Arrays of ``_array_names`` whose length (first axis) varies with what was learnt; the subclass checks them.
     _variable_length_arrays: ClassVar[frozenset[str]] = frozenset()
-    _hyperparameter_checks: ClassVar[dict[str, Checker]] = {}
+    settings_class: ClassVar[type[Settings]] = Settings
+    settings: Settings
 
-    def __init__(self, n_states: int, n_actions: int, *, seed: int | None = None) -> None:
+    def __init__(
+        self,
+        n_states: int,
+        n_actions: int,
+        features: np.ndarray | None = None,
+        move_model: np.ndarray | None = None,
+        /,
+        *,
+        settings: Settings | None = None,
+        seed: int | None = None,
+        **hyperparameters: object,
+    ) -> None:
         self.n_states = check_int("n_states", n_states, 1)
         self.n_actions = check_int("n_actions", n_actions, 1)
+        if features is not None and not self.uses_features:
+            raise LearnerConfigError(f"agent {self.name!r} is tabular and takes no feature matrix")
+        if move_model is not None and not self.uses_move_model:
+            raise LearnerConfigError(f"agent {self.name!r} takes no move model")
+        self.settings = self._checked_settings(settings, hyperparameters)
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.decisions = 0  # number of update() calls, i.e. transitions learnt from
-        self._hyperparameters: dict[str, Any] = {}
         self._q = np.zeros((self.n_states, self.n_actions), dtype=np.float64)
         self._counts = np.zeros((self.n_states, self.n_actions), dtype=np.int64)
         # Unseen states: every action assumed legal until a mask says otherwise.
         self._legal_masks = np.ones((self.n_states, self.n_actions), dtype=np.int8)
         self._seen_states = np.zeros(self.n_states, dtype=np.int8)
+        self._build(features, move_model)
+        self._after_load()
+        self._start()
+
+    def _build(self, features: np.ndarray | None, move_model: np.ndarray | None) -> None:  # noqa: B027 - optional
+        """Hook: allocate the subclass's tables (``features`` and ``move_model`` as the constructor got them);
+        what derives from them is computed by ``_after_load``, which the constructor calls next."""
+
+    def _start(self) -> None:  # noqa: B027 - optional hook
+        """Hook: a fresh agent's first plan or solve, after ``_after_load`` (a loaded agent has its own)."""
 
     # ----- hyperparameters -------------------------------------------------------------------
-    def _set_hyperparameters(self, arguments: Mapping[str, Any]) -> None:
-        """Check the hyperparameters found in ``arguments``, then set each as an attribute and store them.
+    @classmethod
+    def _checked_settings(cls, settings: Settings | None, hyperparameters: Mapping[str, object]) -> Settings:
+        if settings is None:
+            return cls.settings_class.from_mapping(hyperparameters)
+        if hyperparameters:
+            raise LearnerConfigError(f"give {cls.__name__} settings or hyperparameters by name, not both")
+        if type(settings) is not cls.settings_class:
+            raise LearnerConfigError(
+                f"{cls.__name__} takes {cls.settings_class.__name__}, got {type(settings).__name__}"
+            )
+        return settings
 
-        ``arguments`` maps at least every name of ``_hyperparameter_checks`` to its value (a
-        constructor passes ``locals()``, a checkpoint its config); other keys are ignored. Every
-        check runs before anything is assigned.
-        """
-        checked = {name: check(name, arguments[name]) for name, check in self._hyperparameter_checks.items()}
-        checked = self._resolve_hyperparameters(checked)
-        for key, value in checked.items():
-            setattr(self, key, value)
-        self._hyperparameters = checked
-
-    def _resolve_hyperparameters(self, checked: dict[str, Any]) -> dict[str, Any]:
-        """Hook for checks across hyperparameters and for resolving defaults; returns what is stored."""
-        return checked
-
-    def hyperparameters(self) -> dict[str, Any]:
+    def hyperparameters(self) -> dict[str, JSONScalar]:
         """The resolved hyperparameters (JSON-able), enough to rebuild the agent with ``cls(**...)``."""
-        return dict(self._hyperparameters)
+        return self.settings.as_dict()
 
     # ----- masks and choices -----------------------------------------------------------------
     def _check_state(self, name: str, state: Any) -> int:
@@ -299,13 +270,13 @@ class Agent(ABC):
             state[key] = bool(value) if isinstance(value, (bool, np.bool_)) else int(value)
         return state
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore a ``state_dict`` (hyperparameters, tables, RNG, counters) into this agent.
 
         Raises LearnerConfigError if the checkpoint is for another agent, other sizes, or has
         missing or mis-shaped arrays; checks run before anything is overwritten.
         """
-        if not isinstance(state, dict):
+        if not isinstance(state, Mapping):
             raise LearnerConfigError(f"state must be a dict from state_dict(), got {type(state).__name__}")
         required = ("agent", "config", "arrays", "rng", *self._scalar_names)
         missing = [key for key in required if key not in state]
@@ -319,7 +290,25 @@ class Agent(ABC):
             value = state[key]
             if not isinstance(value, (bool, int, np.integer)) or (not isinstance(value, bool) and value < 0):
                 raise LearnerConfigError(f"checkpoint scalar {key} must be a non-negative integer, got {value!r}")
-        config = dict(state["config"])
+        settings = self._checkpoint_settings(state["config"])
+        restored = self._checkpoint_arrays(state["arrays"])
+        rng = np.random.default_rng()
+        try:
+            rng.bit_generator.state = state["rng"]
+        except (TypeError, ValueError, KeyError, OverflowError) as error:
+            raise LearnerConfigError(f"checkpoint rng state is not a PCG64 state: {error}") from error
+        self.settings = settings
+        for key, array in restored.items():
+            setattr(self, "_" + key, array)
+        for key in self._scalar_names:
+            setattr(self, key, state[key])
+        self.rng = rng
+        self._after_load()
+
+    def _checkpoint_settings(self, checkpoint_config: Mapping[str, object]) -> Settings:
+        """The settings a checkpoint's ``config`` holds, checked: the sizes must be this agent's, and the names
+        exactly its hyperparameters."""
+        config = dict(checkpoint_config)
         for key in ("n_states", "n_actions"):
             if config.get(key) != getattr(self, key):
                 raise LearnerConfigError(
@@ -327,7 +316,15 @@ class Agent(ABC):
                     f"build the agent with {key}={config.get(key)!r}"
                 )
             del config[key]
-        arrays = state["arrays"]
+        valid = set(self.settings_class.names())
+        if set(config) != valid:
+            raise LearnerConfigError(
+                f"checkpoint hyperparameters {sorted(config)} do not match {type(self).__name__}'s {sorted(valid)}"
+            )
+        return self.settings_class.from_mapping(config)
+
+    def _checkpoint_arrays(self, arrays: Mapping[str, object]) -> dict[str, np.ndarray]:
+        """A checkpoint's tables as this agent's dtypes, each checked against the table it replaces."""
         if set(arrays) != set(self._array_names):
             raise LearnerConfigError(f"checkpoint arrays {sorted(arrays)} do not match {sorted(self._array_names)}")
         restored = {}
@@ -346,23 +343,7 @@ class Agent(ABC):
                 raise LearnerConfigError(f"checkpoint array {key!r} holds NaN or inf")
             self._check_array_values(key, array)
             restored[key] = array.astype(current.dtype, copy=True)
-        rng = np.random.default_rng()
-        try:
-            rng.bit_generator.state = state["rng"]
-        except (TypeError, ValueError, KeyError, OverflowError) as error:
-            raise LearnerConfigError(f"checkpoint rng state is not a PCG64 state: {error}") from error
-        valid = set(self.hyperparameters())
-        if set(config) != valid:
-            raise LearnerConfigError(
-                f"checkpoint hyperparameters {sorted(config)} do not match {type(self).__name__}'s {sorted(valid)}"
-            )
-        self._set_hyperparameters(config)  # validates values before anything is assigned
-        for key, array in restored.items():
-            setattr(self, "_" + key, array)
-        for key in self._scalar_names:
-            setattr(self, key, state[key])
-        self.rng = rng
-        self._after_load()
+        return restored
 
     def _check_array_values(self, key: str, array: np.ndarray) -> None:
         """Values a table of this agent can hold: counts non-negative and far from int64 overflow, masks 0/1

@@ -5,14 +5,15 @@ greedy improvement and an optional optimistic prior.
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from functools import partial
 from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import DISCOUNT, SCALE, Checker, check_int, check_real
-from learners.exploration import check_bonus_scale, resolve_bonus_scale
-from learners.linear import FeatureAgent, check_label
+from learners.feature_agent import FeatureAgent, FeatureSettings
+from learners.settings import DISCOUNT, POSITIVE_COUNT, SCALE, BonusScale, check_bonus_scale, check_real, setting
 from learners.transitions import TRANSITION_ARRAYS, SparseTransitions
 
 # Sums of outer products of sparse feature rows are scattered in chunks of about this many (row, column) terms
@@ -22,7 +23,54 @@ OUTER_TERMS_PER_CHUNK = 400_000
 DENSE_BLOCK_ENTRIES = 2_000_000
 
 
-class LSPIAgent(SparseTransitions, FeatureAgent):
+@dataclasses.dataclass(frozen=True)
+class LSPISettings(BonusScale, FeatureSettings):
+    """The hyperparameters of `LSPI`."""
+
+    bonus_fraction: ClassVar[int] = 12
+    gamma: float = setting(
+        0.95,
+        DISCOUNT,
+        "discount in [0, 1). Default 0.95: on the crawler (tiles and kinematic features, seeds 100-101) "
+        "γ = 0.99 did not settle on a gait within 1,000 decisions, while 0.95 was stable at 90 % of the optimum "
+        "after 275-300; its best gait is 95 % of the optimum.",
+    )
+    ridge: float = setting(
+        1e-3,
+        partial(check_real, low=0.0, high=1e6, low_open=True),
+        "λ of the ridge term, > 0, in units of one sample. Default 0.001: it only makes the system well posed "
+        "where features have no samples yet.",
+    )
+    prior: float = setting(
+        0.0,
+        partial(check_real, low=0.0, high=1e6),
+        "weight of each never-tried pair's optimistic virtual sample, >= 0 (0 turns it off). Default 0.0: with "
+        "features shared between pairs the virtual samples kept Q high on the pairs already tried, and the "
+        "crawler never moved; with one-hot features 1.0 makes this R-max.",
+    )
+    reward_bound: float = setting(
+        1.0, SCALE, "R_max, an upper bound on |reward| of one step, > 0. Default 1.0; set it from the task."
+    )
+    k: float | None = setting(
+        None,
+        check_bonus_scale,
+        "scale of the acting bonus, >= 0. Default None, meaning reward_bound / (12 * (1 - gamma)), a third of "
+        "explore's: on the crawler the full quarter explored on (regret 7.7-8.0 m against 2.8 m after 1,000 "
+        "decisions) and a sixth of it settled on a 49-74 % gait.",
+    )
+    refit_every: int = setting(
+        10,
+        POSITIVE_COUNT,
+        "decisions between solves, >= 1. Default 10, so solving stays a small part of a decision.",
+    )
+    policy_rounds: int = setting(
+        3,
+        POSITIVE_COUNT,
+        "solves per refit at most, >= 1. Default 3: warm-started from the last policy, few are needed.",
+    )
+
+
+class LSPI(SparseTransitions, FeatureAgent):
     """Least-squares policy iteration: LSTD-Q on every sample so far, then greedy improvement.
 
     The samples are kept as counts (N(s,a), the reward sums, and N(s,a,s') sparsely: one entry per transition
@@ -45,23 +93,7 @@ class LSPIAgent(SparseTransitions, FeatureAgent):
     then does not grow with the features; the crawler's default grids), else in feature space, built from the
     nonzero entries of φ. Either way memory is at most that of the features, O(S·A·d): never S·A·S.
 
-    Arguments (``features`` positional, the rest keyword-only; ``seed`` as for ``Agent``, ``feature_set`` as
-    for ``FeatureAgent``):
-        gamma: discount in [0, 1). Default 0.95: on the crawler (tiles and kinematic features, seeds 100-101)
-            γ = 0.99 did not settle on a gait within 1,000 decisions, while 0.95 was stable at 90 % of the
-            optimum after 275-300; its best gait is 95 % of the optimum.
-        ridge: λ of the ridge term, > 0, in units of one sample. Default 0.001: it only makes the system
-            well posed where features have no samples yet.
-        prior: weight of each never-tried pair's optimistic virtual sample, >= 0 (0 turns it off). Default 0.0:
-            with features shared between pairs the virtual samples kept Q high on the pairs already tried, and
-            the crawler never moved; with one-hot features 1.0 makes this R-max.
-        reward_bound: R_max, an upper bound on |reward| of one step, > 0. Default 1.0; set it from the task.
-        k: scale of the acting bonus, >= 0. Default None, meaning ``reward_bound / (12 * (1 - gamma))``, a third of
-            ``explore``'s: on the crawler the full quarter explored on (regret 7.7-8.0 m against 2.8 m after
-            1,000 decisions) and a sixth of it settled on a 49-74 % gait.
-        refit_every: decisions between solves, >= 1. Default 10, so solving stays a small part of a decision.
-        policy_rounds: solves per refit at most, >= 1. Default 3: warm-started from the last policy, few are
-            needed.
+    Hyperparameters: `LSPISettings`.
     """
 
     name: ClassVar[str] = "lspi"
@@ -74,44 +106,16 @@ class LSPIAgent(SparseTransitions, FeatureAgent):
     # The exploiting solve is warm-started from its last weights, so both are checkpointed: a resumed run
     # solves from where the interrupted one would have.
     _scalar_names: ClassVar[tuple[str, ...]] = (*FeatureAgent._scalar_names, "exploit_stale")
-    _hyperparameter_checks: ClassVar[dict[str, Checker]] = {
-        "feature_set": check_label,
-        "gamma": DISCOUNT,
-        "ridge": partial(check_real, low=0.0, high=1e6, low_open=True),
-        "prior": partial(check_real, low=0.0, high=1e6),
-        "reward_bound": SCALE,
-        "k": check_bonus_scale,
-        "refit_every": partial(check_int, low=1),
-        "policy_rounds": partial(check_int, low=1),
-    }
+    settings_class: ClassVar[type[LSPISettings]] = LSPISettings
+    settings: LSPISettings
 
-    def __init__(
-        self,
-        n_states: int,
-        n_actions: int,
-        features: np.ndarray | None = None,
-        /,
-        *,
-        seed: int | None = None,
-        feature_set: str = "onehot",
-        gamma: float = 0.95,
-        ridge: float = 1e-3,
-        prior: float = 0.0,
-        reward_bound: float = 1.0,
-        k: float | None = None,
-        refit_every: int = 10,
-        policy_rounds: int = 3,
-    ) -> None:
-        super().__init__(n_states, n_actions, features, locals(), seed=seed)
+    def _build(self, features: np.ndarray | None, move_model: np.ndarray | None) -> None:
+        super()._build(features, move_model)
         self._reward_sums = np.zeros((self.n_states, self.n_actions), dtype=np.float64)
         self._reset_transitions()
         self._exploit_weights = np.zeros_like(self._weights)
-        self._solve()
 
-    def _resolve_hyperparameters(self, checked: dict[str, Any]) -> dict[str, Any]:
-        return resolve_bonus_scale(checked, 12)
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """As `FeatureAgent.load_state_dict`, and the sparse counts must be well formed, with N(s,a) at least the
         sum over s' of N(s,a,s') (terminated transitions have no next state)."""
         self._check_transitions(state, exact=False)
@@ -130,8 +134,8 @@ class LSPIAgent(SparseTransitions, FeatureAgent):
         a_matrix = self._outer_sum(active, active, weight[active])
         pairs, next_states, counts = self.transition_entries()
         next_pairs = next_states * self.n_actions + policy[next_states]
-        a_matrix -= self.gamma * self._outer_sum(pairs, next_pairs, counts.astype(np.float64))
-        a_matrix[np.diag_indices(n_features)] += self.ridge
+        a_matrix -= self.settings.gamma * self._outer_sum(pairs, next_pairs, counts.astype(np.float64))
+        a_matrix[np.diag_indices(n_features)] += self.settings.ridge
         return a_matrix, self._features.reshape(-1, n_features).T @ targets
 
     def _outer_sum(self, left: np.ndarray, right: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -173,10 +177,12 @@ class LSPIAgent(SparseTransitions, FeatureAgent):
     def _sample_weights(self, prior: float | None) -> tuple[np.ndarray, np.ndarray]:
         """Per flat pair: the weight of its φφᵀ term (visits, plus (1 - γ) · prior for a never-tried legal pair)
         and its target sum (reward sum, plus prior · R_max for that virtual sample)."""
-        prior = self.prior if prior is None else prior
+        prior = self.settings.prior if prior is None else prior
         counts = self._counts.reshape(-1).astype(np.float64)
         virtual = prior * ((counts == 0) & (self._legal_masks.reshape(-1) != 0))
-        return counts + (1.0 - self.gamma) * virtual, self._reward_sums.reshape(-1) + virtual * self.reward_bound
+        return counts + (1.0 - self.settings.gamma) * virtual, self._reward_sums.reshape(
+            -1
+        ) + virtual * self.settings.reward_bound
 
     def _greedy_in(self, q: np.ndarray, supported: bool = False) -> np.ndarray:
         if supported:
@@ -213,8 +219,8 @@ class LSPIAgent(SparseTransitions, FeatureAgent):
         if pairs.size:
             starts = np.flatnonzero(np.diff(pairs, prepend=-1))
             rows = np.searchsorted(active, pairs[starts])  # a pair with an entry has a sample, so is active
-            system[rows] -= self.gamma * np.add.reduceat(next_kernel, starts, axis=0)
-        system[np.diag_indices(active.size)] += self.ridge
+            system[rows] -= self.settings.gamma * np.add.reduceat(next_kernel, starts, axis=0)
+        system[np.diag_indices(active.size)] += self.settings.ridge
         return self._features.reshape(-1, n_features)[active].T @ self._solve_system(system, targets[active])
 
     @staticmethod
@@ -236,10 +242,13 @@ class LSPIAgent(SparseTransitions, FeatureAgent):
         self._row_starts = np.cumsum(self._row_lengths) - self._row_lengths
         self._dense_rows = rows.size > 0.25 * flat.size
 
+    def _start(self) -> None:
+        self._solve()
+
     def _policy_iteration(self, weights: np.ndarray, prior: float, supported: bool = False) -> np.ndarray:
         """Up to ``policy_rounds`` LSTD-Q solves, each for the policy greedy in the last weights."""
         policy = self._greedy_in(self._features @ weights, supported)
-        for _ in range(self.policy_rounds):
+        for _ in range(self.settings.policy_rounds):
             solved = self.lstd_weights(policy, prior)
             if not np.isfinite(solved).all():  # never let a NaN into the weights: keep the last solve
                 break
@@ -251,7 +260,7 @@ class LSPIAgent(SparseTransitions, FeatureAgent):
         return weights
 
     def _solve(self) -> None:
-        self._weights = self._policy_iteration(self._weights, self.prior)
+        self._weights = self._policy_iteration(self._weights, self.settings.prior)
         self._q_stale = True
         self.exploit_stale = True
 
@@ -263,7 +272,7 @@ class LSPIAgent(SparseTransitions, FeatureAgent):
         return self._prefer_tried(self._features @ self._exploit_weights)
 
     def _choose(self, state: int, legal: np.ndarray) -> int:
-        values = self._optimistic(state) if self.k > 0.0 else self._values(state)
+        values = self._optimistic(state) if self.settings.bonus_scale > 0.0 else self._values(state)
         return self._argmax(values, legal)
 
     def _learn(
@@ -274,5 +283,5 @@ class LSPIAgent(SparseTransitions, FeatureAgent):
         if not terminated:  # a terminal next state bootstraps nothing: it adds no φ' term
             self._count_transition(state * self.n_actions + action, next_state)
         self.exploit_stale = True
-        if (self.decisions + 1) % self.refit_every == 0:
+        if (self.decisions + 1) % self.settings.refit_every == 0:
             self._solve()

@@ -1,5 +1,5 @@
 """Command-line flags generated from their sources: `RunConfig` and `EnvConfig` field metadata (help text,
-defaults, bounds) and the learners' signatures and docstrings (`learners.AGENTS`). A new hyperparameter or
+defaults, bounds) and the learners' settings dataclasses (`learners.AGENTS`, each's `settings_class`). A new hyperparameter or
 environment argument appears in every command's `--help` without being typed twice.
 """
 
@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import inspect
 import os
 import re
 import sys
@@ -223,19 +222,16 @@ def hyperparameters() -> dict[str, dict[str, Any]]:
     """Every hyperparameter of every agent: {name: {"type", "help", "defaults": {agent: default}}}."""
     table: dict[str, dict[str, Any]] = {}
     for agent, cls in learners.AGENTS.items():
-        docs = learners.hyperparameter_docs(cls)
-        for name, parameter in inspect.signature(cls.__init__).parameters.items():
-            if parameter.kind is not inspect.Parameter.KEYWORD_ONLY or name == "seed":
-                continue
-            entry = table.setdefault(
-                name, {"type": str(parameter.annotation), "help": docs.get(name, ""), "defaults": {}}
-            )
-            entry["defaults"][agent] = parameter.default
+        settings = cls.settings_class
+        docs, types = settings.help(), settings.types()
+        for name, default in settings.defaults().items():
+            entry = table.setdefault(name, {"type": types[name], "help": docs[name], "defaults": {}})
+            entry["defaults"][agent] = default
     return table
 
 
 def _defaults_text(name: str, defaults: dict[str, Any]) -> str:
-    """Where the flag applies and its default for each agent, read from the agents' signatures."""
+    """Where the flag applies and its default for each agent, read from the agents' settings."""
     if name in DERIVED_DEFAULTS:
         return f"{', '.join(defaults)}; default {DERIVED_DEFAULTS[name]}"
 

@@ -198,11 +198,11 @@ def _check_implied(run: TrainingRun, checkpoint: LoadedCheckpoint) -> None:
         ):
             raise CrawlerError(
                 f"{where}: the stored feature matrix {stored.shape} is not feature set "
-                f"{run.agent.feature_set!r} {built.shape} on this robot; the checkpoint is corrupt"
+                f"{run.agent.settings.feature_set!r} {built.shape} on this robot; the checkpoint is corrupt"
             )
-        if saved_set is not None and saved_set != run.agent.feature_set:
+        if saved_set is not None and saved_set != run.agent.settings.feature_set:
             raise CrawlerError(
-                f"{where}: the agent's feature_set {saved_set!r} is not the run's {run.agent.feature_set!r}"
+                f"{where}: the agent's feature_set {saved_set!r} is not the run's {run.agent.settings.feature_set!r}"
             )
 
 

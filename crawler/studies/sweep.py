@@ -7,7 +7,6 @@ is the sweep whose only axis is the agent.
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import itertools
 import json
 import math
@@ -41,10 +40,7 @@ def hyperparameter_names(agent: str) -> set[str]:
 
 
 def _hyperparameter_types(agent: str) -> dict[str, str]:
-    parameters = inspect.signature(learners.AGENTS[agent].__init__).parameters
-    return {
-        n: str(p.annotation) for n, p in parameters.items() if p.kind is inspect.Parameter.KEYWORD_ONLY and n != "seed"
-    }
+    return learners.AGENTS[agent].settings_class.types()
 
 
 _ENV_TYPES = {f.name: str(f.type) for f in dataclasses.fields(EnvConfig)}

@@ -1,111 +1,36 @@
-"""Tests of the tabular learners: learning on Gymnasium toy tasks checked against value iteration,
-Q-learning's convergence to Q*, checkpoints, action masks, argument checks and NaN guards.
+"""The behaviour every agent shares (`learners/base.py`): learning the toy tasks, checkpoints, masks and RNG use,
+argument checks and NaN guards.
 """
 
 from __future__ import annotations
 
-import inspect
-import io
 import json
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from learner_worlds import (
+    ModelSimulator,
+    exact_policy_values,
+    model_tables,
+    run_on_model,
+    through_files,
+    train_on_gym,
+    value_iteration,
+)
 
 from learners import (
     AGENTS,
     Agent,
-    ExplorationQAgent,
+    Explore,
     InvalidMaskError,
     LearnerConfigError,
     NonFiniteRewardError,
-    OptimisticModelAgent,
-    QLearningAgent,
-    TDAgent,
-    hyperparameter_docs,
-    hyperparameter_names,
+    QLearning,
+    RMax,
     make_agent,
 )
-
-# ----- exact solutions of the toy tasks -----------------------------------------------------------
-
-
-def model_tables(env: gym.Env) -> tuple[np.ndarray, np.ndarray]:
-    """(S, A, S) probabilities of reaching a *non-terminal* next state, and (S, A) expected rewards."""
-    model = env.unwrapped.P
-    n_states, n_actions = len(model), len(model[0])
-    transitions = np.zeros((n_states, n_actions, n_states))
-    rewards = np.zeros((n_states, n_actions))
-    for state in range(n_states):
-        for action in range(n_actions):
-            for probability, next_state, reward, terminated in model[state][action]:
-                rewards[state, action] += probability * reward
-                if not terminated:  # terminal next states are worth 0
-                    transitions[state, action, next_state] += probability
-    return transitions, rewards
-
-
-def value_iteration(transitions: np.ndarray, rewards: np.ndarray, gamma: float) -> np.ndarray:
-    """Q* to 1e-12."""
-    values = np.zeros(transitions.shape[0])
-    while True:
-        q = rewards + gamma * transitions @ values
-        if np.abs(q.max(axis=1) - values).max() < 1e-12:
-            return q
-        values = q.max(axis=1)
-
-
-def policy_values(transitions: np.ndarray, rewards: np.ndarray, gamma: float, policy: np.ndarray) -> np.ndarray:
-    """Exact V^pi by one linear solve."""
-    states = np.arange(transitions.shape[0])
-    system = np.eye(len(states)) - gamma * transitions[states, policy]
-    return np.linalg.solve(system, rewards[states, policy])
-
-
-def train_on_gym(agent: Agent, env: gym.Env, steps: int, seed: int) -> None:
-    """The episodic loop: pass ``terminated``, reset on terminated or truncated; every action legal."""
-    state, _ = env.reset(seed=seed)
-    mask = np.ones(env.action_space.n, dtype=np.int8)
-    for _ in range(steps):
-        action = agent.act(int(state), mask)
-        next_state, reward, terminated, truncated, _ = env.step(action)
-        agent.update(int(state), action, float(reward), int(next_state), mask, terminated=terminated)
-        state = next_state
-        if terminated or truncated:
-            state, _ = env.reset()
-
-
-class ModelSimulator:
-    """Samples transitions of a Gymnasium toy-text model with its own RNG, so two agents can be
-    fed exactly the same transitions."""
-
-    def __init__(self, env: gym.Env, seed: int) -> None:
-        self.model = env.unwrapped.P
-        self.rng = np.random.default_rng(seed)
-        self.state = 0
-
-    def step(self, action: int) -> tuple[int, float, int, bool]:
-        outcomes = self.model[self.state][action]
-        probabilities = np.array([outcome[0] for outcome in outcomes])
-        index = int(self.rng.choice(len(outcomes), p=probabilities / probabilities.sum()))
-        _, next_state, reward, terminated = outcomes[index]
-        state, self.state = self.state, 0 if terminated else int(next_state)
-        return state, float(reward), int(next_state), bool(terminated)
-
-
-def run_on_model(agent: Agent, simulator: ModelSimulator, steps: int) -> list[int]:
-    mask = np.ones(4, dtype=np.int8)
-    actions = []
-    for _ in range(steps):
-        action = agent.act(simulator.state, mask)
-        state, reward, next_state, terminated = simulator.step(action)
-        agent.update(state, action, reward, next_state, mask, terminated=terminated)
-        actions.append(action)
-    return actions
-
-
-# ----- learning -------------------------------------------------------------------------------------
 
 TASKS: dict[str, tuple[str, dict[str, Any], float, int]] = {
     # name: (gym id, make kwargs, gamma, start state)
@@ -113,6 +38,7 @@ TASKS: dict[str, tuple[str, dict[str, Any], float, int]] = {
     "lake": ("FrozenLake-v1", {"is_slippery": False}, 0.9, 0),
     "slippery_lake": ("FrozenLake-v1", {"is_slippery": True}, 0.99, 0),
 }
+
 
 # (agent, task, training steps, hyperparameters, allowed shortfall of V^pi(start) below V*(start)).
 # Trailing comments: V^pi shortfall measured over seeds 0-9 on this machine (worst / median); seed 0 runs.
@@ -152,64 +78,10 @@ def test_greedy_policy_near_optimal(
     train_on_gym(agent, env, steps, seed=0)
 
     masks = np.ones(rewards.shape, dtype=np.int8)
-    achieved = policy_values(transitions, rewards, gamma, agent.greedy_policy(masks))[start]
+    achieved = exact_policy_values(transitions, rewards, gamma, agent.greedy_policy(masks))[start]
     assert achieved >= optimal - tolerance, f"V^pi(start) = {achieved:.4f}, V*(start) = {optimal:.4f}"
     assert np.isfinite(agent.q_values()).all()
     assert agent.decisions == steps
-
-
-# 1/N is the sample mean, yet it converges notoriously slowly when gamma is near 1 (measured at gamma = 0.9:
-# max error 0.31-0.34 after 30k steps, 0.10-0.12 after 300k, 3 seeds). Hence gamma = 0.5 for it here.
-# Measured max |Q - Q*| over 10 seeds: inverse_count 0.032 (median 0.019); polynomial 0.0037 (median
-# 0.0005); constant 3e-16 (a constant step is exact on a deterministic task).
-Q_STAR_CASES = [
-    ("inverse_count", 0.5, 30_000, 0.06),
-    ("polynomial", 0.9, 100_000, 0.02),
-    ("constant", 0.9, 30_000, 1e-9),
-]
-
-
-@pytest.mark.parametrize(
-    ("alpha_schedule", "gamma", "steps", "tolerance"), Q_STAR_CASES, ids=[case[0] for case in Q_STAR_CASES]
-)
-def test_q_learning_converges_to_q_star(alpha_schedule: str, gamma: float, steps: int, tolerance: float) -> None:
-    env = gym.make("FrozenLake-v1", is_slippery=False)
-    transitions, rewards = model_tables(env)
-    q_star = value_iteration(transitions, rewards, gamma)
-    agent = QLearningAgent(16, 4, seed=0, alpha_schedule=alpha_schedule, gamma=gamma)
-
-    train_on_gym(agent, env, steps, seed=0)
-
-    visited = agent.visit_counts() > 0
-    # Every pair of every non-terminal state reachable from the start is visited (terminal states
-    # are only entered by done transitions, so the search below never adds them).
-    reachable = {0}
-    frontier = [0]
-    while frontier:
-        state = frontier.pop()
-        for action in range(4):
-            for _, next_state, _, done in env.unwrapped.P[state][action]:
-                if not done and next_state not in reachable:
-                    reachable.add(next_state)
-                    frontier.append(next_state)
-    for state in reachable:
-        assert visited[state].all(), f"state {state} not fully explored"
-    error = np.abs(agent.q_values() - q_star)[visited].max()
-    assert error < tolerance, f"max |Q - Q*| over visited pairs = {error:.4f}"
-
-
-# ----- checkpoints ----------------------------------------------------------------------------------
-
-
-def through_files(state: dict[str, Any]) -> dict[str, Any]:
-    """Send the arrays through np.savez / np.load(allow_pickle=False) and the rest through JSON."""
-    buffer = io.BytesIO()
-    np.savez(buffer, **state["arrays"])
-    buffer.seek(0)
-    with np.load(buffer, allow_pickle=False) as loaded:
-        arrays = {key: loaded[key] for key in loaded.files}
-    rest = json.loads(json.dumps({key: value for key, value in state.items() if key != "arrays"}))
-    return {**rest, "arrays": arrays}
 
 
 @pytest.mark.parametrize("agent_name", sorted(AGENTS))
@@ -240,22 +112,22 @@ def test_state_dict_round_trip_continues_identically(agent_name: str) -> None:
 
 
 def test_load_state_dict_rejects_mismatches() -> None:
-    saved = QLearningAgent(16, 4, seed=0).state_dict()
+    saved = QLearning(16, 4, seed=0).state_dict()
     with pytest.raises(LearnerConfigError, match="qlearning"):
-        ExplorationQAgent(16, 4).load_state_dict(saved)
+        Explore(16, 4).load_state_dict(saved)
     with pytest.raises(LearnerConfigError, match="n_states"):
-        QLearningAgent(17, 4).load_state_dict(saved)
+        QLearning(17, 4).load_state_dict(saved)
     with pytest.raises(LearnerConfigError, match="n_actions"):
-        QLearningAgent(16, 3).load_state_dict(saved)
+        QLearning(16, 3).load_state_dict(saved)
     bad_shape = {**saved, "arrays": {**saved["arrays"], "q": np.zeros((4, 16))}}
     with pytest.raises(LearnerConfigError, match="shape"):
-        QLearningAgent(16, 4).load_state_dict(bad_shape)
+        QLearning(16, 4).load_state_dict(bad_shape)
     missing = {**saved, "arrays": {k: v for k, v in saved["arrays"].items() if k != "counts"}}
     with pytest.raises(LearnerConfigError, match="arrays"):
-        QLearningAgent(16, 4).load_state_dict(missing)
+        QLearning(16, 4).load_state_dict(missing)
     unknown = {**saved, "config": {**saved["config"], "lambda": 0.9}}
     with pytest.raises(LearnerConfigError):
-        QLearningAgent(16, 4).load_state_dict(unknown)
+        QLearning(16, 4).load_state_dict(unknown)
 
 
 def test_state_dict_is_json_and_numeric() -> None:
@@ -265,9 +137,6 @@ def test_state_dict_is_json_and_numeric() -> None:
         json.dumps({key: value for key, value in state.items() if key != "arrays"})
         assert all(array.dtype.kind in "iuf" for array in state["arrays"].values())
         assert json.loads(json.dumps(agent.hyperparameters())) == agent.hyperparameters()
-
-
-# ----- masks, RNG use ------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("agent_name", sorted(AGENTS))
@@ -314,10 +183,10 @@ def test_greedy_policy_breaks_ties_low_and_leaves_rng_alone() -> None:
 
 def test_random_tie_breaking_is_seeded() -> None:
     mask = np.ones(4, dtype=np.int8)
-    first = [QLearningAgent(1, 4, seed=7, epsilon=0.0).greedy_action(0, mask) for _ in range(1)]
+    first = [QLearning(1, 4, seed=7, epsilon=0.0).greedy_action(0, mask) for _ in range(1)]
     runs = []
     for _ in range(2):
-        agent = QLearningAgent(1, 4, seed=7, epsilon=0.0)
+        agent = QLearning(1, 4, seed=7, epsilon=0.0)
         runs.append([agent.greedy_action(0, mask) for _ in range(50)])
     assert runs[0] == runs[1]
     assert first[0] == runs[0][0]
@@ -325,14 +194,14 @@ def test_random_tie_breaking_is_seeded() -> None:
 
 
 def test_exploration_levels() -> None:
-    linear = QLearningAgent(
+    linear = QLearning(
         2, 2, seed=0, epsilon_schedule="linear", epsilon=1.0, epsilon_final=0.1, epsilon_decay_decisions=100
     )
-    exponential = QLearningAgent(
+    exponential = QLearning(
         2, 2, seed=0, epsilon_schedule="exponential", epsilon=1.0, epsilon_final=0.1, epsilon_decay_decisions=100
     )
-    bonus = ExplorationQAgent(2, 2, seed=0, k=2.0)
-    model = OptimisticModelAgent(2, 2, seed=0)
+    bonus = Explore(2, 2, seed=0, k=2.0)
+    model = RMax(2, 2, seed=0)
     assert linear.exploration_level() == 1.0 and bonus.exploration_level() == 2.0
     assert model.exploration_level() == 1.0
     mask = np.ones(2, dtype=np.int8)
@@ -346,8 +215,6 @@ def test_exploration_levels() -> None:
     assert bonus.exploration_level() == pytest.approx(2.0 / 51.0)  # 50 visits per pair
     assert model.exploration_level() == 0.0
 
-
-# ----- argument checks and NaN guards -------------------------------------------------------------
 
 INVALID = [
     ("qlearning", {"epsilon": 1.5}),
@@ -392,19 +259,13 @@ def test_invalid_hyperparameters_rejected(agent_name: str, hyperparameters: dict
 
 def test_error_messages_say_what_to_change() -> None:
     with pytest.raises(LearnerConfigError, match=r"epsilon must be in \[0, 1\], got 1.5"):
-        QLearningAgent(4, 2, epsilon=1.5)
+        QLearning(4, 2, epsilon=1.5)
     with pytest.raises(LearnerConfigError, match=r"valid: .*epsilon"):
         make_agent("qlearning", 4, 2, epsilonn=0.5)
     with pytest.raises(LearnerConfigError, match="approx, explore, linucb, lspi, qlearning, rmax, search"):
         make_agent("dqn", 4, 2)
     with pytest.raises(LearnerConfigError, match="n_states"):
-        QLearningAgent(0, 2)
-
-
-def test_default_k_is_on_the_q_value_scale() -> None:
-    # A quarter of the largest possible Q-value, reward_bound / (1 - gamma) = 50.
-    assert ExplorationQAgent(2, 2, reward_bound=5.0, gamma=0.9).k == pytest.approx(12.5)
-    assert ExplorationQAgent(2, 2, k=3.0).hyperparameters()["k"] == 3.0
+        QLearning(0, 2)
 
 
 @pytest.mark.parametrize("agent_name", sorted(AGENTS))
@@ -421,56 +282,3 @@ def test_non_finite_reward_rejected_without_side_effects(agent_name: str, reward
     for key, array in before["arrays"].items():
         np.testing.assert_array_equal(after["arrays"][key], array, err_msg=key)
     assert np.isfinite(agent.q_values()).all()
-
-
-# ----- shared TD update and generated documentation -------------------------------------------------
-
-
-def test_td_learners_share_one_update() -> None:
-    # Both TD learners inherit the update; with k = 0 the exploration function is Q itself, so fed the
-    # same transitions (no act, whose RNG use differs) the two must build bit-identical tables.
-    for agent_class in (QLearningAgent, ExplorationQAgent):
-        assert issubclass(agent_class, TDAgent) and "_learn" not in vars(agent_class)
-    world = np.random.default_rng(11)
-    settings = {"seed": 0, "gamma": 0.95, "alpha_schedule": "polynomial", "initial_q": 0.3}
-    agents = (QLearningAgent(6, 3, **settings), ExplorationQAgent(6, 3, k=0.0, **settings))
-    masks = np.ones((6, 3), dtype=np.int8)  # the last mask shown per state, as the agents keep it
-    for _ in range(2_000):
-        state, next_state = (int(x) for x in world.integers(6, size=2))
-        action = int(world.choice(np.flatnonzero(masks[state])))
-        mask = (world.random(3) < 0.7).astype(np.int8)
-        mask[world.integers(3)] = 1
-        reward, terminated = float(world.normal()), bool(world.random() < 0.05)
-        for agent in agents:
-            agent.update(state, action, reward, next_state, mask, terminated=terminated)
-        if not terminated:
-            masks[next_state] = mask
-    assert agents[0].q_values().tobytes() == agents[1].q_values().tobytes()
-    np.testing.assert_array_equal(agents[0].visit_counts(), agents[1].visit_counts())
-    with pytest.raises(TypeError):
-        QLearningAgent(2, 2, lambda_=0.9)  # an unknown keyword still fails when built directly
-
-
-def signature_defaults(agent_class: type[Agent]) -> dict[str, Any]:
-    """Default of each keyword-only argument of the constructor, as ``inspect.signature`` shows it."""
-    parameters = inspect.signature(agent_class.__init__).parameters.values()
-    return {p.name: p.default for p in parameters if p.kind is inspect.Parameter.KEYWORD_ONLY}
-
-
-@pytest.mark.parametrize("agent_name", sorted(AGENTS))
-def test_every_hyperparameter_is_documented(agent_name: str) -> None:
-    agent_class = AGENTS[agent_name]
-    names = hyperparameter_names(agent_class)
-    defaults = signature_defaults(agent_class)
-    assert "seed" in names and names == list(defaults)
-    assert all(p.kind is not p.VAR_KEYWORD for p in inspect.signature(agent_class).parameters.values())
-    assert set(names) == {"seed", *agent_class(2, 2).hyperparameters()}
-    docs = hyperparameter_docs(agent_class)
-    assert list(docs) == names, f"undocumented: {sorted(set(names) - set(docs))}"
-    for name, text in docs.items():
-        assert text.endswith(".") and "Default" not in text, f"{name}: not one sentence: {text!r}"
-    # The whole description states the default the signature really has.
-    for name, text in hyperparameter_docs(agent_class, full=True).items():
-        default = defaults[name]
-        shown = f'"{default}"' if isinstance(default, str) else str(default)
-        assert f"Default {shown}" in text, f"{name}: documented default differs from {shown}"

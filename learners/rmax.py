@@ -4,18 +4,66 @@ rewards and next states, and plans on the empirical model with unknown pairs val
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from functools import partial
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import BONUS, DISCOUNT, SCALE, Agent, Checker, LearnerConfigError, check_int
+from learners.base import Agent
 from learners.planning import policy_iteration, row_max, sparse_policy_iteration
+from learners.settings import BONUS, DISCOUNT, POSITIVE_COUNT, SCALE, LearnerConfigError, Settings, setting
 from learners.transitions import TERMINAL, TRANSITION_ARRAYS, SparseTransitions
 
 
-class OptimisticModelAgent(SparseTransitions, Agent):
+@dataclasses.dataclass(frozen=True)
+class RMaxSettings(Settings):
+    """The hyperparameters of `RMax`."""
+
+    reward_bound: float = setting(
+        1.0,
+        SCALE,
+        "R_max, an upper bound on the reward of one step, > 0. Default 1.0, right for 0/1-reward tasks only; set "
+        "it from the task, not from the rewards seen so far, which under-estimate it and stop exploration too "
+        "early.",
+    )
+    gamma: float = setting(
+        0.99,
+        DISCOUNT,
+        "discount in [0, 1). Default 0.99: a long horizon, so a continuing task's best cycle is not capped by "
+        "discounting; planning, unlike TD learning, does not get slower with it.",
+    )
+    known_visits: int = setting(
+        1,
+        POSITIVE_COUNT,
+        "m, visits after which a pair's estimate is trusted, >= 1. Default 1, right for (near-)deterministic "
+        "moves; raise it for noisy rewards or transitions.",
+    )
+    bonus_beta: float = setting(
+        0.0,
+        BONUS,
+        "MBIE-EB bonus beta / sqrt(N) added to known pairs, >= 0. Default 0.0 (plain R-max), since with m = 1 on "
+        "a deterministic task the bonus only delays exploitation.",
+    )
+    replan_every: int = setting(
+        100,
+        POSITIVE_COUNT,
+        "decisions between exact replans when no pair becomes known, >= 1. Default 100: it bounds how stale the "
+        "plan gets under changing estimates at about 1 % of the time budget.",
+    )
+
+    def _resolve(self) -> None:
+        if not math.isfinite(self.optimistic_value) or self.optimistic_value > 1e300:
+            raise LearnerConfigError("reward_bound / (1 - gamma) overflows; use a smaller reward_bound or gamma")
+
+    @property
+    def optimistic_value(self) -> float:
+        """``R_max / (1 - gamma)``, the value of an unknown pair: R_max at every step forever."""
+        return self.reward_bound / (1.0 - self.gamma)
+
+
+class RMax(SparseTransitions, Agent):
     """R-max / MBIE-EB on an empirical model, planned by warm-started policy iteration.
 
     The agent counts N(s,a), the reward sum and N(s,a,s') (a terminated transition's next state is a virtual
@@ -43,18 +91,7 @@ class OptimisticModelAgent(SparseTransitions, Agent):
     recomputed lazily, only when asked for after the model changed. ``q_values`` returns the
     optimistic plan (what the agent acts on).
 
-    Arguments (keyword-only; ``seed`` as for ``Agent``):
-        reward_bound: R_max, an upper bound on the reward of one step, > 0. Default 1.0, right for
-            0/1-reward tasks only; set it from the task, not from the rewards seen so far, which
-            under-estimate it and stop exploration too early.
-        gamma: discount in [0, 1). Default 0.99: a long horizon, so a continuing task's best cycle is not
-            capped by discounting; planning, unlike TD learning, does not get slower with it.
-        known_visits: m, visits after which a pair's estimate is trusted, >= 1. Default 1, right for
-            (near-)deterministic moves; raise it for noisy rewards or transitions.
-        bonus_beta: MBIE-EB bonus ``beta / sqrt(N)`` added to known pairs, >= 0. Default 0.0 (plain
-            R-max), since with m = 1 on a deterministic task the bonus only delays exploitation.
-        replan_every: decisions between exact replans when no pair becomes known, >= 1. Default 100:
-            it bounds how stale the plan gets under changing estimates at about 1 % of the time budget.
+    Hyperparameters: `RMaxSettings`.
     """
 
     name: ClassVar[str] = "rmax"
@@ -69,28 +106,10 @@ class OptimisticModelAgent(SparseTransitions, Agent):
         "exploit_policy",
     )
     _scalar_names: ClassVar[tuple[str, ...]] = (*Agent._scalar_names, "exploit_stale")
-    _hyperparameter_checks: ClassVar[dict[str, Checker]] = {
-        "reward_bound": SCALE,
-        "gamma": DISCOUNT,
-        "known_visits": partial(check_int, low=1),
-        "bonus_beta": BONUS,
-        "replan_every": partial(check_int, low=1),
-    }
+    settings_class: ClassVar[type[RMaxSettings]] = RMaxSettings
+    settings: RMaxSettings
 
-    def __init__(
-        self,
-        n_states: int,
-        n_actions: int,
-        *,
-        seed: int | None = None,
-        reward_bound: float = 1.0,
-        gamma: float = 0.99,
-        known_visits: int = 1,
-        bonus_beta: float = 0.0,
-        replan_every: int = 100,
-    ) -> None:
-        super().__init__(n_states, n_actions, seed=seed)
-        self._set_hyperparameters(locals())
+    def _build(self, features: np.ndarray | None, move_model: np.ndarray | None) -> None:
         shape = (self.n_states, self.n_actions)
         self._reward_sums = np.zeros(shape, dtype=np.float64)
         self._reset_transitions()
@@ -101,20 +120,13 @@ class OptimisticModelAgent(SparseTransitions, Agent):
         self._exploit_values = np.zeros(self.n_states, dtype=np.float64)
         self._exploit_policy = np.zeros(self.n_states, dtype=np.int64)
         self.exploit_stale = True
-        self._after_load()
-
-    def _resolve_hyperparameters(self, checked: dict[str, Any]) -> dict[str, Any]:
-        optimistic_value = checked["reward_bound"] / (1.0 - checked["gamma"])
-        if not math.isfinite(optimistic_value) or optimistic_value > 1e300:
-            raise LearnerConfigError("reward_bound / (1 - gamma) overflows; use a smaller reward_bound or gamma")
-        return checked
 
     @property
     def optimistic_value(self) -> float:
         """``R_max / (1 - gamma)``, the value of an unknown pair: R_max at every step forever."""
-        return self.reward_bound / (1.0 - self.gamma)
+        return self.settings.optimistic_value
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """As `Agent.load_state_dict`, and the sparse counts must be well formed and add up: N(s,a) = sum over
         s' of N(s,a,s')."""
         self._check_transitions(state, exact=True)
@@ -127,11 +139,11 @@ class OptimisticModelAgent(SparseTransitions, Agent):
 
     # ----- planning -----------------------------------------------------------------------------
     def _known(self) -> np.ndarray:
-        return self._counts >= self.known_visits
+        return self._counts >= self.settings.known_visits
 
     def _known_rewards(self, with_bonus: bool) -> np.ndarray:
-        if with_bonus and self.bonus_beta > 0.0:
-            return self._r_hat + self.bonus_beta / np.sqrt(np.maximum(self._counts, 1))
+        if with_bonus and self.settings.bonus_beta > 0.0:
+            return self._r_hat + self.settings.bonus_beta / np.sqrt(np.maximum(self._counts, 1))
         return self._r_hat
 
     def _known_outcomes(self, known: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -149,7 +161,7 @@ class OptimisticModelAgent(SparseTransitions, Agent):
             weights=probabilities[going_on] * values[next_states[going_on]],
             minlength=self.n_states * self.n_actions,
         ).reshape(self.n_states, self.n_actions)
-        return np.where(known, rewards + self.gamma * continuation, unknown_value)
+        return np.where(known, rewards + self.settings.gamma * continuation, unknown_value)
 
     def _state_values(self, q: np.ndarray) -> np.ndarray:
         return row_max(np.where(self._legal_masks != 0, q, -np.inf))
@@ -172,7 +184,7 @@ class OptimisticModelAgent(SparseTransitions, Agent):
                 next_states[going_on],
                 probabilities[going_on],
                 legal,
-                self.gamma,
+                self.settings.gamma,
                 policy,
                 values,
             )
@@ -194,7 +206,7 @@ class OptimisticModelAgent(SparseTransitions, Agent):
         at every step, so that an unknown pair is worth ``unknown_value``; ``values`` (the last plan's) warm-start
         it with ``policy``."""
         terminal, unknown = self.n_states, self.n_states + 1
-        unknown_reward = unknown_value * (1.0 - self.gamma)
+        unknown_reward = unknown_value * (1.0 - self.settings.gamma)
         successors = np.full((self.n_states + 2, self.n_actions), unknown, dtype=np.int64)
         successors[terminal] = terminal
         successors[: self.n_states].reshape(-1)[pairs] = np.where(next_states == TERMINAL, terminal, next_states)
@@ -208,7 +220,7 @@ class OptimisticModelAgent(SparseTransitions, Agent):
             model_rewards,
             successors,
             legal,
-            self.gamma,
+            self.settings.gamma,
             np.concatenate([policy, [0, 0]]),
             np.concatenate([values, [0.0, unknown_value]]),
         )
@@ -244,7 +256,7 @@ class OptimisticModelAgent(SparseTransitions, Agent):
         count = int(self._counts[state, action])
         self._r_hat[state, action] = self._reward_sums[state, action] / count
         self.exploit_stale = True
-        if count == self.known_visits or (self.decisions + 1) % self.replan_every == 0:
+        if count == self.settings.known_visits or (self.decisions + 1) % self.settings.replan_every == 0:
             self._replan()
         else:
             self._sweep()

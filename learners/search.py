@@ -6,12 +6,14 @@ is a decision of the agent, so its cost compares with any learner's.
 
 from __future__ import annotations
 
+import dataclasses
 from functools import partial
 from typing import Any, ClassVar
 
 import numpy as np
 
-from learners.base import MAX_TABLE_VALUE, Checker, check_int
+from learners.approx import Approx, ApproxSettings
+from learners.base import MAX_TABLE_VALUE
 from learners.cycles import (
     Edit,
     apply_edit,
@@ -25,13 +27,51 @@ from learners.cycles import (
     random_fine_edit,
     reach_policy,
 )
-from learners.linear import ApproxQAgent, FeatureAgent, check_move_model
+from learners.feature_agent import check_move_model
+from learners.settings import COUNT, POSITIVE_COUNT, check_int, setting
 
 # The score of a candidate whose window never completed (it could not be reached or followed).
 FAILED = -MAX_TABLE_VALUE
 
 
-class PolicySearchAgent(ApproxQAgent):
+@dataclasses.dataclass(frozen=True)
+class SearchSettings(ApproxSettings):
+    """The hyperparameters of `Search`: approx's, for the learning phase, then the search's own."""
+
+    learn_decisions: int = setting(
+        1000,
+        COUNT,
+        "decisions of approximate Q-learning before the search, >= 0. Default 1000: on the crawler approx has a "
+        "forward gait well below the optimum by then, which leaves the search a gap.",
+    )
+    warmup_loops: int = setting(
+        1,
+        COUNT,
+        "unscored loops of a candidate once reached, >= 0. Default 1: the robot's body settles into a new gait "
+        "within a loop (the oracle's screening warms up one loop too).",
+    )
+    evaluation_decisions: int = setting(
+        1,
+        POSITIVE_COUNT,
+        "scored decisions per window at least, in whole loops (one at least), >= 1. Default 1: one loop, since a "
+        "crawler gait repeats its loop's reward once settled.",
+    )
+    fine_edits: int = setting(
+        10,
+        COUNT,
+        "pair edits (insert or remove a move and its opposite) tried per best cycle, at random after its shape "
+        "changes, >= 0. Default 10, as the crawler oracle's local search.",
+    )
+    kick_edits: int = setting(
+        8,
+        partial(check_int, low=2),
+        "most random changes made at once by a kick, >= 2. Default 8: on 17 x 25 buckets kicks of 2-3 changes "
+        "left 3 of 5 tuning seeds at 53-54 % of the optimum after 10,000 decisions, where 2-8 changes took them "
+        "to 69-97 %.",
+    )
+
+
+class Search(Approx):
     """Approximate Q-learning for ``learn_decisions``, then hill climbing on its greedy gait by executed reward.
 
     The search's parameters are the gait itself: one cycle of moves, a few dozen numbers. A cycle lives in the
@@ -60,20 +100,7 @@ class PolicySearchAgent(ApproxQAgent):
     (approx's greedy action where it cannot be reached); before the search has a best they are approx's. A
     task without a move model works too: the graph is then the moves tried.
 
-    Arguments (``features`` and ``move_model`` positional, the rest keyword-only; ``seed`` as for ``Agent``;
-    ``feature_set``, ``alpha``, ``gamma``, ``k``, ``reward_bound``, ``epsilon`` as for ``ApproxQAgent``, used in
-    the learning phase):
-        learn_decisions: decisions of approximate Q-learning before the search, >= 0. Default 1000: on the
-            crawler approx has a forward gait well below the optimum by then, which leaves the search a gap.
-        warmup_loops: unscored loops of a candidate once reached, >= 0. Default 1: the robot's body settles
-            into a new gait within a loop (the oracle's screening warms up one loop too).
-        evaluation_decisions: scored decisions per window at least, in whole loops (one at least), >= 1.
-            Default 1: one loop, since a crawler gait repeats its loop's reward once settled.
-        fine_edits: pair edits (insert or remove a move and its opposite) tried per best cycle, at random after
-            its shape changes, >= 0. Default 10, as the crawler oracle's local search.
-        kick_edits: most random changes made at once by a kick, >= 2. Default 8: on 17 x 25 buckets kicks of
-            2-3 changes left 3 of 5 tuning seeds at 53-54 % of the optimum after 10,000 decisions, where 2-8
-            changes took them to 69-97 %.
+    Hyperparameters: `SearchSettings`.
     """
 
     # Cycles remembered with their scores, so that a neighbour met again is not run again (a ring).
@@ -83,7 +110,7 @@ class PolicySearchAgent(ApproxQAgent):
     name: ClassVar[str] = "search"
     uses_move_model: ClassVar[bool] = True
     _array_names: ClassVar[tuple[str, ...]] = (
-        *ApproxQAgent._array_names,
+        *Approx._array_names,
         "predicted_next_states",
         "next_states",
         "inverse_actions",
@@ -96,7 +123,7 @@ class PolicySearchAgent(ApproxQAgent):
         "search_scores",
     )
     _scalar_names: ClassVar[tuple[str, ...]] = (
-        *ApproxQAgent._scalar_names,
+        *Approx._scalar_names,
         "best_length",
         "best_scorings",
         "candidate_length",
@@ -111,40 +138,13 @@ class PolicySearchAgent(ApproxQAgent):
         "move_surprises",
         "longest_line",
     )
-    _hyperparameter_checks: ClassVar[dict[str, Checker]] = {
-        **ApproxQAgent._hyperparameter_checks,
-        "learn_decisions": partial(check_int, low=0),
-        "warmup_loops": partial(check_int, low=0),
-        "evaluation_decisions": partial(check_int, low=1),
-        "fine_edits": partial(check_int, low=0),
-        "kick_edits": partial(check_int, low=2),
-    }
+    settings_class: ClassVar[type[SearchSettings]] = SearchSettings
+    settings: SearchSettings
 
-    def __init__(
-        self,
-        n_states: int,
-        n_actions: int,
-        features: np.ndarray | None = None,
-        move_model: np.ndarray | None = None,
-        /,
-        *,
-        seed: int | None = None,
-        feature_set: str = "onehot",
-        alpha: float = 0.5,
-        gamma: float = 0.9,
-        k: float | None = None,
-        reward_bound: float = 1.0,
-        epsilon: float = 0.0,
-        learn_decisions: int = 1000,
-        warmup_loops: int = 1,
-        evaluation_decisions: int = 1,
-        fine_edits: int = 10,
-        kick_edits: int = 8,
-    ) -> None:
-        predicted = check_move_model(move_model, n_states, n_actions)  # before the base builds anything
-        FeatureAgent.__init__(self, n_states, n_actions, features, locals(), seed=seed)
+    def _build(self, features: np.ndarray | None, move_model: np.ndarray | None) -> None:
+        self._predicted_next_states = check_move_model(move_model, self.n_states, self.n_actions)
+        super()._build(features, move_model)
         shape = (self.n_states, self.n_actions)
-        self._predicted_next_states = predicted
         self._next_states = np.full(shape, -1, dtype=np.int64)  # seen, the latest per pair
         self._inverse_actions = np.full(self.n_actions, self.n_actions, dtype=np.int64)  # n_actions: none
         self._best_states = np.full(self.n_states, -1, dtype=np.int64)
@@ -158,7 +158,6 @@ class PolicySearchAgent(ApproxQAgent):
         self.streak = self.scored = self.window_decisions = self.windows = 0
         self.tried_count = self.queue_seed = self.queue_position = self.improved_at = self.move_surprises = 0
         self.longest_line = 0
-        self._after_load()
 
     def _after_load(self) -> None:
         super()._after_load()
@@ -173,7 +172,7 @@ class PolicySearchAgent(ApproxQAgent):
     # ----- the graph and the cycles in it -------------------------------------------------------
     @property
     def searching(self) -> bool:
-        return self.decisions >= self.learn_decisions
+        return self.decisions >= self.settings.learn_decisions
 
     def _graph(self) -> np.ndarray:
         """Next state of every move the agent knows (seen, else predicted), -1 where unknown or illegal."""
@@ -277,16 +276,16 @@ class PolicySearchAgent(ApproxQAgent):
         index = states.index(state) if state in states else -1
         if not terminated and index >= 0 and actions[index] == action and states[(index + 1) % length] == next_state:
             self.streak += 1
-            if self.streak > self.warmup_loops * length:
+            if self.streak > self.settings.warmup_loops * length:
                 self._search_scores[1] += reward
                 self.scored += 1
         else:  # off the cycle: the warm-up starts again once it is back on
             self.streak = self.scored = 0
             self._search_scores[1] = 0.0
-        target = length * max(1, -(-self.evaluation_decisions // length))
+        target = length * max(1, -(-self.settings.evaluation_decisions // length))
         if self.scored == target:
             self._end_window(float(self._search_scores[1]) / target)
-        elif self.window_decisions >= self.n_states + 2 * (self.warmup_loops * length + target):
+        elif self.window_decisions >= self.n_states + 2 * (self.settings.warmup_loops * length + target):
             self._end_window(FAILED)
 
     # ----- the hill climb ----------------------------------------------------------------------
@@ -327,7 +326,7 @@ class PolicySearchAgent(ApproxQAgent):
             order = np.random.default_rng(self.queue_seed)
             coarse = list(dict.fromkeys(coarse_edits(actions, self._inverse_actions, self._steps())))
             fine = [e for e in dict.fromkeys(fine_edits(actions, self._inverse_actions)) if e not in set(coarse)]
-            chosen = order.permutation(len(fine))[: self.fine_edits]
+            chosen = order.permutation(len(fine))[: self.settings.fine_edits]
             edits = [coarse[i] for i in order.permutation(len(coarse))] + [fine[i] for i in chosen]
             self._edit_list = ((best_key, self.queue_seed), edits)
         return self._edit_list[1]
@@ -360,7 +359,7 @@ class PolicySearchAgent(ApproxQAgent):
         best = self._cycle("best")
         for _ in range(self.KICK_ATTEMPTS):
             states, actions = best
-            for _ in range(int(self.rng.integers(2, self.kick_edits + 1))):
+            for _ in range(int(self.rng.integers(2, self.settings.kick_edits + 1))):
                 if self.rng.random() < 0.5:
                     edits = list(dict.fromkeys(coarse_edits(actions, self._inverse_actions, self._steps(kick=True))))
                     edit = edits[int(self.rng.integers(len(edits)))]

@@ -6,21 +6,68 @@ model for the long run.
 
 from __future__ import annotations
 
+import dataclasses
 from functools import partial
 from typing import ClassVar
 
 import numpy as np
 
-from learners.base import BONUS, DISCOUNT, SCALE, Checker, check_int, check_real
-from learners.linear import FeatureAgent, check_label, check_move_model
+from learners.feature_agent import FeatureAgent, FeatureSettings, check_move_model
 from learners.planning import policy_iteration
+from learners.settings import BONUS, DISCOUNT, POSITIVE_COUNT, SCALE, check_real, setting
 
 # Features count as sparse, and products go through their nonzero entries, when no pair has more than a
 # 1 / SPARSE_SHARE of them nonzero (the default set has at most 10 of 232).
 SPARSE_SHARE = 4
 
 
-class FeatureOptimismAgent(FeatureAgent):
+@dataclasses.dataclass(frozen=True)
+class LinUCBSettings(FeatureSettings):
+    """The hyperparameters of `LinUCB`."""
+
+    reward_bound: float = setting(
+        1.0,
+        SCALE,
+        "R_max, an upper bound on the reward of one step, > 0; it caps every optimistic reward and scales the "
+        "bonus. Default 1.0, right for 0/1 rewards only; set it from the task.",
+    )
+    gamma: float = setting(
+        0.99,
+        DISCOUNT,
+        "discount in [0, 1) of the plan. Default 0.99: a horizon of 100 decisions, long enough that a gait's "
+        "cycle is not capped by discounting.",
+    )
+    beta: float = setting(
+        0.3,
+        BONUS,
+        "width of the confidence bound in units of R_max, >= 0. 0 trusts the ridge prediction outright; large "
+        "values make every untried pair worth R_max (plain R-max). Default 0.3, the best of 0.1-1.0 on the "
+        "crawler's tuning seeds 100-105 at 17 x 25 buckets (docs/learners.md).",
+    )
+    ridge: float = setting(
+        1.0,
+        partial(check_real, low=0.0, high=1e12, low_open=True),
+        "the ridge penalty λ of Λ = λ·I + Σ φφᵀ, > 0. Default 1.0: features of order one, so a single tried pair "
+        "already halves the bound along its own direction.",
+    )
+    prior_noise: float = setting(
+        0.1,
+        BONUS,
+        "spread of the prior weights θ₀ ~ N(0, (prior_noise · R_max)²) the fit shrinks towards, in units of "
+        "R_max, >= 0. Default 0.1. The seed draws θ₀ (a randomised prior, Osband et al. 2018): on a "
+        "deterministic task an agent without one explores the same way whatever its seed, so seeds would "
+        "measure nothing; with it they sample the agent's first beliefs, which the data then overrides.",
+    )
+    replan_every: int = setting(
+        10,
+        POSITIVE_COUNT,
+        "decisions between re-plans when no pair is tried for the first time, >= 1 (a first try always "
+        "re-plans: the model's shape changed). Default 10: a tried pair's mean moves little per sample, and "
+        "planning is most of the agent's cost.",
+    )
+
+
+class LinUCB(FeatureAgent):
     """R-max whose optimism is bounded by what the features already tell: LinUCB rewards, planned ahead.
 
     The model the agent plans on, per legal pair (s, a):
@@ -46,24 +93,7 @@ class FeatureOptimismAgent(FeatureAgent):
     Memory is O(S·A·d) for the features and O(d²) for Λ⁻¹; an update costs O(S·A·d) when a pair is first
     tried (a rank-one update of every pair's σ) and O(d²) after.
 
-    Arguments (``features`` and ``move_model`` positional, the rest keyword-only; ``seed`` as for ``Agent``,
-    ``feature_set`` as for ``FeatureAgent``):
-        reward_bound: R_max, an upper bound on the reward of one step, > 0; it caps every optimistic reward and
-            scales the bonus. Default 1.0, right for 0/1 rewards only; set it from the task.
-        gamma: discount in [0, 1) of the plan. Default 0.99: a horizon of 100 decisions, long enough that a
-            gait's cycle is not capped by discounting.
-        beta: width of the confidence bound in units of R_max, >= 0. 0 trusts the ridge prediction outright;
-            large values make every untried pair worth R_max (plain R-max). Default 0.3, the best of 0.1-1.0
-            on the crawler's tuning seeds 100-105 at 17 x 25 buckets (docs/learners.md).
-        ridge: the ridge penalty λ of Λ = λ·I + Σ φφᵀ, > 0. Default 1.0: features of order one, so a single
-            tried pair already halves the bound along its own direction.
-        prior_noise: spread of the prior weights θ₀ ~ N(0, (prior_noise · R_max)²) the fit shrinks towards, in
-            units of R_max, >= 0. Default 0.1. The seed draws θ₀ (a randomised prior, Osband et al. 2018): on a
-            deterministic task an agent without one explores the same way whatever its seed, so seeds would
-            measure nothing; with it they sample the agent's first beliefs, which the data then overrides.
-        replan_every: decisions between re-plans when no pair is tried for the first time, >= 1 (a first try
-            always re-plans: the model's shape changed). Default 10: a tried pair's mean moves little per
-            sample, and planning is most of the agent's cost.
+    Hyperparameters: `LinUCBSettings`.
     """
 
     name: ClassVar[str] = "linucb"
@@ -82,56 +112,29 @@ class FeatureOptimismAgent(FeatureAgent):
         "exploit_policy",
     )
     _scalar_names: ClassVar[tuple[str, ...]] = (*FeatureAgent._scalar_names, "move_surprises")
-    _hyperparameter_checks: ClassVar[dict[str, Checker]] = {
-        "feature_set": check_label,
-        "reward_bound": SCALE,
-        "gamma": DISCOUNT,
-        "beta": BONUS,
-        "ridge": partial(check_real, low=0.0, high=1e12, low_open=True),
-        "prior_noise": BONUS,
-        "replan_every": partial(check_int, low=1),
-    }
+    settings_class: ClassVar[type[LinUCBSettings]] = LinUCBSettings
+    settings: LinUCBSettings
 
-    def __init__(
-        self,
-        n_states: int,
-        n_actions: int,
-        features: np.ndarray | None = None,
-        move_model: np.ndarray | None = None,
-        /,
-        *,
-        seed: int | None = None,
-        feature_set: str = "onehot",
-        reward_bound: float = 1.0,
-        gamma: float = 0.99,
-        beta: float = 0.3,
-        ridge: float = 1.0,
-        prior_noise: float = 0.1,
-        replan_every: int = 10,
-    ) -> None:
-        self._predicted_next_states = check_move_model(move_model, n_states, n_actions)
-        shape = (n_states, n_actions)
+    def _build(self, features: np.ndarray | None, move_model: np.ndarray | None) -> None:
+        self._predicted_next_states = check_move_model(move_model, self.n_states, self.n_actions)
+        shape = (self.n_states, self.n_actions)
         self._reward_sums = np.zeros(shape, dtype=np.float64)
         self._next_states = np.full(shape, -1, dtype=np.int64)
         self._terminal_moves = np.zeros(shape, dtype=np.int64)  # 1 where the pair's last move ended the episode
-        self._policy = np.zeros(n_states, dtype=np.int64)
-        self._plan_values = np.zeros(n_states, dtype=np.float64)  # the last plan's V: the next one's warm start
-        self._exploit_policy = np.zeros(n_states, dtype=np.int64)
+        self._policy = np.zeros(self.n_states, dtype=np.int64)
+        self._plan_values = np.zeros(self.n_states, dtype=np.float64)  # the last plan's V: the next one's start
+        self._exploit_policy = np.zeros(self.n_states, dtype=np.int64)
         self.move_surprises = 0
-        self._features_only = True
-        super().__init__(n_states, n_actions, features, locals(), seed=seed)
+        super()._build(features, move_model)
         n_features = self._features.shape[2]
-        self._inverse_gram = np.eye(n_features) / self.ridge
+        self._inverse_gram = np.eye(n_features) / self.settings.ridge
         self._target_sums = np.zeros(n_features, dtype=np.float64)
         # The seed draws the agent's prior belief: the ridge shrinks towards these weights, not towards 0.
-        self._prior_weights = self.rng.normal(0.0, self.prior_noise * self.reward_bound, n_features)
-        self._features_only = False
-        self._after_load()
+        settings = self.settings
+        self._prior_weights = self.rng.normal(0.0, settings.prior_noise * settings.reward_bound, n_features)
 
     def _after_load(self) -> None:
         super()._after_load()
-        if self._features_only:  # the base constructor's call, before the ridge state exists
-            return
         # Derived from the checkpointed state: the features' nonzero entries, every pair's width and the plan.
         flat = self._features.reshape(-1, self._features.shape[2])
         per_pair = int((flat != 0).sum(axis=1).max())
@@ -150,7 +153,7 @@ class FeatureOptimismAgent(FeatureAgent):
 
     def _fit(self) -> np.ndarray:
         """θ = Λ⁻¹ (Σ φ·mean + ridge · θ₀): the ridge fit of the tried pairs' means, shrunk towards the prior."""
-        return self._inverse_gram @ (self._target_sums + self.ridge * self._prior_weights)
+        return self._inverse_gram @ (self._target_sums + self.settings.ridge * self._prior_weights)
 
     def _project(self, vector: np.ndarray) -> np.ndarray:
         """φ(s, a) · vector for every pair, (n_states, n_actions): through the nonzero entries when features are
@@ -172,7 +175,9 @@ class FeatureOptimismAgent(FeatureAgent):
     def optimistic_rewards(self) -> np.ndarray:
         """(n_states, n_actions) rewards the agent plans on: sample means where tried, else the upper bound."""
         self._refresh()
-        bound = np.minimum(self._q + self.beta * self.reward_bound * self._widths, self.reward_bound)
+        bound = np.minimum(
+            self._q + self.settings.beta * self.settings.reward_bound * self._widths, self.settings.reward_bound
+        )
         tried = self._tried()
         return np.where(tried, self._reward_sums / np.maximum(self._counts, 1), bound)
 
@@ -192,9 +197,9 @@ class FeatureOptimismAgent(FeatureAgent):
             legal = np.vstack([self._legal_masks != 0, np.ones(self.n_actions, dtype=bool)])
             policy = np.append(policy, 0)
             values = None if values is None else np.append(values, 0.0)
-            q, best, policy = policy_iteration(rewards, next_states, legal, self.gamma, policy, values)
+            q, best, policy = policy_iteration(rewards, next_states, legal, self.settings.gamma, policy, values)
             return q[:-1], best[:-1], policy[:-1]
-        return policy_iteration(rewards, next_states, self._legal_masks != 0, self.gamma, policy, values)
+        return policy_iteration(rewards, next_states, self._legal_masks != 0, self.settings.gamma, policy, values)
 
     def _plan(self, warm: bool = True) -> None:
         predicted = self._predicted_next_states
@@ -206,7 +211,7 @@ class FeatureOptimismAgent(FeatureAgent):
     def _exploit_table(self) -> np.ndarray:
         if self._exploit_stale:
             tried = self._tried()
-            rewards = np.where(tried, self._reward_sums / np.maximum(self._counts, 1), -self.reward_bound)
+            rewards = np.where(tried, self._reward_sums / np.maximum(self._counts, 1), -self.settings.reward_bound)
             next_states = self._model_next_states(self._self_loops)
             q, _, self._exploit_policy = self._solve(rewards, next_states, self._exploit_policy, None)
             self._exploit_q = q
@@ -251,7 +256,7 @@ class FeatureOptimismAgent(FeatureAgent):
         self._weights = self._fit()
         self._q_stale = True
         self._exploit_stale = True
-        if first or (self.decisions + 1) % self.replan_every == 0:
+        if first or (self.decisions + 1) % self.settings.replan_every == 0:
             self._plan()
 
     def exploration_level(self) -> float:

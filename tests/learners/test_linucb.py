@@ -1,48 +1,11 @@
-"""The deterministic planner (pointer doubling, policy iteration) and linucb, the agent optimistic in feature space:
-its bound is wide exactly where features are unseen, a tried pair's own mean replaces the prediction, it plans on
-the task's move model, and good features let it find the best cycle trying fewer pairs than plain R-max."""
+"""Optimism in feature space (`learners/linucb.py`): the bound, the prior the seed draws, the move model."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from learners import FeatureOptimismAgent, LearnerConfigError, make_agent
-from learners.planning import doubling_rounds, policy_iteration, policy_values
-
-
-def _random_model(rng: np.random.Generator, n_states: int, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
-    return rng.normal(size=(n_states, n_actions)), rng.integers(0, n_states, size=(n_states, n_actions))
-
-
-@pytest.mark.parametrize("gamma", [0.0, 0.5, 0.9, 0.99])
-def test_pointer_doubling_sums_the_discounted_rewards_along_the_graph(gamma: float) -> None:
-    rng = np.random.default_rng(0)
-    successors = rng.integers(0, 30, size=30)
-    rewards = rng.normal(size=30)
-    values = policy_values(successors, rewards, gamma, doubling_rounds(gamma))
-    # Brute force: follow each state's path for as long as the discount leaves anything.
-    expected = np.zeros(30)
-    state, factor = np.arange(30), 1.0
-    for _ in range(5000):
-        expected += factor * rewards[state]
-        state, factor = successors[state], factor * gamma
-    np.testing.assert_allclose(values, expected, rtol=1e-12, atol=1e-12)
-
-
-def test_policy_iteration_finds_the_value_iteration_optimum() -> None:
-    rng = np.random.default_rng(1)
-    rewards, next_states = _random_model(rng, 40, 4)
-    legal = rng.random((40, 4)) < 0.8
-    legal[np.arange(40), rng.integers(0, 4, 40)] = True
-    gamma = 0.95
-    q, values, policy = policy_iteration(rewards, next_states, legal, gamma, np.zeros(40, dtype=np.int64))
-    v = np.zeros(40)
-    for _ in range(2000):
-        v = np.where(legal, rewards + gamma * v[next_states], -np.inf).max(axis=1)
-    np.testing.assert_allclose(values, v, rtol=1e-9, atol=1e-9)
-    assert legal[np.arange(40), policy].all()
-    np.testing.assert_allclose(q[np.arange(40), policy], values)
+from learners import LearnerConfigError, LinUCB, make_agent
 
 
 def _ring_task(n_states: int = 24) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -69,8 +32,8 @@ def _run(agent, moves: np.ndarray, rewards: np.ndarray, decisions: int) -> int:
 
 def test_features_let_it_skip_the_pairs_they_already_predict() -> None:
     moves, features, rewards = _ring_task()
-    general = FeatureOptimismAgent(24, 3, features, moves, seed=0, feature_set="ring", reward_bound=1.0, beta=0.5)
-    tabular = FeatureOptimismAgent(24, 3, None, moves, seed=0, reward_bound=1.0, beta=2.0)  # one-hot: plain R-max
+    general = LinUCB(24, 3, features, moves, seed=0, feature_set="ring", reward_bound=1.0, beta=0.5)
+    tabular = LinUCB(24, 3, None, moves, seed=0, reward_bound=1.0, beta=2.0)  # one-hot: plain R-max
     tried_general = _run(general, moves, rewards, 200)
     tried_tabular = _run(tabular, moves, rewards, 200)
     masks = np.ones((24, 3), dtype=np.int8)
@@ -84,7 +47,7 @@ def test_features_let_it_skip_the_pairs_they_already_predict() -> None:
 
 def test_the_bound_is_wide_exactly_where_features_are_unseen() -> None:
     moves, features, _ = _ring_task()
-    agent = FeatureOptimismAgent(24, 3, features, moves, seed=0, feature_set="ring", reward_bound=1.0, beta=0.5)
+    agent = LinUCB(24, 3, features, moves, seed=0, feature_set="ring", reward_bound=1.0, beta=0.5)
     agent.act(0, np.ones(3, dtype=np.int8))
     agent.update(0, 0, 1.0, 1, np.ones(3, dtype=np.int8))
     widths = agent._widths
@@ -97,37 +60,37 @@ def test_the_bound_is_wide_exactly_where_features_are_unseen() -> None:
 
 def test_the_seed_draws_the_prior_and_nothing_else_differs() -> None:
     moves, features, _ = _ring_task()
-    a, b = (FeatureOptimismAgent(24, 3, features, moves, seed=s, feature_set="ring") for s in (1, 2))
+    a, b = (LinUCB(24, 3, features, moves, seed=s, feature_set="ring") for s in (1, 2))
     assert not np.array_equal(a.weights(), b.weights())
-    flat = FeatureOptimismAgent(24, 3, features, moves, seed=1, feature_set="ring", prior_noise=0.0)
+    flat = LinUCB(24, 3, features, moves, seed=1, feature_set="ring", prior_noise=0.0)
     assert not flat.weights().any()
 
 
 def test_move_model_is_checked_and_only_for_agents_that_plan_on_it() -> None:
     with pytest.raises(LearnerConfigError, match="move_model must be an integer array of shape"):
-        FeatureOptimismAgent(4, 2, None, np.zeros((4, 3), dtype=np.int64))
+        LinUCB(4, 2, None, np.zeros((4, 3), dtype=np.int64))
     with pytest.raises(LearnerConfigError, match=r"next states in \[0, 4\)"):
-        FeatureOptimismAgent(4, 2, None, np.full((4, 2), 7))
+        LinUCB(4, 2, None, np.full((4, 2), 7))
     with pytest.raises(LearnerConfigError, match="takes no move model"):
         make_agent("rmax", 4, 2, None, np.zeros((4, 2), dtype=np.int64))
     agent = make_agent("linucb", 4, 2, None, np.zeros((4, 2), dtype=np.int64))
-    restored = FeatureOptimismAgent.from_state_dict(agent.state_dict())
+    restored = LinUCB.from_state_dict(agent.state_dict())
     np.testing.assert_array_equal(restored._predicted_next_states, 0)
 
 
 def test_without_a_move_model_an_untried_pair_is_its_bound_forever() -> None:
-    agent = FeatureOptimismAgent(3, 2, None, None, seed=0, reward_bound=1.0, gamma=0.9, beta=10.0, prior_noise=0.0)
+    agent = LinUCB(3, 2, None, None, seed=0, reward_bound=1.0, gamma=0.9, beta=10.0, prior_noise=0.0)
     np.testing.assert_allclose(agent.q_values(), 1.0 / (1.0 - 0.9))
 
 
 def test_a_move_that_ends_the_episode_is_worth_its_reward_once() -> None:
     # State 0: action 0 ends the episode with reward 1, action 1 stays with reward 0.5. At gamma 0.9 staying is
     # worth 0.5 / 0.1 = 5, ending is worth 1: a terminal move must not count as its reward forever.
-    agent = FeatureOptimismAgent(1, 2, None, None, seed=0, reward_bound=1.0, gamma=0.9, prior_noise=0.0)
+    agent = LinUCB(1, 2, None, None, seed=0, reward_bound=1.0, gamma=0.9, prior_noise=0.0)
     mask = np.ones(2, dtype=np.int8)
     agent.update(0, 0, 1.0, 0, mask, terminated=True)
     agent.update(0, 1, 0.5, 0, mask)
     np.testing.assert_allclose(agent.greedy_policy(mask[None, :]), [1])
     np.testing.assert_allclose(agent.q_values()[0], [1.0, 5.0])
-    restored = FeatureOptimismAgent.from_state_dict(agent.state_dict())
+    restored = LinUCB.from_state_dict(agent.state_dict())
     np.testing.assert_array_equal(restored.q_values(), agent.q_values())
