@@ -1,6 +1,6 @@
 """Command-line flags generated from their sources: `RunConfig` and `EnvConfig` field metadata (help text,
-defaults, bounds) and the learners' settings dataclasses (`learners.AGENTS`, each's `settings_class`). A new hyperparameter or
-environment argument appears in every command's `--help` without being typed twice.
+defaults, bounds) and the learners' settings dataclasses (each agent's `settings_class`). A new hyperparameter
+or environment argument appears in every command's `--help` without being typed twice.
 """
 
 from __future__ import annotations
