@@ -1,7 +1,6 @@
 """The abstract tabular agent every learner builds on: argument checks, legal-action masks,
 reproducible tie-breaking, counters, and checkpoints that survive JSON + ``np.savez``.
-Over 400 lines because loading a checkpoint checks every part of it (tables, counters, state records, rng,
-hyperparameters) before touching the agent; that code belongs beside the tables it checks.
+Loading a checkpoint checks every part of it before touching the agent (the tables in ``learners.tables``).
 """
 
 from __future__ import annotations
@@ -15,6 +14,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from learners.settings import JSONScalar, LearnerConfigError, Settings, check_int
+from learners.tables import checked_table
 
 # Values this close to the maximum count as ties; exact ties (e.g. untouched initial values) are the
 # common case, the slack only absorbs rounding noise from planning.
@@ -27,12 +27,6 @@ class NonFiniteRewardError(ValueError):
 
 class InvalidMaskError(ValueError):
     """An action mask has the wrong shape or allows no action."""
-
-
-# What a loaded table may hold: values up to VALUE_LIMIT / (1 - gamma) (< 1e28) with room to spare, and
-# counts far below int64 overflow.
-MAX_TABLE_VALUE = 1e30
-MAX_COUNT = 2**62
 
 
 class Agent(ABC):
@@ -132,10 +126,10 @@ class Agent(ABC):
         return self.settings.as_dict()
 
     # ----- masks and choices -----------------------------------------------------------------
-    def _check_state(self, name: str, state: Any) -> int:
+    def _check_state(self, name: str, state: object) -> int:
         if type(state) is int and 0 <= state < self.n_states:  # the common case, without the slow ABC check
             return state
-        if isinstance(state, bool) or not isinstance(state, Integral) or not 0 <= state < self.n_states:
+        if isinstance(state, bool) or not isinstance(state, Integral) or not 0 <= int(state) < self.n_states:
             raise ValueError(f"{name} must be an integer in [0, {self.n_states}), got {state!r}")
         return int(state)
 
@@ -327,46 +321,17 @@ class Agent(ABC):
         """A checkpoint's tables as this agent's dtypes, each checked against the table it replaces."""
         if set(arrays) != set(self._array_names):
             raise LearnerConfigError(f"checkpoint arrays {sorted(arrays)} do not match {sorted(self._array_names)}")
-        restored = {}
-        for key in self._array_names:
-            current = getattr(self, "_" + key)
-            array = np.asarray(arrays[key])
-            if key in self._variable_length_arrays:  # a sparse table: its length is what was seen
-                if array.shape[1:] != current.shape[1:] or array.ndim != current.ndim:
-                    expected = ("n", *current.shape[1:])
-                    raise LearnerConfigError(f"checkpoint array {key!r} has shape {array.shape}, expected {expected}")
-            elif array.shape != current.shape:
-                raise LearnerConfigError(f"checkpoint array {key!r} has shape {array.shape}, expected {current.shape}")
-            if not np.can_cast(array.dtype, current.dtype, casting="same_kind"):
-                raise LearnerConfigError(f"checkpoint array {key!r} has dtype {array.dtype}, expected {current.dtype}")
-            if array.dtype.kind == "f" and not np.isfinite(array).all():
-                raise LearnerConfigError(f"checkpoint array {key!r} holds NaN or inf")
-            self._check_array_values(key, array)
-            restored[key] = array.astype(current.dtype, copy=True)
-        return restored
-
-    def _check_array_values(self, key: str, array: np.ndarray) -> None:
-        """Values a table of this agent can hold: counts non-negative and far from int64 overflow, masks 0/1
-        with a legal action per state, policies valid actions, state records valid states or -1, values
-        within `MAX_TABLE_VALUE`."""
-        if array.size == 0:
-            return
-        if key.endswith("policy"):
-            if array.min() < 0 or array.max() >= self.n_actions:
-                raise LearnerConfigError(f"checkpoint array {key!r} holds actions outside [0, {self.n_actions})")
-        elif key in ("legal_masks", "seen_states"):
-            if not np.isin(array, (0, 1)).all():
-                raise LearnerConfigError(f"checkpoint array {key!r} must hold only 0 and 1")
-            if key == "legal_masks" and not array.any(axis=-1).all():
-                raise LearnerConfigError("checkpoint array 'legal_masks' has a state with no legal action")
-        elif key.endswith("states"):  # a record of states visited, -1 where there is none yet
-            if array.min() < -1 or array.max() >= self.n_states:
-                raise LearnerConfigError(f"checkpoint array {key!r} holds states outside [-1, {self.n_states})")
-        elif array.dtype.kind in "iu":
-            if array.min() < 0 or array.max() > MAX_COUNT:
-                raise LearnerConfigError(f"checkpoint array {key!r} holds counts outside [0, {MAX_COUNT:.0e}]")
-        elif array.dtype.kind == "f" and np.abs(array).max() > MAX_TABLE_VALUE:
-            raise LearnerConfigError(f"checkpoint array {key!r} holds values beyond ±{MAX_TABLE_VALUE:g}")
+        return {
+            key: checked_table(
+                key,
+                arrays[key],
+                getattr(self, "_" + key),
+                key in self._variable_length_arrays,
+                self.n_states,
+                self.n_actions,
+            )
+            for key in self._array_names
+        }
 
     def _after_load(self) -> None:  # noqa: B027 - optional hook, deliberately empty here
         """Hook to rebuild derived (not checkpointed) data after ``load_state_dict``."""

@@ -6,6 +6,7 @@ extend.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
@@ -88,7 +89,7 @@ class FeatureAgent(Agent):
     def _build_from_checkpoint(cls, config: dict[str, Any], state: dict[str, Any]) -> Agent:
         arrays = state.get("arrays")
         features = arrays.get("features") if isinstance(arrays, dict) else None
-        if features is None:
+        if not isinstance(arrays, dict) or features is None:
             raise LearnerConfigError("checkpoint lacks the feature matrix ('features')")
         n_states, n_actions = config.pop("n_states"), config.pop("n_actions")
         if not cls.uses_move_model:
@@ -99,9 +100,9 @@ class FeatureAgent(Agent):
             raise LearnerConfigError("checkpoint lacks the move model ('predicted_next_states')")
         return cls(n_states, n_actions, np.asarray(features), np.asarray(predicted), **config)
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """As `Agent.load_state_dict`; the checkpoint's features pass the same checks as the constructor's."""
-        arrays = state.get("arrays") if isinstance(state, dict) else None
+        arrays = state.get("arrays") if isinstance(state, Mapping) else None
         if isinstance(arrays, dict) and "features" in arrays:
             check_features(arrays["features"], self.n_states, self.n_actions)
             if "weights" in arrays and np.shape(arrays["weights"]) != (np.shape(arrays["features"])[2],):

@@ -156,8 +156,8 @@ class LSPI(SparseTransitions, FeatureAgent):
         start = 0
         while start < left.size:
             stop = max(start + 1, int(np.searchsorted(ends, ends[start] - lengths[start] + OUTER_TERMS_PER_CHUNK)))
-            rows, values = self._row_products(left[start:stop], right[start:stop], weights[start:stop])
-            total += np.bincount(rows, weights=values, minlength=total.size)
+            indices, values = self._row_products(left[start:stop], right[start:stop], weights[start:stop])
+            total += np.bincount(indices, weights=values, minlength=total.size)
             start = stop
         return total.reshape(n_features, n_features)
 

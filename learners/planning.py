@@ -82,6 +82,7 @@ def policy_iteration(
     for _ in range(MAX_ROUNDS):
         if evaluated:
             values = policy_values(next_states[states, policy], rewards[states, policy], gamma, rounds)
+        assert values is not None  # evaluated on the first round when none were given
         q = rewards + gamma * values[next_states]
         masked = np.where(legal, q, -np.inf)
         best = row_max(masked)
@@ -143,22 +144,37 @@ def sparse_policy_values(
     rows, columns = index[outcome_states[entries]], index[pointer[following]]
     inside = columns >= 0
     rows, columns, weights = rows[inside], columns[inside], (weights * factors[following])[inside]
-    if reduced.size <= MAX_DENSE_STATES:
-        system = np.eye(reduced.size)
-        np.add.at(system, (rows, columns), -weights)
-        solution = np.linalg.solve(system, constants)
-    else:
-        solution = constants.copy() if values is None else values[reduced].astype(np.float64)
-        tolerance = 1e-12 * max(1.0, float(np.abs(constants).max()) / max(1e-12, 1.0 - gamma))
-        for _ in range(MAX_SWEEPS):  # W's rows sum to at most gamma: the error shrinks by gamma a sweep
-            updated = constants + np.bincount(rows, weights=weights * solution[columns], minlength=reduced.size)
-            change = float(np.abs(updated - solution).max())
-            solution = updated
-            if change * gamma <= tolerance * (1.0 - gamma):
-                break
+    warm = None if values is None else values[reduced].astype(np.float64)
+    solution = _solve_reduced(constants, rows, columns, weights, gamma, warm)
     landed = index[pointer] >= 0
     sums[landed] += factors[landed] * solution[index[pointer[landed]]]
     return sums
+
+
+def _solve_reduced(
+    constants: np.ndarray,
+    rows: np.ndarray,
+    columns: np.ndarray,
+    weights: np.ndarray,
+    gamma: float,
+    warm: np.ndarray | None,
+) -> np.ndarray:
+    """x = c + W x with W sparse (entries ``weights`` at ``rows``, ``columns``, each row summing to at most gamma):
+    densely up to MAX_DENSE_STATES unknowns (exact), else by value iteration from ``warm`` (to a relative 1e-12)."""
+    size = constants.size
+    if size <= MAX_DENSE_STATES:
+        system = np.eye(size)
+        np.add.at(system, (rows, columns), -weights)
+        return np.linalg.solve(system, constants)
+    solution = constants.copy() if warm is None else warm
+    tolerance = 1e-12 * max(1.0, float(np.abs(constants).max()) / max(1e-12, 1.0 - gamma))
+    for _ in range(MAX_SWEEPS):  # W's rows sum to at most gamma: the error shrinks by gamma a sweep
+        updated = constants + np.bincount(rows, weights=weights * solution[columns], minlength=size)
+        change = float(np.abs(updated - solution).max())
+        solution = updated
+        if change * gamma <= tolerance * (1.0 - gamma):
+            break
+    return solution
 
 
 def sparse_policy_iteration(

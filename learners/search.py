@@ -13,7 +13,6 @@ from typing import Any, ClassVar
 import numpy as np
 
 from learners.approx import Approx, ApproxSettings
-from learners.base import MAX_TABLE_VALUE
 from learners.cycles import (
     Edit,
     apply_edit,
@@ -29,6 +28,7 @@ from learners.cycles import (
 )
 from learners.feature_agent import check_move_model
 from learners.settings import COUNT, POSITIVE_COUNT, check_int, setting
+from learners.tables import MAX_TABLE_VALUE
 
 # The score of a candidate whose window never completed (it could not be reached or followed).
 FAILED = -MAX_TABLE_VALUE
@@ -360,6 +360,7 @@ class Search(Approx):
         for _ in range(self.KICK_ATTEMPTS):
             states, actions = best
             for _ in range(int(self.rng.integers(2, self.settings.kick_edits + 1))):
+                edit: Edit | None
                 if self.rng.random() < 0.5:
                     edits = list(dict.fromkeys(coarse_edits(actions, self._inverse_actions, self._steps(kick=True))))
                     edit = edits[int(self.rng.integers(len(edits)))]

@@ -151,7 +151,9 @@ class Settings:
     @classmethod
     def defaults(cls) -> dict[str, JSONScalar]:
         """``{name: default}`` as declared (None where the value is derived from other fields)."""
-        declared = {field.name: field.default for field in dataclasses.fields(cls)}
+        declared: dict[str, JSONScalar] = {
+            field.name: field.default for field in dataclasses.fields(cls) if field.default is not dataclasses.MISSING
+        }
         return {name: declared[name] for name in cls.names()}
 
     @classmethod

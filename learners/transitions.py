@@ -5,7 +5,8 @@ seen are stored, as three parallel arrays sorted by (pair, next state), so memor
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from collections.abc import Mapping
+from typing import ClassVar
 
 import numpy as np
 
@@ -62,11 +63,11 @@ class SparseTransitions:
             view.flags.writeable = False
         return views
 
-    def _check_transitions(self, state: Any, exact: bool) -> None:
+    def _check_transitions(self, state: object, exact: bool) -> None:
         """A checkpoint's sparse counts: the three arrays 1-D and of one length, pairs and next states in range,
         counts >= 1, entries sorted with no repeats, and N(s, a) equal to (``exact``) or at least the sum of its
         entries; run before anything is loaded."""
-        arrays = state.get("arrays") if isinstance(state, dict) else None
+        arrays = state.get("arrays") if isinstance(state, Mapping) else None
         if not isinstance(arrays, dict) or not {"counts", *TRANSITION_ARRAYS} <= set(arrays):
             return  # the base class reports the missing arrays
         pairs, next_states, counts = (np.asarray(arrays[key]) for key in TRANSITION_ARRAYS)
