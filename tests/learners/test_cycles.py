@@ -1,4 +1,5 @@
-"""Edits of gait cycles (`learners/cycles.py`) on a lattice of moves."""
+"""Gait cycles in a move graph (`learners/cycles.py`): walks, loops, routes and edits, on a lattice and on a 2 x 3 grid
+drawn by hand."""
 
 from __future__ import annotations
 
@@ -9,12 +10,18 @@ from learner_worlds import (
 )
 
 from learners.cycles import (
+    apply_edit,
     canonical,
     coarse_edits,
+    cycle_key,
+    doubling_steps,
     fine_edits,
     follow,
     inverse_actions,
+    longest_line,
+    policy_loops,
     random_fine_edit,
+    reach_policy,
     walk,
 )
 
@@ -42,3 +49,64 @@ def test_a_random_pair_edit_is_any_of_them() -> None:
         drawn = {random_fine_edit(actions, inverse, rng) for _ in range(20_000)}
         assert drawn == set(fine_edits(actions, inverse))
     assert random_fine_edit((0,), np.array([1]), rng) is None  # no move has an opposite
+
+
+# ----- a 2 x 3 grid drawn by hand ---------------------------------------------------------------------------
+# States are row * 3 + column:   0 1 2
+#                                3 4 5
+# Actions: 0 down (row + 1), 1 up, 2 right (column + 1), 3 left; -1 off the grid.
+DOWN, UP, RIGHT, LEFT = range(4)
+GRID = np.array(
+    [
+        [3, -1, 1, -1],
+        [4, -1, 2, 0],
+        [5, -1, -1, 1],
+        [-1, 0, 4, -1],
+        [-1, 1, 5, 3],
+        [-1, 2, -1, 4],
+    ]
+)
+SQUARE = (RIGHT, DOWN, LEFT, UP)  # from state 0: 0 -> 1 -> 4 -> 3 -> 0
+
+
+def test_a_walk_follows_the_moves_and_a_cycle_reads_the_same_from_any_start() -> None:
+    assert follow(GRID, 0, (RIGHT, RIGHT, DOWN)) == 5
+    assert follow(GRID, 0, (UP,)) == -1  # off the grid
+    assert walk(GRID, 0, SQUARE) == [0, 1, 4, 3]
+    assert walk(GRID, 0, (RIGHT, DOWN)) is None  # does not come back
+    rotated = walk(GRID, 4, (LEFT, UP, RIGHT, DOWN))
+    assert rotated == [4, 3, 0, 1]
+    assert canonical(rotated, (LEFT, UP, RIGHT, DOWN)) == ([0, 1, 4, 3], SQUARE)
+    assert cycle_key(*canonical(rotated, (LEFT, UP, RIGHT, DOWN))) == cycle_key([0, 1, 4, 3], SQUARE)
+    assert cycle_key([0, 1, 4, 3], SQUARE) != cycle_key([1, 2, 5, 4], SQUARE)
+
+
+def test_a_policys_loops_are_the_cycles_it_settles_into() -> None:
+    # Around the left square from 0, 1, 4, 3; state 2 leads into it (left), 5 too (left to 4).
+    policy = np.array([RIGHT, DOWN, LEFT, UP, LEFT, LEFT])
+    assert policy_loops(GRID, policy) == [([0, 1, 4, 3], SQUARE)]
+    # Two loops of two states each: 0 <-> 1 and 4 <-> 5; 2 and 3 lead into them.
+    policy = np.array([RIGHT, LEFT, LEFT, RIGHT, RIGHT, LEFT])
+    assert policy_loops(GRID, policy) == [([0, 1], (RIGHT, LEFT)), ([4, 5], (RIGHT, LEFT))]
+    # A move off the grid ends the path: no loop.
+    assert policy_loops(GRID, np.full(6, UP)) == []
+
+
+def test_the_inverse_moves_the_longest_lines_and_the_way_to_a_cycle() -> None:
+    assert inverse_actions(GRID).tolist() == [UP, DOWN, LEFT, RIGHT]
+    assert longest_line(GRID) == 2  # two moves right along a row of three
+    assert longest_line(GRID[:, :2]) == 1  # down or up: one move across two rows
+    assert doubling_steps(5) == (1, 2, 4) and doubling_steps(0) == (1,)
+    # To the right square (1 -> 2 -> 5 -> 4): from 0 one move right, from 3 one move right (to 4).
+    policy = reach_policy(GRID, [1, 2, 5, 4], (RIGHT, DOWN, LEFT, UP))
+    assert policy.tolist() == [RIGHT, RIGHT, DOWN, RIGHT, UP, LEFT]
+    # A cycle no state can reach from outside: the rest stays -1.
+    isolated = np.array([[1, -1], [0, -1], [-1, -1]])
+    assert reach_policy(isolated, [0, 1], (0, 0)).tolist() == [0, 0, -1]
+
+
+def test_an_edit_that_makes_a_cycle_is_applied_and_one_that_does_not_is_none() -> None:
+    # Shift the left square one column right: walk right once from its start, then the same moves.
+    assert apply_edit(GRID, 0, ((RIGHT,), SQUARE)) == ([1, 2, 5, 4], SQUARE)
+    # Shifted twice it leaves the grid.
+    assert apply_edit(GRID, 0, ((RIGHT, RIGHT), SQUARE)) is None

@@ -16,6 +16,7 @@ from learners import (
     hyperparameter_docs,
     hyperparameter_names,
 )
+from learners.settings import first_sentence
 
 
 @pytest.mark.parametrize("agent_name", sorted(AGENTS))
@@ -49,3 +50,28 @@ def test_settings_are_frozen_checked_and_resolved() -> None:
         Explore(3, 2, settings=settings, gamma=0.5)
     with pytest.raises(LearnerConfigError, match="takes ExploreSettings"):
         Explore(3, 2, settings=learners.QLearningSettings())
+
+
+def test_the_td_settings_come_after_an_agents_own_and_every_field_says_its_type() -> None:
+    names = learners.QLearningSettings.names()
+    assert names[:4] == ["epsilon", "epsilon_schedule", "epsilon_final", "epsilon_decay_decisions"]
+    assert names[4:] == learners.TDSettings.names() == ["alpha", "alpha_schedule", "omega", "gamma", "initial_q"]
+    assert learners.ExploreSettings.types()["k"] == "float | None"
+    assert learners.RMaxSettings.types()["known_visits"] == "int"
+
+
+def test_settings_from_a_mapping_check_names_and_values_and_store_what_the_check_returns() -> None:
+    settings = learners.QLearningSettings.from_mapping({"epsilon_decay_decisions": 80, "gamma": 0.5})
+    assert settings.epsilon_decay_decisions == 80.0 and isinstance(settings.epsilon_decay_decisions, float)
+    with pytest.raises(LearnerConfigError, match=r"unknown hyperparameter.*gama"):
+        learners.QLearningSettings.from_mapping({"gama": 0.5})
+    with pytest.raises(LearnerConfigError, match="epsilon_schedule must be one of"):
+        learners.QLearningSettings(epsilon_schedule="cosine")
+    with pytest.raises(LearnerConfigError, match="known_visits must be an integer"):
+        learners.RMaxSettings(known_visits=1.5)
+
+
+def test_the_help_is_one_sentence_for_a_flag_and_the_whole_text_on_request() -> None:
+    short, full = learners.LSPISettings.help()["gamma"], learners.LSPISettings.help(full=True)["gamma"]
+    assert short == "discount in [0, 1)." and full.startswith(short) and "Default 0.95" in full
+    assert first_sentence("bonus, e.g. the count. Default 1.") == "bonus, e.g. the count."
