@@ -12,6 +12,8 @@ slower at BLAS's default thread count (``crawler bench --blas``).
 
 from __future__ import annotations
 
+from numbers import Integral
+
 import numpy as np
 
 from learners.approx import Approx, ApproxSettings
@@ -73,10 +75,12 @@ def make_agent(
             f"unknown hyperparameter(s) {', '.join(unknown)} for agent {name!r}; valid: {', '.join(valid)}"
         )
     seed = hyperparameters.pop("seed", None)
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, Integral)):
         raise LearnerConfigError(f"seed must be an integer or None, got {seed!r}")
     settings = agent_class.settings_class.from_mapping(hyperparameters)
-    return agent_class(n_states, n_actions, features, move_model, settings=settings, seed=seed)
+    return agent_class(
+        n_states, n_actions, features, move_model, settings=settings, seed=None if seed is None else int(seed)
+    )
 
 
 __all__ = [
