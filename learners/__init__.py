@@ -1,7 +1,10 @@
-"""Learners for the crawler and any Gymnasium task with Discrete spaces (numpy only): tabular epsilon-greedy
-Q-learning, exploration-function Q-learning and an optimistic model-based agent; linear approximate
-Q-learning, least-squares policy iteration and linucb (optimism in feature space) over a feature matrix the task
-gives; hill-climbing policy search over gait cycles in the move graph the task predicts.
+"""Learners for the crawler and any Gymnasium task with Discrete spaces (numpy only), one module per agent named as
+its CLI name and class: tabular epsilon-greedy Q-learning (``qlearning``, `QLearning`), exploration-function
+Q-learning (``explore``, `Explore`) and an optimistic model-based agent (``rmax``, `RMax`); over a feature matrix
+the task gives, linear approximate Q-learning (``approx``, `Approx`), least-squares policy iteration (``lspi``,
+`LSPI`) and optimism in feature space (``linucb``, `LinUCB`); hill-climbing policy search over gait cycles in the
+move graph the task predicts (``search``, `Search`). Each agent's hyperparameters are one frozen dataclass,
+its ``settings_class`` (e.g. `RMaxSettings`), with a default, a check and a help string per field.
 
 Why the defaults are what they are, with the measurements behind them: ``docs/learners.md``.
 

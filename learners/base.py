@@ -51,11 +51,11 @@ class Agent(ABC):
     legal, so it is planned over optimistically rather than ignored.
 
     Subclasses set ``name`` and ``settings_class`` (and annotate ``settings`` with it, so that its fields are
-    typed), and implement ``_choose``
-    (behaviour action), ``_greedy_table`` (values exploited by greedy actions), ``_learn`` and
-    ``exploration_level``. Extra arrays listed in ``_array_names`` (attribute ``"_" + key``) and
-    scalars in ``_scalar_names`` are checkpointed automatically. Tables are made in ``_build`` and what derives
-    from them in ``_after_load``, which both a fresh agent and a loaded checkpoint run.
+    typed), and implement ``_choose`` (behaviour action), ``_greedy_table`` (values exploited by greedy
+    actions), ``_learn`` and ``exploration_level``. Extra arrays listed in ``_array_names`` (attribute
+    ``"_" + key``) and scalars in ``_scalar_names`` are checkpointed automatically. The constructor calls
+    three hooks in turn: ``_build`` makes the tables, ``_after_load`` what derives from them (a loaded
+    checkpoint runs it too) and ``_start`` a fresh agent's first plan.
     """
 
     name: ClassVar[str] = ""

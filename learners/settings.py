@@ -115,7 +115,7 @@ class Settings:
     where a float is meant), then `_resolve` (checks across fields, defaults derived from others).
     """
 
-    # Fields of these classes are listed after a subclass's own (the TD settings after an agent's).
+    # A class that sets this lists its fields after its subclasses' own (the TD settings after an agent's).
     listed_last: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
@@ -124,11 +124,8 @@ class Settings:
         self._resolve()
 
     def _resolve(self) -> None:
-        """Checks across fields and derived defaults (set with ``object.__setattr__``); none here."""
-
-    def _set(self, name: str, value: JSONScalar) -> None:
-        """Set a derived default while resolving (the dataclass is frozen for everyone else)."""
-        object.__setattr__(self, name, value)
+        """Checks across fields and derived defaults (set with ``object.__setattr__``: the dataclass is frozen
+        for everyone else); none here."""
 
     @classmethod
     def names(cls) -> list[str]:

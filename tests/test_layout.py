@@ -1,5 +1,6 @@
-"""The architecture as the code shows it: imports run one way between the layers, learners use numpy only,
-rerun is called from one module, and the settings the CLI offers come from their sources."""
+"""The architecture as the code shows it: imports run one way between the layers, learners use numpy only and
+each agent has one name, rerun is called from one module, and the settings the CLI offers come from their
+sources."""
 
 from __future__ import annotations
 
@@ -89,6 +90,16 @@ def test_learners_import_numpy_only() -> None:
     for path in sorted((ROOT / "learners").glob("*.py")):
         third_party = {name.split(".")[0] for name in _imports(path)} - set(sys.stdlib_module_names)
         assert third_party <= {"numpy", "learners", "__future__"}, f"{path.name}: {third_party}"
+
+
+def test_each_agent_is_one_name_and_each_learners_module_has_a_test_file() -> None:
+    # The CLI name is the module's name and, up to case, the class's: a reader finds one from the other.
+    for name, agent_class in learners.AGENTS.items():
+        assert agent_class.__module__ == f"learners.{name}" and agent_class.__name__.lower() == name, agent_class
+        assert agent_class.settings_class.__name__ == agent_class.__name__ + "Settings", agent_class
+    modules = {path.stem for path in (ROOT / "learners").glob("*.py")} - {"__init__"}
+    tests = {path.stem.removeprefix("test_") for path in (ROOT / "tests" / "learners").glob("test_*.py")}
+    assert modules <= tests, f"learners/ modules without a tests/learners/ file: {sorted(modules - tests)}"
 
 
 def test_rerun_is_called_from_the_recorder_only() -> None:

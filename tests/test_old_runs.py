@@ -1,6 +1,7 @@
 """Run folders, a config file and study tables written by main on 2026-12-22 (tests/data/main-2026-12-22/, made
 with `crawler train --decisions 100 --arm-buckets 3 --hand-buckets 3`, `compare` and `sweep` at 1 seed) still
-load: each run resumes and replays, the config file trains, and the tables resume and replay their cells."""
+load: each run resumes as main resumed it and replays, and repeats from its config.json to the bit; the config
+file trains; the tables resume and replay their cells."""
 
 from __future__ import annotations
 
@@ -31,7 +32,8 @@ def test_a_run_folder_of_each_agent_resumes_and_replays(agent: str, tmp_path: Pa
     after = json.loads((run / "config.json").read_text())
     assert after["run"]["agent"] == agent and after["run"]["decisions"] == 150
     assert after["effective"]["hyperparameters"] == before
-    assert (run / "metrics.csv").read_text().count("\n") == 4  # header, 50, 100, 150
+    # Main resumed the same folder to 150 decisions (resumed-150/): this branch continues it to the last bit.
+    assert (run / "metrics.csv").read_text() == (FIXTURES / "resumed-150" / f"{agent}.csv").read_text()
     recording = tmp_path / "replay.rrd"
     assert main(["replay", str(_copy(f"runs/{agent}", tmp_path / "again")), "--output", str(recording)]) == 0
     assert recording.stat().st_size > 0
@@ -57,13 +59,19 @@ def test_the_toml_config_file_trains_with_its_hyperparameters(tmp_path: Path) ->
     }
 
 
-@pytest.mark.parametrize("agent", ["rmax", "lspi"])
-def test_a_run_folders_config_json_is_a_config_file(agent: str, tmp_path: Path) -> None:
-    old = FIXTURES / "runs" / agent / "config.json"
+@pytest.mark.parametrize("agent", AGENT_NAMES)
+def test_a_run_folders_config_json_repeats_the_run_exactly(agent: str, tmp_path: Path) -> None:
+    old = FIXTURES / "runs" / agent
     run = tmp_path / "run"
-    assert main(["train", "--config", str(old), "--no-record", "--no-regret", "--quiet", "--run-dir", str(run)]) == 0
+    argv = ["train", "--config", str(old / "config.json"), "--no-record", "--no-regret", "--quiet"]
+    assert main([*argv, "--checkpoint-interval", "50", "--run-dir", str(run)]) == 0
     new = json.loads((run / "config.json").read_text())
-    assert new["effective"]["hyperparameters"] == json.loads(old.read_text())["effective"]["hyperparameters"]
+    assert (
+        new["effective"]["hyperparameters"]
+        == json.loads((old / "config.json").read_text())["effective"]["hyperparameters"]
+    )
+    # The same agent learns the same way: every evaluation main measured, to the last bit.
+    assert (run / "metrics.csv").read_text() == (old / "metrics.csv").read_text()
 
 
 def _rows(path: Path) -> int:
