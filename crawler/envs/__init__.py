@@ -4,12 +4,23 @@
 actions, gaits and their one measurement (`gaits`), and the rollout underneath it (`rollout`).
 """
 
+import os
+
+# First, before any module of this package loads mujoco: headless rendering without set-up (EGL works with Mesa
+# on a machine with no display); respect a user's choice.
+if "MUJOCO_GL" not in os.environ and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    os.environ["MUJOCO_GL"] = "egl"
+
 from crawler.envs.actions import ACTION_MOVES, ACTION_NAMES, ARM_DOWN, ARM_UP, HAND_DOWN, HAND_UP, N_ACTIONS
 from crawler.envs.classic import ClassicCrawlerEnv
-from crawler.envs.config import ROBOTS, EnvConfig
+from crawler.envs.config import ROBOT_ENTRY_POINTS, EnvConfig, robot_class
 from crawler.envs.crawler_env import CrawlerEnv
-from crawler.envs.physics import CrawlerPhysics, default_xml_file
+from crawler.envs.model_files import default_xml_file
+from crawler.envs.physics import CrawlerPhysics
 from crawler.envs.robot import CrawlerRobot, ScalableRobot
+
+# The robots by kind (`EnvConfig.robot`), each satisfying the `CrawlerRobot` protocol.
+ROBOTS: dict[str, type[CrawlerRobot]] = {robot: robot_class(robot) for robot in ROBOT_ENTRY_POINTS}
 
 __all__ = [
     "ACTION_MOVES",

@@ -14,8 +14,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from crawler.envs import grid
+from crawler.envs import grid, scene
 from crawler.envs.actions import N_ACTIONS
+from crawler.envs.classic_view import ClassicShape, draw, visual_mjcf
 from crawler.envs.grid import BucketGrid, check_bucket_count, check_frame_settings
 from crawler.errors import CrawlerError
 
@@ -30,6 +31,7 @@ ARM_LIMITS, HAND_LIMITS = (-90.0, 90.0), (-180.0, 180.0)
 # frames, the joints turning linearly.
 METRES_PER_PIXEL = 0.003
 FRAMES_PER_MOVE = 10
+SHAPE = ClassicShape(BODY_WIDTH, BODY_HEIGHT, ARM_LENGTH, HAND_LENGTH, METRES_PER_PIXEL)
 
 
 def hand_tip(arm_angle: np.ndarray | float, hand_angle: np.ndarray | float) -> tuple[Any, Any]:
@@ -303,10 +305,7 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
     def visual_model(self) -> Any:
         """A MuJoCo model of the robot's shape, for recordings; its qpos is `pose()`. Built on first use."""
         if self._visual_model is None:
-            from crawler.envs import scene
-            from crawler.envs.classic_view import visual_mjcf
-
-            self._visual_model = scene.scene_model(visual_mjcf(), from_file=False, marks=False)
+            self._visual_model = scene.scene_model(visual_mjcf(SHAPE), from_file=False, marks=False)
         return self._visual_model
 
     def hand_tips(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -345,9 +344,7 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        from crawler.envs.classic_view import draw
-
-        return draw(self.pose(), self.width, self.height)
+        return draw(SHAPE, self.pose(), self.width, self.height)
 
     def close(self) -> None:
         pass

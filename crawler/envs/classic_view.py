@@ -1,22 +1,41 @@
 """How the classic robot is drawn: a 2-D `rgb_array` frame (`draw`) and an MJCF of its shape for rerun
-recordings (`visual_mjcf`). Drawing only: the robot's geometry and reward are `crawler.envs.classic`'s.
+recordings (`visual_mjcf`). Drawing only: the robot's geometry and reward are `crawler.envs.classic`'s, which
+passes its dimensions in (`ClassicShape`).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from crawler.envs.classic import ARM_LENGTH, BODY_HEIGHT, BODY_WIDTH, HAND_LENGTH, METRES_PER_PIXEL
+
+@dataclass(frozen=True)
+class ClassicShape:
+    """What the drawing needs of the classic robot.
+
+    Args:
+        body_width: the body's width (px).
+        body_height: the body's height (px).
+        arm_length: the arm's length (px), hinged at the body's top front corner.
+        hand_length: the hand's length (px), hinged at the arm's tip.
+        metres_per_pixel: the scale of the MuJoCo drawing (`visual_mjcf`).
+    """
+
+    body_width: float
+    body_height: float
+    arm_length: float
+    hand_length: float
+    metres_per_pixel: float
 
 
-def visual_mjcf() -> str:
+def visual_mjcf(shape: ClassicShape) -> str:
     """An MJCF of the classic robot for drawing only (no physics is stepped): joints root_x (slide), root_pitch
     at the body's rear corner, arm and hand (hinges, hand relative to arm), all turning up for positive angles."""
-    w, h = BODY_WIDTH * METRES_PER_PIXEL, BODY_HEIGHT * METRES_PER_PIXEL
-    arm, hand = ARM_LENGTH * METRES_PER_PIXEL, HAND_LENGTH * METRES_PER_PIXEL
+    w, h = shape.body_width * shape.metres_per_pixel, shape.body_height * shape.metres_per_pixel
+    arm, hand = shape.arm_length * shape.metres_per_pixel, shape.hand_length * shape.metres_per_pixel
     return f"""<mujoco model="classic crawler">
   <compiler angle="radian"/>
   <asset>
@@ -44,10 +63,16 @@ def visual_mjcf() -> str:
 """
 
 
-def draw(pose: np.ndarray, width: int, height: int) -> np.ndarray:
+def draw(shape: ClassicShape, pose: np.ndarray, width: int, height: int) -> np.ndarray:
     """An (height, width, 3) uint8 drawing of the robot at `pose`, the view centred on the body."""
     x_metres, tilt, arm, hand_relative = (float(v) for v in pose)
-    x, hand = x_metres / METRES_PER_PIXEL, arm + hand_relative
+    x, hand = x_metres / shape.metres_per_pixel, arm + hand_relative
+    body_width, body_height, arm_length, hand_length = (
+        shape.body_width,
+        shape.body_height,
+        shape.arm_length,
+        shape.hand_length,
+    )
     scale = width / 320.0
     corner = np.array([width * 0.3, height * 0.75])  # the body's rear corner on screen; the floor passes here
     rotation = np.array([[math.cos(tilt), -math.sin(tilt)], [math.sin(tilt), math.cos(tilt)]])
@@ -61,10 +86,10 @@ def draw(pose: np.ndarray, width: int, height: int) -> np.ndarray:
     stripe = round(-x * scale) % 40  # floor marks that move back as the body moves forward
     for column in range(stripe, width, 40):
         image[int(corner[1]) :, column : column + 2] = (90, 120, 70)
-    body = screen(np.array([[0, 0], [BODY_WIDTH, 0], [BODY_WIDTH, BODY_HEIGHT], [0, BODY_HEIGHT], [0, 0]]))
-    elbow = (BODY_WIDTH + ARM_LENGTH * math.cos(arm), BODY_HEIGHT + ARM_LENGTH * math.sin(arm))
-    tip = (elbow[0] + HAND_LENGTH * math.cos(hand), elbow[1] + HAND_LENGTH * math.sin(hand))
-    limbs = screen(np.array([[BODY_WIDTH, BODY_HEIGHT], elbow, tip]))
+    body = screen(np.array([[0, 0], [body_width, 0], [body_width, body_height], [0, body_height], [0, 0]]))
+    elbow = (body_width + arm_length * math.cos(arm), body_height + arm_length * math.sin(arm))
+    tip = (elbow[0] + hand_length * math.cos(hand), elbow[1] + hand_length * math.sin(hand))
+    limbs = screen(np.array([[body_width, body_height], elbow, tip]))
     for start, end in itertools.pairwise(body):
         _line(image, start, end, 2.0 * scale, (60, 60, 140))
     _line(image, limbs[0], limbs[1], 4.0 * scale, (200, 90, 40))

@@ -1,24 +1,37 @@
 """`EnvConfig`: a crawler environment's settings as a JSON-able dataclass: which robot (`robot`), and the same
 fields as `CrawlerEnv`'s arguments (minus rendering), with the help text and defaults the CLI shows. The
-classic robot (`ClassicCrawlerEnv`) takes the bucket fields only.
+classic robot (`ClassicCrawlerEnv`) takes the bucket fields only. Robots are named by module path, not imported.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import inspect
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from crawler.envs import grid
-from crawler.envs.classic import ClassicCrawlerEnv
-from crawler.envs.crawler_env import CrawlerEnv
-from crawler.envs.physics import default_xml_file
+from crawler.envs.model_files import default_xml_file
 from crawler.envs.robot import CrawlerRobot
 from crawler.errors import CrawlerError
 
-# The robots by kind (`EnvConfig.robot`, the CLI's --robot); each satisfies the `CrawlerRobot` protocol.
-ROBOTS: dict[str, type[CrawlerRobot]] = {robot.robot_kind: robot for robot in (CrawlerEnv, ClassicCrawlerEnv)}
+# The robots by kind (`EnvConfig.robot`, the CLI's --robot), each a class satisfying the `CrawlerRobot` protocol
+# named by its module path, as Gymnasium's EnvSpec names its entry point: so this module imports no robot, and
+# any robot module may import it.
+ROBOT_ENTRY_POINTS = {
+    "physics": "crawler.envs.crawler_env:CrawlerEnv",
+    "classic": "crawler.envs.classic:ClassicCrawlerEnv",
+}
+
+
+def robot_class(robot: str) -> type[CrawlerRobot]:
+    """The class of the robot kind `robot` (a key of `ROBOT_ENTRY_POINTS`)."""
+    module, _, name = ROBOT_ENTRY_POINTS[robot].partition(":")
+    robot_type: type[CrawlerRobot] = getattr(importlib.import_module(module), name)
+    return robot_type
+
 
 # CrawlerEnv arguments that say how to draw, not what the robot is: not part of a run's identity.
 RENDER_ARGUMENTS = ("render_mode", "width", "height")
@@ -32,7 +45,7 @@ class EnvConfig:
         default="physics",
         metadata={
             "help": "physics: the MuJoCo crawler (metres); classic: the CS188 kinematic crawler (pixels)",
-            "choices": tuple(ROBOTS),
+            "choices": tuple(ROBOT_ENTRY_POINTS),
         },
     )
     xml_file: str | None = field(
@@ -63,12 +76,12 @@ class EnvConfig:
 
     def make(self, **render: Any) -> CrawlerRobot:
         """A new robot with these settings; `render` takes render_mode, width and height."""
-        return ROBOTS[self.check_robot()](**self.arguments(), **render)  # type: ignore[call-arg]
+        return robot_class(self.check_robot())(**self.arguments(), **render)  # type: ignore[call-arg]
 
     def check_robot(self) -> str:
         """The robot's name, or a `CrawlerError` if it is unknown or a field it does not take is set."""
-        if self.robot not in ROBOTS:
-            raise CrawlerError(f"robot must be one of {', '.join(ROBOTS)}, got {self.robot!r}")
+        if self.robot not in ROBOT_ENTRY_POINTS:
+            raise CrawlerError(f"robot must be one of {', '.join(ROBOT_ENTRY_POINTS)}, got {self.robot!r}")
         if self.robot != "physics":
             defaults = EnvConfig()
             foreign = [name for name in PHYSICS_FIELDS if getattr(self, name) != getattr(defaults, name)]
@@ -97,12 +110,19 @@ class EnvConfig:
     @property
     def unit(self) -> str:
         """The robot's unit of distance: rewards are in it, speeds in it per decision."""
-        return ROBOTS[self.check_robot()].unit
+        return robot_class(self.check_robot()).unit
 
     @property
     def shown_unit(self) -> tuple[str, float]:
         """The unit speeds are printed in and its factor from `unit`: mm for the physics robot, px for classic."""
-        return ROBOTS[self.check_robot()].shown_unit
+        return robot_class(self.check_robot()).shown_unit
+
+    def model_file(self) -> Path | None:
+        """The MJCF file these settings simulate, without building the robot; None for a robot whose geometry is
+        code (as the robot's own `model_file()`)."""
+        if self.robot != "physics":
+            return None
+        return Path(self.xml_file) if self.xml_file is not None else default_xml_file()
 
     @classmethod
     def of(cls, env: CrawlerRobot) -> EnvConfig:
@@ -120,8 +140,8 @@ class EnvConfig:
 
 def signature_mismatches() -> list[str]:
     """Where `EnvConfig` and the robots' `__init__` disagree (names or defaults); empty when they match."""
-    problems = _mismatches(CrawlerEnv, [f.name for f in dataclasses.fields(EnvConfig) if f.name != "robot"])
-    return problems + _mismatches(ClassicCrawlerEnv, list(CLASSIC_FIELDS))
+    problems = _mismatches(robot_class("physics"), [f.name for f in dataclasses.fields(EnvConfig) if f.name != "robot"])
+    return problems + _mismatches(robot_class("classic"), list(CLASSIC_FIELDS))
 
 
 def _mismatches(robot_class: type, names: list[str]) -> list[str]:

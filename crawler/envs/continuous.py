@@ -17,7 +17,8 @@ from gymnasium import spaces
 
 from crawler.envs.crawler_env import MAX_DIVERGENCES_IN_A_ROW
 from crawler.envs.grid import check_angle_range, check_frame_settings, check_positive
-from crawler.envs.physics import CrawlerPhysics, default_xml_file, mujoco_warnings
+from crawler.envs.model_files import default_xml_file
+from crawler.envs.physics import CrawlerPhysics, mujoco_warnings
 from crawler.errors import CrawlerError
 
 # Where a reset places the joints before the robot drops and settles: the bucket robot's middle state.

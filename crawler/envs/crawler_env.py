@@ -24,7 +24,8 @@ from crawler.envs.grid import (
     check_frame_settings,
     check_positive,
 )
-from crawler.envs.physics import CrawlerPhysics, default_xml_file, mujoco_warnings
+from crawler.envs.model_files import default_xml_file
+from crawler.envs.physics import CrawlerPhysics, mujoco_warnings
 from crawler.errors import CrawlerError
 
 # After the minimum `control_period`, a decision checks for rest this often (simulated seconds).

@@ -8,14 +8,11 @@ from __future__ import annotations
 import hashlib
 import re
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from crawler.errors import CrawlerError
 from crawler.reading import read_bytes
-
-if TYPE_CHECKING:
-    from crawler.envs.config import EnvConfig
 
 # A model larger than this (its file and the files it names, together) is not a crawler; compiling a huge one
 # would not end.
@@ -75,6 +72,14 @@ def model_files(xml_file: Path) -> list[ModelFile]:
     return files
 
 
+def default_xml_file() -> Path:
+    """The packaged crawler model (installed as package data, so it is found from any working directory)."""
+    try:
+        return Path(str(resources.files("crawler.models").joinpath("crawler.xml")))
+    except ModuleNotFoundError:  # running from a source checkout that is not installed
+        return Path(__file__).resolve().parents[2] / "models" / "crawler.xml"
+
+
 def model_file_digest(xml_file: Path) -> str:
     """SHA-256 of the MJCF file and of the files it names (includes of includes, meshes) that exist: the files
     the simulator compiles. The oracle's cache keys and a run folder's record of its model (resume) use it."""
@@ -84,15 +89,6 @@ def model_file_digest(xml_file: Path) -> str:
         digest.update(file.name.encode())
         digest.update(file.data)
     return digest.hexdigest()
-
-
-def config_model_file(env_config: EnvConfig) -> Path | None:
-    """The MJCF file `env_config` simulates, without building the robot; None for a robot whose geometry is code."""
-    from crawler.envs.physics import default_xml_file  # physics imports this module
-
-    if env_config.robot != "physics":
-        return None
-    return Path(env_config.xml_file) if env_config.xml_file is not None else default_xml_file()
 
 
 def check_model_files(path: Path, max_bodies: int) -> None:

@@ -12,22 +12,15 @@ import math
 import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from crawler.errors import CrawlerError
-
-# Headless rendering without set-up: EGL works with Mesa on a machine with no display; respect a user's choice.
-if "MUJOCO_GL" not in os.environ and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-    os.environ["MUJOCO_GL"] = "egl"
-
 import mujoco
+import numpy as np
 
 from crawler.envs import scene
 from crawler.envs.model_files import check_model_files
+from crawler.errors import CrawlerError
 
 log = logging.getLogger("crawler.envs.physics")
 
@@ -36,14 +29,6 @@ REQUIRED_ACTUATORS = ("arm", "hand")
 REQUIRED_BODIES = ("torso", "arm", "hand")
 REQUIRED_GEOMS = ("torso", "hand")
 REQUIRED_CAMERAS = ("track",)
-
-
-def default_xml_file() -> Path:
-    """The packaged crawler model (installed as package data, so it is found from any working directory)."""
-    try:
-        return Path(str(resources.files("crawler.models").joinpath("crawler.xml")))
-    except ModuleNotFoundError:  # running from a source checkout that is not installed
-        return Path(__file__).resolve().parents[2] / "models" / "crawler.xml"
 
 
 # A model with more bodies than this is not a crawler (also counted in its files before compiling).

@@ -1,5 +1,5 @@
-"""Training runs: their configuration and its one check (`config`), the one training loop (`loop`) and the
-history it keeps (`history`), what watches a run (`observer`), the checkpoint format (`checkpoint`), run
+"""Training runs: their configuration and its one check (`config`), the one training loop and what watches it
+(`loop`), the history it keeps (`history`), the checkpoint format (`checkpoint`), run
 folders, sessions with signals and recordings (`session`), learning-curve measures (`curves`) and replays of
 a learned gait (`replay`).
 
@@ -23,7 +23,7 @@ _FACE = {
     "EvaluationRow": "history",
     "TrainingRun": "loop",
     "one_blas_thread": "loop",
-    "RunObserver": "observer",
+    "RunObserver": "loop",
     "SessionResult": "session",
     "TrainingSession": "session",
     "resume_session": "session",

@@ -14,20 +14,18 @@ import json
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 import learners
 from crawler import schema
 from crawler.atomic import write_atomically
+from crawler.envs import CrawlerRobot
 from crawler.errors import CrawlerError
 from crawler.limits import check_decisions, memory_budget
 from crawler.runs.config import RunConfig, check_count
 from crawler.runs.history import HISTORY_CHUNK, METRIC_COLUMNS, EvaluationRow
-
-if TYPE_CHECKING:
-    from crawler.runs.loop import TrainingRun
 
 CHECKPOINT_FORMAT = 1
 MAX_META_BYTES = 64 << 20  # the JSON metadata: hyperparameters, counters, the RNG state; never near this
@@ -58,7 +56,30 @@ class LoadedCheckpoint:
     config: RunConfig
 
 
-def save(run: TrainingRun, path: Path) -> None:
+class CheckpointedRun(Protocol):
+    """What a checkpoint reads and restores of a run (`crawler.runs.loop.TrainingRun`), so that the format does
+    not import the loop that uses it."""
+
+    config: RunConfig
+    env: CrawlerRobot
+    agent: learners.Agent
+    optimal_speed: float | None
+    decision: int
+    state: int
+    mask: np.ndarray
+    pending_evaluation: bool
+    history_start: int
+    earlier_reward: float
+    rewards: np.ndarray
+    poses: np.ndarray
+    evaluations: list[EvaluationRow]
+
+    def recent_rewards(self) -> np.ndarray: ...
+
+    def recent_poses(self) -> np.ndarray: ...
+
+
+def save(run: CheckpointedRun, path: Path) -> None:
     """Write the run's whole state atomically (a temporary file in the same folder, then a rename)."""
     agent_state = run.agent.state_dict()
     meta = {
@@ -102,7 +123,7 @@ def load(path: Path, config: RunConfig | None = None) -> LoadedCheckpoint:
     return LoadedCheckpoint(where, meta, arrays, config)
 
 
-def restore(run: TrainingRun, checkpoint: LoadedCheckpoint) -> None:
+def restore(run: CheckpointedRun, checkpoint: LoadedCheckpoint) -> None:
     """Give `run` (new, built from `checkpoint.config`) the checkpoint's state, every array checked first."""
     where, arrays, meta = checkpoint.where, checkpoint.arrays, checkpoint.meta
     decision, start = meta.decision, meta.history_start
@@ -171,7 +192,7 @@ def _check_evaluations(where: str, evaluations: np.ndarray, decision: int, inter
     return len(evaluations) < due
 
 
-def _check_implied(run: TrainingRun, checkpoint: LoadedCheckpoint) -> None:
+def _check_implied(run: CheckpointedRun, checkpoint: LoadedCheckpoint) -> None:
     """What the metadata implies of the run it claims: the reward of the completed chunks, non-negative
     environment counters, and a feature agent's matrix as its feature set builds it on this robot."""
     where, meta, arrays = checkpoint.where, checkpoint.meta, checkpoint.arrays

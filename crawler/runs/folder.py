@@ -22,7 +22,7 @@ import numpy as np
 
 import crawler
 from crawler.atomic import write_atomically, write_text_atomically
-from crawler.envs.model_files import config_model_file, model_file_digest
+from crawler.envs.model_files import model_file_digest
 from crawler.errors import CrawlerError
 from crawler.limits import check_path
 from crawler.runs.config import MAX_CONFIG_BYTES, RunConfig
@@ -193,7 +193,7 @@ class RunFolder:
         current = model_digest(config)
         if recorded is None or current is None or recorded == current:
             return current
-        model = config_model_file(config.env_config)
+        model = config.env_config.model_file()
         if not force:
             raise CrawlerError(
                 f"the model file {model} changed since the run in {self.path} began (sha256 {str(recorded)[:12]}… "
@@ -240,7 +240,7 @@ def load_run(path: str | Path) -> TrainingRun:
 def model_digest(config: RunConfig) -> str | None:
     """SHA-256 of the MJCF model `config` simulates (and of its includes); None for the classic robot, or when the
     file cannot be read (building the robot then says why)."""
-    model = config_model_file(config.env_config)
+    model = config.env_config.model_file()
     try:
         return None if model is None else model_file_digest(model)
     except OSError:

@@ -8,6 +8,11 @@ The per-decision history (rewards, poses) is kept in chunks of HISTORY_CHUNK dec
 current chunk and the sum of the completed ones, hands each completed chunk to its observer's `on_chunk` (a
 session writes it to the run folder, once), and a checkpoint holds only the current chunk. So a decision costs
 the same at the millionth as at the first, memory stays bounded, and a checkpoint's size does not grow.
+
+What watches a run is one object with named hooks (`RunObserver`), called at the run's boundaries only: when a
+history chunk completes, after an evaluation, when a checkpoint is due and at the end; between two decisions it
+asks only `should_stop`. So watching a run costs nothing per decision, and the base class, whose hooks do
+nothing, is what a run without observers gets.
 """
 
 from __future__ import annotations
@@ -26,17 +31,48 @@ from crawler.errors import CrawlerError
 from crawler.runs import checkpoint
 from crawler.runs.config import RunConfig, prepare
 from crawler.runs.history import HISTORY_CHUNK, EvaluationRow, metrics_header
-from crawler.runs.observer import RunObserver
 from crawler.runs.randomise import block_scales
 from crawler.stopping import Stopped
-
-_NO_OBSERVER = RunObserver()  # what a run without observers gets: every hook does nothing
 
 
 def one_blas_thread() -> threadpool_limits:
     """A context in which BLAS uses one thread: the learners' linear algebra is tiny, so more threads only
     contend for the cores (measured 10x slower under load)."""
     return threadpool_limits(limits=1, user_api="blas")
+
+
+class RunObserver:
+    """The hooks of a training run (`TrainingRun.run(observer=...)`); override the ones you need.
+
+    `checkpoint_interval` is read once when the run starts: `on_checkpoint_due` follows every
+    `checkpoint_interval`-th decision (0: never).
+    """
+
+    checkpoint_interval: int = 0
+
+    def on_start(self, run: TrainingRun) -> None:
+        """The run is about to train (`run.decision` is where it starts)."""
+
+    def on_chunk(self, first_decision: int, rewards: np.ndarray, poses: np.ndarray) -> None:
+        """A history chunk completed: the rewards and poses of the decisions from `first_decision` on. It comes
+        before the evaluation or checkpoint of that decision; the arrays are reused afterwards, so copy or
+        write them here."""
+
+    def on_evaluation(self, run: TrainingRun, row: EvaluationRow) -> None:
+        """An evaluation completed (`row` is also `run.evaluations[-1]`)."""
+
+    def on_checkpoint_due(self, run: TrainingRun) -> None:
+        """A checkpoint is due (`run.state` is up to date)."""
+
+    def should_stop(self) -> bool:
+        """Asked between every two decisions: keep it to a flag check. True stops the run there."""
+        return False
+
+    def on_end(self, run: TrainingRun) -> None:
+        """The run stopped training, whatever ended it (its total, a stop, an error)."""
+
+
+_NO_OBSERVER = RunObserver()  # what a run without observers gets: every hook does nothing
 
 
 class TrainingRun:
@@ -118,7 +154,7 @@ class TrainingRun:
         """Train up to decision `until` (default: the config's total). False if `observer.should_stop()` cut it
         short; it is asked between decisions, so a stop always leaves a consistent state.
 
-        The `observer` (`crawler.runs.observer`) hears of the start, each completed history chunk, each
+        The `observer` (`RunObserver`) hears of the start, each completed history chunk, each
         evaluation, each checkpoint due and the end, whatever ended the run.
         """
         until = self.config.decisions if until is None else until

@@ -29,8 +29,7 @@ from crawler.record import LiveView, Recording, training_blueprint
 from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL, RunConfig
 from crawler.runs.folder import MODEL_DIGEST, RunFolder
 from crawler.runs.history import EvaluationRow
-from crawler.runs.loop import TrainingRun
-from crawler.runs.observer import RunObserver
+from crawler.runs.loop import RunObserver, TrainingRun
 
 
 @dataclass
