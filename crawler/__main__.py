@@ -10,6 +10,7 @@ import sys
 
 
 def main() -> int:
+    # Lazy: the command line (mujoco, the studies) loads when the command runs; see the module docstring
     from crawler.cli import main as run_command
 
     return run_command()

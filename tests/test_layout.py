@@ -85,6 +85,154 @@ def test_layers_import_only_what_lies_below_them(layer: str) -> None:
             ), f"{path.relative_to(ROOT)} imports {name}"
 
 
+# --- the module graph: no circles, and imports inside functions only where they are deliberate lazy loads ---
+# Libraries a function may import on first use, so that `import crawler` and the CLI's start-up stay light.
+HEAVY_LIBRARIES = {
+    "mujoco",
+    "matplotlib",
+    "scipy",
+    "ray",
+    "rerun",
+    "rerun_loader_mjcf",
+    "cma",
+    "playwright",
+    "psutil",
+    "rich",
+    "imageio",
+}
+# Project modules a function may import on first use, and why.
+HEAVY_MODULES = {
+    "crawler.cli": "the whole command line, which a study's spawned worker (`__mp_main__`) never needs",
+    "crawler.runs.session": "loads rerun (0.4 s), which only `crawler train` needs",
+    "crawler.runs.replay": "loads rerun",
+    "crawler.studies.bench": "loads rerun (a recorded session)",
+    "crawler.studies.gait_replay": "loads rerun",
+}
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _project_modules() -> dict[str, Path]:
+    return {_module_name(path): path for top in ("crawler", "learners") for path in sorted((ROOT / top).rglob("*.py"))}
+
+
+def _imported_modules(node: ast.Import | ast.ImportFrom, module: str, path: Path) -> list[str]:
+    """The modules `node` (in `module`, file `path`) imports: `from pkg import name` is `pkg.name` when that is a
+    module (a submodule), else `pkg`; relative imports are resolved."""
+    if isinstance(node, ast.Import):
+        return [alias.name for alias in node.names]
+    if node.level:
+        package = module.split(".")
+        package = package[: len(package) - node.level + (path.name == "__init__.py")]
+        base = ".".join([*package, node.module] if node.module else package)
+    else:
+        base = node.module or ""
+    return [f"{base}.{alias.name}" for alias in node.names] + [base]
+
+
+def _function_local_imports(tree: ast.Module) -> list[ast.Import | ast.ImportFrom]:
+    functions = [node for node in ast.walk(tree) if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))]
+    found = {
+        id(node): node
+        for function in functions
+        for node in ast.walk(function)
+        if isinstance(node, (ast.Import, ast.ImportFrom))
+    }
+    return sorted(found.values(), key=lambda node: node.lineno)
+
+
+def _module_graph() -> dict[str, set[str]]:
+    """Which project module imports which, every import counted: at the top, under TYPE_CHECKING, in functions."""
+    modules = _project_modules()
+    graph: dict[str, set[str]] = {}
+    for module, path in modules.items():
+        edges: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, (ast.Import, ast.ImportFrom)):
+                continue
+            names = _imported_modules(node, module, path)
+            if isinstance(node, ast.ImportFrom):  # `from pkg import name`: the submodule if there is one, else pkg
+                names = [name for name in names[:-1] if name in modules] or names[-1:]
+            for name in names:
+                while name and name not in modules:  # `import a.b.c` of a module a.b: a.b
+                    name = name.rpartition(".")[0]
+                if name and name != module:
+                    edges.add(name)
+        graph[module] = edges
+    return graph
+
+
+def _a_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import circle of `graph` (its modules in order, the first repeated at the end), or None."""
+    state: dict[str, str] = {}  # "open" while on the path, "done" when all below it are searched
+    path: list[str] = []
+
+    def search(module: str) -> list[str] | None:
+        state[module] = "open"
+        path.append(module)
+        for imported in sorted(graph[module]):
+            if state.get(imported) == "open":
+                return [*path[path.index(imported) :], imported]
+            if imported not in state and (cycle := search(imported)):
+                return cycle
+        path.pop()
+        state[module] = "done"
+        return None
+
+    for module in sorted(graph):
+        if module not in state and (cycle := search(module)):
+            return cycle
+    return None
+
+
+def test_the_module_graph_has_no_circle() -> None:
+    graph = _module_graph()
+    assert "crawler.envs.config" in graph and "crawler.envs" in graph["crawler.runs.loop"]  # the builder sees
+    cycle = _a_cycle(graph)
+    assert cycle is None, (
+        f"import circle: {' -> '.join(cycle)} (imports inside functions and under TYPE_CHECKING count): move what "
+        "both need into a module of its own, or let the lower one take a Protocol or plain data"
+    )
+
+
+def test_the_cycle_finder_finds_a_circle_through_a_function_local_import() -> None:
+    assert _a_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
+    assert _a_cycle({"a": {"b"}, "b": set()}) is None
+
+
+def _carries_a_comment(lines: list[str], node: ast.stmt, local_lines: set[int]) -> bool:
+    """A comment on the import's first line, or on the line above it or above the imports grouped with it."""
+    if "#" in lines[node.lineno - 1]:
+        return True
+    above = node.lineno - 1
+    while above in local_lines:  # the imports just above it, one group
+        above -= 1
+    return above >= 1 and lines[above - 1].strip().startswith("#")
+
+
+def test_imports_inside_functions_are_commented_lazy_loads_of_heavy_libraries() -> None:
+    problems = []
+    for module, path in _project_modules().items():
+        text = path.read_text()
+        lines = text.splitlines()
+        local = _function_local_imports(ast.parse(text))
+        local_lines = {line for node in local for line in range(node.lineno, (node.end_lineno or node.lineno) + 1)}
+        for node in local:
+            imported = _imported_modules(node, module, path)[-1]
+            where = f"{path.relative_to(ROOT)}:{node.lineno}"
+            if imported.split(".")[0] not in HEAVY_LIBRARIES and imported not in HEAVY_MODULES:
+                problems.append(
+                    f"{where} imports {imported} inside a function: move it to the top of the module (if it is a "
+                    "deliberate lazy load of a heavy library, add it to HEAVY_LIBRARIES or HEAVY_MODULES, with why)"
+                )
+            elif not _carries_a_comment(lines, node, local_lines):
+                problems.append(f"{where} loads {imported} lazily: say so, and why, in a comment line above it")
+    assert not problems, "\n".join(problems)
+
+
 def test_learners_import_numpy_only() -> None:
     for path in sorted((ROOT / "learners").glob("*.py")):
         third_party = {name.split(".")[0] for name in _imports(path)} - set(sys.stdlib_module_names)

@@ -8,18 +8,19 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
+import crawler
 from crawler import stopping
 from crawler.cli import bench, compare, demo, gait_search, lecture, optimal, replay, sweep, train, transfer
 from crawler.cli.console import EXIT_SIGINT, EXIT_USAGE
 from crawler.cli.flags import Parser
+from crawler.envs.physics import mujoco_warnings
 from crawler.errors import CrawlerError
+from learners import LearnerConfigError
 
 COMMANDS = (train, replay, optimal, compare, sweep, lecture, demo, bench, transfer, gait_search)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    import crawler
-
     parser = Parser(prog="crawler", description="A MuJoCo crawler robot that learns to crawl.")
     parser.add_argument("--version", action="version", version=f"crawler {crawler.__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
@@ -33,7 +34,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     handler: Callable[[argparse.Namespace], int] = args.handler
-    from crawler.envs.physics import mujoco_warnings
 
     warnings_before = mujoco_warnings()[0]
     code = _run(handler, args)
@@ -43,8 +43,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(handler: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
-    from learners import LearnerConfigError
-
     try:
         with stopping.stops_raise():
             return handler(args)
@@ -64,8 +62,6 @@ def _run(handler: Callable[[argparse.Namespace], int], args: argparse.Namespace)
 
 def _summarise_mujoco_warnings(command: str, before: int) -> None:
     """One line for all of MuJoCo's warnings during the command (a diverging model warns on every step)."""
-    from crawler.envs.physics import mujoco_warnings
-
     count, last = mujoco_warnings()
     if count > before and not sys.stderr.closed:
         sys.stderr.write(f"crawler {command}: MuJoCo warned {count - before:,} time(s); the last: {last}\n")

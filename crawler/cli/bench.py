@@ -10,6 +10,9 @@ import learners
 from crawler.cli import flags
 from crawler.errors import CrawlerError, check_names
 from crawler.limits import MAX_SEEDS, MAX_SWEEP_CELLS
+from crawler.studies.backends import Backend
+from crawler.studies.sweep_bench import measure_sweep_scaling
+from crawler.studies.yardstick import VARIANTS, measure_variant, table_markdown
 
 MAX_ROUNDS = 1000  # timed rounds of one measurement: the best of a few is the measure, a thousand is plenty
 
@@ -85,6 +88,7 @@ def add_parser(commands: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Decisions per second of env.step and of the bare mj_step loop doing the same physics work."""
+    # Lazy: crawler.studies.bench loads rerun (0.4 s), which no other command needs
     from crawler.studies.bench import (
         measure_agent_throughput,
         measure_blas_under_load,
@@ -145,9 +149,6 @@ def run(args: argparse.Namespace) -> int:
 
 def sweep_scaling(args: argparse.Namespace) -> int:
     """The sweep engine's scaling, where each backend's time went, and Ray's overhead."""
-    from crawler.studies.backends import Backend
-    from crawler.studies.sweep_bench import measure_sweep_scaling
-
     Backend("ray").check()  # one line if Ray is missing, before minutes of local timing
     env_config = flags.env_config(args)
     result = measure_sweep_scaling(args.sweep, args.decisions, env_config=env_config)
@@ -190,6 +191,7 @@ def sweep_scaling(args: argparse.Namespace) -> int:
 
 def long_run(args: argparse.Namespace) -> int:
     """Time per 10,000 decisions of a long session at its start and end, its memory and its files."""
+    # Lazy: crawler.studies.bench loads rerun (0.4 s), which no other command needs
     from crawler.studies.bench import measure_long_run
 
     env_config = flags.env_config(args)
@@ -215,8 +217,6 @@ def long_run(args: argparse.Namespace) -> int:
 
 def yardstick_table(args: argparse.Namespace) -> int:
     """The yardstick against the best final greedy gaits of each agent, on every grid and robot variant."""
-    from crawler.studies.yardstick import VARIANTS, measure_variant, table_markdown
-
     given = [flags.flag_name(name) for name in flags.given_env_fields(args)]
     if given:  # each variant is a robot of its own: a flag would silently not apply
         raise CrawlerError(f"--yardstick runs its own grids and robots (--variants): drop {', '.join(given)}")

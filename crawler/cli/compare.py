@@ -9,6 +9,7 @@ from typing import Any
 
 import learners
 from crawler.cli import flags, study
+from crawler.studies.sweep import AGENT_AXIS, SweepSpec
 
 
 def add_parser(commands: Any) -> None:
@@ -33,8 +34,6 @@ def add_parser(commands: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Compare agents over many seeds: decisions to a stable gait near the optimum, success rate, regret."""
-    from crawler.studies.sweep import AGENT_AXIS, SweepSpec
-
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
     spec = SweepSpec(
         axes={AGENT_AXIS: agents},

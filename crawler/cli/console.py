@@ -11,6 +11,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from crawler.oracle import yardstick
+
 EXIT_USAGE = 2  # bad input: one line on stderr
 EXIT_SIGINT, EXIT_SIGTERM = 130, 143  # stopped by Ctrl-C / SIGTERM, after saving
 
@@ -26,6 +28,7 @@ def installed_command(name: str) -> str:
 def rich_console(stderr: bool = False) -> Any:
     """A rich console on stdout or stderr; off a terminal (a pipe, a log file) as wide as what it prints, so that
     tables and per-cell lines are neither cut nor wrapped at rich's default of 80 columns."""
+    # Lazy: rich loads when a command prints with it, not when the CLI is imported
     from rich.console import Console
 
     stream = sys.stderr if stderr else sys.stdout
@@ -40,6 +43,7 @@ def phase_progress(description: str) -> Iterator[Callable[[int, int | None], Non
     if not sys.stderr.isatty():
         yield None
         return
+    # Lazy: rich's progress bars load only on a terminal
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -56,8 +60,6 @@ def phase_progress(description: str) -> Iterator[Callable[[int, int | None], Non
 def solve_yardstick(env_config: Any, description: str) -> tuple[float, float | None]:
     """The robot's yardstick (`crawler.oracle.yardstick`) with a progress bar titled `description` while it
     is solved: (speed, seconds it took to solve, or None if it came from the cache)."""
-    from crawler.oracle import yardstick
-
     solved = False
     began = time.perf_counter()
     with phase_progress(description) as bar:
@@ -94,6 +96,7 @@ class TrainingProgress:
                 print(self.log_line(run, row), flush=True)
             return
         if self._progress is None:  # started by the first evaluation, so errors before it print alone
+            # Lazy: rich's progress bars load only on a terminal
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
             self._progress = Progress(

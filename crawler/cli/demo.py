@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from crawler.cli import flags
+from crawler.envs.gaits import Gait, handwritten_gait, measure_gait, reverse_gait
 from crawler.limits import check_decisions
 
 
@@ -18,8 +19,6 @@ def add_parser(commands: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the hand-written gait and its reverse, print their speeds."""
-    from crawler.envs.gaits import Gait, handwritten_gait, measure_gait, reverse_gait
-
     env_config = flags.env_config(args)
     unit, scale = env_config.shown_unit
     env = env_config.make()

@@ -12,9 +12,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from crawler import stopping
 from crawler.cli import flags
 from crawler.cli.console import installed_command, phase_progress
 from crawler.errors import CrawlerError
+from crawler.limits import check_path
+from crawler.runs.folder import FolderLock, RunFolder
+from crawler.studies.gait_search import GaitSearchSettings, load_state, require_cma, search_gaits
 
 # The search flags, each a GaitSearchSettings field; a resumed search takes them from its state file.
 SEARCH_FLAGS = (
@@ -80,11 +84,6 @@ def add_parser(commands: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Find the continuous crawler's fastest steady open-loop gait (CMA-ES with restarts over a few Fourier
     terms per joint, each gait executed in the simulator) and certify it over five windows."""
-    from crawler import stopping
-    from crawler.limits import check_path
-    from crawler.runs.folder import FolderLock, RunFolder
-    from crawler.studies.gait_search import GaitSearchSettings, load_state, require_cma, search_gaits
-
     given = {name: getattr(args, name) for name in SEARCH_FLAGS if getattr(args, name) is not None}
     if args.replay:
         if given or args.resume or args.output:
@@ -152,6 +151,7 @@ def report_lines(state: dict[str, Any], wall_seconds: float) -> list[str]:
 
 def replay(folder: Path) -> int:
     """Record the best gait of the search in `folder` and print its speed."""
+    # Lazy: crawler.studies.gait_replay loads rerun (0.4 s), which no other command needs
     from crawler.studies.gait_replay import replay_best_gait
 
     result = replay_best_gait(folder)

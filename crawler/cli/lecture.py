@@ -12,11 +12,19 @@ from typing import Any
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags
 from crawler.cli.console import rich_console, solve_yardstick
+from crawler.runs import RunFolder
+from crawler.studies.lecture import (
+    PLANS,
+    lecture_markdown,
+    lecture_rows,
+    plot_lecture,
+    run_lecture,
+    seed_milestones,
+    write_seed_csv,
+)
 
 
 def add_parser(commands: Any) -> None:
-    from crawler.studies.lecture import PLANS
-
     budgets = "; ".join(
         f"{robot_kind}: " + ", ".join(f"{agent} {budget:,}" for agent, budget in plan.budgets.items())
         for robot_kind, plan in PLANS.items()
@@ -39,17 +47,6 @@ def run(args: argparse.Namespace) -> int:
     """Reproduce the lecture's demo on a robot: decisions until the online speed reaches 50 % of the optimum,
     decisions to a stable greedy 90 %, and regret, each with intervals over the seeds, and whether the
     lecture's claims hold."""
-    from crawler.runs import RunFolder
-    from crawler.studies.lecture import (
-        PLANS,
-        lecture_markdown,
-        lecture_rows,
-        plot_lecture,
-        run_lecture,
-        seed_milestones,
-        write_seed_csv,
-    )
-
     env_config = flags.env_config(args)
     plan = PLANS[env_config.check_robot()]
     if args.decisions is not None:

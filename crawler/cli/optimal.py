@@ -9,10 +9,14 @@ import json
 from pathlib import Path
 from typing import Any
 
+from crawler import oracle
 from crawler.cli import flags
 from crawler.cli.console import phase_progress
+from crawler.envs.gaits import Gait, policy_gait
 from crawler.errors import CrawlerError
 from crawler.limits import check_path
+from crawler.reading import read_document
+from crawler.runs import load_run
 
 # A gaits file (compare's `above_yardstick.json`) is small; a bigger one is not one of ours.
 MAX_GAITS_FILE_BYTES = 10 << 20
@@ -51,8 +55,6 @@ def add_parser(commands: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Find the crawler's best gait by executing candidates in the simulator, and report how it was found."""
-    from crawler import oracle
-
     env_config = flags.env_config(args)
     settings: dict[str, Any] = {"walk_decisions": args.walk_decisions, "seed": args.seed}
     if args.search_evaluations is not None:
@@ -73,10 +75,6 @@ def run(args: argparse.Namespace) -> int:
 
 def candidate_gaits(path: Path, env_config: Any) -> list[tuple[str, Any]]:
     """(source, gait) pairs from a run folder (its greedy gait) or a JSON file of gaits."""
-    from crawler.envs.gaits import Gait, policy_gait
-    from crawler.reading import read_document
-    from crawler.runs import load_run
-
     if check_path(path, "candidate").is_dir():
         run = load_run(path)
         try:

@@ -9,8 +9,13 @@ from typing import Any
 
 from crawler.cli import flags, viewer
 from crawler.cli.console import installed_command
+from crawler.cli.gait_search import replay as replay_gait
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
+from crawler.limits import check_path
+from crawler.runs import RunFolder
+from crawler.studies.gait_search import STATE_FILE
+from crawler.studies.table import TABLE_FILE, study_cell_policy
 
 
 def add_parser(commands: Any) -> None:
@@ -48,8 +53,6 @@ VARIANT_FIELDS = ("friction_scale", "mass_scale", "control_period", "settle_limi
 def study_cell_given(args: argparse.Namespace) -> bool:
     """Whether RUN_DIR names a cell of a study (a folder with results.csv and no run of its own), or --agent and
     --seed were given; a study folder without both is one line saying which cells it holds."""
-    from crawler.studies.table import TABLE_FILE
-
     folder = Path(args.run_dir)
     is_study = os.path.lexists(folder / TABLE_FILE) and not (folder / "config.json").exists()
     if not is_study and args.agent is None and args.seed is None:
@@ -64,16 +67,12 @@ def study_cell_given(args: argparse.Namespace) -> bool:
 def run(args: argparse.Namespace) -> int:
     """Replay a run's learned greedy gait, or a study cell's final one (--agent, --seed), and record it at
     physics rate for the rerun viewer."""
-    from crawler.limits import check_path
-    from crawler.runs import RunFolder
+    # Lazy: crawler.runs.replay loads rerun (0.4 s), which no other command needs
     from crawler.runs.replay import replay
 
     check_path(Path(args.run_dir), "run folder")  # before any look inside: a name too long is one line
-    from crawler.studies.gait_search import STATE_FILE
 
     if (Path(args.run_dir) / STATE_FILE).is_file():  # a gait search's folder: its best gait
-        from crawler.cli.gait_search import replay as replay_gait
-
         variants = [flags.flag_name(name) for name in VARIANT_FIELDS if getattr(args, name) is not None]
         dropped = [*(["--video"] if args.video else []), *(["--output"] if args.output else [])]
         dropped += [*(["--agent"] if args.agent else []), *(["--seed"] if args.seed is not None else [])]
@@ -86,8 +85,8 @@ def run(args: argparse.Namespace) -> int:
     video = Path(args.video) if args.video else None
     output = Path(args.output) if args.output else None
     if study_cell_given(args):
+        # Lazy: crawler.runs.replay loads rerun (0.4 s), which no other command needs
         from crawler.runs.replay import replay_policy
-        from crawler.studies.table import study_cell_policy
 
         policy, env_config, name = study_cell_policy(Path(args.run_dir), args.agent, args.seed)
         output = output or Path(args.run_dir) / f"replay-{name}.rrd"

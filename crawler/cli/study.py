@@ -20,8 +20,24 @@ from crawler.cli.console import rich_console, solve_yardstick
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 from crawler.limits import check_path
+from crawler.runs import RunFolder
 from crawler.runs.config import RunConfig
+from crawler.runs.folder import FolderLock
+from crawler.stopping import Stopped
 from crawler.studies.backends import BACKENDS, Backend
+from crawler.studies.reports import (
+    above_yardstick_line,
+    few_seeds_warning,
+    percent,
+    plot_curves,
+    summary_markdown,
+    summary_table,
+    write_above_yardstick,
+)
+from crawler.studies.sweep import check_configurations, configurations, parse_value, run_sweep
+from crawler.studies.sweep_reports import plot_sensitivity, tuning_markdown, varying_axes
+from crawler.studies.table import TABLE_FILE, ResultsTable
+from crawler.studies.tuning import check_equal_budget, tune
 
 
 def add_cell_flags(parser: argparse.ArgumentParser, what: str, outputs: str) -> None:
@@ -72,8 +88,6 @@ def training_settings(args: argparse.Namespace) -> dict[str, Any]:
 
 def agent_settings(items: list[str], agents: list[str]) -> dict[str, dict[str, object]]:
     """Parse repeated `--set AGENT.NAME=VALUE` into {agent: {name: value}} (numbers where they parse)."""
-    from crawler.studies.sweep import parse_value
-
     settings: dict[str, dict[str, object]] = {agent: {} for agent in agents}
     for item in items:
         target, equals, text = item.partition("=")
@@ -96,10 +110,6 @@ def backend_of(args: argparse.Namespace) -> Backend:
 def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any, Any]:
     """The study's folder, its results table and the folder's lock (one writer at a time, held until the
     process ends): a folder holding a table is resumed, else created empty."""
-    from crawler.runs import RunFolder
-    from crawler.runs.folder import FolderLock
-    from crawler.studies.table import TABLE_FILE, ResultsTable
-
     output = Path(output_dir) if output_dir else Path("logs") / f"{what}-{time.strftime('%Y%m%d-%H%M%S')}"
     # any kind of file: the table's reader says what is wrong with it
     if os.path.lexists(check_path(output, "output folder") / TABLE_FILE):
@@ -142,6 +152,7 @@ class CellProgress:
     """
 
     def __init__(self, console: Any, threshold: float) -> None:
+        # Lazy: rich's progress bars load only on a terminal
         from rich.progress import (
             BarColumn,
             MofNCompleteColumn,
@@ -173,7 +184,6 @@ class CellProgress:
         self.done += 1
         if self.task is not None:
             self.progress.advance(self.task)
-        from crawler.studies.reports import percent
 
         stable = result.decisions_to_stable if result.decisions_to_stable is not None else "never"
         self.progress.console.print(  # percent: a slightly negative speed is "0 %", not "-0%"
@@ -196,15 +206,6 @@ class CellProgress:
 
 def write_reports(comparison: Any, output: Path, log_x: bool, console: Any, curves: bool = True) -> None:
     """summary.md, curves.png, the rich table, and loud warnings (stderr too) when a gait beat its yardstick."""
-    from crawler.studies.reports import (
-        above_yardstick_line,
-        few_seeds_warning,
-        plot_curves,
-        summary_markdown,
-        summary_table,
-        write_above_yardstick,
-    )
-
     write_text_atomically(output / "summary.md", summary_markdown(comparison))
     if curves:
         plot_curves(comparison, output / "curves.png", log_x=log_x)
@@ -229,11 +230,6 @@ def stopped_hint(table: Any, output: Path) -> str:
 
 def run_study(args: argparse.Namespace, spec: Any, what: str, tuning_seeds: list[int] | None = None) -> int:
     """Check everything, open the folder, then sweep `spec` (or tune it on `tuning_seeds`) and write the reports."""
-    from crawler.stopping import Stopped
-    from crawler.studies.sweep import check_configurations, configurations, run_sweep
-    from crawler.studies.sweep_reports import plot_sensitivity, tuning_markdown, varying_axes
-    from crawler.studies.tuning import check_equal_budget, tune
-
     console = rich_console(stderr=True)
     backend = backend_of(args)
     found = configurations(spec)  # the spec's own checks first (threshold, budget, names)

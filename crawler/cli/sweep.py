@@ -11,11 +11,10 @@ from typing import Any
 from crawler.cli import flags, study
 from crawler.errors import CrawlerError
 from crawler.limits import MAX_SEEDS, check_decisions
+from crawler.studies.sweep import AGENT_AXIS, ENV_AXES, SPEC_KEYS, SweepSpec, parse_grid_flag, read_grid_file
 
 
 def add_parser(commands: Any) -> None:
-    from crawler.studies.sweep import ENV_AXES, SPEC_KEYS
-
     parser = commands.add_parser(
         "sweep",
         help="a grid of agents x hyperparameters x robots x seeds (local or Ray), resumable; --tune",
@@ -54,8 +53,6 @@ def add_parser(commands: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Sweep a grid: median decisions to a stable gait, success rate and regret per configuration."""
-    from crawler.studies.sweep import AGENT_AXIS, SweepSpec, parse_grid_flag, read_grid_file
-
     axes: dict[str, list] = {}
     settings: dict[str, Any] = {}
     if args.grid_file:

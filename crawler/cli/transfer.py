@@ -21,8 +21,21 @@ from crawler.cli import flags, study
 from crawler.cli.console import rich_console
 from crawler.envs import EnvConfig
 from crawler.envs.gaits import Gait
+from crawler.errors import CrawlerError
 from crawler.limits import check_path
-from crawler.studies.transfer import DEFAULT_FRICTIONS, DEFAULT_MASSES
+from crawler.runs import RunFolder, load_run
+from crawler.studies.reports import save_figure
+from crawler.studies.table import TABLE_FILE, ResultsTable
+from crawler.studies.transfer import DEFAULT_FRICTIONS, DEFAULT_MASSES, check_grid, median_table, transfer_table
+from crawler.studies.transfer_reports import (
+    above_yardstick_lines,
+    percent_text,
+    transfer_figure,
+    transfer_markdown,
+    transfer_rich_table,
+    write_above_yardstick,
+    write_csv,
+)
 
 
 def scale_list(text: str) -> tuple[float, ...]:
@@ -81,18 +94,6 @@ def add_parser(commands: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run each run's learned greedy gait on a grid of friction × mass variants of its robot and measure it
     against each variant's own optimum (the oracle's yardstick, solved once per variant and cached)."""
-    from crawler.runs import RunFolder
-    from crawler.studies.reports import save_figure
-    from crawler.studies.transfer import check_grid, median_table, transfer_table
-    from crawler.studies.transfer_reports import (
-        above_yardstick_lines,
-        transfer_figure,
-        transfer_markdown,
-        transfer_rich_table,
-        write_above_yardstick,
-        write_csv,
-    )
-
     groups = [group for path in args.run_dirs for group in _learned_gaits(Path(path), args.run_dirs)]
     for group in groups:  # every error a user can make, before a folder is made or an oracle solved
         check_grid(group.walkers[0].env_config, args.friction, args.mass)
@@ -152,8 +153,6 @@ class GaitGroup:
 
 
 def _print_cell(walker: LearnedGait, cell: Any, done: int, total: int) -> None:
-    from crawler.studies.transfer_reports import percent_text
-
     unit, scale = walker.env_config.shown_unit
     print(
         f"{walker.label} [{done}/{total}] friction × {cell.friction_scale:g}, mass × {cell.mass_scale:g}: "
@@ -166,9 +165,6 @@ def _print_cell(walker: LearnedGait, cell: Any, done: int, total: int) -> None:
 def _learned_gaits(path: Path, given: list[str]) -> list[GaitGroup]:
     """The run in `path`, or every configuration of the study (`crawler compare` or `sweep`) in `path`,
     labelled by the folder's name (its path if names repeat)."""
-    from crawler.runs import load_run
-    from crawler.studies.table import TABLE_FILE, ResultsTable
-
     check_path(path, "run folder")
     names = [Path(other).name for other in given]
     label = path.name if path.name and names.count(path.name) == 1 else str(path)
@@ -187,8 +183,6 @@ def _learned_gaits(path: Path, given: list[str]) -> list[GaitGroup]:
 def _study_groups(label: str, table: Any, path: Path) -> list[GaitGroup]:
     """One group per configuration of a study's table: each seed's final gait (the loop its greedy policy
     settled into, which is the same on every variant of the robot)."""
-    from crawler.errors import CrawlerError
-
     by_configuration: dict[str, list[Any]] = {}
     for result in table.results.values():
         by_configuration.setdefault(result.label, []).append(result)

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import mujoco
+
 from crawler import schema
 from crawler.atomic import write_text_atomically
 from crawler.envs import EnvConfig
@@ -191,8 +193,6 @@ def default_cache_dir() -> Path:
 
 def oracle_cache_key(env_config: EnvConfig, method: OracleMethod | None = None) -> str:
     """Hash of everything a solve depends on: the MJCF bytes, every EnvConfig field, every method field."""
-    import mujoco
-
     env = env_config.make()  # also checks the settings and finds the model file
     try:
         model_file = env.model_file()

@@ -22,7 +22,7 @@ if TYPE_CHECKING:
     import numpy as np
 
 # The feature agents' features on the crawler (see crawler.runs.features), each the best of those measured for it
-# on seeds 100-101 (README, "Feature agents").
+# on seeds 100-101 (docs/learners.md#feature-agents-approx-lspi-learnerslinearpy).
 DEFAULT_FEATURE_SETS = {
     "approx": "tiles+kinematic",
     "lspi": "fine_tiles+kinematic",

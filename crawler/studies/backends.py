@@ -72,6 +72,7 @@ def _found_cluster() -> str | None:
     """The cluster `--address auto` finds (the last `ray start` on this machine, or a running one), as Ray finds
     it; None where Ray's lookup has moved (then `ray.init` alone decides)."""
     try:
+        # Lazy: ray (1 s) loads only for the ray backend
         from ray._private.services import canonicalize_bootstrap_address
     except ImportError:
         return None
@@ -292,6 +293,7 @@ def _kill_workers(pool: ProcessPoolExecutor) -> None:
 def _run_ray(
     task: Task, arguments: Sequence[tuple], backend: Backend, on_result: Callable[[int, Outcome], None]
 ) -> None:
+    # Lazy: ray (1 s) loads only for the ray backend
     import ray
 
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
@@ -345,6 +347,7 @@ def _ray_temp_dir() -> Path:
     """Where a local Ray keeps its sessions ($RAY_TMPDIR/ray, $TMPDIR/ray on Linux, else /tmp/ray), as Ray
     computes it."""
     try:
+        # Lazy: ray (1 s) loads only for the ray backend
         from ray._common.utils import get_default_ray_temp_dir
     except ImportError:  # moved: the watchdog still stops the session it is told of
         return Path("/tmp/ray")

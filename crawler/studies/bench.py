@@ -9,6 +9,7 @@ decision), so the ratio is the cost of everything the environment adds: buckets,
 from __future__ import annotations
 
 import contextlib
+import resource
 import subprocess
 import sys
 import tempfile
@@ -256,8 +257,6 @@ def measure_long_run(
 ) -> LongRun:
     """Train `agent` for `decisions` in a temporary run folder with the recording and the default checkpoints
     on, timing every `window` decisions (evaluations every `window` // 10)."""
-    import resource
-
     if decisions < 2 * window or decisions % window or window % 10:
         raise CrawlerError(f"a long run is whole windows of {window:,} decisions (a multiple of 10), at least two")
     config = RunConfig(agent=agent, decisions=decisions, seed=seed, eval_interval=window // 10, env_config=env_config)

@@ -142,6 +142,7 @@ class GaitCoding:
 def require_cma() -> Any:
     """The `cma` module (loaded here: only a gait search needs it), or a `CrawlerError` saying how to get it."""
     try:
+        # Lazy: cma loads only for a gait search
         import cma
     except ImportError:  # an environment installed before cma became a dependency
         raise CrawlerError("crawler gait-search needs the cma package: pip install 'cma>=4.5,<5'") from None

@@ -273,6 +273,7 @@ def write_seed_csv(results: list[SeedResult], yardstick: float, plan: LecturePla
 def plot_lecture(results: list[SeedResult], yardstick: float, plan: LecturePlan, title: str, path: Path) -> None:
     """PNG: online speed (left) and greedy speed (right) as fractions of the optimum, median and 95 % band of
     the median over seeds, on a log decision axis."""
+    # Lazy: matplotlib (0.3 s) loads only when a figure is drawn
     from matplotlib.figure import Figure
 
     figure = Figure(figsize=(13, 4.5), layout="constrained")

@@ -8,6 +8,7 @@ the study's death. Run as a script, this file is that watchdog: it imports nothi
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import signal
 import subprocess
@@ -35,8 +36,6 @@ def _ask_kernel_for_death_signal() -> bool:
     if not sys.platform.startswith("linux"):
         return False
     try:
-        import ctypes
-
         libc = ctypes.CDLL(None, use_errno=True)
         return libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
     except (OSError, AttributeError):  # no libc, or no prctl in it
@@ -81,6 +80,7 @@ class RayWatchdog:
 
 
 def _stop_sessions(parent: int, ray_temp_dir: Path, began: float, told: list[str]) -> None:
+    # Lazy: psutil loads only when a local Ray session is to be stopped
     import psutil  # Ray's own dependency: present wherever a local Ray was started
 
     sessions = told or [

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import textwrap
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -61,7 +62,7 @@ def summary_table(comparison: Comparison) -> Table:
 
 
 def summary_markdown(comparison: Comparison) -> str:
-    """The summary as a Markdown table with a note on how to read it (for the README's Results)."""
+    """The summary as a Markdown table with a note on how to read it (for a study's summary.md)."""
     headers = _headers(comparison)
     lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(["---"] + ["---:"] * (len(headers) - 1)) + "|"]
     lines += ["| " + " | ".join(row) + " |" for row in _rows(comparison)]
@@ -138,8 +139,6 @@ def few_seeds_warning(comparison: Comparison) -> str | None:
 
 def settings_text(comparison: Comparison, width: int = 150) -> str:
     """Each agent's hyperparameters as run, one agent per line (wrapped to `width`)."""
-    import textwrap
-
     lines = []
     for agent, settings in comparison.hyperparameters.items():
         fixed = {k: v for k, v in settings.items() if v != SWEPT}
@@ -157,6 +156,7 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
     line, the median over seeds, and the band between the 25th and 75th percentiles (linearly interpolated
     between seeds, so it keeps its width where the seeds split). `log_x` puts decisions on a log axis. One legend
     for both panels, beside them; a qualitative palette, with line styles past its colours."""
+    # Lazy: matplotlib (0.3 s) loads only when a figure is drawn
     from matplotlib.figure import Figure
 
     # A bare Figure renders with Agg and leaves pyplot's global state (and the user's backend) alone.
@@ -250,6 +250,7 @@ def log_decision_axis(axis: Any) -> None:
     """A log decision axis (call it once the data are plotted) labelled in plain numbers (1,000 not 10³): at 1, 2
     and 5 of each decade, or at each decade alone past LABELLED_DECADES, the minor ticks unlabelled.
     matplotlib's default labels its minor ticks too, and 1-2-5 labels over six decades collide."""
+    # Lazy: matplotlib (0.3 s) loads only when a figure is drawn
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     axis.set_xscale("log")
@@ -268,7 +269,6 @@ def series_style(index: int) -> tuple[str, str]:
 def figure_header(figure: Any, lines: list[str], warnings: list[str]) -> None:
     """A figure's title block, `lines` wrapped to TITLE_CHARACTERS, in black; the warnings, in dark red, under
     the whole figure (a warning colours only itself)."""
-    import textwrap
 
     def wrapped(texts: list[str]) -> str:
         texts = [text for line in texts for text in line.split("\n")]

@@ -20,6 +20,7 @@ def wilson_interval(successes: int, trials: int, confidence: float = CONFIDENCE)
     """Wilson score interval for a binomial proportion; (NaN, NaN) with no trials."""
     if trials <= 0:
         return float("nan"), float("nan")
+    # Lazy: scipy (0.2 s) loads only when an interval is computed
     from scipy.stats import norm
 
     z = float(norm.ppf(0.5 + confidence / 2))
@@ -33,6 +34,7 @@ def wilson_interval(successes: int, trials: int, confidence: float = CONFIDENCE)
 
 def _bootstrap_random(seed: int) -> dict[str, Any]:
     """scipy >= 1.15 takes `rng`; older versions only `random_state`."""
+    # Lazy: scipy (0.2 s) loads only when an interval is computed
     import scipy.stats
 
     name = "rng" if "rng" in inspect.signature(scipy.stats.bootstrap).parameters else "random_state"
@@ -55,6 +57,7 @@ def median_ci(
     constant = np.all(data == data[0], axis=0)
     if data.shape[0] == 1 or np.all(constant):
         return _scalar(median), _scalar(median), _scalar(median)
+    # Lazy: scipy (0.2 s) loads only when an interval is computed
     from scipy.stats import bootstrap
 
     with warnings.catch_warnings():

@@ -14,7 +14,10 @@ import numpy as np
 
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
+from crawler.oracle import yardstick as yardstick_of
 from crawler.studies.backends import Backend, TaskTimes
+from crawler.studies.sweep import SweepSpec, run_sweep
+from crawler.studies.table import ResultsTable
 
 if TYPE_CHECKING:
     from crawler.studies.sweep import SweepResult, SweepSpec
@@ -105,9 +108,6 @@ def measure_sweep_scaling(
 ) -> SweepScaling:
     """`cells` cells, `agents` on `cells / len(agents)` seeds each, of `decisions` each, swept on each backend
     into a fresh table, with each cell's times (`TaskTimes`)."""
-    from crawler.oracle import yardstick as yardstick_of
-    from crawler.studies.sweep import SweepSpec
-
     if cells % len(agents):
         raise CrawlerError(
             f"--sweep runs {' and '.join(agents)} on the same seeds: give a multiple of {len(agents)} cells, "
@@ -127,9 +127,6 @@ def measure_sweep_scaling(
 
 def _timed_sweep(spec: SweepSpec, backend: Backend, yardstick: float) -> tuple[BackendRun, SweepResult]:
     """`spec` swept on `backend` into a fresh table, and where its time went."""
-    from crawler.studies.sweep import run_sweep
-    from crawler.studies.table import ResultsTable
-
     times: list[TaskTimes] = []
     with tempfile.TemporaryDirectory() as folder:
         table = ResultsTable(Path(folder) / "results.csv")

@@ -24,6 +24,7 @@ def varying_axes(result: SweepResult, agent: str) -> list[str]:
 def plot_sensitivity(result: SweepResult, path: Path | str, axes: tuple[str, ...] | None = None) -> None:
     """PNG: per agent, a heatmap of the median decisions to a stable gait over two axes (`axes`, default its
     first two varying ones); other varying axes are reduced to their best value, as the panel says."""
+    # Lazy: matplotlib (0.3 s) loads only when a figure is drawn
     from matplotlib.figure import Figure
 
     agents = list(dict.fromkeys(c.agent for c in result.configurations))

@@ -168,6 +168,7 @@ def write_above_yardstick(tables: Sequence[TransferTable], path: Path) -> bool:
 
 def transfer_figure(tables: Sequence[TransferTable]) -> Any:
     """A heatmap panel per table (rows friction, columns mass, colour % of optimum), warnings in the titles."""
+    # Lazy: matplotlib (0.3 s) loads only when a figure is drawn
     from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
 

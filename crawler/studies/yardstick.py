@@ -1,6 +1,6 @@
 """Does the yardstick hold? On each grid and robot variant, solve the oracle and train every agent on several
 seeds, then compare each run's final greedy gait with the yardstick over the same steady window. Behind
-`crawler bench --yardstick`, whose table the README's yardstick section shows.
+`crawler bench --yardstick`, whose table docs/results.md#the-yardstick-on-other-grids-and-robots shows.
 """
 
 from __future__ import annotations
