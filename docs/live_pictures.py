@@ -15,9 +15,9 @@ import sys
 import time
 from pathlib import Path
 
+from web_viewer import latency_summary, read_png, watch_live_training  # beside this script, as the browser test uses it
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-from test_browser import _png, latency_summary, watch_live_training  # noqa: E402
 
 MID_RUN = 20_000  # the decision of the live view's picture (the first the viewer shows from it on): mid-run, caught up
 DECISIONS = 30_000  # long enough for the viewer to start and catch up (docs/watching.md)
@@ -34,7 +34,7 @@ def main() -> int:
     shutil.copyfile(watch.shots[MID_RUN], ROOT / "docs" / "live_view.png")
     import matplotlib.image
 
-    matplotlib.image.imsave(ROOT / "docs" / "heatmaps.png", _png(watch.end)[HEATMAP_ROWS])
+    matplotlib.image.imsave(ROOT / "docs" / "heatmaps.png", read_png(watch.end)[HEATMAP_ROWS])
     print(f"wrote docs/live_view.png (decision {MID_RUN}) and docs/heatmaps.png")
     print(latency_summary(watch.latencies, watch.running))
     return 0

@@ -17,13 +17,16 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+from web_viewer import (  # beside this script: the browser test's settings
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    read_png,
+    torso_pixels,
+)
+
+from crawler.record import LiveView, free_port
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-from test_browser import CHROMIUM, CHROMIUM_ARGS, torso_pixels  # noqa: E402  (the browser test's settings)
-
-from crawler.record import LiveView, free_port  # noqa: E402
 
 FRAME_TIMES = (0.0, 3.0, 6.0, 9.0)  # seconds into the replay video
 VIDEO_FPS = 50  # crawler.runs.replay.VIDEO_FPS
@@ -56,7 +59,7 @@ def screenshot(recording: Path, output: Path, settle_seconds: float) -> None:
             while time.monotonic() < deadline:
                 time.sleep(5)
                 page.screenshot(path=str(output))
-                if torso_pixels(_read_png(output)[40:600, :800]) > 400:
+                if torso_pixels(read_png(output)[40:600, :800]) > 400:
                     break
             time.sleep(settle_seconds)
             page.mouse.move(1590, 990)  # no hover labels over the views
@@ -80,12 +83,6 @@ def video_frames(video: Path, output: Path) -> None:
         axis.set_title(f"t = {t:.0f} s", fontsize="medium")
         axis.axis("off")
     figure.savefig(output, dpi=80)
-
-
-def _read_png(path: Path) -> np.ndarray:
-    import matplotlib.image
-
-    return (matplotlib.image.imread(str(path))[..., :3] * 255).astype(np.uint8)
 
 
 def main() -> int:

@@ -10,10 +10,10 @@ import os
 import shutil
 import tempfile
 from collections.abc import Callable
-from pathlib import Path
 
 import pytest
 from threadpoolctl import threadpool_limits
+from web_viewer import CHROMIUM
 
 # The controller makes the folder; its xdist workers (and the CLI subprocesses the tests start) inherit it.
 _SESSION_CACHE = "CRAWLER_TEST_SESSION_CACHE"
@@ -27,7 +27,6 @@ os.environ["CRAWLER_CACHE_DIR"] = os.environ[_SESSION_CACHE]
 os.environ["OPENBLAS_NUM_THREADS"] = "1"
 threadpool_limits(limits=1, user_api="blas")
 
-CHROMIUM = Path("/usr/bin/chromium")
 # What a test may need beyond `pip install -e ".[dev]"`: is it here, and how to install it.
 OPTIONAL_PARTS: dict[str, tuple[Callable[[], bool], str]] = {
     "ray": (lambda: importlib.util.find_spec("ray") is not None, 'Ray is not installed: pip install "crawler[ray]"'),

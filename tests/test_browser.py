@@ -12,38 +12,35 @@ import os
 import queue
 import signal
 import socket
-import statistics
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 from polling import wait_for
+from web_viewer import (
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    LOAD_SECONDS,
+    VIEWPORT,
+    latency_summary,
+    open_browser,
+    read_png,
+    torso_pixels,
+    viewer_decisions,
+    watch_live_training,
+)
 
 from crawler.cli.viewer import free_port
 from crawler.envs import EnvConfig
 from crawler.runs import RunConfig, start_session
 
-CHROMIUM = Path("/usr/bin/chromium")  # tests/conftest.py's needs("chromium") checks the same path
-# Software WebGL (no GPU here) and no background connections: this machine's network is closed.
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--no-first-run",
-]
-VIEWPORT = {"width": 1280, "height": 800}
 # The replay blueprint puts the 3-D view in the left 3/5 of the page, under the viewer's top bar.
 VIEW_REGION = (slice(40, 780), slice(0, 760))
 TORSO_PIXELS = 400  # a torso seen from 0.8 m covers tens of thousands; the sky, floor and UI none
-LOAD_SECONDS = 150  # software rendering of the viewer is slow: the robot showed after 10-15 s here (2026-12-16)
 LIVE_VIEW_REGION = (slice(40, 540), slice(0, 620))  # the training blueprint's 3-D view, top left
 TABLES_REGION = slice(560, 770)  # the rows of the training blueprint's tables
 # Long enough (~45 s of training here, ~55 s under CI's load) for the viewer to start (~20-30 s of software
@@ -54,26 +51,6 @@ MID_RUN = (1500, 3500)  # decisions the viewer shows when the live view is scree
 # it is the machine's load, not the project's. Once caught up the lag was 0.5-1.3 s here (2026-12-18,
 # docs/watching.md); under CI's load, the other test worker beside it, it stayed 21-28 s behind all run.
 VIEWER_START_LIMIT = 150.0
-# What the viewer reports, read from the page: `window._handle.viewer_state()` is a GetViewerStateResponse
-# (rerun's viewer.proto): recordings (3) -> timelines (2) -> timeline name (1, 1) and range (3, end 2); the time
-# cursor (3) -> timeline (1, 1) and time (3, 1).
-VIEWER_STATE = "() => window._handle && window._handle.viewer_state ? Array.from(window._handle.viewer_state()) : null"
-
-
-def torso_pixels(image: np.ndarray) -> int:
-    """Pixels of the torso's blue (rgba 0.35 0.55 0.85; lit faces measured (84, 132, 204) and (59, 93, 143)) in an
-    RGB image; the sky (170, 196, 228 in rerun, 189, 211, 240 in videos) and the
-    grey floor are far less blue."""
-    red, green, blue = (image[..., i].astype(np.int32) for i in range(3))
-    return int(np.count_nonzero((blue > 120) & (blue - red > 75) & (green > red)))
-
-
-def _browser():  # type: ignore[no-untyped-def]
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        pytest.fail("playwright is not installed: pip install -e '.[dev]'")
-    return sync_playwright()
 
 
 def _read_url(process: subprocess.Popen, timeout: float) -> str:
@@ -122,7 +99,7 @@ def test_the_web_viewer_shows_the_replayed_robot(tmp_path: Path) -> None:
     try:
         url = _read_url(process, timeout=120)
         assert url.startswith(f"http://127.0.0.1:{port}/")
-        with _browser() as playwright:
+        with open_browser() as playwright:
             browser = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
             page = browser.new_page(viewport=VIEWPORT)
             page.goto(url)
@@ -130,7 +107,7 @@ def test_the_web_viewer_shows_the_replayed_robot(tmp_path: Path) -> None:
 
             def torso_shown() -> bool:
                 page.screenshot(path=str(shot))
-                return torso_pixels(_png(shot)[VIEW_REGION]) >= TORSO_PIXELS
+                return torso_pixels(read_png(shot)[VIEW_REGION]) >= TORSO_PIXELS
 
             # A screenshot costs the software renderer a frame: look once a second, not as fast as we can.
             seen = f"{TORSO_PIXELS} torso pixels in the 3-D view (see {shot})"
@@ -152,60 +129,6 @@ def test_the_web_viewer_shows_the_replayed_robot(tmp_path: Path) -> None:
     wait_for(lambda: not _serves(port), 10, f"the web viewer leaving port {port} after the replay stopped")
 
 
-def _protobuf_fields(message: bytes) -> list[tuple[int, int | bytes]]:
-    """The (field number, value) pairs of a protobuf message: varints as ints, the rest as bytes."""
-    fields: list[tuple[int, int | bytes]] = []
-    i = 0
-
-    def varint() -> int:
-        nonlocal i
-        value = shift = 0
-        while True:
-            byte = message[i]
-            i += 1
-            value |= (byte & 0x7F) << shift
-            shift += 7
-            if byte < 0x80:
-                return value
-
-    while i < len(message):
-        key = varint()
-        number, kind = key >> 3, key & 7
-        if kind == 0:
-            fields.append((number, varint()))
-        elif kind == 2:
-            size = varint()
-            fields.append((number, message[i : i + size]))
-            i += size
-        else:  # fixed 64 (1) or 32 (5) bits
-            size = 8 if kind == 1 else 4
-            fields.append((number, message[i : i + size]))
-            i += size
-    return fields
-
-
-def _field(message: bytes, number: int, default: int | bytes = b"") -> int | bytes:
-    return next((value for n, value in _protobuf_fields(message) if n == number), default)
-
-
-def viewer_decisions(state: bytes) -> tuple[int | None, int | None]:
-    """(the last decision the viewer holds, the decision its time cursor shows) in a GetViewerStateResponse."""
-    for number, recording in _protobuf_fields(state):
-        if number != 3 or not isinstance(recording, bytes):
-            continue
-        held = None
-        for kind, timeline in _protobuf_fields(recording):
-            if kind == 2 and _field(_field(timeline, 1), 1) == b"decision" and _field(timeline, 3):  # type: ignore[arg-type]
-                held = int(_field(_field(timeline, 3), 2, 0))  # type: ignore[arg-type]
-        cursor = _field(recording, 3)
-        shown = None
-        if cursor and _field(_field(cursor, 1), 1) == b"decision" and _field(cursor, 3):  # type: ignore[arg-type]
-            shown = int(_field(_field(cursor, 3), 1, 0))  # type: ignore[arg-type]
-        if held is not None:
-            return held, shown
-    return None, None
-
-
 def test_the_viewer_state_reader_reads_a_recording_s_decisions() -> None:
     def message(number: int, payload: bytes) -> bytes:
         return bytes([number << 3 | 2, len(payload)]) + payload
@@ -223,89 +146,6 @@ def near(image: np.ndarray, colour: tuple[int, int, int], within: int = 12) -> i
     return int(np.count_nonzero((np.abs(image.astype(np.int32) - colour) <= within).all(axis=-1)))
 
 
-@dataclass
-class LiveWatch:
-    """What a browser saw of `crawler train --web`: screenshots at decisions (`shots`, decision -> file), the
-    last one `end` once the viewer showed the last decision, seconds from opening the page to the first decision
-    shown (`start`), and then, once a second, how long ago training logged the decision shown (`latencies`),
-    those while training still ran in `running`."""
-
-    shots: dict[int, Path]
-    end: Path
-    start: float
-    latencies: list[float]
-    running: list[float]
-
-
-def watch_live_training(folder: Path, decisions: int, shots_at: Sequence[int], extra: Sequence[str] = ()) -> LiveWatch:
-    """Run `crawler train --web` for `decisions` in `folder`/run and watch it in headless Chromium, screenshotting
-    the page when the viewer first shows each of `shots_at` and at the end."""
-    port = free_port()
-    command = [sys.executable, "-m", "crawler.cli", "train", "--decisions", str(decisions), *extra]
-    process = subprocess.Popen(
-        [*command, "--run-dir", str(folder / "run"), "--web", "--port", str(port)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "MUJOCO_GL": "egl"},
-    )
-    printed: list[tuple[float, str]] = []  # (when, line): an evaluation's line follows its batch to the recording
-
-    def read() -> None:
-        for line in process.stdout:  # type: ignore[union-attr]
-            printed.append((time.monotonic(), line))
-
-    threading.Thread(target=read, daemon=True).start()
-
-    def logged_at(decision: int) -> float | None:
-        lines = list(printed)
-        return next((t for t, line in lines if line.startswith("decision ") and _decision(line) >= decision), None)
-
-    shots: dict[int, Path] = {}
-    latencies: list[float] = []
-    running: list[float] = []
-    try:
-        wait_for(lambda: any("web viewer" in line for _, line in printed), 120, "the viewer's address", process)
-        url = next(line for _, line in printed if "web viewer" in line).split("(live):")[1].split()[0]
-        with _browser() as playwright:
-            browser = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-            page = browser.new_page(viewport=VIEWPORT)
-            page.goto(url)
-            opened = time.monotonic()
-            first_shown = None
-            deadline = opened + 2 * LOAD_SECONDS + 120
-            shown = None
-            while time.monotonic() < deadline and (shown or 0) < decisions:
-                time.sleep(1.0)
-                state = page.evaluate(VIEWER_STATE)
-                _, shown = viewer_decisions(bytes(state)) if state else (None, None)
-                sent = None if shown is None else logged_at(shown)
-                if sent is not None and first_shown is None:
-                    first_shown = time.monotonic()
-                elif sent is not None:
-                    latencies.append(time.monotonic() - sent)
-                    if logged_at(decisions) is None:
-                        running.append(latencies[-1])
-                due = [at for at in shots_at if at not in shots and shown is not None and shown >= at]
-                if due:
-                    shots[due[0]] = folder / f"live-{shown}.png"
-                    page.screenshot(path=str(shots[due[0]]))
-            assert shown == decisions, f"the viewer reached decision {shown} of {decisions}"
-            page.mouse.move(VIEWPORT["width"] - 5, VIEWPORT["height"] - 5)  # no hover labels over the tables
-            time.sleep(5)  # the last tables, drawn
-            page.screenshot(path=str(folder / "live-end.png"))
-            browser.close()
-    finally:
-        process.send_signal(signal.SIGINT)
-        try:
-            process.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            raise
-    assert first_shown is not None and latencies, "the viewer showed no decision while watched"
-    return LiveWatch(shots, folder / "live-end.png", first_shown - opened, latencies, running)
-
-
 @pytest.mark.slow  # 1.5 min of software rendering on a loaded machine (2026-12-18)
 @pytest.mark.needs("chromium")
 def test_the_live_view_keeps_the_robot_in_sight_and_the_tables_carry_their_keys(tmp_path: Path) -> None:
@@ -313,11 +153,11 @@ def test_the_live_view_keeps_the_robot_in_sight_and_the_tables_carry_their_keys(
     assert sorted(watch.shots) == list(MID_RUN)
     # The robot in the 3-D view mid-run, metres from where it started: the camera followed it.
     for shot in [*watch.shots.values(), watch.end]:
-        assert torso_pixels(_png(shot)[LIVE_VIEW_REGION]) >= TORSO_PIXELS, f"no torso in {shot}"
+        assert torso_pixels(read_png(shot)[LIVE_VIEW_REGION]) >= TORSO_PIXELS, f"no torso in {shot}"
     # ~180 m on, the floor is still under the robot: the 3-D view's bottom rows are floor, not sky.
-    floor_rows = _png(watch.end)[LIVE_VIEW_REGION][-60:]
+    floor_rows = read_png(watch.end)[LIVE_VIEW_REGION][-60:]
     assert near(floor_rows, (170, 196, 228), 20) < 0.05 * floor_rows[..., 0].size
-    tables = _png(watch.end)[TABLES_REGION]
+    tables = read_png(watch.end)[TABLES_REGION]
     # The heatmaps' colour bars (viridis from purple to yellow) and the greedy action's legend swatches.
     assert near(tables, (253, 231, 37), 30) >= 20 and near(tables, (68, 1, 84), 30) >= 20
     for colour in ((230, 159, 0), (86, 180, 233), (0, 158, 115), (204, 121, 167)):
@@ -329,27 +169,6 @@ def test_the_live_view_keeps_the_robot_in_sight_and_the_tables_carry_their_keys(
     assert watch.running, f"the viewer showed nothing before training ended: {summary}"
 
 
-def latency_summary(latencies: Sequence[float], running: Sequence[float]) -> str:
-    """The lags a `LiveWatch` measured, all and the last five while training ran."""
-    last = running[-5:] or [float("nan")]
-    return (
-        f"live latency over {len(latencies)} samples: median {statistics.median(latencies):.1f} s, "
-        f"max {max(latencies):.1f} s; the last {len(running[-5:])} while training ran: "
-        f"median {statistics.median(last):.1f} s, min {min(last):.1f} s"
-    )
-
-
-def _decision(line: str) -> int:
-    return int(line.split()[1].split("/")[0])
-
-
 def _serves(port: int) -> bool:
     with socket.socket() as probe:
         return probe.connect_ex(("127.0.0.1", port)) == 0
-
-
-def _png(path: Path) -> np.ndarray:
-    import matplotlib.image
-
-    image = matplotlib.image.imread(str(path))
-    return (image[..., :3] * 255).astype(np.uint8) if image.dtype != np.uint8 else image[..., :3]

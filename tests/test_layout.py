@@ -233,6 +233,22 @@ def test_imports_inside_functions_are_commented_lazy_loads_of_heavy_libraries() 
     assert not problems, "\n".join(problems)
 
 
+def test_docs_scripts_import_nothing_from_tests() -> None:
+    tests = ROOT / "tests"
+    test_modules = {
+        "tests",
+        *(path.stem for path in tests.glob("*.py")),
+        *(p.name for p in tests.iterdir() if p.is_dir()),
+    }
+    for path in sorted((ROOT / "docs").glob("*.py")):
+        from_tests = {name.split(".")[0] for name in _imports(path)} & test_modules
+        assert not from_tests, (
+            f"docs/{path.name} imports {', '.join(sorted(from_tests))} from tests/: move what it needs into a module "
+            "of docs/, which the tests import too (pyproject.toml puts docs/ on their path)"
+        )
+        assert not re.search(r"sys\.path.*tests", path.read_text()), f"docs/{path.name} puts tests/ on sys.path"
+
+
 def test_learners_import_numpy_only() -> None:
     for path in sorted((ROOT / "learners").glob("*.py")):
         third_party = {name.split(".")[0] for name in _imports(path)} - set(sys.stdlib_module_names)

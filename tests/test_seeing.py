@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from polling import PrintedLines, wait_for
-from test_browser import torso_pixels
 from test_training import crawler_process, rows_by_entity
+from web_viewer import torso_pixels
 
 from crawler.cli import main
 from crawler.cli.train import summary_lines

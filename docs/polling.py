@@ -1,5 +1,6 @@
-"""Waiting in tests: poll for what a test waits for (a line printed, a file written, a checkpoint's decision, a
-worker busy) instead of sleeping a fixed time, which is too long on a quiet machine and too short on a loaded one.
+"""Waiting for another process: poll for what the tests and the docs scripts wait for (a line printed, a file
+written, a checkpoint's decision, a worker busy) instead of sleeping a fixed time, which is too long on a quiet
+machine and too short on a loaded one. Here in docs/, beside the scripts that use it; the tests import it too.
 """
 
 from __future__ import annotations
@@ -12,8 +13,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
-import pytest
-
 POLL_SECONDS = 0.05
 
 
@@ -24,15 +23,17 @@ def wait_for(
     process: subprocess.Popen | None = None,
     every: float = POLL_SECONDS,
 ) -> None:
-    """Return as soon as `condition()` is true (asked every `every` seconds); fail the test after `seconds`, or as
-    soon as `process` (the one that should make it true) has exited, with its last stderr line. The caller ends
-    the process."""
+    """Return as soon as `condition()` is true (asked every `every` seconds); raise an AssertionError (a failed
+    test) after `seconds`, or as soon as `process` (the one that should make it true) has exited, with its last
+    stderr line. The caller ends the process."""
     deadline = time.monotonic() + seconds
     while not condition():
         if process is not None and process.poll() is not None:
-            pytest.fail(f"exited {process.returncode} before {what}; last stderr line: {_last_stderr_line(process)!r}")
+            raise AssertionError(
+                f"exited {process.returncode} before {what}; last stderr line: {_last_stderr_line(process)!r}"
+            )
         if time.monotonic() > deadline:
-            pytest.fail(f"{what} did not happen within {seconds} s")
+            raise AssertionError(f"{what} did not happen within {seconds} s")
         time.sleep(every)
 
 
