@@ -4,6 +4,7 @@ rerun is called from one module, and the settings the CLI offers come from their
 from __future__ import annotations
 
 import ast
+import itertools
 import re
 import shutil
 import subprocess
@@ -447,6 +448,73 @@ def test_every_relative_link_and_figure_of_the_docs_exists(page: Path) -> None:
         assert target.exists(), f"{page.relative_to(ROOT)} links to {link}, which does not exist"
         if anchor and target.suffix == ".md":
             assert anchor in _anchors(target), f"{page.relative_to(ROOT)} links to {link}: no such heading"
+
+
+LAYERS = {*ALLOWED, "learners"}
+
+
+def _layer(name: str) -> str | None:
+    """The layer an allowed import names (`crawler.envs` -> envs, `learners`), or None for a shared module."""
+    layer = name.removeprefix("crawler.")
+    return layer if layer in LAYERS else None
+
+
+def test_the_layer_diagram_draws_the_arrows_the_layering_test_allows() -> None:
+    section = (ROOT / "docs" / "development.md").read_text().split("## The layers", 1)[1].split("\n## ", 1)[0]
+    diagram = section.split("```text\n", 1)[1].split("```", 1)[0]
+    drawn = set()
+    for line in diagram.splitlines():
+        stages = [[name.strip() for name in stage.split(",")] for stage in line.split("→")]
+        for sources, targets in itertools.pairwise(stages):
+            drawn |= {(source, target) for source in sources for target in targets if target in LAYERS}
+    allowed = {(layer, target) for layer, names in ALLOWED.items() for name in names if (target := _layer(name))}
+    drawn_below_cli = {arrow for arrow in drawn if arrow[0] != "cli"}
+    assert drawn_below_cli == allowed, (
+        f"docs/development.md's layer diagram lacks {sorted(allowed - drawn_below_cli)} and draws "
+        f"{sorted(drawn_below_cli - allowed)} beyond tests/test_layout.py's ALLOWED"
+    )
+
+
+# A pointer from the code to the docs: a page with an anchor, a page, `README, "Heading"` or the README's
+# Capitalised Section / the README's x section.
+PAGE_POINTER = re.compile(r"\b(README|docs/[\w-]+)\.md(?:#([\w-]+))?")
+README_SECTION = re.compile(
+    r"README(?:\.md)?, \"([^\"]+)\"|README's ([A-Z][\w-]*(?: [A-Z][\w-]*)*)|README's ([\w -]+?) section"
+)
+
+
+def _pointer_problems(where: str, text: str) -> list[str]:
+    problems = []
+    for match in PAGE_POINTER.finditer(text):
+        page, anchor = ROOT / f"{match[1]}.md", match[2]
+        if not page.is_file():
+            problems.append(f"{where} points at {match[0]}, which does not exist")
+        elif anchor and anchor not in _anchors(page):
+            problems.append(f"{where} points at {match[0]}: {page.name} has no such heading")
+    readme = _anchors(ROOT / "README.md")
+    for match in README_SECTION.finditer(text):
+        heading = next(group for group in match.groups() if group)
+        if _anchor(heading) not in readme:
+            problems.append(f"{where} points at the README's {heading!r}, which is no heading of it")
+    return problems
+
+
+def test_every_pointer_from_the_code_to_the_docs_exists() -> None:
+    sources = {**_sources("crawler", "learners"), **{path: path.read_text() for path in (ROOT / "docs").glob("*.py")}}
+    problems = [
+        problem for path, text in sources.items() for problem in _pointer_problems(str(path.relative_to(ROOT)), text)
+    ]
+    assert not problems, "\n".join(problems)
+
+
+def test_the_pointer_check_catches_a_missing_page_heading_and_section() -> None:
+    assert _pointer_problems("x", "see docs/learners.md#feature-agents-approx-lspi-learnerslinearpy") == []
+    assert _pointer_problems("x", "the README's Python API; docs/results.md") == []
+    assert len(_pointer_problems("x", "docs/nowhere.md, docs/results.md#nowhere, README.md#nowhere")) == 3
+    assert (
+        len(_pointer_problems("x", "the README's yardstick section, the README's Results, README, \"Feature agents\""))
+        == 3
+    )
 
 
 def test_the_readme_opens_with_a_picture_and_the_two_commands() -> None:
