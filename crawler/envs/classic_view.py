@@ -67,12 +67,8 @@ def draw(shape: ClassicShape, pose: np.ndarray, width: int, height: int) -> np.n
     """An (height, width, 3) uint8 drawing of the robot at `pose`, the view centred on the body."""
     x_metres, tilt, arm, hand_relative = (float(v) for v in pose)
     x, hand = x_metres / shape.metres_per_pixel, arm + hand_relative
-    body_width, body_height, arm_length, hand_length = (
-        shape.body_width,
-        shape.body_height,
-        shape.arm_length,
-        shape.hand_length,
-    )
+    body_width, body_height = shape.body_width, shape.body_height
+    arm_length, hand_length = shape.arm_length, shape.hand_length
     scale = width / 320.0
     corner = np.array([width * 0.3, height * 0.75])  # the body's rear corner on screen; the floor passes here
     rotation = np.array([[math.cos(tilt), -math.sin(tilt)], [math.sin(tilt), math.cos(tilt)]])

@@ -147,8 +147,8 @@ def signature_mismatches() -> list[str]:
 def _mismatches(robot_class: type, names: list[str]) -> list[str]:
     parameters = {
         name: parameter.default
-        for name, parameter in inspect.signature(robot_class.__init__).parameters.items()
-        if name != "self" and name not in RENDER_ARGUMENTS
+        for name, parameter in inspect.signature(robot_class).parameters.items()
+        if name not in RENDER_ARGUMENTS
     }
     fields = {f.name: f.default for f in dataclasses.fields(EnvConfig) if f.name in names}
     robot_name = robot_class.__name__
