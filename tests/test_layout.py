@@ -27,6 +27,7 @@ ALLOWED = {
         "crawler.stopping",
         "crawler.limits",
         "crawler.schema",
+        "crawler.progress",
     },
     "record": {"crawler.errors", "crawler.lazy", "crawler.atomic"},
     "runs": {
@@ -52,6 +53,7 @@ ALLOWED = {
         "crawler.stopping",
         "crawler.limits",
         "crawler.reading",
+        "crawler.progress",
     },
 }
 

@@ -4,7 +4,6 @@ what the recording costs, and how a sweep scales with its workers."""
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 import learners
 from crawler.cli import flags
@@ -14,10 +13,23 @@ from crawler.limits import MAX_SEEDS, MAX_SWEEP_CELLS
 MAX_ROUNDS = 1000  # timed rounds of one measurement: the best of a few is the measure, a thousand is plenty
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser(
         "bench", help="throughput of env.step vs the bare physics loop", description=run.__doc__
     )
+    _add_step_rate_flags(parser)
+    _add_also_flags(parser)
+    _add_instead_flags(parser)
+    parser.add_argument(
+        "--seeds", type=flags.bounded_int(1, MAX_SEEDS), default=5, help="with --yardstick: seeds per agent (default 5)"
+    )
+    parser.add_argument("--jobs", type=flags.count(1), default=1, help="with --yardstick: worker processes (default 1)")
+    flags.add_env_flags(parser)
+    parser.set_defaults(handler=run)
+
+
+def _add_step_rate_flags(parser: argparse.ArgumentParser) -> None:
+    """How the step rate is measured."""
     parser.add_argument(
         "--decisions", type=flags.decision_count(1), default=2000, help="decisions per round (default 2000)"
     )
@@ -25,6 +37,10 @@ def add_parser(commands: Any) -> None:
         "--rounds", type=flags.bounded_int(1, MAX_ROUNDS), default=3, help="timed rounds, best kept (default 3)"
     )
     parser.add_argument("--seed", type=flags.count(0), default=0, help="seed of the random actions (default 0)")
+
+
+def _add_also_flags(parser: argparse.ArgumentParser) -> None:
+    """What is measured besides the step rate."""
     parser.add_argument(
         "--agents",
         nargs="?",
@@ -48,6 +64,10 @@ def add_parser(commands: Any) -> None:
         action="store_true",
         help="also measure rmax alone with BLAS on one thread vs its default, with two busy processes",
     )
+
+
+def _add_instead_flags(parser: argparse.ArgumentParser) -> None:
+    """The measurements that replace the step rate: a long run, the yardstick check, a sweep's scaling."""
     parser.add_argument(
         "--long",
         type=flags.decision_count(20_000),  # two windows of 10,000
@@ -75,12 +95,6 @@ def add_parser(commands: Any) -> None:
         help="instead, time a sweep of CELLS cells of --decisions each (qlearning and rmax, CELLS/2 seeds each) on "
         "1 and 2 local workers and on Ray with 2 CPUs, and where each one's time went (e.g. 16; needs the ray extra)",
     )
-    parser.add_argument(
-        "--seeds", type=flags.bounded_int(1, MAX_SEEDS), default=5, help="with --yardstick: seeds per agent (default 5)"
-    )
-    parser.add_argument("--jobs", type=flags.count(1), default=1, help="with --yardstick: worker processes (default 1)")
-    flags.add_env_flags(parser)
-    parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -5,13 +5,12 @@ It is the sweep whose only axis is the agent: the same engine, table, resume and
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 import learners
 from crawler.cli import flags, study
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser(
         "compare",
         help="agents x seeds with confidence intervals, CSV and PNG",

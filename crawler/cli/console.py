@@ -7,9 +7,22 @@ import math
 import shutil
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
+
+from crawler.progress import ProgressCallback
+from crawler.runs.observer import RunObserver
+
+if TYPE_CHECKING:
+    from types import TracebackType
+
+    from rich.console import Console
+    from rich.progress import Progress, TaskID
+
+    from crawler.envs import EnvConfig
+    from crawler.runs.history import EvaluationRow
+    from crawler.runs.loop import TrainingRun
 
 EXIT_USAGE = 2  # bad input: one line on stderr
 EXIT_SIGINT, EXIT_SIGTERM = 130, 143  # stopped by Ctrl-C / SIGTERM, after saving
@@ -23,7 +36,7 @@ def installed_command(name: str) -> str:
     return str(beside) if beside.exists() else name
 
 
-def rich_console(stderr: bool = False) -> Any:
+def rich_console(stderr: bool = False) -> Console:
     """A rich console on stdout or stderr; off a terminal (a pipe, a log file) as wide as what it prints, so that
     tables and per-cell lines are neither cut nor wrapped at rich's default of 80 columns."""
     from rich.console import Console
@@ -33,7 +46,7 @@ def rich_console(stderr: bool = False) -> Any:
 
 
 @contextlib.contextmanager
-def phase_progress(description: str) -> Iterator[Callable[[int, int | None], None] | None]:
+def phase_progress(description: str) -> Iterator[ProgressCallback | None]:
     """A rich progress bar on stderr for a long phase, as a callback `(done, total)`, total None for an
     open-ended stage (a pulsing bar that counts); None when stderr is not a terminal (logs and pipes get the
     result lines only)."""
@@ -53,7 +66,7 @@ def phase_progress(description: str) -> Iterator[Callable[[int, int | None], Non
         yield update
 
 
-def solve_yardstick(env_config: Any, description: str) -> tuple[float, float | None]:
+def solve_yardstick(env_config: EnvConfig, description: str) -> tuple[float, float | None]:
     """The robot's yardstick (`crawler.oracle.yardstick`) with a progress bar titled `description` while it
     is solved: (speed, seconds it took to solve, or None if it came from the cache)."""
     from crawler.oracle import yardstick
@@ -72,26 +85,31 @@ def solve_yardstick(env_config: Any, description: str) -> tuple[float, float | N
     return speed, time.perf_counter() - began if solved else None
 
 
-class TrainingProgress:
-    """A rich progress bar with the live greedy speed on a terminal; elsewhere (a log file, a pipe) one line
-    per evaluation on stdout, so a run's progress can be followed; silent when disabled."""
+class TrainingProgress(RunObserver):
+    """A training session's observer that shows its progress: a rich progress bar with the live greedy speed on
+    a terminal; elsewhere (a log file, a pipe) one line per evaluation on stdout, so a run's progress can be
+    followed; silent when disabled.
+
+    Arguments:
+        enabled: show anything at all (`crawler train --quiet` passes False).
+        terminal: draw the bar (True) or print log lines (False); None: the bar when stdout is a terminal.
+    """
 
     def __init__(self, enabled: bool, terminal: bool | None = None) -> None:
         self.enabled = enabled
         self.terminal = sys.stdout.isatty() if terminal is None else terminal
-        self._progress: Any = None
-        self._task: Any = None
+        self._progress: Progress | None = None
+        self._task: TaskID | None = None
         self._began: float | None = None
 
     def __enter__(self) -> TrainingProgress:
         return self
 
-    def update(self, run: Any, row: Any) -> None:
+    def on_evaluation(self, run: TrainingRun, row: EvaluationRow) -> None:
         if not self.enabled:
             return
         if not self.terminal:
-            if row is not None:
-                print(self.log_line(run, row), flush=True)
+            print(self.log_line(run, row), flush=True)
             return
         if self._progress is None:  # started by the first evaluation, so errors before it print alone
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -108,10 +126,10 @@ class TrainingProgress:
         if self._task is None:
             self._task = self._progress.add_task(run.config.agent, total=run.config.decisions, speed="-")
         unit, scale = run.config.env_config.shown_unit
-        speed = f"{row.greedy_speed * scale:+.2f} {unit}/decision" if row is not None else "-"
+        speed = f"{row.greedy_speed * scale:+.2f} {unit}/decision"
         self._progress.update(self._task, completed=run.decision, speed=speed)
 
-    def log_line(self, run: Any, row: Any) -> str:
+    def log_line(self, run: TrainingRun, row: EvaluationRow) -> str:
         """One evaluation as a log line: decision, greedy speed, exploration, regret, rate since the first."""
         now = time.perf_counter()
         if self._began is None:
@@ -128,6 +146,8 @@ class TrainingProgress:
             parts.append(f"{(run.decision - self._first_decision) / (now - self._began):.0f} decisions/s")
         return "  ".join(parts)
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(
+        self, kind: type[BaseException] | None, error: BaseException | None, traceback: TracebackType | None
+    ) -> None:
         if self._progress is not None:
-            self._progress.__exit__(*exc)
+            self._progress.__exit__(kind, error, traceback)

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 from crawler.cli import flags
 from crawler.limits import check_decisions
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser("demo", help="run the hand-written gait and its reverse", description=run.__doc__)
     parser.add_argument("--cycles", type=flags.count(1), default=5, help="gait cycles to measure (default 5)")
     flags.add_env_flags(parser)

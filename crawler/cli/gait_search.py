@@ -43,7 +43,7 @@ def _number(text: str) -> float:
 _number.__name__ = "number"
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser(
         "gait-search",
         help="the continuous robot's top speed: CMA-ES over periodic gaits, with a certificate",
@@ -83,21 +83,20 @@ def run(args: argparse.Namespace) -> int:
     from crawler import stopping
     from crawler.limits import check_path
     from crawler.runs.folder import FolderLock, RunFolder
-    from crawler.studies.gait_search import GaitSearchSettings, load_state, require_cma, search_gaits
+    from crawler.studies.gait_search import GaitSearchSettings, load_state, search_gaits
 
     given = {name: getattr(args, name) for name in SEARCH_FLAGS if getattr(args, name) is not None}
     if args.replay:
         if given or args.resume or args.output:
             raise CrawlerError("--replay takes only the search's folder; drop the other flags")
         return replay(check_path(Path(args.replay), "gait search folder"))
-    require_cma()  # before any folder is made
     if args.resume:
         if given or args.output:
             flags_given = ", ".join(flags.flag_name(name) for name in given) or "--output"
             raise CrawlerError(f"--resume takes the settings of its search; drop {flags_given}")
         folder, settings = check_path(Path(args.resume), "gait search folder"), None
         load_state(folder)  # a damaged state is refused before the folder gets a lock file
-        lock = FolderLock.take(folder)  # one search writes a folder at a time
+        lock: FolderLock | None = FolderLock.take(folder)  # one search writes a folder at a time
     else:
         settings = GaitSearchSettings(**given).check()
         settings.make_env().close()  # the robot and its ranges checked before a folder is made

@@ -7,14 +7,17 @@ import argparse
 import dataclasses
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags
 from crawler.cli.console import rich_console, solve_yardstick
 
+if TYPE_CHECKING:
+    from crawler.studies.cells import SeedResult
 
-def add_parser(commands: Any) -> None:
+
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from crawler.studies.lecture import PLANS
 
     budgets = "; ".join(
@@ -67,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     console.print(f"optimum (best executed gait): {yardstick * scale:.3f} {unit} per decision")
     total, done = len(plan.budgets) * len(seeds), 0
 
-    def on_result(result: Any) -> None:
+    def on_result(result: SeedResult) -> None:
         nonlocal done
         done += 1
         online, stable = seed_milestones(result, yardstick, plan.window)

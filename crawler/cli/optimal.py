@@ -7,18 +7,23 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from crawler.cli import flags
 from crawler.cli.console import phase_progress
 from crawler.errors import CrawlerError
 from crawler.limits import check_path
 
+if TYPE_CHECKING:
+    from crawler.envs import EnvConfig
+    from crawler.envs.gaits import Gait
+    from crawler.oracle import OracleResult
+
 # A gaits file (compare's `above_yardstick.json`) is small; a bigger one is not one of ours.
 MAX_GAITS_FILE_BYTES = 10 << 20
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser(
         "optimal", help="the best gait (the yardstick), its certificate, γ table", description=run.__doc__
     )
@@ -71,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def candidate_gaits(path: Path, env_config: Any) -> list[tuple[str, Any]]:
+def candidate_gaits(path: Path, env_config: EnvConfig) -> list[tuple[str, Gait]]:
     """(source, gait) pairs from a run folder (its greedy gait) or a JSON file of gaits."""
     from crawler.envs.gaits import Gait, policy_gait
     from crawler.reading import read_document
@@ -101,7 +106,7 @@ def candidate_gaits(path: Path, env_config: Any) -> list[tuple[str, Any]]:
     return gaits
 
 
-def report_lines(result: Any) -> list[str]:
+def report_lines(result: OracleResult) -> list[str]:
     """The oracle's result as a person reads it (mm per decision on the physics robot, px on the classic)."""
     classic = result.env_config.get("robot") == "classic"
     unit, mm = ("px", 1.0) if classic else ("mm", 1000.0)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
-from typing import Any
 
 from crawler.cli import flags, viewer
 from crawler.cli.console import installed_command
@@ -13,7 +12,7 @@ from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser("replay", help="replay a learned gait into a rerun recording", description=run.__doc__)
     parser.add_argument(
         "run_dir",

@@ -12,7 +12,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags
@@ -22,6 +22,14 @@ from crawler.errors import CrawlerError
 from crawler.limits import check_path
 from crawler.runs.config import RunConfig
 from crawler.studies.backends import BACKENDS, Backend
+
+if TYPE_CHECKING:
+    from rich.console import Console
+
+    from crawler.studies.cells import SeedResult
+    from crawler.studies.compare import Comparison
+    from crawler.studies.sweep import SweepSpec
+    from crawler.studies.table import ResultsTable
 
 
 def add_cell_flags(parser: argparse.ArgumentParser, what: str, outputs: str) -> None:
@@ -109,9 +117,9 @@ def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any, Any]:
     return output, ResultsTable(output / TABLE_FILE), lock
 
 
-def yardstick_solver(console: Any, base: EnvConfig, announce: bool = True) -> Callable[[EnvConfig], float]:
+def yardstick_solver(console: Console | None, base: EnvConfig, announce: bool = True) -> Callable[[EnvConfig], float]:
     """The oracle's yardstick of each robot (solved once and cached on disk), with a progress bar while it is
-    solved, named by how the robot differs from `base`; `announce` prints each one as it is found."""
+    solved, named by how the robot differs from `base`; `announce` prints each one on `console` as it is found."""
     unit, scale = base.shown_unit
 
     def yardstick_of(env_config: EnvConfig) -> float:
@@ -122,7 +130,7 @@ def yardstick_solver(console: Any, base: EnvConfig, announce: bool = True) -> Ca
         ]
         where = f" ({', '.join(changed)})" if changed else ""
         speed, _ = solve_yardstick(env_config, f"solving the optimal gait{where}")
-        if announce:
+        if announce and console is not None:
             console.print(f"yardstick{where} (optimal gait, executed): {speed * scale:.3f} {unit} per decision")
         return speed
 
@@ -141,7 +149,7 @@ class CellProgress:
         threshold: the fraction of the yardstick a cell's line reports stability at.
     """
 
-    def __init__(self, console: Any, threshold: float) -> None:
+    def __init__(self, console: Console, threshold: float) -> None:
         from rich.progress import (
             BarColumn,
             MofNCompleteColumn,
@@ -151,8 +159,13 @@ class CellProgress:
             TimeRemainingColumn,
         )
 
-        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn())
-        columns += (TimeElapsedColumn(), TimeRemainingColumn())
+        columns = (
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+        )
         self.progress = Progress(*columns, console=console, disable=not sys.stderr.isatty())
         self.threshold = threshold
         self.name = "cells"
@@ -169,7 +182,7 @@ class CellProgress:
         self.task = self.progress.add_task(self.name, total=cells)
         self.done, self.total = 0, cells
 
-    def on_cell(self, result: Any) -> None:
+    def on_cell(self, result: SeedResult) -> None:
         self.done += 1
         if self.task is not None:
             self.progress.advance(self.task)
@@ -194,7 +207,7 @@ class CellProgress:
         self.progress.stop()
 
 
-def write_reports(comparison: Any, output: Path, log_x: bool, console: Any, curves: bool = True) -> None:
+def write_reports(comparison: Comparison, output: Path, log_x: bool, console: Console, curves: bool = True) -> None:
     """summary.md, curves.png, the rich table, and loud warnings (stderr too) when a gait beat its yardstick."""
     from crawler.studies.reports import (
         above_yardstick_line,
@@ -221,13 +234,13 @@ def write_reports(comparison: Any, output: Path, log_x: bool, console: Any, curv
         print(f"their gaits     : {output / 'above_yardstick.json'}")
 
 
-def stopped_hint(table: Any, output: Path) -> str:
+def stopped_hint(table: ResultsTable, output: Path) -> str:
     return (
         f"{len(table.results)} finished cell(s) are kept in {output / 'results.csv'}; rerun the same command to go on"
     )
 
 
-def run_study(args: argparse.Namespace, spec: Any, what: str, tuning_seeds: list[int] | None = None) -> int:
+def run_study(args: argparse.Namespace, spec: SweepSpec, what: str, tuning_seeds: list[int] | None = None) -> int:
     """Check everything, open the folder, then sweep `spec` (or tune it on `tuning_seeds`) and write the reports."""
     from crawler.stopping import Stopped
     from crawler.studies.sweep import check_configurations, configurations, run_sweep

@@ -13,7 +13,7 @@ from crawler.errors import CrawlerError
 from crawler.limits import MAX_SEEDS, check_decisions
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from crawler.studies.sweep import ENV_AXES, SPEC_KEYS
 
     parser = commands.add_parser(

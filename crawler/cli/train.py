@@ -87,15 +87,14 @@ def run(args: argparse.Namespace) -> int:
     if live is not None and live.kind == "web":
         print(f"web viewer (live): {live.page_url}", flush=True)
     with TrainingProgress(enabled=not args.quiet) as progress:
+        options["observers"] = [progress]
         if args.resume is not None:
             given = flags.given_run_flags(args) + [
                 name for name, value in (("--run-dir", args.run_dir), ("--config", args.config)) if value is not None
             ]
             if given:
                 raise CrawlerError(f"{', '.join(given)} cannot change a run being resumed (only --decisions can)")
-            result = resume_session(
-                Path(args.resume), decisions=args.decisions, force=args.force, on_progress=progress.update, **options
-            )
+            result = resume_session(Path(args.resume), decisions=args.decisions, force=args.force, **options)
         else:
             if args.force:
                 raise CrawlerError("--force goes with --resume: it resumes a run whose model file changed")
@@ -104,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
                 Path(args.run_dir) if args.run_dir else RunFolder.default_path(Path("logs"), config.agent, config.seed)
             )
             yardstick = None if args.no_regret else _yardstick
-            result = start_session(config, folder, optimal_speed_for=yardstick, on_progress=progress.update, **options)
+            result = start_session(config, folder, optimal_speed_for=yardstick, **options)
     stream = sys.stdout if result.completed else sys.stderr
     for line in summary_lines(result):
         print(line, file=stream)

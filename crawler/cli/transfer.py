@@ -45,7 +45,7 @@ def _shown(scales: tuple[float, ...]) -> str:
     return ",".join(f"{scale:g}" for scale in scales)
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser(
         "transfer",
         help="learned gaits on friction x mass variants, against each one's optimum",

@@ -4,13 +4,13 @@ walk (`WalkModel`), and its reduction to one outcome per pair (`DeterministicMod
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from crawler.envs import N_ACTIONS, CrawlerRobot
 from crawler.limits import check_allocation
+from crawler.progress import ProgressCallback
 from crawler.stopping import raise_if_stopped
 
 # Bytes per (state, state) entry the oracle holds: walk transition counts for 4 actions (int64), and the
@@ -92,9 +92,7 @@ class WalkModel:
         return np.where(self.visits > 0, self.next_counts.argmax(axis=2), -1)
 
 
-def walk_model(
-    env: CrawlerRobot, decisions: int, seed: int, on_progress: Callable[[int, int], None] | None = None
-) -> WalkModel:
+def walk_model(env: CrawlerRobot, decisions: int, seed: int, on_progress: ProgressCallback | None = None) -> WalkModel:
     """Random walk over legal actions for `decisions` steps from the middle state, as one continuous motion.
 
     Pairs the walk has not tried by the end are then tried from a settled reset into their state, so the

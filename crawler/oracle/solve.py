@@ -24,7 +24,7 @@ import json
 import math
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -52,8 +52,7 @@ from crawler.oracle.result import (
 )
 from crawler.oracle.search import Candidate, GaitJudge, local_search
 from crawler.oracle.solvers import discounted_policy, relative_value_iteration
-
-ProgressCallback = Callable[[int, int | None], None]  # (done, total); total None: open-ended
+from crawler.progress import ProgressCallback
 
 
 def solve_oracle(
@@ -124,57 +123,35 @@ def default_walk_decisions(env: CrawlerRobot) -> int:
 def _solve(
     env: CrawlerRobot, env_config: EnvConfig, method: OracleMethod, key: str, on_progress: ProgressCallback | None
 ) -> OracleResult:
+    """Measure the model, propose and screen candidates, refit and search, measure the finalists over the steady
+    window, and report the fastest with its certificate."""
     walk_started = time.perf_counter()
-    walk: WalkModel | None = None
-    known = env.known_model()
-    if known is not None:  # the classic robot is deterministic: its model is known, not walked
-        walk_decisions = 0
-        model = DeterministicModel(*reversed(known))
-    else:
-        walk_decisions = method.walk_decisions if method.walk_decisions is not None else default_walk_decisions(env)
-        walk = walk_model(env, walk_decisions, method.seed, on_progress)
-        model = DeterministicModel.from_walk(walk)
+    model, walk, walk_decisions = _measure_model(env, method, on_progress)
     walk_seconds = time.perf_counter() - walk_started
     judge = GaitJudge(env)
     search_started = time.perf_counter()
-
     model_cycles = propose_model_cycles(judge, model, 1 + method.runners_up)
-    start, actions = handwritten_gait(env)
-    judge.propose(Gait(start, tuple(actions)), "hand-written")
-    history = history_model(walk, model) if method.history_cycles and walk is not None else None
-    if history is not None:
-        propose_history_gaits(judge, history, method.history_cycles, method.gammas)
-    policies = {gamma: discounted_policy(model, gamma) for gamma in method.gammas}
-    for gamma, policy in policies.items():
-        propose_policy_loops(judge, model, policy, f"discounted γ={gamma!r}")
-
-    candidates = list(judge.candidates.values())
-    for done, candidate in enumerate(candidates):
-        if on_progress is not None:
-            on_progress(done, len(candidates))
-        judge.screen(candidate)
-    if on_progress is not None:  # refits, local search and steady windows: open-ended, each gait run is a beat
-        on_progress(len(candidates), len(candidates))
-        judge.on_measured = lambda decisions: on_progress(decisions, None)
+    policies = _propose_from_model(judge, env, model, walk, method)
+    candidates = _screen_proposed(judge, on_progress)
     propose_refits(judge, model, method.refit_rounds)
     local_search_screenings = _search(judge, method)
-
     discounted = discounted_table(judge, model, policies)
-    best_model_cycle = model_cycles[0] if model_cycles else None
     for candidate in [*_finalists(judge, method.finalists), *model_cycles[:1]]:
         judge.steady(candidate)
     # The fastest over the steady window of every gait run over it: finalists, the γ table's, the model's best.
-    best = max((c for c in judge.candidates.values() if c.steady is not None), key=lambda c: c.steady)  # type: ignore[arg-type, return-value]
-    yardstick = float(best.steady)  # type: ignore[arg-type]
+    yardstick, best = max(
+        ((c.steady, c) for c in judge.candidates.values() if c.steady is not None), key=lambda measured: measured[0]
+    )
     for row in discounted.values():
         row["fraction_of_yardstick"] = row["executed_speed"] / yardstick if yardstick > 0 else float("nan")
     rvi = relative_value_iteration(model)
+    best_model_cycle = model_cycles[0] if model_cycles else None
     return OracleResult(
-        yardstick=yardstick,
+        yardstick=float(yardstick),
         gait=best.gait.to_json(),
         found_by=best.methods[0],
-        optimal_model_speed=float(best_model_cycle.model_speed) if best_model_cycle else float("nan"),
-        model_cycle_executed=float(best_model_cycle.steady) if best_model_cycle else float("nan"),
+        optimal_model_speed=_speed_or_nan(best_model_cycle.model_speed if best_model_cycle else None),
+        model_cycle_executed=_speed_or_nan(best_model_cycle.steady if best_model_cycle else None),
         rvi_gain=rvi.gain,
         rvi_iterations=rvi.iterations,
         rvi_converged=rvi.converged,
@@ -187,7 +164,7 @@ def _solve(
             "walk_seconds": walk_seconds,
             "search_seconds": time.perf_counter() - search_started,
             "decisions_executed": judge.decisions,
-            "candidates": len(candidates),
+            "candidates": candidates,
             "screenings": judge.screenings,
             "local_search_screenings": local_search_screenings,
             "periodic_screenings": judge.periodic,
@@ -199,6 +176,53 @@ def _solve(
         solve_seconds=0.0,
         cache_key=key,
     )
+
+
+def _measure_model(
+    env: CrawlerRobot, method: OracleMethod, on_progress: ProgressCallback | None
+) -> tuple[DeterministicModel, WalkModel | None, int]:
+    """The averaged model of `env`, the walk that measured it and its length; a deterministic robot's model is
+    known, not walked (no walk, 0 decisions)."""
+    known = env.known_model()
+    if known is not None:  # the classic robot
+        return DeterministicModel(*reversed(known)), None, 0
+    decisions = method.walk_decisions if method.walk_decisions is not None else default_walk_decisions(env)
+    walk = walk_model(env, decisions, method.seed, on_progress)
+    return DeterministicModel.from_walk(walk), walk, decisions
+
+
+def _propose_from_model(
+    judge: GaitJudge, env: CrawlerRobot, model: DeterministicModel, walk: WalkModel | None, method: OracleMethod
+) -> dict[float, np.ndarray]:
+    """Propose the hand-written gait, the history model's gaits and the discounted policies' loops; the greedy
+    policy of each discount."""
+    start, actions = handwritten_gait(env)
+    judge.propose(Gait(start, tuple(actions)), "hand-written")
+    history = history_model(walk, model) if method.history_cycles and walk is not None else None
+    if history is not None:
+        propose_history_gaits(judge, history, method.history_cycles, method.gammas)
+    policies = {gamma: discounted_policy(model, gamma) for gamma in method.gammas}
+    for gamma, policy in policies.items():
+        propose_policy_loops(judge, model, policy, f"discounted γ={gamma!r}")
+    return policies
+
+
+def _screen_proposed(judge: GaitJudge, on_progress: ProgressCallback | None) -> int:
+    """Screen every candidate proposed so far, reporting (done, total); from then on every gait the judge runs
+    is an open-ended beat (decisions run, None). How many candidates there were."""
+    candidates = list(judge.candidates.values())
+    for done, candidate in enumerate(candidates):
+        if on_progress is not None:
+            on_progress(done, len(candidates))
+        judge.screen(candidate)
+    if on_progress is not None:  # refits, local search and steady windows: open-ended
+        on_progress(len(candidates), len(candidates))
+        judge.on_measured = lambda decisions: on_progress(decisions, None)
+    return len(candidates)
+
+
+def _speed_or_nan(speed: float | None) -> float:
+    return float("nan") if speed is None else float(speed)
 
 
 def _search(judge: GaitJudge, method: OracleMethod) -> int:

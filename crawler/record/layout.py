@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Protocol
 
 import rerun as rr
 import rerun.blueprint as rrb
@@ -16,6 +17,13 @@ MAX_Q_TITLE = "max Q over legal actions, {unit} (grey: never visited)"
 GREEDY_TITLE = "greedy action"
 # The whole timeline: the viewer's default, past 2,000 decisions, is the cursor's time +- 1,000.
 WHOLE_TIMELINE = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
+
+
+class BlueprintMaker(Protocol):
+    """A recording's layout for a robot position (`training_blueprint`, `replay_blueprint`), following the
+    `tracked` entity."""
+
+    def __call__(self, focus: Sequence[float], *, tracked: str | None = ...) -> rrb.Blueprint: ...
 
 
 def _robot_view(focus: Sequence[float], tracked: str | None) -> rrb.Spatial3DView:

@@ -15,12 +15,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 from rerun_loader_mjcf import MJCFLogger
 
 from crawler.atomic import fresh_file
 from crawler.errors import CrawlerError, first_line
-from crawler.record.layout import nice_ceiling
+from crawler.record.layout import BlueprintMaker, nice_ceiling
 from crawler.record.live import LiveView
 from crawler.record.sinks import FLUSH_SECONDS, ends_with_footer, live_sinks
 from crawler.record.tables import TableGrids, log_tables, table_grids
@@ -50,6 +49,7 @@ LIVE_PERIOD, LIVE_SERIES_PERIOD = 0.5, 2.0
 # Floor marks go in as spans of this many metres, the next one once the torso is within MARKS_AHEAD of the end.
 MARK_SPAN, MARKS_AHEAD = 20, 10.0
 FloorMarks = Callable[..., np.ndarray]  # (first_metre, last_metre) -> strokes (n, 2, 3); no arguments: a first span
+PoseRows = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # times, bodies, quats, tips, path
 
 
 def thinned(count: int, most: int) -> np.ndarray:
@@ -85,7 +85,7 @@ class Recording:
         path: Path,
         model: mujoco.MjModel,
         recording_id: str,
-        blueprint: Callable[[Sequence[float]], rrb.Blueprint],
+        blueprint: BlueprintMaker,
         timeline: str = "decision",
         distance_scale: float = 1.0,
         live: LiveView | None = None,
@@ -114,7 +114,7 @@ class Recording:
         self._regret_top = 0.0  # the largest cumulative regret logged, and the top of its axis in the blueprint
         self._regret_axis = 0.0
         self._live_at = self._live_series_at = -np.inf  # time.monotonic() of the live view's last updates
-        self._live_pose: tuple[np.ndarray, ...] | None = None  # what the next update sends
+        self._live_pose: PoseRows | None = None  # what the next update sends
         self._live_strip: list[np.ndarray] = []
         self._live_series: dict[str, tuple[list[np.ndarray], list[np.ndarray]]] = {}
         self._torso = model.body("torso").id

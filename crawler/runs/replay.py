@@ -116,68 +116,80 @@ def _replay(
     recording_id: str,
     unit: str,
 ) -> ReplayResult:
-    writer = _video_writer(video, VIDEO_FPS) if video else None
-    video_frames = [0]
-    frame_interval = 1.0 / VIDEO_FPS
-    times: list[float] = []
-    poses: list[np.ndarray] = []
-    torso_x: list[float] = []
-    x_velocity: list[float] = []
-    next_frame_time = 0.0
-
-    def on_frame(_: object) -> None:
-        nonlocal next_frame_time
-        now = env.sim_time()
-        times.append(now)
-        poses.append(env.pose())
-        torso_x.append(env.body_x())
-        x_velocity.append(env.body_x_velocity())
-        if writer is not None and now >= next_frame_time - 1e-9:
-            writer.append_data(env.render())
-            video_frames[0] += 1
-            next_frame_time += frame_interval
-
-    start: list[float] = []
-
-    def begin() -> None:  # the robot stands settled: its pose is the first frame
-        nonlocal next_frame_time
-        next_frame_time = env.sim_time()
-        start.extend([env.body_x(), env.sim_time()])
-        on_frame(None)
-        env.frame_callback = on_frame
-
+    """Run the gait with every physics frame logged (and filmed into `video`), then write the recording."""
+    frames = _FrameLog(env, _video_writer(video, VIDEO_FPS) if video else None)
     try:
-        measured = measure_gait(env, policy, decisions, on_reset=begin)
+        measured = measure_gait(env, policy, decisions, on_reset=frames.begin)
     except (OSError, RuntimeError) as exc:  # the video encoder died: a full disk, a closed pipe
         raise CrawlerError(f"cannot write the video {video}: {first_line(exc, limit=200)}") from None
     finally:
         env.frame_callback = None
-        if writer is not None:
-            _close_video(writer, video)  # type: ignore[arg-type]
+        if frames.writer is not None and video is not None:
+            _close_video(frames.writer, video)
     if video is not None:
-        _check_video(video, video_frames[0])
-    x_start, t_start = start
-    t = np.asarray(times) - t_start
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean_speed = np.where(t > 0, (np.asarray(torso_x) - x_start) / t, 0.0)
-    blueprint = partial(replay_blueprint, unit=unit)
-    scale = EnvConfig.of(env).shown_unit[1]
-    recording = Recording(
-        output,
-        env.visual_model(),
-        recording_id,
-        blueprint,
-        timeline="time",
-        distance_scale=scale,
-        floor_marks=scene.floor_marks(),
-    )
-    recording.log_replay(t, np.asarray(poses), np.asarray(x_velocity), mean_speed)
-    recording.close()
+        _check_video(video, frames.video_frames)
+    _write_recording(env, frames, output, recording_id, unit)
     # The classic robot has no time (a move is a tick): its speed per tick is its speed per decision.
     distance = float(np.sum(measured.rewards))
     per_second = distance / measured.seconds if measured.seconds > 0 else measured.speed
     decisions_run = len(measured.states)
-    return ReplayResult(decisions_run, len(times), measured.speed, per_second, output, video, EnvConfig.of(env))
+    return ReplayResult(decisions_run, len(frames.times), measured.speed, per_second, output, video, EnvConfig.of(env))
+
+
+class _FrameLog:
+    """Every physics frame of a replay from the settled start (`begin`): its time, pose, torso x and x velocity;
+    and a video frame to `writer` every 1 / `VIDEO_FPS` simulated seconds."""
+
+    def __init__(self, env: CrawlerRobot, writer: Format.Writer | None) -> None:
+        self.env, self.writer = env, writer
+        self.times: list[float] = []
+        self.poses: list[np.ndarray] = []
+        self.torso_x: list[float] = []
+        self.x_velocity: list[float] = []
+        self.video_frames = 0
+        self.next_frame_time = 0.0
+        self.start: tuple[float, float] | None = None  # torso x and time of the first frame
+
+    def begin(self) -> None:
+        """The robot stands settled: its pose is the first frame, and every physics step from now is one."""
+        self.next_frame_time = self.env.sim_time()
+        self.start = (self.env.body_x(), self.env.sim_time())
+        self.on_frame(None)
+        self.env.frame_callback = self.on_frame
+
+    def on_frame(self, _: object) -> None:
+        env = self.env
+        now = env.sim_time()
+        self.times.append(now)
+        self.poses.append(env.pose())
+        self.torso_x.append(env.body_x())
+        self.x_velocity.append(env.body_x_velocity())
+        if self.writer is not None and now >= self.next_frame_time - 1e-9:
+            frame = env.render()
+            assert frame is not None  # a robot made with a video to film renders rgb arrays
+            self.writer.append_data(frame)
+            self.video_frames += 1
+            self.next_frame_time += 1.0 / VIDEO_FPS
+
+
+def _write_recording(env: CrawlerRobot, frames: _FrameLog, output: Path, recording_id: str, unit: str) -> None:
+    """The replay's recording: the poses and the speeds over simulated time from the settled start."""
+    assert frames.start is not None, "measure_gait starts the replay from a settled reset"
+    x_start, t_start = frames.start
+    t = np.asarray(frames.times) - t_start
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_speed = np.where(t > 0, (np.asarray(frames.torso_x) - x_start) / t, 0.0)
+    recording = Recording(
+        output,
+        env.visual_model(),
+        recording_id,
+        partial(replay_blueprint, unit=unit),
+        timeline="time",
+        distance_scale=EnvConfig.of(env).shown_unit[1],
+        floor_marks=scene.floor_marks(),
+    )
+    recording.log_replay(t, np.asarray(frames.poses), np.asarray(frames.x_velocity), mean_speed)
+    recording.close()
 
 
 def _close_video(writer: Format.Writer, path: Path) -> None:
@@ -192,7 +204,8 @@ def _check_video(path: Path, frames: int) -> None:
     import imageio.v2 as imageio  # an optional dependency (the video extra): imported only for a video
 
     try:
-        with imageio.get_reader(str(path)) as reader:
+        with imageio.get_reader(str(path)) as opened:
+            reader: Any = opened  # imageio's types know only the base reader; ffmpeg's counts frames, gif's has len
             found = reader.count_frames() if path.suffix.lower() == ".mp4" else len(reader)
     except (OSError, RuntimeError, ValueError, IndexError):
         raise CrawlerError(f"the video {path} is unreadable after writing; is the disk full?") from None

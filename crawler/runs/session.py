@@ -161,19 +161,6 @@ class FolderObserver(RunObserver):
         self.on_checkpoint_due(run)
 
 
-ProgressCallback = Callable[[TrainingRun, EvaluationRow | None], None]
-
-
-class ProgressObserver(RunObserver):
-    """Tells `on_progress` (the CLI's progress bar or log lines) of every evaluation."""
-
-    def __init__(self, on_progress: ProgressCallback) -> None:
-        self.on_progress = on_progress
-
-    def on_evaluation(self, run: TrainingRun, row: EvaluationRow) -> None:
-        self.on_progress(run, row)
-
-
 class SessionOptions(TypedDict, total=False):
     """What a session does besides training (`TrainingSession`'s keyword arguments)."""
 
@@ -349,11 +336,10 @@ def start_session(
     live: LiveView | None = None,
     checkpoint_interval: int = DEFAULT_CHECKPOINT_INTERVAL,
     optimal_speed_for: Callable[[RunConfig], float | None] | None = None,
-    on_progress: ProgressCallback | None = None,
     observers: Sequence[RunObserver] = (),
 ) -> SessionResult:
     """Start a new run of `config` in a new (or empty) folder, train it to its total, save everything on the way
-    (`TrainingSession.start(...).train()`); `on_progress(run, row)` hears of every evaluation.
+    (`TrainingSession.start(...).train()`); `observers` hear of it at its boundaries (progress, or your own).
 
     The configuration is checked in full and the folder made before `optimal_speed_for` (the yardstick for
     regret, which may take seconds to solve) is asked.
@@ -365,7 +351,7 @@ def start_session(
         record=record,
         live=live,
         checkpoint_interval=checkpoint_interval,
-        observers=_with_progress(observers, on_progress),
+        observers=observers,
     ).train()
 
 
@@ -377,7 +363,6 @@ def resume_session(
     record: bool = True,
     live: LiveView | None = None,
     checkpoint_interval: int = DEFAULT_CHECKPOINT_INTERVAL,
-    on_progress: ProgressCallback | None = None,
     observers: Sequence[RunObserver] = (),
 ) -> SessionResult:
     """Continue the run in `folder_path` from its checkpoint, to `decisions` in all (default: its own total)
@@ -392,9 +377,5 @@ def resume_session(
         record=record,
         live=live,
         checkpoint_interval=checkpoint_interval,
-        observers=_with_progress(observers, on_progress),
+        observers=observers,
     ).train()
-
-
-def _with_progress(observers: Sequence[RunObserver], on_progress: ProgressCallback | None) -> list[RunObserver]:
-    return [*observers, *([] if on_progress is None else [ProgressObserver(on_progress)])]

@@ -25,6 +25,9 @@ from crawler.errors import CrawlerError
 from crawler.record import LiveView, free_port
 from crawler.runs import RunConfig, agent_for, one_blas_thread, start_session
 from crawler.runs.features import move_model
+from crawler.runs.history import EvaluationRow
+from crawler.runs.loop import TrainingRun
+from crawler.runs.observer import RunObserver
 from crawler.stopping import Stopped
 
 # The spread of the agent benchmark's random rewards, per unit of distance: about one move's reward. On fine grids
@@ -256,26 +259,33 @@ def measure_long_run(
 ) -> LongRun:
     """Train `agent` for `decisions` in a temporary run folder with the recording and the default checkpoints
     on, timing every `window` decisions (evaluations every `window` // 10)."""
-    import resource
-
     if decisions < 2 * window or decisions % window or window % 10:
         raise CrawlerError(f"a long run is whole windows of {window:,} decisions (a multiple of 10), at least two")
     config = RunConfig(agent=agent, decisions=decisions, seed=seed, eval_interval=window // 10, env_config=env_config)
-    marks = [time.perf_counter()]
-    memory = []
-
-    def on_progress(run: Any, row: Any) -> None:
-        if row is not None and run.decision % window == 0:
-            marks.append(time.perf_counter())
-            memory.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)  # Linux reports KiB
-
+    timer = _WindowTimer(window)
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "run"
-        result = start_session(config, path, on_progress=on_progress)
+        result = start_session(config, path, observers=[timer])
         if result.stop_signal is not None:
             raise Stopped(result.stop_signal)
         sizes = {item.name: _size(item) for item in sorted(path.iterdir()) if not item.name.startswith(".")}
-    return LongRun(decisions, window, list(np.diff(marks)), memory[0], memory[-1], sizes)
+    return LongRun(decisions, window, list(np.diff(timer.marks)), timer.memory[0], timer.memory[-1], sizes)
+
+
+class _WindowTimer(RunObserver):
+    """Marks the time and the peak memory at the evaluation that closes every `window` decisions."""
+
+    def __init__(self, window: int) -> None:
+        self.window = window
+        self.marks = [time.perf_counter()]
+        self.memory: list[int] = []
+
+    def on_evaluation(self, run: TrainingRun, row: EvaluationRow) -> None:
+        import resource  # Unix only: loaded when a long run is measured
+
+        if run.decision % self.window == 0:
+            self.marks.append(time.perf_counter())
+            self.memory.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)  # Linux reports KiB
 
 
 def _size(path: Path) -> int:

@@ -8,17 +8,20 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from crawler.atomic import write_text_atomically
 from crawler.envs.continuous import CrawlerContinuousEnv
 from crawler.envs.periodic_gait import PeriodicGait, measure_periodic_gait
 from crawler.errors import CrawlerError
+from crawler.progress import ProgressCallback
 from crawler.reading import read_document
 
 STATE_FILE = "gait_search.json"
@@ -77,15 +80,15 @@ class GaitSearchSettings:
             value = getattr(self, name)
             if type(value) is not int or not low <= value <= high:
                 raise CrawlerError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
-        for name, low, high in (
+        for name, lowest, highest in (
             ("control_period", 0.004, 1.0),
             ("warmup_seconds", 0.0, 600.0),
             ("window_seconds", 0.1, 600.0),
             ("sigma", 1e-3, 1.0),
         ):
             value = getattr(self, name)
-            if type(value) not in (int, float) or not math.isfinite(value) or not low <= value <= high:
-                raise CrawlerError(f"{name} must be a number in [{low}, {high}], got {value!r}")
+            if type(value) not in (int, float) or not math.isfinite(value) or not lowest <= value <= highest:
+                raise CrawlerError(f"{name} must be a number in [{lowest}, {highest}], got {value!r}")
         for name in ("arm_range", "hand_range"):
             value = getattr(self, name)
             if value is not None and not (
@@ -109,8 +112,10 @@ class GaitCoding:
 
     def __init__(self, env: CrawlerContinuousEnv, harmonics: int) -> None:
         self.harmonics = harmonics
-        self.low = env.action_space.low.astype(np.float64)
-        self.span = env.action_space.high.astype(np.float64) - self.low
+        targets = env.action_space
+        assert isinstance(targets, spaces.Box)  # the joints' target ranges
+        self.low = targets.low.astype(np.float64)
+        self.span = targets.high.astype(np.float64) - self.low
         self.min_period = max(2, round(MIN_PERIOD_SECONDS / env.step_seconds))
         self.max_period = max(self.min_period + 1, round(MAX_PERIOD_SECONDS / env.step_seconds))
         self.bounded = 3 + 2 * harmonics
@@ -139,91 +144,116 @@ class GaitCoding:
         )
 
 
-def require_cma() -> Any:
-    """The `cma` module (loaded here: only a gait search needs it), or a `CrawlerError` saying how to get it."""
-    try:
-        import cma
-    except ImportError:  # an environment installed before cma became a dependency
-        raise CrawlerError("crawler gait-search needs the cma package: pip install 'cma>=4.5,<5'") from None
-    return cma
-
-
 def search_gaits(
     folder: Path,
     settings: GaitSearchSettings | None = None,
-    on_progress: Callable[[int, int], None] | None = None,
+    on_progress: ProgressCallback | None = None,
     on_restart: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Run (or, if `folder` holds a state file and `settings` is None, resume) a gait search and return its
     final state: each restart's best, the best gait and its certificate. `on_progress(done, total)` after each
     generation counts evaluations; `on_restart(row)` after each restart, once its row is saved."""
-    cma = require_cma()
-
     path = folder / STATE_FILE
+    loaded = None
     if settings is None:
-        state = load_state(folder)
-        settings = GaitSearchSettings(**state["settings"])
+        loaded = load_state(folder)
+        settings = GaitSearchSettings(**loaded["settings"])
     elif path.exists():
         raise CrawlerError(f"{folder} already holds a gait search; resume it with --resume {folder}")
     env = settings.check().make_env()  # the robot and its ranges checked before a state file is written
     try:
-        if not path.exists():
-            # Through JSON, so a search's state in memory equals the one a resume reads back (lists, not tuples).
-            as_json = json.loads(json.dumps(dataclasses.asdict(settings)))
-            state = {"format": STATE_FORMAT, "settings": as_json, "restarts": []}
+        state = _new_state(settings) if loaded is None else loaded
+        for restart_row in _advance(env, state, settings, fresh=loaded is None, on_progress=on_progress):
+            # The one writer of the state file, after every change: a stopped search loses only the restart
+            # under way.
             write_text_atomically(path, json.dumps(state, indent=1) + "\n")
-        coding = GaitCoding(env, settings.harmonics)
-        total = settings.restarts * settings.evaluations
-        done = sum(row["evaluations"] for row in state["restarts"])
-        for restart in range(len(state["restarts"]), settings.restarts):
-            rng = np.random.default_rng([settings.seed, restart])
-            x0 = rng.uniform(0.0, 1.0, coding.size)
-            options = {
-                "seed": int(rng.integers(1, 2**31 - 1)),  # cma draws a random seed for 0
-                "bounds": coding.bounds(),
-                "verbose": -9,
-                "verb_log": 0,  # no outcmaes/ files
-                "verb_disp": 0,
-            }
-            strategy = cma.CMAEvolutionStrategy(x0, settings.sigma, options)
-            best_x, best_score, evaluations, seconds = x0, -math.inf, 0, 0.0
-            # Whole generations within the budget, and at least one.
-            while evaluations == 0 or (not strategy.stop() and evaluations + strategy.popsize <= settings.evaluations):
-                candidates = strategy.ask()
-                measured = [
-                    measure_periodic_gait(
-                        env, coding.gait(x), settings.warmup_seconds, settings.window_seconds, SCREEN_WINDOWS
-                    )
-                    for x in candidates
-                ]
-                speeds = [steady_score(m.speed, m.spread) for m in measured]
-                strategy.tell(candidates, [-speed for speed in speeds])
-                evaluations += len(candidates)
-                seconds += sum(m.simulated_seconds for m in measured)
-                fastest = int(np.argmax(speeds))
-                if speeds[fastest] > best_score:
-                    best_x, best_score = np.asarray(candidates[fastest]), speeds[fastest]
-                if on_progress is not None:
-                    on_progress(done + evaluations, total)
-            done += evaluations
-            row = {
-                "restart": restart,
-                "evaluations": evaluations,
-                "simulated_seconds": seconds,
-                "best_score": best_score,
-                "best_x": [float(v) for v in best_x],
-                "gait": coding.gait(best_x).to_json(),
-            }
-            state["restarts"].append(row)
-            write_text_atomically(path, json.dumps(state, indent=1) + "\n")
-            if on_restart is not None:
-                on_restart(row)
-        if "result" not in state:
-            state["result"] = _certificate(env, state, settings)
-            write_text_atomically(path, json.dumps(state, indent=1) + "\n")
+            if restart_row is not None and on_restart is not None:
+                on_restart(restart_row)
         return state
     finally:
         env.close()
+
+
+def _new_state(settings: GaitSearchSettings) -> dict[str, Any]:
+    # Through JSON, so a search's state in memory equals the one a resume reads back (lists, not tuples).
+    as_json = json.loads(json.dumps(dataclasses.asdict(settings)))
+    return {"format": STATE_FORMAT, "settings": as_json, "restarts": []}
+
+
+def _advance(
+    env: CrawlerContinuousEnv,
+    state: dict[str, Any],
+    settings: GaitSearchSettings,
+    fresh: bool,
+    on_progress: ProgressCallback | None,
+) -> Iterator[dict[str, Any] | None]:
+    """Bring `state` to its end one change at a time, yielding after each: None for a `fresh` state, the row
+    of each restart it adds, then None for the certificate."""
+    if fresh:
+        yield None
+    coding = GaitCoding(env, settings.harmonics)
+    total = settings.restarts * settings.evaluations
+    done = sum(row["evaluations"] for row in state["restarts"])
+    for restart in range(len(state["restarts"]), settings.restarts):
+        on_generation = None if on_progress is None else partial(_report_evaluations, on_progress, done, total)
+        row = _run_restart(env, coding, settings, restart, on_generation)
+        done += row["evaluations"]
+        state["restarts"].append(row)
+        yield row
+    if "result" not in state:
+        state["result"] = _certificate(env, state, settings)
+        yield None
+
+
+def _report_evaluations(on_progress: ProgressCallback, before: int, total: int, evaluations: int) -> None:
+    on_progress(before + evaluations, total)
+
+
+def _run_restart(
+    env: CrawlerContinuousEnv,
+    coding: GaitCoding,
+    settings: GaitSearchSettings,
+    restart: int,
+    on_generation: Callable[[int], None] | None,
+) -> dict[str, Any]:
+    """One seeded CMA-ES run in whole generations within the budget (at least one); its row of the state.
+    `on_generation(evaluations)` after each generation."""
+    import cma  # loaded here, not at the top: 2 s (it loads scipy.stats) that only a search needs
+
+    rng = np.random.default_rng([settings.seed, restart])
+    x0 = rng.uniform(0.0, 1.0, coding.size)
+    options = {
+        "seed": int(rng.integers(1, 2**31 - 1)),  # cma draws a random seed for 0
+        "bounds": coding.bounds(),
+        "verbose": -9,
+        "verb_log": 0,  # no outcmaes/ files
+        "verb_disp": 0,
+    }
+    strategy = cma.CMAEvolutionStrategy(x0, settings.sigma, options)
+    best_x, best_score, evaluations, seconds = x0, -math.inf, 0, 0.0
+    while evaluations == 0 or (not strategy.stop() and evaluations + strategy.popsize <= settings.evaluations):
+        candidates = strategy.ask()
+        measured = [
+            measure_periodic_gait(env, coding.gait(x), settings.warmup_seconds, settings.window_seconds, SCREEN_WINDOWS)
+            for x in candidates
+        ]
+        speeds = [steady_score(m.speed, m.spread) for m in measured]
+        strategy.tell(candidates, [-speed for speed in speeds])
+        evaluations += len(candidates)
+        seconds += sum(m.simulated_seconds for m in measured)
+        fastest = int(np.argmax(speeds))
+        if speeds[fastest] > best_score:
+            best_x, best_score = np.asarray(candidates[fastest]), speeds[fastest]
+        if on_generation is not None:
+            on_generation(evaluations)
+    return {
+        "restart": restart,
+        "evaluations": evaluations,
+        "simulated_seconds": seconds,
+        "best_score": best_score,
+        "best_x": [float(v) for v in best_x],
+        "gait": coding.gait(best_x).to_json(),
+    }
 
 
 def steady_score(speed: float, spread: float) -> float:

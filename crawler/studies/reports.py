@@ -8,7 +8,7 @@ import json
 import math
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from rich.table import Table
@@ -17,6 +17,7 @@ from crawler.atomic import write_atomically, write_text_atomically
 from crawler.studies.compare import SWEPT, Comparison
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 
@@ -163,22 +164,7 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
     figure = Figure(figsize=(14, 6.5), layout="constrained")
     speed_axis, regret_axis = figure.subplots(1, 2)
     for index, summary in enumerate(comparison.summaries):
-        colour, style = series_style(index)
-        results = [r for r in comparison.results if r.label == summary.label and len(r.curve_decisions)]
-        if not results:
-            continue
-        # Seeds of one agent share budget and interval; truncate to the shortest to be safe.
-        length = min(len(r.curve_decisions) for r in results)
-        x = results[0].curve_decisions[:length]
-        fractions = np.array([r.curve_speeds[:length] / r.yardstick for r in results])
-        regrets = np.array([r.curve_regret[:length] for r in results])
-        for axis, data in ((speed_axis, fractions), (regret_axis, regrets)):
-            for seed_curve in data:
-                axis.plot(x, seed_curve, color=colour, alpha=0.25, linewidth=0.6, linestyle=style)
-            low, median, high = np.percentile(data, [25, 50, 75], axis=0)
-            label = f"{summary.label} median (n={len(results)})" if axis is speed_axis else None
-            axis.plot(x, median, color=colour, linewidth=2, linestyle=style, label=label)
-            axis.fill_between(x, low, high, color=colour, alpha=0.18, linewidth=0)
+        _plot_seed_curves(speed_axis, regret_axis, comparison, summary.label, series_style(index))
     speed_axis.axhline(
         comparison.threshold,
         color="grey",
@@ -197,29 +183,55 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
     handles, labels = speed_axis.get_legend_handles_labels()
     # Beside the panels at mid-height: at the top it sat over the header's long lines.
     figure.legend(handles, labels, loc="outside right center", fontsize="small")
+    warnings = [few_seeds_warning(comparison)]
+    if comparison.above_yardstick:
+        count = len(comparison.above_yardstick)
+        warnings.append(f"{count} run(s) ended above the yardstick: the percentages are too high")
+    figure_header(figure, _curves_header(comparison), [f"WARNING: {w}" for w in warnings if w])
+    save_figure(figure, Path(path))
+
+
+def _plot_seed_curves(
+    speed_axis: Axes, regret_axis: Axes, comparison: Comparison, label: str, style: tuple[str, str]
+) -> None:
+    """One configuration's curves on both panels: each seed thin, the median thick, the quartiles a band."""
+    colour, line_style = style
+    results = [r for r in comparison.results if r.label == label and len(r.curve_decisions)]
+    if not results:
+        return
+    # Seeds of one agent share budget and interval; truncate to the shortest to be safe.
+    length = min(len(r.curve_decisions) for r in results)
+    x = results[0].curve_decisions[:length]
+    fractions = np.array([r.curve_speeds[:length] / r.yardstick for r in results])
+    regrets = np.array([r.curve_regret[:length] for r in results])
+    for axis, data in ((speed_axis, fractions), (regret_axis, regrets)):
+        for seed_curve in data:
+            axis.plot(x, seed_curve, color=colour, alpha=0.25, linewidth=0.6, linestyle=line_style)
+        low, median, high = np.percentile(data, [25, 50, 75], axis=0)
+        legend = f"{label} median (n={len(results)})" if axis is speed_axis else None
+        axis.plot(x, median, color=colour, linewidth=2, linestyle=line_style, label=legend)
+        axis.fill_between(x, low, high, color=colour, alpha=0.18, linewidth=0)
+
+
+def _curves_header(comparison: Comparison) -> list[str]:
+    """The figure's header: the robot and its grid (one robot for every run), seeds, yardstick, budgets, settings."""
     seeds = sorted({r.seed for r in comparison.results})
     budgets = ", ".join(f"{s.label} {s.budget:,}" for s in comparison.summaries)
     if len({s.budget for s in comparison.summaries}) == 1:
         budgets = f"{comparison.summaries[0].budget:,} each"
     seed_text = f"seeds {seeds[0]}–{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else f"seeds {seeds}"
-    # One robot for every run: name it and its grid, so a figure of a finer grid says so.
+    # Name the robot and its grid, so a figure of a finer grid says so.
     env_config = comparison.env_config
     one_robot = bool(np.isfinite(comparison.yardstick))
     robot_text = (
         f"{env_config.robot} robot, {env_config.arm_buckets} × {env_config.hand_buckets} buckets; " if one_robot else ""
     )
-    header = [
+    return [
         f"{robot_text}{seed_text}; yardstick {yardstick_text(comparison, 2)}",
         f"budget (decisions): {budgets}",
         "thin lines: seeds; thick: median; band: 25th-75th percentile over seeds",
         settings_text(comparison, TITLE_CHARACTERS),
     ]
-    warnings = [few_seeds_warning(comparison)]
-    if comparison.above_yardstick:
-        count = len(comparison.above_yardstick)
-        warnings.append(f"{count} run(s) ended above the yardstick: the percentages are too high")
-    figure_header(figure, header, [f"WARNING: {w}" for w in warnings if w])
-    save_figure(figure, Path(path))
 
 
 def save_figure(figure: Figure, path: Path) -> None:
@@ -246,7 +258,7 @@ def decision_label(value: float) -> str:
     return f"{value:,.0f}"
 
 
-def log_decision_axis(axis: Any) -> None:
+def log_decision_axis(axis: Axes) -> None:
     """A log decision axis (call it once the data are plotted) labelled in plain numbers (1,000 not 10³): at 1, 2
     and 5 of each decade, or at each decade alone past LABELLED_DECADES, the minor ticks unlabelled.
     matplotlib's default labels its minor ticks too, and 1-2-5 labels over six decades collide."""
@@ -265,7 +277,7 @@ def series_style(index: int) -> tuple[str, str]:
     return PALETTE[index % len(PALETTE)], LINE_STYLES[(index // len(PALETTE)) % len(LINE_STYLES)]
 
 
-def figure_header(figure: Any, lines: list[str], warnings: list[str]) -> None:
+def figure_header(figure: Figure, lines: list[str], warnings: list[str]) -> None:
     """A figure's title block, `lines` wrapped to TITLE_CHARACTERS, in black; the warnings, in dark red, under
     the whole figure (a warning colours only itself)."""
     import textwrap

@@ -7,6 +7,7 @@ from __future__ import annotations
 import inspect
 import math
 import warnings
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -40,7 +41,7 @@ def _bootstrap_random(seed: int) -> dict[str, Any]:
 
 
 def median_ci(
-    values: np.ndarray | list[float], confidence: float = CONFIDENCE, seed: int = BOOTSTRAP_SEED
+    values: np.ndarray | Sequence[float], confidence: float = CONFIDENCE, seed: int = BOOTSTRAP_SEED
 ) -> tuple[float, float, float]:
     """Median with a percentile-bootstrap confidence interval over axis 0: (median, low, high).
 
@@ -49,7 +50,7 @@ def median_ci(
     """
     data = np.asarray(values, dtype=float)
     if data.shape[0] == 0:
-        nan = np.full(data.shape[1:], np.nan) if data.ndim > 1 else float("nan")
+        nan = _scalar(np.full(data.shape[1:], np.nan))  # a float, or a row of them for columns
         return nan, nan, nan
     median = np.median(data, axis=0)
     constant = np.all(data == data[0], axis=0)
