@@ -331,3 +331,59 @@ def test_every_package_is_installed() -> None:
             package = ".".join(init.parent.relative_to(ROOT).parts)
             assert package in listed, f"pyproject.toml's [tool.setuptools] packages lacks {package}"
     assert "crawler.models" in listed  # models/ ships inside the package
+
+
+# --- packages declared ---
+# The distribution that provides an import name, where the two differ (the others are spelled the same).
+DISTRIBUTIONS = {"rerun": "rerun-sdk", "rerun_loader_mjcf": "rerun-loader-mjcf", "yaml": "pyyaml"}
+
+
+def _requirement_name(requirement: str) -> str:
+    """A requirement's distribution name, normalised (PEP 503): 'imageio[ffmpeg]>=2.30' -> 'imageio'."""
+    return re.sub(r"[-_.]+", "-", re.split(r"[\s\[<>=!~;,]", requirement, maxsplit=1)[0]).lower()
+
+
+def test_every_imported_third_party_package_is_declared() -> None:
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    declared = {_requirement_name(r) for r in project["dependencies"]}
+    for requirements in project["optional-dependencies"].values():  # the ray backend's, the video's, dev's
+        declared |= {_requirement_name(r) for r in requirements}
+    for path in sorted([*(ROOT / "crawler").rglob("*.py"), *(ROOT / "learners").rglob("*.py")]):
+        third_party = {name.split(".")[0] for name in _imports(path)} - set(sys.stdlib_module_names)
+        for name in sorted(third_party - {"crawler", "learners", "__future__"}):
+            distribution = DISTRIBUTIONS.get(name, name).replace("_", "-").lower()
+            assert distribution in declared, (
+                f"{path.relative_to(ROOT)} imports {name}: declare {distribution} in pyproject.toml "
+                "(dependencies, or the extra that needs it)"
+            )
+
+
+def test_no_fallback_for_a_declared_dependency() -> None:
+    # A declared package is installed: an ImportError around it is dead code that hides a broken environment.
+    import tomllib
+
+    required = {
+        _requirement_name(r) for r in tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    }
+    for path, text in _sources("crawler", "learners").items():
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.Try) and any(
+                isinstance(handler.type, ast.Name) and handler.type.id in ("ImportError", "ModuleNotFoundError")
+                for handler in node.handlers
+            ):
+                guarded = {name.split(".")[0] for name in _imports_in(node.body)}
+                names = {DISTRIBUTIONS.get(name, name).replace("_", "-").lower() for name in guarded}
+                assert not names & required, f"{path.relative_to(ROOT)}: {sorted(names & required)} is a dependency"
+
+
+def _imports_in(statements: list[ast.stmt]) -> set[str]:
+    names: set[str] = set()
+    for statement in statements:
+        for node in ast.walk(statement):
+            if isinstance(node, ast.Import):
+                names.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names.add(node.module)
+    return names

@@ -2,7 +2,7 @@
 killer): the local pool's workers ask the kernel for a parent-death signal (a thread that watches the parent is
 the fallback), and a local Ray's processes are stopped by a small watchdog process (`RayWatchdog`) that waits for
 the study's death. Run as a script, this file is that watchdog: it imports nothing of the package, only psutil
-(which Ray itself needs).
+(declared by the ray extra).
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ class RayWatchdog:
 
 
 def _stop_sessions(parent: int, ray_temp_dir: Path, began: float, told: list[str]) -> None:
-    import psutil  # Ray's own dependency: present wherever a local Ray was started
+    import psutil  # the ray extra's: only a local Ray's watchdog needs it
 
     sessions = told or [
         str(folder)
