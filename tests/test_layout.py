@@ -8,6 +8,7 @@ import re
 import shutil
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -331,6 +332,57 @@ def test_every_package_is_installed() -> None:
             package = ".".join(init.parent.relative_to(ROOT).parts)
             assert package in listed, f"pyproject.toml's [tool.setuptools] packages lacks {package}"
     assert "crawler.models" in listed  # models/ ships inside the package
+
+
+# --- functions a reader can hold ---
+LONGEST_FUNCTION, LONGEST_MODULE = 60, 400  # lines, in crawler/ and learners/
+# Today's exceptions, each with its reason; the list is emptied once they are gone.
+LONG_FUNCTIONS_BEING_SPLIT = {
+    "crawler/envs/crawler_env.py:CrawlerEnv.__init__": "being split in issue 31 (another branch)",
+    "learners/base.py:Agent.load_state_dict": "being split in issue 31 (another branch)",
+    "learners/planning.py:sparse_policy_values": "being split in issue 31 (another branch)",
+}
+LONG_MODULES_BEING_SPLIT = {"learners/base.py": "being split in issue 31 (another branch)"}
+
+
+def _function_lengths(tree: ast.AST, prefix: str = "") -> Iterator[tuple[str, int]]:
+    """(qualified name, lines from `def` to its last line) of every function in `tree`, nested ones included."""
+    for node in ast.iter_child_nodes(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            assert node.end_lineno is not None
+            yield prefix + node.name, node.end_lineno - node.lineno + 1
+            yield from _function_lengths(node, f"{prefix}{node.name}.")
+        elif isinstance(node, ast.ClassDef):
+            yield from _function_lengths(node, f"{prefix}{node.name}.")
+        else:
+            yield from _function_lengths(node, prefix)
+
+
+def _over_the_limit(found: dict[str, int], listed: dict[str, str], limit: int, what: str) -> None:
+    """Fail on what is over `limit` lines and not listed, and on a listed one that is no longer over it."""
+    unlisted = [f"{where} ({lines} lines)" for where, lines in sorted(found.items()) if where not in listed]
+    assert not unlisted, f"split these {what} to at most {limit} lines, in named steps: {', '.join(unlisted)}"
+    stale = sorted(set(listed) - set(found))
+    assert not stale, f"these {what} are no longer over {limit} lines (or are gone): unlist them: {', '.join(stale)}"
+
+
+def test_no_function_is_over_60_lines() -> None:
+    found = {
+        f"{path.relative_to(ROOT)}:{name}": lines
+        for path, text in _sources("crawler", "learners").items()
+        for name, lines in _function_lengths(ast.parse(text))
+        if lines > LONGEST_FUNCTION
+    }
+    _over_the_limit(found, LONG_FUNCTIONS_BEING_SPLIT, LONGEST_FUNCTION, "functions")
+
+
+def test_no_module_is_over_400_lines() -> None:
+    found = {
+        str(path.relative_to(ROOT)): len(text.splitlines())
+        for path, text in _sources("crawler", "learners").items()
+        if len(text.splitlines()) > LONGEST_MODULE
+    }
+    _over_the_limit(found, LONG_MODULES_BEING_SPLIT, LONGEST_MODULE, "modules")
 
 
 # --- packages declared ---
