@@ -7,7 +7,7 @@ import argparse
 import dataclasses
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags
@@ -23,8 +23,11 @@ from crawler.studies.lecture import (
     write_seed_csv,
 )
 
+if TYPE_CHECKING:
+    from crawler.studies.cells import SeedResult
 
-def add_parser(commands: Any) -> None:
+
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     budgets = "; ".join(
         f"{robot_kind}: " + ", ".join(f"{agent} {budget:,}" for agent, budget in plan.budgets.items())
         for robot_kind, plan in PLANS.items()
@@ -64,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     console.print(f"optimum (best executed gait): {yardstick * scale:.3f} {unit} per decision")
     total, done = len(plan.budgets) * len(seeds), 0
 
-    def on_result(result: Any) -> None:
+    def on_result(result: SeedResult) -> None:
         nonlocal done
         done += 1
         online, stable = seed_milestones(result, yardstick, plan.window)

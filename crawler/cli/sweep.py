@@ -14,7 +14,7 @@ from crawler.limits import MAX_SEEDS, check_decisions
 from crawler.studies.sweep import AGENT_AXIS, ENV_AXES, SPEC_KEYS, SweepSpec, parse_grid_flag, read_grid_file
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser(
         "sweep",
         help="a grid of agents x hyperparameters x robots x seeds (local or Ray), resumable; --tune",
