@@ -5,13 +5,13 @@ It is the sweep whose only axis is the agent: the same engine, table, resume and
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 import learners
 from crawler.cli import flags, study
+from crawler.studies.sweep import AGENT_AXIS, SweepSpec
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser(
         "compare",
         help="agents x seeds with confidence intervals, CSV and PNG",
@@ -33,8 +33,6 @@ def add_parser(commands: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Compare agents over many seeds: decisions to a stable gait near the optimum, success rate, regret."""
-    from crawler.studies.sweep import AGENT_AXIS, SweepSpec
-
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
     spec = SweepSpec(
         axes={AGENT_AXIS: agents},

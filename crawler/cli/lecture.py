@@ -7,16 +7,27 @@ import argparse
 import dataclasses
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags
 from crawler.cli.console import rich_console, solve_yardstick
+from crawler.runs import RunFolder
+from crawler.studies.lecture import (
+    PLANS,
+    lecture_markdown,
+    lecture_rows,
+    plot_lecture,
+    run_lecture,
+    seed_milestones,
+    write_seed_csv,
+)
+
+if TYPE_CHECKING:
+    from crawler.studies.cells import SeedResult
 
 
-def add_parser(commands: Any) -> None:
-    from crawler.studies.lecture import PLANS
-
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     budgets = "; ".join(
         f"{robot_kind}: " + ", ".join(f"{agent} {budget:,}" for agent, budget in plan.budgets.items())
         for robot_kind, plan in PLANS.items()
@@ -39,17 +50,6 @@ def run(args: argparse.Namespace) -> int:
     """Reproduce the lecture's demo on a robot: decisions until the online speed reaches 50 % of the optimum,
     decisions to a stable greedy 90 %, and regret, each with intervals over the seeds, and whether the
     lecture's claims hold."""
-    from crawler.runs import RunFolder
-    from crawler.studies.lecture import (
-        PLANS,
-        lecture_markdown,
-        lecture_rows,
-        plot_lecture,
-        run_lecture,
-        seed_milestones,
-        write_seed_csv,
-    )
-
     env_config = flags.env_config(args)
     plan = PLANS[env_config.check_robot()]
     if args.decisions is not None:
@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     console.print(f"optimum (best executed gait): {yardstick * scale:.3f} {unit} per decision")
     total, done = len(plan.budgets) * len(seeds), 0
 
-    def on_result(result: Any) -> None:
+    def on_result(result: SeedResult) -> None:
         nonlocal done
         done += 1
         online, stable = seed_milestones(result, yardstick, plan.window)

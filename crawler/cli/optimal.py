@@ -7,18 +7,27 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from crawler import oracle
 from crawler.cli import flags
 from crawler.cli.console import phase_progress
+from crawler.envs.gaits import Gait, policy_gait
 from crawler.errors import CrawlerError
 from crawler.limits import check_path
+from crawler.reading import read_document
+from crawler.runs import load_run
+
+if TYPE_CHECKING:
+    from crawler.envs import EnvConfig
+    from crawler.envs.gaits import Gait
+    from crawler.oracle import OracleResult
 
 # A gaits file (compare's `above_yardstick.json`) is small; a bigger one is not one of ours.
 MAX_GAITS_FILE_BYTES = 10 << 20
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser(
         "optimal", help="the best gait (the yardstick), its certificate, γ table", description=run.__doc__
     )
@@ -51,8 +60,6 @@ def add_parser(commands: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Find the crawler's best gait by executing candidates in the simulator, and report how it was found."""
-    from crawler import oracle
-
     env_config = flags.env_config(args)
     settings: dict[str, Any] = {"walk_decisions": args.walk_decisions, "seed": args.seed}
     if args.search_evaluations is not None:
@@ -71,12 +78,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def candidate_gaits(path: Path, env_config: Any) -> list[tuple[str, Any]]:
+def candidate_gaits(path: Path, env_config: EnvConfig) -> list[tuple[str, Gait]]:
     """(source, gait) pairs from a run folder (its greedy gait) or a JSON file of gaits."""
-    from crawler.envs.gaits import Gait, policy_gait
-    from crawler.reading import read_document
-    from crawler.runs import load_run
-
     if check_path(path, "candidate").is_dir():
         run = load_run(path)
         try:
@@ -101,7 +104,7 @@ def candidate_gaits(path: Path, env_config: Any) -> list[tuple[str, Any]]:
     return gaits
 
 
-def report_lines(result: Any) -> list[str]:
+def report_lines(result: OracleResult) -> list[str]:
     """The oracle's result as a person reads it (mm per decision on the physics robot, px on the classic)."""
     classic = result.env_config.get("robot") == "classic"
     unit, mm = ("px", 1.0) if classic else ("mm", 1000.0)

@@ -12,7 +12,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags
@@ -20,8 +20,31 @@ from crawler.cli.console import rich_console, solve_yardstick
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 from crawler.limits import check_path
+from crawler.runs import RunFolder
 from crawler.runs.config import RunConfig
+from crawler.runs.folder import FolderLock
+from crawler.stopping import Stopped
 from crawler.studies.backends import BACKENDS, Backend
+from crawler.studies.reports import (
+    above_yardstick_line,
+    few_seeds_warning,
+    percent,
+    plot_curves,
+    summary_markdown,
+    summary_table,
+    write_above_yardstick,
+)
+from crawler.studies.sweep import check_configurations, configurations, parse_value, run_sweep
+from crawler.studies.sweep_reports import plot_sensitivity, tuning_markdown, varying_axes
+from crawler.studies.table import TABLE_FILE, ResultsTable
+from crawler.studies.tuning import check_equal_budget, tune
+
+if TYPE_CHECKING:
+    from rich.console import Console
+
+    from crawler.studies.cells import SeedResult
+    from crawler.studies.compare import Comparison
+    from crawler.studies.sweep import SweepSpec
 
 
 def add_cell_flags(parser: argparse.ArgumentParser, what: str, outputs: str) -> None:
@@ -72,8 +95,6 @@ def training_settings(args: argparse.Namespace) -> dict[str, Any]:
 
 def agent_settings(items: list[str], agents: list[str]) -> dict[str, dict[str, object]]:
     """Parse repeated `--set AGENT.NAME=VALUE` into {agent: {name: value}} (numbers where they parse)."""
-    from crawler.studies.sweep import parse_value
-
     settings: dict[str, dict[str, object]] = {agent: {} for agent in agents}
     for item in items:
         target, equals, text = item.partition("=")
@@ -96,10 +117,6 @@ def backend_of(args: argparse.Namespace) -> Backend:
 def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any, Any]:
     """The study's folder, its results table and the folder's lock (one writer at a time, held until the
     process ends): a folder holding a table is resumed, else created empty."""
-    from crawler.runs import RunFolder
-    from crawler.runs.folder import FolderLock
-    from crawler.studies.table import TABLE_FILE, ResultsTable
-
     output = Path(output_dir) if output_dir else Path("logs") / f"{what}-{time.strftime('%Y%m%d-%H%M%S')}"
     # any kind of file: the table's reader says what is wrong with it
     if os.path.lexists(check_path(output, "output folder") / TABLE_FILE):
@@ -109,9 +126,9 @@ def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any, Any]:
     return output, ResultsTable(output / TABLE_FILE), lock
 
 
-def yardstick_solver(console: Any, base: EnvConfig, announce: bool = True) -> Callable[[EnvConfig], float]:
+def yardstick_solver(console: Console | None, base: EnvConfig, announce: bool = True) -> Callable[[EnvConfig], float]:
     """The oracle's yardstick of each robot (solved once and cached on disk), with a progress bar while it is
-    solved, named by how the robot differs from `base`; `announce` prints each one as it is found."""
+    solved, named by how the robot differs from `base`; `announce` prints each one on `console` as it is found."""
     unit, scale = base.shown_unit
 
     def yardstick_of(env_config: EnvConfig) -> float:
@@ -122,7 +139,7 @@ def yardstick_solver(console: Any, base: EnvConfig, announce: bool = True) -> Ca
         ]
         where = f" ({', '.join(changed)})" if changed else ""
         speed, _ = solve_yardstick(env_config, f"solving the optimal gait{where}")
-        if announce:
+        if announce and console is not None:
             console.print(f"yardstick{where} (optimal gait, executed): {speed * scale:.3f} {unit} per decision")
         return speed
 
@@ -141,7 +158,8 @@ class CellProgress:
         threshold: the fraction of the yardstick a cell's line reports stability at.
     """
 
-    def __init__(self, console: Any, threshold: float) -> None:
+    def __init__(self, console: Console, threshold: float) -> None:
+        # Lazy: rich's progress bars load only on a terminal
         from rich.progress import (
             BarColumn,
             MofNCompleteColumn,
@@ -151,8 +169,13 @@ class CellProgress:
             TimeRemainingColumn,
         )
 
-        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn())
-        columns += (TimeElapsedColumn(), TimeRemainingColumn())
+        columns = (
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+        )
         self.progress = Progress(*columns, console=console, disable=not sys.stderr.isatty())
         self.threshold = threshold
         self.name = "cells"
@@ -169,11 +192,10 @@ class CellProgress:
         self.task = self.progress.add_task(self.name, total=cells)
         self.done, self.total = 0, cells
 
-    def on_cell(self, result: Any) -> None:
+    def on_cell(self, result: SeedResult) -> None:
         self.done += 1
         if self.task is not None:
             self.progress.advance(self.task)
-        from crawler.studies.reports import percent
 
         stable = result.decisions_to_stable if result.decisions_to_stable is not None else "never"
         self.progress.console.print(  # percent: a slightly negative speed is "0 %", not "-0%"
@@ -194,17 +216,8 @@ class CellProgress:
         self.progress.stop()
 
 
-def write_reports(comparison: Any, output: Path, log_x: bool, console: Any, curves: bool = True) -> None:
+def write_reports(comparison: Comparison, output: Path, log_x: bool, console: Console, curves: bool = True) -> None:
     """summary.md, curves.png, the rich table, and loud warnings (stderr too) when a gait beat its yardstick."""
-    from crawler.studies.reports import (
-        above_yardstick_line,
-        few_seeds_warning,
-        plot_curves,
-        summary_markdown,
-        summary_table,
-        write_above_yardstick,
-    )
-
     write_text_atomically(output / "summary.md", summary_markdown(comparison))
     if curves:
         plot_curves(comparison, output / "curves.png", log_x=log_x)
@@ -221,19 +234,14 @@ def write_reports(comparison: Any, output: Path, log_x: bool, console: Any, curv
         print(f"their gaits     : {output / 'above_yardstick.json'}")
 
 
-def stopped_hint(table: Any, output: Path) -> str:
+def stopped_hint(table: ResultsTable, output: Path) -> str:
     return (
         f"{len(table.results)} finished cell(s) are kept in {output / 'results.csv'}; rerun the same command to go on"
     )
 
 
-def run_study(args: argparse.Namespace, spec: Any, what: str, tuning_seeds: list[int] | None = None) -> int:
+def run_study(args: argparse.Namespace, spec: SweepSpec, what: str, tuning_seeds: list[int] | None = None) -> int:
     """Check everything, open the folder, then sweep `spec` (or tune it on `tuning_seeds`) and write the reports."""
-    from crawler.stopping import Stopped
-    from crawler.studies.sweep import check_configurations, configurations, run_sweep
-    from crawler.studies.sweep_reports import plot_sensitivity, tuning_markdown, varying_axes
-    from crawler.studies.tuning import check_equal_budget, tune
-
     console = rich_console(stderr=True)
     backend = backend_of(args)
     found = configurations(spec)  # the spec's own checks first (threshold, budget, names)

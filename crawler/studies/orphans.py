@@ -2,12 +2,13 @@
 killer): the local pool's workers ask the kernel for a parent-death signal (a thread that watches the parent is
 the fallback), and a local Ray's processes are stopped by a small watchdog process (`RayWatchdog`) that waits for
 the study's death. Run as a script, this file is that watchdog: it imports nothing of the package, only psutil
-(which Ray itself needs).
+(declared by the ray extra).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import signal
 import subprocess
@@ -35,8 +36,6 @@ def _ask_kernel_for_death_signal() -> bool:
     if not sys.platform.startswith("linux"):
         return False
     try:
-        import ctypes
-
         libc = ctypes.CDLL(None, use_errno=True)
         return libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
     except (OSError, AttributeError):  # no libc, or no prctl in it
@@ -81,7 +80,8 @@ class RayWatchdog:
 
 
 def _stop_sessions(parent: int, ray_temp_dir: Path, began: float, told: list[str]) -> None:
-    import psutil  # Ray's own dependency: present wherever a local Ray was started
+    # Lazy: psutil loads only when a local Ray session is to be stopped (the ray extra's)
+    import psutil
 
     sessions = told or [
         str(folder)
