@@ -1,5 +1,6 @@
-"""The architecture as the code shows it: imports run one way between the layers, learners use numpy only,
-rerun is called from one module, and the settings the CLI offers come from their sources."""
+"""The architecture as the code shows it: imports run one way between the layers, learners use numpy only and
+each agent has one name, rerun is called from one module, and the settings the CLI offers come from their
+sources."""
 
 from __future__ import annotations
 
@@ -242,7 +243,8 @@ def test_docs_scripts_import_nothing_from_tests() -> None:
     test_modules = {
         "tests",
         *(path.stem for path in tests.glob("*.py")),
-        *(p.name for p in tests.iterdir() if p.is_dir()),
+        # A folder is a test module only as a package: tests/learners/ (no __init__.py) mirrors learners/.
+        *(p.name for p in tests.iterdir() if (p / "__init__.py").exists()),
     }
     for path in sorted((ROOT / "docs").glob("*.py")):
         from_tests = {name.split(".")[0] for name in _imports(path)} & test_modules
@@ -257,6 +259,16 @@ def test_learners_import_numpy_only() -> None:
     for path in sorted((ROOT / "learners").glob("*.py")):
         third_party = {name.split(".")[0] for name in _imports(path)} - set(sys.stdlib_module_names)
         assert third_party <= {"numpy", "learners", "__future__"}, f"{path.name}: {third_party}"
+
+
+def test_each_agent_is_one_name_and_each_learners_module_has_a_test_file() -> None:
+    # The CLI name is the module's name and, up to case, the class's: a reader finds one from the other.
+    for name, agent_class in learners.AGENTS.items():
+        assert agent_class.__module__ == f"learners.{name}" and agent_class.__name__.lower() == name, agent_class
+        assert agent_class.settings_class.__name__ == agent_class.__name__ + "Settings", agent_class
+    modules = {path.stem for path in (ROOT / "learners").glob("*.py")} - {"__init__"}
+    tests = {path.stem.removeprefix("test_") for path in (ROOT / "tests" / "learners").glob("test_*.py")}
+    assert modules <= tests, f"learners/ modules without a tests/learners/ file: {sorted(modules - tests)}"
 
 
 def test_rerun_is_called_from_the_recorder_only() -> None:
@@ -511,7 +523,9 @@ def test_every_pointer_from_the_code_to_the_docs_exists() -> None:
 
 
 def test_the_pointer_check_catches_a_missing_page_heading_and_section() -> None:
-    assert _pointer_problems("x", "see docs/learners.md#feature-agents-approx-lspi-learnerslinearpy") == []
+    assert (
+        _pointer_problems("x", "see docs/learners.md#feature-agents-approx-lspi-learnersapproxpy-learnerslspipy") == []
+    )
     assert _pointer_problems("x", "the README's Python API; docs/results.md") == []
     assert len(_pointer_problems("x", "docs/nowhere.md, docs/results.md#nowhere, README.md#nowhere")) == 3
     assert (
@@ -571,10 +585,8 @@ LONGEST_FUNCTION, LONGEST_MODULE = 60, 400  # lines, in crawler/ and learners/
 # Today's exceptions, each with its reason; the list is emptied once they are gone.
 LONG_FUNCTIONS_BEING_SPLIT = {
     "crawler/envs/crawler_env.py:CrawlerEnv.__init__": "being split in issue 31 (another branch)",
-    "learners/base.py:Agent.load_state_dict": "being split in issue 31 (another branch)",
-    "learners/planning.py:sparse_policy_values": "being split in issue 31 (another branch)",
 }
-LONG_MODULES_BEING_SPLIT = {"learners/base.py": "being split in issue 31 (another branch)"}
+LONG_MODULES_BEING_SPLIT: dict[str, str] = {}
 
 
 def _function_lengths(tree: ast.AST, prefix: str = "") -> Iterator[tuple[str, int]]:
