@@ -1,6 +1,6 @@
 """Redraw the live view's pictures: `docs/live_view.png`, `crawler train --web` in rerun's web viewer mid-run,
 and `docs/heatmaps.png`, its tables with their keys at the end, as the browser test watches it (headless
-Chromium, tests/test_browser.py).
+Chromium, tests/cli/test_browser.py).
 
     .venv/bin/python docs/live_pictures.py            # trains 30,000 decisions in logs/live-pictures-<time>/
 

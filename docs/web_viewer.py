@@ -1,5 +1,5 @@
 """Headless Chromium on rerun's web viewer: the browser's settings, what the viewer shows (read from the page),
-and a watched `crawler train --web`. Shared by tests/test_browser.py and the scripts that draw the docs' pictures
+and a watched `crawler train --web`. Shared by tests/cli/test_browser.py and the scripts that draw the docs' pictures
 of the viewer (docs/pictures.py, docs/live_pictures.py), so that neither imports the other's folder.
 """
 

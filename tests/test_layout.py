@@ -271,6 +271,27 @@ def test_each_agent_is_one_name_and_each_learners_module_has_a_test_file() -> No
     assert modules <= tests, f"learners/ modules without a tests/learners/ file: {sorted(modules - tests)}"
 
 
+# The test tree mirrors the code: a folder per layer of crawler/, learners/, and two by purpose. At the top only
+# what tests the project as a whole: this file and the notebook.
+TEST_FOLDERS = {"envs", "oracle", "runs", "record", "studies", "cli", "learners", "hostile", "regression"}
+WHOLE_PROJECT_TESTS = {"test_layout.py", "test_notebook.py"}
+
+
+def test_the_test_tree_mirrors_the_code() -> None:
+    tests = ROOT / "tests"
+    misplaced = [
+        str(path.relative_to(tests))
+        for path in sorted(tests.rglob("test_*.py"))
+        if "data" not in path.relative_to(tests).parts
+        and not (path.parent == tests and path.name in WHOLE_PROJECT_TESTS)
+        and not (path.parent.parent == tests and path.parent.name in TEST_FOLDERS)
+    ]
+    assert not misplaced, f"test files outside tests/<layer>/ ({', '.join(sorted(TEST_FOLDERS))}): {misplaced}"
+    layers = {path.name for path in (ROOT / "crawler").iterdir() if (path / "__init__.py").is_file()} - {"models"}
+    for layer in layers | {"learners", "hostile", "regression"}:
+        assert layer in TEST_FOLDERS and any((tests / layer).glob("test_*.py")), f"tests/{layer}/ holds no test file"
+
+
 def test_rerun_is_called_from_the_recorder_only() -> None:
     for path in sorted((ROOT / "crawler").rglob("*.py")):
         uses_rerun = any(name.split(".")[0] in ("rerun", "rerun_loader_mjcf") for name in _imports(path))

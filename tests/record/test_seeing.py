@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_runs import crawler_process, rows_by_entity
 from polling import PrintedLines, wait_for
-from test_training import crawler_process, rows_by_entity
 from web_viewer import torso_pixels
 
 from crawler.cli import main

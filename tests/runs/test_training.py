@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import signal
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_runs import crawler_process, rows_by_entity
 from polling import wait_for
 from rerun.chunk import RrdReader
 
@@ -45,16 +44,6 @@ def test_resumed_run_is_bit_identical_to_an_uninterrupted_one(tmp_path: Path, ag
     resumed = resume_session(tmp_path / "resumed", decisions=400, record=False)
     assert resumed.completed and resumed.run.decision == 400
     _assert_same_run(tmp_path / "straight", tmp_path / "resumed")
-
-
-def crawler_process(*args: str, cwd: Path) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "crawler.cli", *args],
-        cwd=cwd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
 
 
 def _checkpoint_decision(run_dir: Path) -> int:
@@ -97,13 +86,6 @@ def test_signal_mid_run_saves_and_resume_matches_a_straight_run(tmp_path: Path, 
     assert straight.returncode == 0, stderr
     _assert_same_run(straight_dir, run_dir)
     assert (run_dir / f"recording-from-{stopped}.rrd").exists()
-
-
-def rows_by_entity(path: Path) -> dict[str, int]:
-    rows: dict[str, int] = {}
-    for chunk in RrdReader(str(path)).stream():
-        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
-    return rows
 
 
 def test_recording_holds_the_expected_entities_and_rows(tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ import pytest
 
 from crawler.cli import main
 
-FIXTURES = Path(__file__).parent / "data" / "main-2026-12-22"
+FIXTURES = Path(__file__).parents[1] / "data" / "main-2026-12-22"
 AGENT_NAMES = ("qlearning", "explore", "rmax", "approx", "lspi", "search", "linucb")
 SMALL = ["--arm-buckets", "3", "--hand-buckets", "3"]
 

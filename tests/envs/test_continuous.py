@@ -187,7 +187,7 @@ def test_the_peers_script_trains_and_evaluates_a_peer() -> None:
     import importlib.util
     import sys
 
-    docs = Path(__file__).resolve().parents[1] / "docs"
+    docs = Path(__file__).resolve().parents[2] / "docs"
     sys.path.insert(0, str(docs))  # docs/peers.py imports docs/bucket_cost.py beside it
     try:
         spec = importlib.util.spec_from_file_location("peers", docs / "peers.py")

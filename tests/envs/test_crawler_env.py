@@ -93,7 +93,7 @@ def test_same_seed_same_trajectory_in_one_process() -> None:
 def test_same_seed_same_trajectory_across_processes(tmp_path: Path) -> None:
     script = (
         f"import numpy as np, sys; sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
-        "from test_env import _trajectory\n"
+        "from test_crawler_env import _trajectory\n"
         "np.save(sys.argv[1], _trajectory(3))\n"
     )
     out = tmp_path / "other.npy"
