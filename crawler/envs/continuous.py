@@ -179,12 +179,7 @@ class CrawlerContinuousEnv(gym.Env):
         physics = self.physics
         physics.place(START_ARM, START_HAND)
         settle_steps = round(SETTLE_SECONDS / physics.timestep)
-        physics.move(settle_steps, settle_steps, settle_steps, rest_speed=math.inf)
-        if not physics.is_finite():
-            raise CrawlerError(
-                f"the physics diverged while the robot settled at reset: the model {physics.xml_file} is unstable "
-                "(check its servo gains, gravity, masses and timestep)"
-            )
+        physics.settle(settle_steps, settle_steps, settle_steps, rest_speed=math.inf)
         physics.data.time = 0.0  # simulated seconds count from the settled start
         self._reset_done = True
         return self._observation(), self._info(0.0, False)
@@ -207,10 +202,7 @@ class CrawlerContinuousEnv(gym.Env):
             self.divergences += 1
             self._divergences_in_a_row += 1
             if self._divergences_in_a_row >= MAX_DIVERGENCES_IN_A_ROW:
-                raise CrawlerError(
-                    f"the physics diverged in {self._divergences_in_a_row} steps in a row: the model "
-                    f"{physics.xml_file} is unstable (check its servo gains, gravity, masses and timestep)"
-                )
+                raise physics.unstable(f"the physics diverged in {self._divergences_in_a_row} steps in a row")
             physics.set_state(before)  # as if the step had not happened; the simulated time still passes
             physics.data.time += self.step_seconds
             reward = 0.0

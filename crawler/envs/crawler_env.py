@@ -39,6 +39,21 @@ MAX_STEPS_PER_DECISION = 25_000
 PLANTED_HEIGHT = 0.02
 
 
+def _checked_settings(arm_buckets: object, hand_buckets: object, **positive: float) -> tuple[int, int]:
+    """The bucket counts as ints, once they and the `positive` settings are sane (a CrawlerError names the first
+    that is not); `settle_limit` caps a decision, so it is at least `control_period`."""
+    arm_buckets = check_bucket_count("arm_buckets", arm_buckets)
+    hand_buckets = check_bucket_count("hand_buckets", hand_buckets)
+    for name, value in positive.items():
+        check_positive(name, value)
+    control_period, settle_limit = positive["control_period"], positive["settle_limit"]
+    if settle_limit < control_period:
+        raise CrawlerError(
+            f"settle_limit ({settle_limit}) must be ≥ control_period ({control_period}): it caps the decision"
+        )
+    return arm_buckets, hand_buckets
+
+
 class CrawlerEnv(BucketGrid, gym.Env):
     r"""## Description
 
@@ -168,26 +183,20 @@ class CrawlerEnv(BucketGrid, gym.Env):
         width: int = 320,
         height: int = 240,
     ) -> None:
-        arm_buckets = check_bucket_count("arm_buckets", arm_buckets)
-        hand_buckets = check_bucket_count("hand_buckets", hand_buckets)
-        for name, value in (
-            ("control_period", control_period),
-            ("settle_limit", settle_limit),
-            ("rest_speed", rest_speed),
-            ("friction_scale", friction_scale),
-            ("mass_scale", mass_scale),
-        ):
-            check_positive(name, value)
-        if settle_limit < control_period:
-            raise CrawlerError(
-                f"settle_limit ({settle_limit}) must be ≥ control_period ({control_period}): it caps the decision"
-            )
+        arm_buckets, hand_buckets = _checked_settings(
+            arm_buckets,
+            hand_buckets,
+            control_period=control_period,
+            settle_limit=settle_limit,
+            rest_speed=rest_speed,
+            friction_scale=friction_scale,
+            mass_scale=mass_scale,
+        )
         check_frame_settings(render_mode, self.metadata["render_modes"], width, height)
-
         self.physics = CrawlerPhysics(default_xml_file() if xml_file is None else xml_file, friction_scale, mass_scale)
-        self.arm_angles = self._bucket_angles("arm", arm_range, int(arm_buckets))
-        self.hand_angles = self._bucket_angles("hand", hand_range, int(hand_buckets))
-        self.arm_buckets, self.hand_buckets = int(arm_buckets), int(hand_buckets)
+        self.arm_angles = self._bucket_angles("arm", arm_range, arm_buckets)
+        self.hand_angles = self._bucket_angles("hand", hand_range, hand_buckets)
+        self.arm_buckets, self.hand_buckets = arm_buckets, hand_buckets
         self.arm_range = (float(arm_range[0]), float(arm_range[1]))
         self.hand_range = (float(hand_range[0]), float(hand_range[1]))
         self.control_period, self.settle_limit, self.rest_speed = control_period, settle_limit, rest_speed
@@ -195,25 +204,11 @@ class CrawlerEnv(BucketGrid, gym.Env):
         # One frame per decision, which lasts at least control_period: a video (gymnasium's RecordVideo) at this
         # rate shows a decision in its shortest simulated time, never slower than the robot moved.
         self.metadata = {**self.metadata, "render_fps": 1.0 / control_period}
-
-        dt = self.physics.timestep
-        self._min_steps = max(1, round(control_period / dt))
-        self._chunk_steps = max(1, round(SETTLE_CHUNK_SECONDS / dt))
-        self._max_steps = max(self._min_steps, round(settle_limit / dt))
-        if self._max_steps > MAX_STEPS_PER_DECISION:
-            raise CrawlerError(
-                f"settle_limit {settle_limit} s is {self._max_steps:,} physics steps of {dt} s per decision, more "
-                f"than the limit {MAX_STEPS_PER_DECISION:,}; use a shorter settle_limit or control_period"
-            )
-
+        self._min_steps, self._chunk_steps, self._max_steps = self._decision_steps(control_period, settle_limit)
         self._init_grid()
         self.observation_space = spaces.Discrete(self.n_states)
         self.action_space = spaces.Discrete(N_ACTIONS)
-
-        arm_len, hand_len = self.physics.limb_lengths()
-        largest_step = max(np.diff(self.arm_angles).max(), np.diff(self.hand_angles).max())
-        self.max_step_reward = float((arm_len + hand_len) * largest_step)
-
+        self.max_step_reward = self._max_step_reward()
         self.render_mode = render_mode
         self.width, self.height = int(width), int(height)
         self.divergences = 0
@@ -223,6 +218,24 @@ class CrawlerEnv(BucketGrid, gym.Env):
         self._settled_state: np.ndarray | None = None
         # Called with the MjData every few physics steps during step() when set (replays, videos).
         self.frame_callback: Callable[[Any], None] | None = None
+
+    def _decision_steps(self, control_period: float, settle_limit: float) -> tuple[int, int, int]:
+        """(minimum, settling chunk, maximum) physics steps of one decision."""
+        dt = self.physics.timestep
+        min_steps = max(1, round(control_period / dt))
+        max_steps = max(min_steps, round(settle_limit / dt))
+        if max_steps > MAX_STEPS_PER_DECISION:
+            raise CrawlerError(
+                f"settle_limit {settle_limit} s is {max_steps:,} physics steps of {dt} s per decision, more "
+                f"than the limit {MAX_STEPS_PER_DECISION:,}; use a shorter settle_limit or control_period"
+            )
+        return min_steps, max(1, round(SETTLE_CHUNK_SECONDS / dt)), max_steps
+
+    def _max_step_reward(self) -> float:
+        """A geometric bound on one decision's |reward| (m): the limbs' length times the largest bucket step."""
+        arm_len, hand_len = self.physics.limb_lengths()
+        largest_step = max(np.diff(self.arm_angles).max(), np.diff(self.hand_angles).max())
+        return float((arm_len + hand_len) * largest_step)
 
     # --- buckets ---
     def _bucket_angles(self, joint: str, angle_range: tuple[float, float], count: int) -> np.ndarray:
@@ -241,12 +254,7 @@ class CrawlerEnv(BucketGrid, gym.Env):
         physics.place(self.arm_angles[self.arm_bucket], self.hand_angles[self.hand_bucket])
         # Drop onto the floor and come to rest: one second, then until still.
         settle_steps = round(1.0 / physics.timestep)
-        physics.move(settle_steps, self._chunk_steps, settle_steps + self._max_steps, self.rest_speed)
-        if not physics.is_finite():
-            raise CrawlerError(
-                f"the physics diverged while the robot settled at reset: the model {physics.xml_file} is unstable "
-                "(check its servo gains, gravity, masses and timestep)"
-            )
+        physics.settle(settle_steps, self._chunk_steps, settle_steps + self._max_steps, self.rest_speed)
         self._settled_state = physics.get_state()
 
     def step(self, action: int) -> tuple[int, float, bool, bool, dict]:
@@ -265,16 +273,13 @@ class CrawlerEnv(BucketGrid, gym.Env):
             self.divergences += 1
             self._divergences_in_a_row += 1
             if self._divergences_in_a_row >= MAX_DIVERGENCES_IN_A_ROW:
-                raise CrawlerError(
-                    f"the physics diverged in {self._divergences_in_a_row} decisions in a row: the model "
-                    f"{physics.xml_file} is unstable (check its servo gains, gravity, masses and timestep)"
-                )
+                raise physics.unstable(f"the physics diverged in {self._divergences_in_a_row} decisions in a row")
             self._recover()
             reward = 0.0
         else:
             self._divergences_in_a_row = 0
             reward = physics.torso_x() - x_before
-            self._settled_state = physics.get_state()
+            physics.get_state(into=self._settled_state)  # the last settled state is not needed any more
             if not result.settled:
                 self.unsettled_decisions += 1
         state = self.state_index(self.arm_bucket, self.hand_bucket)
@@ -380,7 +385,7 @@ class CrawlerEnv(BucketGrid, gym.Env):
             raise CrawlerError(f"environment state is incomplete or malformed ({exc})") from None
         self.physics.check_state(settled)
         self.physics.set_state(physics_state)
-        self._settled_state = settled.copy()
+        self._settled_state = np.array(settled, dtype=np.float64)  # a copy the steps write in place
         self.arm_bucket, self.hand_bucket = arm_bucket, hand_bucket
         self.divergences, self.unsettled_decisions = divergences, unsettled
 

@@ -13,6 +13,8 @@ from crawler.envs.actions import ACTION_MOVES, N_ACTIONS
 from crawler.errors import CrawlerError
 from crawler.limits import MAX_BUCKETS
 
+# Each action's (arm, hand) bucket change as Python ints: a step adds them without numpy scalars.
+_MOVES = tuple((int(arm), int(hand)) for arm, hand in ACTION_MOVES)
 # The default grid of every robot (CS188's crawler): `EnvConfig` and the robots' arguments refer to these.
 DEFAULT_ARM_BUCKETS, DEFAULT_HAND_BUCKETS = 9, 13
 DEFAULT_ARM_RANGE, DEFAULT_HAND_RANGE = (-30.0, 30.0), (-150.0, 0.0)
@@ -92,10 +94,10 @@ class BucketGrid:
 
     def next_buckets(self, arm_bucket: int, hand_bucket: int, action: int) -> tuple[int, int]:
         """Buckets after `action`; an illegal action leaves them unchanged."""
-        da, dh = ACTION_MOVES[action]
-        arm, hand = arm_bucket + da, hand_bucket + dh
+        da, dh = _MOVES[action]
+        arm, hand = int(arm_bucket) + da, int(hand_bucket) + dh
         if 0 <= arm < self.arm_buckets and 0 <= hand < self.hand_buckets:
-            return int(arm), int(hand)
+            return arm, hand
         return arm_bucket, hand_bucket
 
     def _all_action_masks(self) -> np.ndarray:

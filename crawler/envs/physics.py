@@ -51,6 +51,8 @@ MAX_BODIES = 1000
 # Timesteps a crawler can be simulated with: shorter ones make one settle take millions of steps, longer ones
 # are unstable for its servos.
 MIN_TIMESTEP, MAX_TIMESTEP = 1e-5, 0.05
+# A joint faster than this (m/s or rad/s) has diverged: MuJoCo flags |qacc| > 1e10; a 1e3 m/s body is already lost.
+DIVERGED_SPEED = 1e3
 # MuJoCo's warnings of this process: how many, and the latest (a diverging model can warn every step).
 _warnings: dict[str, int | str] = {"count": 0, "last": ""}
 
@@ -189,20 +191,20 @@ class CrawlerPhysics:
         return float(lo), float(hi)
 
     def torso_x(self) -> float:
-        return float(self.data.qpos[self._x])
+        return self.data.qpos.item(self._x)
 
     def torso_x_velocity(self) -> float:
-        return float(self.data.qvel[self._x_dof])
+        return self.data.qvel.item(self._x_dof)
 
     def targets(self) -> tuple[float, float]:
         """The arm and hand joint targets currently set (radians)."""
-        return float(self.data.ctrl[self._arm_ctrl]), float(self.data.ctrl[self._hand_ctrl])
+        return self.data.ctrl.item(self._arm_ctrl), self.data.ctrl.item(self._hand_ctrl)
 
     def arm_angle(self) -> float:
-        return float(self.data.qpos[self._arm])
+        return self.data.qpos.item(self._arm)
 
     def hand_angle(self) -> float:
-        return float(self.data.qpos[self._hand])
+        return self.data.qpos.item(self._hand)
 
     def limb_lengths(self) -> tuple[float, float]:
         """Arm and hand lengths in metres (hinge-to-hinge and hinge-to-tip), from the model geometry."""
@@ -227,25 +229,36 @@ class CrawlerPhysics:
         return positions
 
     def is_finite(self) -> bool:
-        d = self.data
-        # Finite and not absurd: MuJoCo flags |qacc| > 1e10; a 1e3 m/s body is already lost.
-        return bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all() and np.abs(d.qvel).max() < 1e3)
+        """The state is finite and not absurd (no joint at `DIVERGED_SPEED` or faster)."""
+        return self._largest_speed() < DIVERGED_SPEED
+
+    def _largest_speed(self) -> float:
+        """The largest |joint speed|, NaN when qpos or qvel holds NaN or inf: one pass for both the rest and the
+        divergence checks, so `not speed < DIVERGED_SPEED` is a divergence (NaN compares false)."""
+        data = self.data  # its arrays are views of MuJoCo's memory: read here without a copy
+        if not np.logical_and.reduce(np.isfinite(data.qpos)):
+            return math.nan
+        return float(np.maximum.reduce(np.abs(data.qvel)))  # np.maximum propagates NaN
 
     # --- motion ---
     def set_targets(self, arm: float, hand: float) -> None:
         self.data.ctrl[self._arm_ctrl] = arm
         self.data.ctrl[self._hand_ctrl] = hand
 
+    def _cannot_simulate(self, error: mujoco.FatalError) -> CrawlerError:
+        """MuJoCo's fatal error (say its arena, `<size memory>`, is too small for the contacts) as a
+        `CrawlerError` that names the model and what MuJoCo asks for, not a traceback."""
+        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        hint = " (increase <size memory=...>)" if "memory" in str(error) else ""
+        return CrawlerError(f"{self.xml_file}: MuJoCo cannot simulate this model: {first}{hint}")
+
     @contextlib.contextmanager
     def _simulating(self) -> Iterator[None]:
-        """MuJoCo's fatal errors (say its arena, `<size memory>`, is too small for the contacts) as a
-        `CrawlerError` that names the model and what MuJoCo asks for, not a traceback."""
+        """MuJoCo's fatal errors as `_cannot_simulate`'s one line."""
         try:
             yield
         except mujoco.FatalError as error:
-            first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-            hint = " (increase <size memory=...>)" if "memory" in str(error) else ""
-            raise CrawlerError(f"{self.xml_file}: MuJoCo cannot simulate this model: {first}{hint}") from None
+            raise self._cannot_simulate(error) from None
 
     def place(self, arm: float, hand: float) -> None:
         """Reset to the MJCF pose (torso flat on the floor, x = 0) with the joints at these angles, unsettled."""
@@ -271,32 +284,47 @@ class CrawlerPhysics:
         motion is the same either way, since `mj_step(nstep=k)` equals k single steps.
         """
         model, data = self.model, self.data
-
-        def advance(n: int) -> None:
-            if on_frame is None:
-                mujoco.mj_step(model, data, nstep=n)
-                return
-            for _ in range(n):
-                mujoco.mj_step(model, data)
-                on_frame(data)
-
-        with self._simulating():
-            advance(min_steps)
-            steps = min_steps
+        steps, n = 0, min_steps
+        # Per step only the stepping and one check per chunk: this loop is most of a decision's Python time.
+        try:
             while True:
-                if not self.is_finite():
+                if on_frame is None:
+                    mujoco.mj_step(model, data, nstep=n)
+                else:
+                    self._step_with_frames(n, on_frame)
+                steps += n
+                speed = self._largest_speed()
+                if not speed < DIVERGED_SPEED:
                     return SettleResult(steps, settled=False, diverged=True)
-                if np.abs(data.qvel).max() < rest_speed:
+                if speed < rest_speed:
                     return SettleResult(steps, settled=True, diverged=False)
                 if steps >= max_steps:
                     return SettleResult(steps, settled=False, diverged=False)
                 n = min(chunk_steps, max_steps - steps)
-                advance(n)
-                steps += n
+        except mujoco.FatalError as error:
+            raise self._cannot_simulate(error) from None
+
+    def _step_with_frames(self, n: int, on_frame: Callable[[mujoco.MjData], None]) -> None:
+        for _ in range(n):
+            mujoco.mj_step(self.model, self.data)
+            on_frame(self.data)
+
+    def settle(self, min_steps: int, chunk_steps: int, max_steps: int, rest_speed: float) -> None:
+        """`move` a placed robot onto the floor and to rest, as every robot's reset does; a CrawlerError if the
+        physics diverged on the way (a model that cannot even stand is unstable)."""
+        if self.move(min_steps, chunk_steps, max_steps, rest_speed).diverged:
+            raise self.unstable("the physics diverged while the robot settled at reset")
+
+    def unstable(self, what: str) -> CrawlerError:
+        """The error for a model that cannot be simulated: `what` happened, and what to check."""
+        return CrawlerError(
+            f"{what}: the model {self.xml_file} is unstable (check its servo gains, gravity, masses and timestep)"
+        )
 
     # --- exact state, for checkpoints and divergence recovery ---
-    def get_state(self) -> np.ndarray:
-        state = np.empty(self.state_size)
+    def get_state(self, into: np.ndarray | None = None) -> np.ndarray:
+        """The exact state (`mjSTATE_INTEGRATION`), written `into` an array of `state_size` floats if given."""
+        state = np.empty(self.state_size) if into is None else into
         mujoco.mj_getState(self.model, self.data, state, self._state_spec)
         return state
 
