@@ -235,10 +235,12 @@ class CrawlerPhysics:
     def _largest_speed(self) -> float:
         """The largest |joint speed|, NaN when qpos or qvel holds NaN or inf: one pass for both the rest and the
         divergence checks, so `not speed < DIVERGED_SPEED` is a divergence (NaN compares false)."""
-        data = self.data  # its arrays are views of MuJoCo's memory: read here without a copy
-        if not np.logical_and.reduce(np.isfinite(data.qpos)):
+        # On Python floats: numpy's calls on five numbers cost more than the check, and evict MuJoCo's code from
+        # the caches between chunks (measured: 4 us vs 1.8 us a check, ~30 vs ~12 us a decision).
+        speeds = self.data.qvel.tolist()
+        if not all(map(math.isfinite, self.data.qpos.tolist())) or not all(map(math.isfinite, speeds)):
             return math.nan
-        return float(np.maximum.reduce(np.abs(data.qvel)))  # np.maximum propagates NaN
+        return max(map(abs, speeds))
 
     # --- motion ---
     def set_targets(self, arm: float, hand: float) -> None:
