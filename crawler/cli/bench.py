@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{result.decisions} decisions, {steps:.1f} physics steps per decision (best of {args.rounds} rounds)")
         print(f"  env.step         : {result.env_decisions_per_second:8.0f} decisions/s")
         print(f"  bare mj_step loop: {result.raw_decisions_per_second:8.0f} decisions/s")
-        print(f"  ratio            : {result.ratio:8.3f}  (target ≥ 0.85)")
+        print(f"  ratio            : {result.ratio:8.3f}  (target ≥ 0.95)")
     else:
         rate = measure_step_rate(env_config, args.decisions, args.seed, args.rounds)
         print(f"{args.decisions} decisions on the {env_config.robot} robot (best of {args.rounds} rounds)")

@@ -32,6 +32,8 @@ from crawler.stopping import Stopped
 # bound the optimistic agents explore against, as real ones do.
 REWARD_SCALE = {"m": 0.01, "px": 3.0}
 AGENT_BENCH_BOUND_SHARE = 0.2
+# Decisions of env.step timed before the bare loop replays them: short enough that both see the same load.
+THROUGHPUT_BLOCK = 100
 
 
 @dataclass(frozen=True)
@@ -74,10 +76,9 @@ def _random_walk(env: Any, decisions: int, seed: int) -> list[int]:
 
 
 def measure_throughput(decisions: int = 2000, seed: int = 0, rounds: int = 3, **env_kwargs: Any) -> Throughput:
-    """Time `decisions` random legal env.steps, then the bare loop doing the same physics work, `rounds` times."""
+    """Time `decisions` random legal env.steps and the bare loop doing the same physics work, `rounds` times."""
     env = CrawlerEnv(**env_kwargs)
-    _, info = env.reset(seed=seed)
-    start_state = env.physics.get_state()
+    env.reset(seed=seed)
     # Draw the actions, and the joint targets they set, up front so the timed loop holds only env.step.
     actions = np.array(_random_walk(env, decisions, seed), dtype=np.int64)
     targets = np.empty((decisions, 2))
@@ -88,24 +89,33 @@ def measure_throughput(decisions: int = 2000, seed: int = 0, rounds: int = 3, **
     steps = np.empty(decisions, dtype=np.int64)
     dt = env.physics.timestep
 
-    model, data = env.physics.model, env.physics.data
+    physics = env.physics
+    model, data = physics.model, physics.data
     controls = [model.actuator("arm").id, model.actuator("hand").id]
     env_seconds, raw_seconds = np.inf, np.inf
-    # Alternate the two loops and keep each one's best round, so load from other processes hits both alike.
+    # The two loops alternate block by block, the bare one replaying the env's block from the same state, so load
+    # from other processes hits both alike; each one's best round is kept.
     for _ in range(rounds):
         env.reset(seed=seed)
-        began = time.perf_counter()
-        for i in range(decisions):
-            _, _, _, _, info = env.step(int(actions[i]))
-            steps[i] = round(info["decision_seconds"] / dt)
-        env_seconds = min(env_seconds, time.perf_counter() - began)
+        env_round = raw_round = 0.0
+        for first in range(0, decisions, THROUGHPUT_BLOCK):
+            block = range(first, min(first + THROUGHPUT_BLOCK, decisions))
+            start = physics.get_state()
+            began = time.perf_counter()
+            for i in block:
+                _, _, _, _, info = env.step(int(actions[i]))
+                steps[i] = round(info["decision_seconds"] / dt)
+            env_round += time.perf_counter() - began
 
-        env.physics.set_state(start_state)
-        began = time.perf_counter()
-        for i in range(decisions):
-            data.ctrl[controls] = targets[i]
-            mujoco.mj_step(model, data, nstep=int(steps[i]))
-        raw_seconds = min(raw_seconds, time.perf_counter() - began)
+            end = physics.get_state()
+            physics.set_state(start)
+            began = time.perf_counter()
+            for i in block:
+                data.ctrl[controls] = targets[i]
+                mujoco.mj_step(model, data, nstep=int(steps[i]))
+            raw_round += time.perf_counter() - began
+            physics.set_state(end)  # where the bare loop ended too: the env goes on from its own state
+        env_seconds, raw_seconds = min(env_seconds, env_round), min(raw_seconds, raw_round)
     env.close()
     return Throughput(decisions, int(steps.sum()), decisions / env_seconds, decisions / raw_seconds)
 
