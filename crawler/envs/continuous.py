@@ -106,7 +106,8 @@ class CrawlerContinuousEnv(gym.Env):
     * v0: first version.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
+    # An instance variable in gymnasium.Env (each robot sets its own render_fps), so no ClassVar.
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012
     robot_kind: ClassVar[str] = "continuous"
     unit: ClassVar[str] = "m"
     shown_unit: ClassVar[tuple[str, float]] = ("mm", 1000.0)
