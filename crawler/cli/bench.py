@@ -4,20 +4,35 @@ what the recording costs, and how a sweep scales with its workers."""
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 import learners
 from crawler.cli import flags
 from crawler.errors import CrawlerError, check_names
 from crawler.limits import MAX_SEEDS, MAX_SWEEP_CELLS
+from crawler.studies.backends import Backend
+from crawler.studies.sweep_bench import measure_sweep_scaling
+from crawler.studies.yardstick import VARIANTS, measure_variant, table_markdown
 
 MAX_ROUNDS = 1000  # timed rounds of one measurement: the best of a few is the measure, a thousand is plenty
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser(
         "bench", help="throughput of env.step vs the bare physics loop", description=run.__doc__
     )
+    _add_step_rate_flags(parser)
+    _add_also_flags(parser)
+    _add_instead_flags(parser)
+    parser.add_argument(
+        "--seeds", type=flags.bounded_int(1, MAX_SEEDS), default=5, help="with --yardstick: seeds per agent (default 5)"
+    )
+    parser.add_argument("--jobs", type=flags.count(1), default=1, help="with --yardstick: worker processes (default 1)")
+    flags.add_env_flags(parser)
+    parser.set_defaults(handler=run)
+
+
+def _add_step_rate_flags(parser: argparse.ArgumentParser) -> None:
+    """How the step rate is measured."""
     parser.add_argument(
         "--decisions", type=flags.decision_count(1), default=2000, help="decisions per round (default 2000)"
     )
@@ -25,6 +40,10 @@ def add_parser(commands: Any) -> None:
         "--rounds", type=flags.bounded_int(1, MAX_ROUNDS), default=3, help="timed rounds, best kept (default 3)"
     )
     parser.add_argument("--seed", type=flags.count(0), default=0, help="seed of the random actions (default 0)")
+
+
+def _add_also_flags(parser: argparse.ArgumentParser) -> None:
+    """What is measured besides the step rate."""
     parser.add_argument(
         "--agents",
         nargs="?",
@@ -48,6 +67,10 @@ def add_parser(commands: Any) -> None:
         action="store_true",
         help="also measure rmax alone with BLAS on one thread vs its default, with two busy processes",
     )
+
+
+def _add_instead_flags(parser: argparse.ArgumentParser) -> None:
+    """The measurements that replace the step rate: a long run, the yardstick check, a sweep's scaling."""
     parser.add_argument(
         "--long",
         type=flags.decision_count(20_000),  # two windows of 10,000
@@ -75,16 +98,11 @@ def add_parser(commands: Any) -> None:
         help="instead, time a sweep of CELLS cells of --decisions each (qlearning and rmax, CELLS/2 seeds each) on "
         "1 and 2 local workers and on Ray with 2 CPUs, and where each one's time went (e.g. 16; needs the ray extra)",
     )
-    parser.add_argument(
-        "--seeds", type=flags.bounded_int(1, MAX_SEEDS), default=5, help="with --yardstick: seeds per agent (default 5)"
-    )
-    parser.add_argument("--jobs", type=flags.count(1), default=1, help="with --yardstick: worker processes (default 1)")
-    flags.add_env_flags(parser)
-    parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Decisions per second of env.step and of the bare mj_step loop doing the same physics work."""
+    # Lazy: crawler.studies.bench loads rerun (0.4 s), which no other command needs
     from crawler.studies.bench import (
         measure_agent_throughput,
         measure_blas_under_load,
@@ -145,9 +163,6 @@ def run(args: argparse.Namespace) -> int:
 
 def sweep_scaling(args: argparse.Namespace) -> int:
     """The sweep engine's scaling, where each backend's time went, and Ray's overhead."""
-    from crawler.studies.backends import Backend
-    from crawler.studies.sweep_bench import measure_sweep_scaling
-
     Backend("ray").check()  # one line if Ray is missing, before minutes of local timing
     env_config = flags.env_config(args)
     result = measure_sweep_scaling(args.sweep, args.decisions, env_config=env_config)
@@ -190,6 +205,7 @@ def sweep_scaling(args: argparse.Namespace) -> int:
 
 def long_run(args: argparse.Namespace) -> int:
     """Time per 10,000 decisions of a long session at its start and end, its memory and its files."""
+    # Lazy: crawler.studies.bench loads rerun (0.4 s), which no other command needs
     from crawler.studies.bench import measure_long_run
 
     env_config = flags.env_config(args)
@@ -215,8 +231,6 @@ def long_run(args: argparse.Namespace) -> int:
 
 def yardstick_table(args: argparse.Namespace) -> int:
     """The yardstick against the best final greedy gaits of each agent, on every grid and robot variant."""
-    from crawler.studies.yardstick import VARIANTS, measure_variant, table_markdown
-
     given = [flags.flag_name(name) for name in flags.given_env_fields(args)]
     if given:  # each variant is a robot of its own: a flag would silently not apply
         raise CrawlerError(f"--yardstick runs its own grids and robots (--variants): drop {', '.join(given)}")

@@ -12,9 +12,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from crawler import stopping
 from crawler.cli import flags
 from crawler.cli.console import installed_command, phase_progress
 from crawler.errors import CrawlerError
+from crawler.limits import check_path
+from crawler.runs.folder import FolderLock, RunFolder
+from crawler.studies.gait_search import GaitSearchSettings, load_state, search_gaits
 
 # The search flags, each a GaitSearchSettings field; a resumed search takes them from its state file.
 SEARCH_FLAGS = (
@@ -43,7 +47,7 @@ def _number(text: str) -> float:
 _number.__name__ = "number"
 
 
-def add_parser(commands: Any) -> None:
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = commands.add_parser(
         "gait-search",
         help="the continuous robot's top speed: CMA-ES over periodic gaits, with a certificate",
@@ -80,24 +84,18 @@ def add_parser(commands: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Find the continuous crawler's fastest steady open-loop gait (CMA-ES with restarts over a few Fourier
     terms per joint, each gait executed in the simulator) and certify it over five windows."""
-    from crawler import stopping
-    from crawler.limits import check_path
-    from crawler.runs.folder import FolderLock, RunFolder
-    from crawler.studies.gait_search import GaitSearchSettings, load_state, require_cma, search_gaits
-
     given = {name: getattr(args, name) for name in SEARCH_FLAGS if getattr(args, name) is not None}
     if args.replay:
         if given or args.resume or args.output:
             raise CrawlerError("--replay takes only the search's folder; drop the other flags")
         return replay(check_path(Path(args.replay), "gait search folder"))
-    require_cma()  # before any folder is made
     if args.resume:
         if given or args.output:
             flags_given = ", ".join(flags.flag_name(name) for name in given) or "--output"
             raise CrawlerError(f"--resume takes the settings of its search; drop {flags_given}")
         folder, settings = check_path(Path(args.resume), "gait search folder"), None
         load_state(folder)  # a damaged state is refused before the folder gets a lock file
-        lock = FolderLock.take(folder)  # one search writes a folder at a time
+        lock: FolderLock | None = FolderLock.take(folder)  # one search writes a folder at a time
     else:
         settings = GaitSearchSettings(**given).check()
         settings.make_env().close()  # the robot and its ranges checked before a folder is made
@@ -152,6 +150,7 @@ def report_lines(state: dict[str, Any], wall_seconds: float) -> list[str]:
 
 def replay(folder: Path) -> int:
     """Record the best gait of the search in `folder` and print its speed."""
+    # Lazy: crawler.studies.gait_replay loads rerun (0.4 s), which no other command needs
     from crawler.studies.gait_replay import replay_best_gait
 
     result = replay_best_gait(folder)

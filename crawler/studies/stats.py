@@ -7,6 +7,7 @@ from __future__ import annotations
 import inspect
 import math
 import warnings
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,7 @@ def wilson_interval(successes: int, trials: int, confidence: float = CONFIDENCE)
     """Wilson score interval for a binomial proportion; (NaN, NaN) with no trials."""
     if trials <= 0:
         return float("nan"), float("nan")
+    # Lazy: scipy (0.2 s) loads only when an interval is computed
     from scipy.stats import norm
 
     z = float(norm.ppf(0.5 + confidence / 2))
@@ -33,6 +35,7 @@ def wilson_interval(successes: int, trials: int, confidence: float = CONFIDENCE)
 
 def _bootstrap_random(seed: int) -> dict[str, Any]:
     """scipy >= 1.15 takes `rng`; older versions only `random_state`."""
+    # Lazy: scipy (0.2 s) loads only when an interval is computed
     import scipy.stats
 
     name = "rng" if "rng" in inspect.signature(scipy.stats.bootstrap).parameters else "random_state"
@@ -40,7 +43,7 @@ def _bootstrap_random(seed: int) -> dict[str, Any]:
 
 
 def median_ci(
-    values: np.ndarray | list[float], confidence: float = CONFIDENCE, seed: int = BOOTSTRAP_SEED
+    values: np.ndarray | Sequence[float], confidence: float = CONFIDENCE, seed: int = BOOTSTRAP_SEED
 ) -> tuple[float, float, float]:
     """Median with a percentile-bootstrap confidence interval over axis 0: (median, low, high).
 
@@ -49,12 +52,13 @@ def median_ci(
     """
     data = np.asarray(values, dtype=float)
     if data.shape[0] == 0:
-        nan = np.full(data.shape[1:], np.nan) if data.ndim > 1 else float("nan")
+        nan = _scalar(np.full(data.shape[1:], np.nan))  # a float, or a row of them for columns
         return nan, nan, nan
     median = np.median(data, axis=0)
     constant = np.all(data == data[0], axis=0)
     if data.shape[0] == 1 or np.all(constant):
         return _scalar(median), _scalar(median), _scalar(median)
+    # Lazy: scipy (0.2 s) loads only when an interval is computed
     from scipy.stats import bootstrap
 
     with warnings.catch_warnings():
