@@ -583,9 +583,7 @@ def test_every_package_is_installed() -> None:
 # --- functions a reader can hold ---
 LONGEST_FUNCTION, LONGEST_MODULE = 60, 400  # lines, in crawler/ and learners/
 # Today's exceptions, each with its reason; the list is emptied once they are gone.
-LONG_FUNCTIONS_BEING_SPLIT = {
-    "crawler/envs/crawler_env.py:CrawlerEnv.__init__": "being split in issue 31 (another branch)",
-}
+LONG_FUNCTIONS_BEING_SPLIT: dict[str, str] = {}
 LONG_MODULES_BEING_SPLIT: dict[str, str] = {}
 
 

@@ -41,8 +41,7 @@ PLANTED_HEIGHT = 0.02
 
 
 def _checked_settings(arm_buckets: object, hand_buckets: object, **positive: float) -> tuple[int, int]:
-    """The bucket counts as ints, once they and the `positive` settings are sane (a CrawlerError names the first
-    that is not); `settle_limit` caps a decision, so it is at least `control_period`."""
+    """The bucket counts as ints, once they and the `positive` settings pass (settle_limit ≥ control_period)."""
     arm_buckets = check_bucket_count("arm_buckets", arm_buckets)
     hand_buckets = check_bucket_count("hand_buckets", hand_buckets)
     for name, value in positive.items():
