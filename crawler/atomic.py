@@ -14,7 +14,7 @@ from typing import BinaryIO
 from crawler.errors import CrawlerError
 
 
-def write_atomically(path: Path, write: Callable[[BinaryIO], None]) -> None:
+def write_atomically(path: Path, write: Callable[[BinaryIO], object]) -> None:
     """Write via `write(file)` into a temporary sibling, fsync, then rename over `path`.
 
     If anything fails on the way, `path` keeps its previous content and the temporary file is removed; an

@@ -6,13 +6,12 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable, Mapping
-from typing import Any
 
 
-def lazy_face(package: str, modules: Mapping[str, str]) -> Callable[[str], Any]:
+def lazy_face(package: str, modules: Mapping[str, str]) -> Callable[[str], object]:
     """A module `__getattr__` for `package` that gives `name` from its sub-module `modules[name]`."""
 
-    def __getattr__(name: str) -> Any:
+    def __getattr__(name: str) -> object:
         if name in modules:
             return getattr(importlib.import_module(f"{package}.{modules[name]}"), name)
         raise AttributeError(f"module {package!r} has no attribute {name!r}")

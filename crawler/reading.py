@@ -12,9 +12,14 @@ import re
 import stat
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeAlias
 
 from crawler.errors import CrawlerError, first_line
+
+# A value as json.loads returns it and json.dumps takes it (json.dumps writes a tuple as a list).
+JSONValue: TypeAlias = (
+    bool | int | float | str | list["JSONValue"] | tuple["JSONValue", ...] | dict[str, "JSONValue"] | None
+)
 
 # Brackets deeper than this are no document of ours (ours nest 4 at most); parsers recurse per level, so a
 # 5,000-deep file would be a RecursionError and thousands of traceback lines.
@@ -120,7 +125,7 @@ def check_nesting(text: str, where: str, limit: int = MAX_NESTING) -> None:
             depth = max(depth - 1, 0)
 
 
-def parse_json(text: str, where: str) -> Any:
+def parse_json(text: str, where: str) -> JSONValue:
     """`text` parsed as JSON (nesting checked first); `where` names it in the one-line error."""
     check_nesting(text, where)
     try:
@@ -139,7 +144,10 @@ def parse_toml(text: str, where: str) -> dict[str, Any]:
 
 
 def read_document(path: Path, what: str, limit: int, toml: bool) -> Any:
-    """A TOML (`toml`) or JSON file a user names, read and parsed by the rules above."""
+    """A TOML (`toml`) or JSON file a user names, read and parsed by the rules above.
+
+    Any, as `json.loads`: each caller checks the shape it needs (with isinstance, or by catching the
+    KeyError or TypeError of a wrong one) and names the file in its error."""
     text = read_text(path, what, limit)
     where = f"{what} {path}"
     return parse_toml(text, where) if toml else parse_json(text, where)

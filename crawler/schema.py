@@ -9,14 +9,18 @@ import dataclasses
 import math
 import types
 import typing
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from crawler.errors import CrawlerError
+from crawler.reading import JSONValue
 
-T = TypeVar("T")
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+T = TypeVar("T", bound="DataclassInstance")
 
 
-def load(cls: type[T], data: Any, where: str, field: str = "") -> T:
+def load(cls: type[T], data: object, where: str, field: str = "") -> T:
     """An instance of the dataclass `cls` from the JSON `data`, every field type-checked.
 
     Fields missing from `data` take their defaults; a missing field without one, an unknown field or a value
@@ -26,7 +30,7 @@ def load(cls: type[T], data: Any, where: str, field: str = "") -> T:
     if not isinstance(data, dict):
         raise CrawlerError(f"{where}: {label} must be a JSON object, got {_kind(data)}")
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     keys = {f.metadata.get("key", name): name for name, f in fields.items()}
     unknown = sorted(set(data) - set(keys))
     if unknown:
@@ -42,14 +46,14 @@ def load(cls: type[T], data: Any, where: str, field: str = "") -> T:
     return cls(**values)
 
 
-def dump(instance: Any) -> dict[str, Any]:
+def dump(instance: DataclassInstance) -> dict[str, JSONValue]:
     """The dataclass `instance` as JSON-able data, each field under its file key (`metadata["key"]`, default its
     name): the inverse of `load`."""
     data = dataclasses.asdict(instance)
     return {f.metadata.get("key", f.name): data[f.name] for f in dataclasses.fields(instance)}
 
 
-def check(value: Any, hint: Any, where: str, field: str) -> Any:
+def check(value: object, hint: object, where: str, field: str) -> object:
     """`value` converted to the type `hint` (lists to tuples, objects to dataclasses), or a `CrawlerError`."""
     origin, arguments = typing.get_origin(hint), typing.get_args(hint)
     if hint is Any:
@@ -65,8 +69,8 @@ def check(value: Any, hint: Any, where: str, field: str) -> Any:
         if value is not None:
             raise CrawlerError(f"{where}: {field} must be null, got {_kind(value)}")
         return None
-    if dataclasses.is_dataclass(hint):
-        return load(hint, value, where, field)  # type: ignore[arg-type]
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
+        return load(hint, value, where, field)
     if hint is bool:
         if not isinstance(value, bool):
             raise CrawlerError(f"{where}: {field} must be true or false, got {_kind(value)}")
@@ -105,10 +109,10 @@ def finite(value: float, where: str, field: str) -> float:
     return value
 
 
-def _names(hints: tuple[Any, ...]) -> str:
+def _names(hints: tuple[object, ...]) -> str:
     return " or ".join("null" if h is type(None) else getattr(h, "__name__", str(h)) for h in hints)
 
 
-def _kind(value: Any) -> str:
+def _kind(value: object) -> str:
     text = repr(value)
     return f"{type(value).__name__} {text[:40] + '…' if len(text) > 40 else text}"

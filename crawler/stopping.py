@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
 from types import FrameType
 
@@ -94,9 +94,9 @@ def _defer(signum: int, frame: FrameType | None) -> None:
 
 
 @contextmanager
-def _handlers(handler: object) -> Iterator[None]:
+def _handlers(handler: Callable[[int, FrameType | None], None]) -> Iterator[None]:
     try:
-        previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}  # type: ignore[arg-type]
+        previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
     except ValueError:  # not the main thread: signals cannot be caught here, leave them alone
         yield
         return

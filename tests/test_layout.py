@@ -4,6 +4,7 @@ rerun is called from one module, and the settings the CLI offers come from their
 from __future__ import annotations
 
 import ast
+import importlib
 import itertools
 import re
 import shutil
@@ -205,6 +206,23 @@ def test_the_module_graph_has_no_circle() -> None:
 def test_the_cycle_finder_finds_a_circle_through_a_function_local_import() -> None:
     assert _a_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
     assert _a_cycle({"a": {"b"}, "b": set()}) is None
+
+
+@pytest.mark.parametrize("package", ["crawler.runs", "crawler.record"])
+def test_a_lazy_face_shows_the_type_checker_every_name(package: str) -> None:
+    """Each name of a package's lazy `_FACE` is imported under TYPE_CHECKING from its module, so mypy sees its
+    type instead of the Any of the module's `__getattr__`."""
+    face = importlib.import_module(package)._FACE
+    init = ROOT / package.replace(".", "/") / "__init__.py"
+    shown = {
+        (node.module, alias.name)
+        for block in ast.parse(init.read_text()).body
+        if isinstance(block, ast.If) and ast.unparse(block.test) == "TYPE_CHECKING"
+        for node in block.body
+        if isinstance(node, ast.ImportFrom)
+        for alias in node.names
+    }
+    assert shown == {(f"{package}.{module}", name) for name, module in face.items()}
 
 
 def _carries_a_comment(lines: list[str], node: ast.stmt, local_lines: set[int]) -> bool:
@@ -636,7 +654,8 @@ def test_every_imported_third_party_package_is_declared() -> None:
         declared |= {_requirement_name(r) for r in requirements}
     for path in sorted([*(ROOT / "crawler").rglob("*.py"), *(ROOT / "learners").rglob("*.py")]):
         third_party = {name.split(".")[0] for name in _imports(path)} - set(sys.stdlib_module_names)
-        for name in sorted(third_party - {"crawler", "learners", "__future__"}):
+        # _typeshed: the type checker's own stubs of the standard library, imported under TYPE_CHECKING only
+        for name in sorted(third_party - {"crawler", "learners", "__future__", "_typeshed"}):
             distribution = DISTRIBUTIONS.get(name, name).replace("_", "-").lower()
             assert distribution in declared, (
                 f"{path.relative_to(ROOT)} imports {name}: declare {distribution} in pyproject.toml "

@@ -41,6 +41,7 @@ from crawler.studies.tuning import check_equal_budget, tune
 
 if TYPE_CHECKING:
     from rich.console import Console
+    from rich.progress import TaskID
 
     from crawler.studies.cells import SeedResult
     from crawler.studies.compare import Comparison
@@ -114,11 +115,12 @@ def backend_of(args: argparse.Namespace) -> Backend:
     return backend
 
 
-def open_folder(output_dir: str | None, what: str) -> tuple[Path, Any, Any]:
+def open_folder(output_dir: str | None, what: str) -> tuple[Path, ResultsTable, FolderLock | None]:
     """The study's folder, its results table and the folder's lock (one writer at a time, held until the
     process ends): a folder holding a table is resumed, else created empty."""
     output = Path(output_dir) if output_dir else Path("logs") / f"{what}-{time.strftime('%Y%m%d-%H%M%S')}"
     # any kind of file: the table's reader says what is wrong with it
+    lock: FolderLock | None
     if os.path.lexists(check_path(output, "output folder") / TABLE_FILE):
         lock = FolderLock.take(output)
     else:
@@ -146,7 +148,7 @@ def yardstick_solver(console: Console | None, base: EnvConfig, announce: bool = 
     return yardstick_of
 
 
-def _shown(value: Any) -> str:
+def _shown(value: object) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
@@ -179,7 +181,7 @@ class CellProgress:
         self.progress = Progress(*columns, console=console, disable=not sys.stderr.isatty())
         self.threshold = threshold
         self.name = "cells"
-        self.task: Any = None
+        self.task: TaskID | None = None
         self.done = self.total = 0
 
     def stage(self, name: str) -> None:

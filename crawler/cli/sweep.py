@@ -53,7 +53,7 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def run(args: argparse.Namespace) -> int:
     """Sweep a grid: median decisions to a stable gait, success rate and regret per configuration."""
-    axes: dict[str, list] = {}
+    axes: dict[str, list[Any]] = {}
     settings: dict[str, Any] = {}
     if args.grid_file:
         axes, settings = read_grid_file(args.grid_file)

@@ -12,7 +12,7 @@ import time
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -36,6 +36,11 @@ from crawler.studies.transfer_reports import (
     write_above_yardstick,
     write_csv,
 )
+
+if TYPE_CHECKING:
+    from crawler.runs import RunConfig
+    from crawler.studies.cells import SeedResult
+    from crawler.studies.transfer import TransferCell
 
 
 def scale_list(text: str) -> tuple[float, ...]:
@@ -152,7 +157,7 @@ class GaitGroup:
     walkers: list[LearnedGait]
 
 
-def _print_cell(walker: LearnedGait, cell: Any, done: int, total: int) -> None:
+def _print_cell(walker: LearnedGait, cell: TransferCell, done: int, total: int) -> None:
     unit, scale = walker.env_config.shown_unit
     print(
         f"{walker.label} [{done}/{total}] friction × {cell.friction_scale:g}, mass × {cell.mass_scale:g}: "
@@ -180,10 +185,10 @@ def _learned_gaits(path: Path, given: list[str]) -> list[GaitGroup]:
     return [GaitGroup(label, description, [walker])]
 
 
-def _study_groups(label: str, table: Any, path: Path) -> list[GaitGroup]:
+def _study_groups(label: str, table: ResultsTable, path: Path) -> list[GaitGroup]:
     """One group per configuration of a study's table: each seed's final gait (the loop its greedy policy
     settled into, which is the same on every variant of the robot)."""
-    by_configuration: dict[str, list[Any]] = {}
+    by_configuration: dict[str, list[SeedResult]] = {}
     for result in table.results.values():
         by_configuration.setdefault(result.label, []).append(result)
     if not by_configuration:
@@ -195,8 +200,8 @@ def _study_groups(label: str, table: Any, path: Path) -> list[GaitGroup]:
         walkers = [
             LearnedGait(
                 f"{name} seed {r.seed}",
-                f"{r.agent}, {r.decisions:,} decisions, seed {r.seed}, trained {_training_text(r.config)}",
-                r.config.env_config,
+                f"{r.agent}, {r.decisions:,} decisions, seed {r.seed}, trained {_training_text(r.run_config())}",
+                r.run_config().env_config,
                 Gait.from_json(r.final_gait, f"{path}: {configuration} seed {r.seed}'s final gait"),
             )
             for r in results
@@ -205,13 +210,13 @@ def _study_groups(label: str, table: Any, path: Path) -> list[GaitGroup]:
         first = results[0]
         description = (
             f"the median over {len(results)} seeds ({seeds[0]}–{seeds[-1]}) of {first.agent}, {first.decisions:,} "
-            f"decisions, trained {_training_text(first.config)}"
+            f"decisions, trained {_training_text(first.run_config())}"
         )
         groups.append(GaitGroup(f"{name}, median of {len(results)} seeds", description, walkers))
     return groups
 
 
-def _training_text(config: Any) -> str:
+def _training_text(config: RunConfig) -> str:
     """How a run was trained: on which robot, and the randomisation of its friction and mass."""
     env_config = config.env_config
     if config.randomised:

@@ -8,7 +8,8 @@ Re-implemented from the geometry of CS188's public `crawler.py` (`CrawlingRobot`
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -19,6 +20,9 @@ from crawler.envs.actions import N_ACTIONS
 from crawler.envs.classic_view import ClassicShape, draw, visual_mjcf
 from crawler.envs.grid import BucketGrid, check_bucket_count, check_frame_settings
 from crawler.errors import CrawlerError
+
+if TYPE_CHECKING:
+    import mujoco
 
 # The CS188 robot, in pixels: a body of BODY_WIDTH x BODY_HEIGHT resting on its rear lower corner, an arm
 # hinged at the body's top front corner, a hand at the arm's tip.
@@ -133,7 +137,8 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
     * v0: first version.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
+    # Not a ClassVar: gym.Env declares `metadata` an instance variable, and a subclass must keep its kind.
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012
     robot_kind: ClassVar[str] = "classic"
     unit: ClassVar[str] = "px"
     shown_unit: ClassVar[tuple[str, float]] = ("px", 1.0)
@@ -172,12 +177,12 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
         # What the training loop and tools read on any crawler robot; nothing here can diverge or fail to settle.
         self.divergences = 0
         self.unsettled_decisions = 0
-        self.frame_callback = None
+        self.frame_callback: Callable[[Any], None] | None = None
         self.arm_bucket, self.hand_bucket = self.middle_buckets
         self.x_position = 0.0
         self.decisions = 0
         self._reset_done = False
-        self._visual_model: Any = None
+        self._visual_model: mujoco.MjModel | None = None
         # While a move is shown frame by frame: (x px, arm, hand radians, ticks), else None (the settled pose).
         self._frame: tuple[float, float, float, float] | None = None
         self._frame_velocity = 0.0
@@ -206,7 +211,7 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
         return None
 
     # --- Gymnasium API ---
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]:
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict[str, Any]]:
         super().reset(seed=seed)
         self.arm_bucket, self.hand_bucket = self._start_buckets(options)
         self.x_position = 0.0
@@ -214,7 +219,7 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
         self._reset_done = True
         return self.state_index(self.arm_bucket, self.hand_bucket), self._info(0.0)
 
-    def step(self, action: int) -> tuple[int, float, bool, bool, dict]:
+    def step(self, action: int) -> tuple[int, float, bool, bool, dict[str, Any]]:
         if not self._reset_done:
             raise gym.error.ResetNeeded("call reset() before step()")
         action = int(action)
@@ -224,13 +229,13 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
         reward = float(self.rewards[state, action])
         next_state = int(self.next_states[state, action])
         if self.frame_callback is not None:
-            self._show_move(next_state, reward)
+            self._show_move(next_state, reward, self.frame_callback)
         self.arm_bucket, self.hand_bucket = divmod(next_state, self.hand_buckets)
         self.x_position += reward
         self.decisions += 1
         return next_state, reward, False, False, self._info(reward)
 
-    def _show_move(self, next_state: int, reward: float) -> None:
+    def _show_move(self, next_state: int, reward: float, frame_callback: Callable[[Any], None]) -> None:
         """Call `frame_callback` at FRAMES_PER_MOVE poses along the move: the joints turn linearly and the body
         follows the tip's displacement so far, ending exactly where the move does."""
         arm0, hand0 = self.arm_angles[self.arm_bucket], self.hand_angles[self.hand_bucket]
@@ -244,7 +249,7 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
                 arm, hand = arm0 + (arm1 - arm0) * f, hand0 + (hand1 - hand0) * f
                 moved = reward if k == FRAMES_PER_MOVE else displacement(before, hand_tip(arm, hand))
                 self._frame = (self.x_position + moved, arm, hand, self.decisions + f)
-                self.frame_callback(None)  # type: ignore[misc]
+                frame_callback(None)
         finally:
             self._frame = None
 
@@ -302,7 +307,7 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
         """The body's speed (px per tick) during the move being shown; 0 at rest."""
         return self._frame_velocity if self._frame is not None else 0.0
 
-    def visual_model(self) -> Any:
+    def visual_model(self) -> mujoco.MjModel:
         """A MuJoCo model of the robot's shape, for recordings; its qpos is `pose()`. Built on first use."""
         if self._visual_model is None:
             self._visual_model = scene.scene_model(visual_mjcf(SHAPE), from_file=False, marks=False)
@@ -350,7 +355,7 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
         pass
 
 
-def _check_range(name: str, angle_range: Any, limits: tuple[float, float]) -> tuple[float, float]:
+def _check_range(name: str, angle_range: tuple[float, float], limits: tuple[float, float]) -> tuple[float, float]:
     try:
         low, high = (float(a) for a in angle_range)
     except (TypeError, ValueError):

@@ -74,9 +74,9 @@ class EnvConfig:
             if isinstance(value, list):
                 setattr(self, name, tuple(value))
 
-    def make(self, **render: Any) -> CrawlerRobot:
+    def make(self, **render: str | int | None) -> CrawlerRobot:
         """A new robot with these settings; `render` takes render_mode, width and height."""
-        return robot_class(self.check_robot())(**self.arguments(), **render)  # type: ignore[call-arg]
+        return robot_class(self.check_robot())(**self.arguments(), **render)
 
     def check_robot(self) -> str:
         """The robot's name, or a `CrawlerError` if it is unknown or a field it does not take is set."""

@@ -81,7 +81,7 @@ class Gait:
         return {"start": list(self.start), "moves": self.moves}
 
     @classmethod
-    def from_json(cls, data: Any, where: str = "gait") -> Gait:
+    def from_json(cls, data: object, where: str = "gait") -> Gait:
         """From `to_json` output; a `CrawlerError` naming `where` if it is not one."""
         if not isinstance(data, dict) or set(data) != {"start", "moves"}:
             raise CrawlerError(f"{where}: a gait is an object with exactly 'start' and 'moves'")

@@ -5,13 +5,14 @@ one measurement of their executed speed over whole periods (`measure_periodic_ga
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from crawler.envs.continuous import SETTLE_SECONDS, CrawlerContinuousEnv
 from crawler.errors import CrawlerError
+from crawler.reading import JSONValue
 from crawler.stopping import raise_if_stopped
 
 JOINTS = ("arm", "hand")
@@ -48,7 +49,7 @@ class PeriodicGait:
             ]
         )
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, JSONValue]:
         return {
             "period_steps": self.period_steps,
             "offsets": list(self.offsets),
@@ -57,7 +58,7 @@ class PeriodicGait:
         }
 
     @classmethod
-    def from_json(cls, data: Any, where: str = "gait") -> PeriodicGait:
+    def from_json(cls, data: object, where: str = "gait") -> PeriodicGait:
         """From `to_json` output; a `CrawlerError` naming `where` if it is not one."""
         keys = {"period_steps", "offsets", "amplitudes", "phases"}
         if not isinstance(data, dict) or set(data) != keys:
@@ -66,23 +67,27 @@ class PeriodicGait:
         if type(period) is not int or not 1 <= period <= MAX_PERIOD_STEPS:
             raise CrawlerError(f"{where}: period_steps must be an integer in [1, {MAX_PERIOD_STEPS}], got {period!r}")
 
-        def numbers(value: Any, name: str, length: int | None = None) -> tuple[float, ...]:
-            ok = isinstance(value, list) and all(type(v) in (int, float) and math.isfinite(v) for v in value)
-            if not ok or (length is not None and len(value) != length) or not 0 < len(value) <= MAX_HARMONICS:
+        def numbers(value: object, name: str, length: int | None = None) -> tuple[float, ...]:
+            if (
+                not isinstance(value, list)
+                or not all(type(v) in (int, float) and math.isfinite(v) for v in value)
+                or (length is not None and len(value) != length)
+                or not 0 < len(value) <= MAX_HARMONICS
+            ):
                 raise CrawlerError(f"{where}: {name} must be a list of finite numbers, got {value!r}")
             return tuple(float(v) for v in value)
 
         offsets = numbers(data["offsets"], "offsets", 2)
-        per_joint = []
+        per_joint: list[tuple[tuple[float, ...], tuple[float, ...]]] = []  # (arm, hand) amplitudes, then phases
         for name in ("amplitudes", "phases"):
             value = data[name]
             if not isinstance(value, list) or len(value) != 2:
                 raise CrawlerError(f"{where}: {name} must be two lists (arm, hand), got {value!r}")
-            per_joint.append(tuple(numbers(v, name) for v in value))
+            per_joint.append((numbers(value[0], name), numbers(value[1], name)))
         harmonics = {len(v) for v in (*per_joint[0], *per_joint[1])}
         if len(harmonics) != 1:
             raise CrawlerError(f"{where}: every joint needs as many amplitudes as phases")
-        return cls(period, (offsets[0], offsets[1]), per_joint[0], per_joint[1])  # type: ignore[arg-type]
+        return cls(period, (offsets[0], offsets[1]), per_joint[0], per_joint[1])
 
 
 @dataclass(frozen=True)
@@ -120,7 +125,7 @@ def measure_periodic_gait(
     warmup_seconds: float,
     window_seconds: float,
     windows: int = 1,
-    on_reset: Any = None,
+    on_reset: Callable[[], None] | None = None,
 ) -> PeriodicMeasurement:
     """The one measurement of a periodic gait's executed speed: `gait` run from the settled start for whole
     periods covering `warmup_seconds` (not measured), then `windows` consecutive windows of whole periods

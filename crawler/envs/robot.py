@@ -7,10 +7,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from gymnasium import spaces
+
+if TYPE_CHECKING:
+    import mujoco
 
 
 @runtime_checkable
@@ -28,6 +31,8 @@ class CrawlerRobot(Protocol):
     # --- the bucket grid (`crawler.envs.grid.BucketGrid`) ---
     arm_buckets: int
     hand_buckets: int
+    arm_angles: np.ndarray  # each arm bucket's joint angle (radians), ascending
+    hand_angles: np.ndarray
     n_states: int
     action_masks: np.ndarray  # (n_states, 4) np.int8, 1 = legal
     arm_bucket: int  # the current state's buckets
@@ -65,7 +70,7 @@ class CrawlerRobot(Protocol):
     unsettled_decisions: int
     frame_callback: Callable[[Any], None] | None  # called during a step at every frame drawn
 
-    def visual_model(self) -> Any:
+    def visual_model(self) -> mujoco.MjModel:
         """A MuJoCo model of the robot's shape for drawing; its qpos is `pose()`."""
         ...
 
@@ -80,9 +85,11 @@ class CrawlerRobot(Protocol):
     def hand_tips(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
     # --- the Gymnasium API and exact state, for checkpoints ---
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]: ...
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[int, dict[str, Any]]: ...
 
-    def step(self, action: int) -> tuple[int, float, bool, bool, dict]: ...
+    def step(self, action: int) -> tuple[int, float, bool, bool, dict[str, Any]]: ...
 
     def render(self) -> np.ndarray | None: ...
 

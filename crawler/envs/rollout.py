@@ -6,11 +6,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from crawler.stopping import raise_if_stopped
+
+if TYPE_CHECKING:
+    from crawler.envs.robot import CrawlerRobot
 
 
 @dataclass(frozen=True)
@@ -31,7 +34,7 @@ class Rollout:
 
 
 def rollout(
-    env: Any,
+    env: CrawlerRobot,
     choose: Callable[[int, int], int],
     decisions: int,
     warmup: int = 0,

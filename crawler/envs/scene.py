@@ -71,7 +71,7 @@ def digit_strokes(text: str, centre_x: float) -> list[Segment]:
     pitch = DIGIT_WIDTH * 1.5
     left = centre_x - pitch * (len(text) - 1) / 2 - DIGIT_WIDTH / 2
     top, middle, bottom = LABEL_Y, LABEL_Y - DIGIT_HEIGHT / 2, LABEL_Y - DIGIT_HEIGHT
-    strokes = []
+    strokes: list[Segment] = []
     for i, char in enumerate(text):
         x0 = left + i * pitch
         x1 = x0 + DIGIT_WIDTH

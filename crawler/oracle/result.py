@@ -123,7 +123,7 @@ class OracleResult:
         return data
 
     @classmethod
-    def from_json(cls, data: Any, where: str = "oracle result") -> OracleResult:
+    def from_json(cls, data: object, where: str = "oracle result") -> OracleResult:
         """From `to_json` output, every field type-checked (`crawler.schema`); else a `CrawlerError`."""
         return schema.load(cls, data, where)
 
@@ -173,7 +173,7 @@ SEARCH_KEYS = (
 )
 
 
-def _numbers(row: Any, keys: tuple[str, ...], where: str, optional: bool = False) -> None:
+def _numbers(row: object, keys: tuple[str, ...], where: str, optional: bool = False) -> None:
     """Each of `keys` in the mapping `row` is a finite number (or None where `optional`), else a `CrawlerError`."""
     if not isinstance(row, dict):
         raise CrawlerError(f"{where} is not a table")

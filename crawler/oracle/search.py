@@ -102,8 +102,8 @@ class GaitJudge:
 
     def by_screen(self) -> list[Candidate]:
         """Screened candidates, fastest first (ties in insertion order)."""
-        screened = [c for c in self.candidates.values() if c.screen is not None]
-        return sorted(screened, key=lambda c: -c.screen)  # type: ignore[operator]
+        screened = [(c.screen, c) for c in self.candidates.values() if c.screen is not None]
+        return [c for _, c in sorted(screened, key=lambda pair: -pair[0])]
 
 
 def coarse_neighbours(gait: Gait, steps: tuple[int, ...] = (1,)) -> Iterator[Gait]:

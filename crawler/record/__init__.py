@@ -9,6 +9,7 @@ rerun, 0.5 s of every command.
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 from crawler.lazy import lazy_face
 
@@ -48,3 +49,31 @@ _FACE = {
 __all__ = sorted(_FACE)
 
 __getattr__ = lazy_face(__name__, _FACE)
+
+if TYPE_CHECKING:  # the names above as mypy reads them; at run time each loads on first use
+    from crawler.record.layout import BACKGROUND_RGB as BACKGROUND_RGB
+    from crawler.record.layout import MAX_Q_TITLE as MAX_Q_TITLE
+    from crawler.record.layout import VISITS_TITLE as VISITS_TITLE
+    from crawler.record.layout import replay_blueprint as replay_blueprint
+    from crawler.record.layout import training_blueprint as training_blueprint
+    from crawler.record.live import LiveView as LiveView
+    from crawler.record.live import free_port as free_port
+    from crawler.record.recording import APPLICATION_ID as APPLICATION_ID
+    from crawler.record.recording import CONTACT_MARGIN as CONTACT_MARGIN
+    from crawler.record.recording import DISTANCE_SERIES as DISTANCE_SERIES
+    from crawler.record.recording import LIVE_PERIOD as LIVE_PERIOD
+    from crawler.record.recording import LIVE_SERIES_PERIOD as LIVE_SERIES_PERIOD
+    from crawler.record.recording import PATH_POINTS as PATH_POINTS
+    from crawler.record.recording import PATH_ROWS_PER_SECOND as PATH_ROWS_PER_SECOND
+    from crawler.record.recording import POSE_PERIOD as POSE_PERIOD
+    from crawler.record.recording import POSE_WINDOW as POSE_WINDOW
+    from crawler.record.recording import POSES_IN_FULL as POSES_IN_FULL
+    from crawler.record.recording import Recording as Recording
+    from crawler.record.recording import recorded_poses as recorded_poses
+    from crawler.record.recording import thinned as thinned
+    from crawler.record.tables import ACTION_ARROWS as ACTION_ARROWS
+    from crawler.record.tables import ACTION_CLASSES as ACTION_CLASSES
+    from crawler.record.tables import MIN_SHOWN_Q as MIN_SHOWN_Q
+    from crawler.record.tables import TableGrids as TableGrids
+    from crawler.record.tables import grid_image as grid_image
+    from crawler.record.tables import table_grids as table_grids

@@ -8,7 +8,7 @@ import dataclasses
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import numpy as np
 
@@ -199,13 +199,21 @@ def _close_video(writer: Format.Writer, path: Path) -> None:
         raise CrawlerError(f"cannot write the video {path}: {first_line(exc, limit=200)}") from None
 
 
+class _VideoReader(Protocol):
+    """What imageio's video readers offer beyond its base reader: ffmpeg's counts frames, gif's has a length."""
+
+    def count_frames(self) -> int: ...
+
+    def __len__(self) -> int: ...
+
+
 def _check_video(path: Path, frames: int) -> None:
     """Read the video back: a full disk can leave a file that looks written but holds fewer frames."""
     import imageio.v2 as imageio  # an optional dependency (the video extra): imported only for a video
 
     try:
         with imageio.get_reader(str(path)) as opened:
-            reader: Any = opened  # imageio's types know only the base reader; ffmpeg's counts frames, gif's has len
+            reader = cast("_VideoReader", opened)  # imageio types only its base reader, which has neither
             found = reader.count_frames() if path.suffix.lower() == ".mp4" else len(reader)
     except (OSError, RuntimeError, ValueError, IndexError):
         raise CrawlerError(f"the video {path} is unreadable after writing; is the disk full?") from None

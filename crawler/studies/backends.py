@@ -16,16 +16,20 @@ import os
 import signal
 import socket
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, MutableSequence, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 from crawler import stopping
 from crawler.errors import CrawlerError
 from crawler.studies.orphans import RayWatchdog, die_with_parent
+
+if TYPE_CHECKING:
+    from ray import ObjectRef
 
 BACKENDS = ("local", "ray")
 MAX_ATTEMPTS = 3  # a cell whose worker dies is run again, up to this many times in all
@@ -155,7 +159,7 @@ class TaskTimes:
 Outcome = tuple[Any, tuple[int, float, float, float]]  # a task's result, and (worker, began, ended, cpu)
 
 
-def _timed(task: Task, values: tuple) -> Outcome:
+def _timed(task: Task, values: tuple[object, ...]) -> Outcome:
     began, cpu = time.monotonic(), time.process_time()
     result = task(*values)
     return result, (os.getpid(), began, time.monotonic(), time.process_time() - cpu)
@@ -163,7 +167,7 @@ def _timed(task: Task, values: tuple) -> Outcome:
 
 def run_tasks(
     task: Task,
-    arguments: Sequence[tuple],
+    arguments: Sequence[tuple[object, ...]],
     backend: Backend,
     on_result: Callable[[int, Any], None],
     on_retry: Callable[[int], None] | None = None,
@@ -193,10 +197,10 @@ def run_tasks(
 
 
 # --- local: a process pool that survives a dead worker ---
-_started: Any = None  # in a worker: the pool's shared flags, one per cell, set when the cell starts
+_started: MutableSequence[int] | None = None  # in a worker: the pool's shared flags, one per cell, set when it starts
 
 
-def _start_worker(started: Any, parent: int) -> None:
+def _start_worker(started: MutableSequence[int], parent: int) -> None:
     global _started
     _started = started
     # Stop signals are the parent's to handle (it cancels the queue and kills the workers), not each worker's.
@@ -206,14 +210,15 @@ def _start_worker(started: Any, parent: int) -> None:
     die_with_parent(parent)
 
 
-def _run_marked(index: int, task: Task, values: tuple) -> Outcome:
+def _run_marked(index: int, task: Task, values: tuple[object, ...]) -> Outcome:
+    assert _started is not None  # set by _start_worker in every worker of the pool
     _started[index] = 1  # so that a dead worker charges the cells it had begun, and only those
     return _timed(task, values)
 
 
 def _run_pool(
     task: Task,
-    arguments: Sequence[tuple],
+    arguments: Sequence[tuple[object, ...]],
     jobs: int,
     on_result: Callable[[int, Outcome], None],
     on_retry: Callable[[int], None] | None,
@@ -240,7 +245,7 @@ def _run_pool(
 
 def _pool_round(
     task: Task,
-    arguments: Sequence[tuple],
+    arguments: Sequence[tuple[object, ...]],
     jobs: int,
     waiting: list[int],
     attempts: list[int],
@@ -253,7 +258,7 @@ def _pool_round(
     pool = ProcessPoolExecutor(
         min(jobs, len(waiting)), mp_context=context, initializer=_start_worker, initargs=(started, os.getpid())
     )
-    futures: dict[Future, int] = {}
+    futures: dict[Future[Outcome], int] = {}
     try:
         futures = {pool.submit(_run_marked, index, task, arguments[index]): index for index in waiting}
         pending = set(futures)
@@ -291,7 +296,7 @@ def _kill_workers(pool: ProcessPoolExecutor) -> None:
 
 # --- ray: plain tasks, retried by Ray when their worker dies ---
 def _run_ray(
-    task: Task, arguments: Sequence[tuple], backend: Backend, on_result: Callable[[int, Outcome], None]
+    task: Task, arguments: Sequence[tuple[object, ...]], backend: Backend, on_result: Callable[[int, Outcome], None]
 ) -> None:
     # Lazy: ray (1 s) loads only for the ray backend
     import ray
@@ -310,7 +315,8 @@ def _run_ray(
             with stopping.stops_deferred():
                 context = ray.init(address=backend.address, **options)
             if watchdog is not None:
-                watchdog.watch(context.address_info["session_dir"])
+                # A Ray started here: ray.init's context is a RayContext, which ray types as its BaseContext.
+                watchdog.watch(cast("_StartedRay", context).address_info["session_dir"])
         except SystemExit:  # Ray's own SIGTERM handler, while it starts: stop what it started, then as ours
             ray.shutdown()
             _close(watchdog)
@@ -354,12 +360,18 @@ def _ray_temp_dir() -> Path:
     return Path(get_default_ray_temp_dir())
 
 
+class _StartedRay(Protocol):
+    """What `ray.init` returns for a Ray it starts (a RayContext): where the Ray keeps its session."""
+
+    address_info: dict[str, str]
+
+
 def _close(watchdog: RayWatchdog | None) -> None:
     if watchdog is not None:
         watchdog.close()
 
 
-def _ray_result(ray: Any, reference: Any, index: int) -> Any:
+def _ray_result(ray: ModuleType, reference: ObjectRef[Outcome], index: int) -> Outcome:
     try:
         return ray.get(reference)
     except ray.exceptions.RayTaskError as exc:  # the cell itself failed: its own error (a CrawlerError, …)

@@ -8,10 +8,12 @@ import signal
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from crawler.envs.gaits import beats_yardstick, policy_gait, steady_speed
+from crawler.errors import CrawlerError
 from crawler.runs import RunConfig, TrainingRun, decisions_to_forward, decisions_to_stable
 from crawler.stopping import Stopped
 from crawler.studies.backends import Backend, run_tasks
@@ -35,7 +37,7 @@ class SeedResult:
     divergences: int
     # The gait the final greedy policy settles into from the middle state, and its steady-window speed (the
     # yardstick's window): what is compared with the yardstick, and fed back to the oracle if it is faster.
-    final_gait: dict = field(default_factory=dict)
+    final_gait: dict[str, Any] = field(default_factory=dict)
     final_gait_speed: float = float("nan")
     # The final greedy policy, an action per state: what `crawler replay STUDY_DIR --agent A --seed N` replays.
     final_policy: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int8), repr=False)
@@ -48,6 +50,12 @@ class SeedResult:
 
     def __post_init__(self) -> None:
         self.label = self.label or self.agent
+
+    def run_config(self) -> RunConfig:
+        """The configuration the cell ran (every row a table reads back carries it), else a `CrawlerError`."""
+        if self.config is None:
+            raise CrawlerError("a result without its run configuration cannot enter a table")
+        return self.config
 
     @property
     def above_yardstick(self) -> bool:
@@ -129,4 +137,6 @@ def run_cells(
             on_result(result)
 
     run_tasks(run_cell, [(c, y, threshold) for c, y in zip(configs, yardsticks, strict=True)], backend, keep)
-    return results  # type: ignore[return-value]
+    finished = [result for result in results if result is not None]
+    assert len(finished) == len(results)  # run_tasks delivers every cell's result, or raises
+    return finished

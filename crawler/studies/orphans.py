@@ -16,6 +16,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import IO
 
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 WATCH_SECONDS = 0.5  # how often the fallback thread asks whether the parent is still there
@@ -66,17 +67,19 @@ class RayWatchdog:
             stderr=subprocess.DEVNULL,
             start_new_session=True,  # so a Ctrl-C or a kill of our process group leaves it to clean up
         )
+        assert self.process.stdin is not None  # stdin=PIPE
+        self.stdin: IO[bytes] = self.process.stdin
 
     def watch(self, session_dir: str) -> None:
         """The session `ray.init` started: its processes are the ones to stop."""
         with contextlib.suppress(OSError):
-            self.process.stdin.write(f"{session_dir}\n".encode())  # type: ignore[union-attr]
-            self.process.stdin.flush()  # type: ignore[union-attr]
+            self.stdin.write(f"{session_dir}\n".encode())
+            self.stdin.flush()
 
     def close(self) -> None:
         """Ray has been shut down: the watchdog stops whatever of it is left, and exits."""
         with contextlib.suppress(OSError):
-            self.process.stdin.close()  # type: ignore[union-attr]
+            self.stdin.close()
 
 
 def _stop_sessions(parent: int, ray_temp_dir: Path, began: float, told: list[str]) -> None:

@@ -79,6 +79,6 @@ def median_ci(
     return _scalar(median), _scalar(low), _scalar(high)
 
 
-def _scalar(value: Any) -> Any:
+def _scalar(value: np.ndarray) -> Any:  # a float for one column, an array for several: median_ci's callers know
     array = np.asarray(value, dtype=float)
     return float(array) if array.ndim == 0 else array

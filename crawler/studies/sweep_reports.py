@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from crawler.studies.reports import save_figure, summary_markdown
-from crawler.studies.sweep import SweepResult
+from crawler.studies.sweep import Configuration, SweepResult
 from crawler.studies.tuning import TuneResult
 
 
@@ -69,7 +69,7 @@ def plot_sensitivity(result: SweepResult, path: Path | str, axes: tuple[str, ...
     save_figure(figure, Path(path))
 
 
-def _values(configurations: list, name: str | None) -> list:
+def _values(configurations: list[Configuration], name: str | None) -> list[object]:
     if name is None:
         return [None]
     return list(dict.fromkeys(dict(c.settings)[name] for c in configurations))

@@ -16,7 +16,7 @@ import platform
 import sys
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,6 +28,9 @@ from crawler.reading import check_nesting, decode, open_regular, read_descriptor
 from crawler.runs import RunConfig
 from crawler.runs.folder import software_versions
 from crawler.studies.cells import SeedResult
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 TABLE_FILE = "results.csv"
 COLUMNS = [
@@ -70,13 +73,13 @@ def cell_id(config: RunConfig, threshold: float, yardstick: float) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _changed_fields(instance: Any) -> dict[str, Any]:
+def _changed_fields(instance: DataclassInstance) -> dict[str, object]:
     """The fields not at their defaults, under their file keys (`schema.dump`'s), so a renamed field keeps ids."""
-    changed = {}
+    changed: dict[str, object] = {}
     for item in dataclasses.fields(instance):
         key = item.metadata.get("key", item.name)
         value = getattr(instance, item.name)
-        if dataclasses.is_dataclass(value):
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
             changed[key] = _changed_fields(value)
             continue
         if item.default is not dataclasses.MISSING:
@@ -92,9 +95,7 @@ def _changed_fields(instance: Any) -> dict[str, Any]:
 
 def table_row(result: SeedResult, threshold: float, worker: str = "") -> list[str]:
     """The table's row of a finished cell (the result must carry the config it ran)."""
-    config = result.config
-    if config is None:
-        raise CrawlerError("a result without its run configuration cannot enter a table")
+    config = result.run_config()
     run = {k: v for k, v in dataclasses.asdict(config).items() if k not in ("hyperparameters", "env_config")}
     curve = {
         "decisions": result.curve_decisions.tolist(),
@@ -130,7 +131,7 @@ def table_row(result: SeedResult, threshold: float, worker: str = "") -> list[st
     ]
 
 
-def _json(value: Any) -> str:
+def _json(value: object) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=True)
 
 
@@ -242,7 +243,7 @@ class ResultsTable:
         A row the table could not read back (over MAX_TABLE_BYTES in all) is refused, and nothing written."""
         if not self.write:
             raise CrawlerError(f"{self.path} was opened to be read; only the study's writer appends to it")
-        key = cell_id(result.config, threshold, result.yardstick)  # type: ignore[arg-type]
+        key = cell_id(result.run_config(), threshold, result.yardstick)
         if key in self.results:
             return False
         row = table_row(result, threshold, self.worker)
@@ -310,7 +311,7 @@ def _result_of(fields: list[str], where: str, columns: list[str] = COLUMNS) -> t
     return key, result
 
 
-def _json_field(text: str) -> Any:
+def _json_field(text: str) -> Any:  # as json.loads: the row's reader catches a wrong shape's KeyError or TypeError
     check_nesting(text, "a JSON field")
     return json.loads(text)
 

@@ -106,7 +106,9 @@ def variant_config(env_config: EnvConfig, friction_scale: float, mass_scale: flo
     return dataclasses.replace(env_config, friction_scale=friction_scale, mass_scale=mass_scale)
 
 
-def check_grid(env_config: EnvConfig, frictions: Sequence[float], masses: Sequence[float]) -> tuple[tuple, tuple]:
+def check_grid(
+    env_config: EnvConfig, frictions: Sequence[float], masses: Sequence[float]
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The grid's scales, checked, for a robot that has friction and mass; else a `CrawlerError`."""
     if env_config.check_robot() != "physics":
         raise CrawlerError(f"transfer varies friction and mass: the {env_config.robot} robot has neither")

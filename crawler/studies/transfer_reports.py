@@ -11,12 +11,15 @@ import json
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.table import Table
 
 from crawler.atomic import write_text_atomically
 from crawler.studies.transfer import TransferCell, TransferTable
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 CSV_COLUMNS = [
     "run",
@@ -166,7 +169,7 @@ def write_above_yardstick(tables: Sequence[TransferTable], path: Path) -> bool:
     return True
 
 
-def transfer_figure(tables: Sequence[TransferTable]) -> Any:
+def transfer_figure(tables: Sequence[TransferTable]) -> Figure:
     """A heatmap panel per table (rows friction, columns mass, colour % of optimum), warnings in the titles."""
     # Lazy: matplotlib (0.3 s) loads only when a figure is drawn
     from matplotlib.figure import Figure
