@@ -10,9 +10,9 @@ import dataclasses
 import os
 import re
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import learners
 from crawler.cli.console import EXIT_USAGE
@@ -28,10 +28,15 @@ class Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one line (what is wrong, the closest valid name, where to look) instead of
     usage + error, and a LOW,HIGH pair may start with a minus sign (`--arm-range -40,40`)."""
 
-    def parse_known_args(self, args: Any = None, namespace: Any = None) -> tuple[argparse.Namespace, list[str]]:
+    # argparse's stub overloads these by the namespace's type; this parser only ever returns a plain Namespace.
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
         return super().parse_known_args(self._joined_pairs(sys.argv[1:] if args is None else list(args)), namespace)
 
-    def parse_args(self, args: Any = None, namespace: Any = None) -> argparse.Namespace:  # type: ignore[override]
+    def parse_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> argparse.Namespace:
         parsed, extras = self.parse_known_args(args, namespace)
         if extras:  # said by the command's own parser, which knows the command's flags
             command = self._command_parser(parsed) or self
@@ -39,7 +44,7 @@ class Parser(argparse.ArgumentParser):
             command.error(f"unrecognized arguments: {' '.join(extras)}{did_you_mean(extras[0], flags)}")
         return parsed
 
-    def error(self, message: str) -> None:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         invalid = _INVALID_CHOICE.search(message)
         if invalid:
             message += did_you_mean(invalid.group(1), re.findall(r"'([^']*)'", invalid.group(2)))
@@ -127,15 +132,20 @@ def number_pair(text: str) -> tuple[float, float]:
     return low, high
 
 
-def _parser_type(annotation: str) -> tuple[Callable[[str], Any], str | None]:
+# What a flag's text becomes: a number, a name or path, or a LOW,HIGH pair.
+FlagValue = int | float | str | tuple[float, float]
+SCALAR_PARSERS: dict[str, Callable[[str], FlagValue]] = {"int": int, "float": float, "str": text}
+
+
+def _parser_type(annotation: str) -> tuple[Callable[[str], FlagValue], str | None]:
     """argparse type and metavar for a field or parameter annotation (a string under postponed annotations)."""
     base = annotation.replace(" | None", "").strip()
     if base.startswith("tuple["):
         return number_pair, "LOW,HIGH"  # a negative LOW: see Parser._joined_pairs
-    return {"int": int, "float": float, "str": text}.get(base, text), None
+    return SCALAR_PARSERS.get(base, text), None
 
 
-def add_dataclass_flags(group: Any, cls: type, names: list[str] | None = None) -> None:
+def add_dataclass_flags(group: argparse._ActionsContainer, cls: type, names: list[str] | None = None) -> None:
     """One flag per field of the dataclass `cls` (or the fields in `names`), default None (given = not None)."""
     for item in dataclasses.fields(cls):
         if names is not None and item.name not in names:
@@ -207,7 +217,7 @@ def add_study_flags(parser: argparse.ArgumentParser, first_seed: int, outputs: s
     add_text_option(parser, "--output-dir", f"folder for {outputs} (default {default_folder})")
 
 
-def add_text_option(parser: Any, flag: str, help: str, metavar: str | None = None) -> None:
+def add_text_option(parser: argparse._ActionsContainer, flag: str, help: str, metavar: str | None = None) -> None:
     """An option taking one piece of text (a path, an address, names), None when not given."""
     parser.add_argument(flag, type=text, default=None, metavar=metavar, help=help)
 
@@ -235,7 +245,7 @@ def _defaults_text(name: str, defaults: dict[str, Any]) -> str:
     if name in DERIVED_DEFAULTS:
         return f"{', '.join(defaults)}; default {DERIVED_DEFAULTS[name]}"
 
-    def shown(value: Any) -> str:
+    def shown(value: object) -> str:
         if value is None:
             return "computed by the agent"
         return f"{value:g}" if isinstance(value, float) else str(value)

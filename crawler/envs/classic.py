@@ -139,6 +139,8 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
 
     # Not a ClassVar: gym.Env declares `metadata` an instance variable, and a subclass must keep its kind.
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012
+    observation_space: spaces.Discrete
+    action_space: spaces.Discrete
     robot_kind: ClassVar[str] = "classic"
     unit: ClassVar[str] = "px"
     shown_unit: ClassVar[tuple[str, float]] = ("px", 1.0)

@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
+import numpy.typing as npt
 from gymnasium import spaces
 
 from crawler.envs.crawler_env import MAX_DIVERGENCES_IN_A_ROW
@@ -174,7 +175,9 @@ class CrawlerContinuousEnv(gym.Env):
         return check_angle_range(joint, degrees, joint_range, self.physics.xml_file)
 
     # --- Gymnasium API ---
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         if seed is not None:
             self.action_space.seed(seed)
@@ -186,7 +189,7 @@ class CrawlerContinuousEnv(gym.Env):
         self._reset_done = True
         return self._observation(), self._info(0.0, False)
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+    def step(self, action: npt.ArrayLike) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if not self._reset_done:
             raise gym.error.ResetNeeded("call reset() before step()")
         target = np.asarray(action, dtype=np.float64).reshape(-1)

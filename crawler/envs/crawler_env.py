@@ -162,8 +162,10 @@ class CrawlerEnv(BucketGrid, gym.Env):
     * v0: first version.
     """
 
-    # An instance variable in gymnasium.Env (each robot sets its own render_fps), so no ClassVar.
+    # Instance variables in gymnasium.Env (each robot sets its own render_fps), so no ClassVar; the spaces Discrete.
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012
+    observation_space: spaces.Discrete
+    action_space: spaces.Discrete
     robot_kind: ClassVar[str] = "physics"
     unit: ClassVar[str] = "m"
     shown_unit: ClassVar[tuple[str, float]] = ("mm", 1000.0)
@@ -244,7 +246,7 @@ class CrawlerEnv(BucketGrid, gym.Env):
         return np.radians(np.linspace(lo, hi, count))
 
     # --- Gymnasium API ---
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]:
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict[str, Any]]:
         super().reset(seed=seed)
         self.arm_bucket, self.hand_bucket = self._start_buckets(options)
         self._place_settled()
@@ -258,7 +260,7 @@ class CrawlerEnv(BucketGrid, gym.Env):
         physics.settle(settle_steps, self._chunk_steps, settle_steps + self._max_steps, self.rest_speed)
         self._settled_state = physics.get_state()
 
-    def step(self, action: int) -> tuple[int, float, bool, bool, dict]:
+    def step(self, action: int) -> tuple[int, float, bool, bool, dict[str, Any]]:
         if self._settled_state is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         action = int(action)
@@ -337,7 +339,6 @@ class CrawlerEnv(BucketGrid, gym.Env):
 
     def known_model(self) -> None:
         """None: the physics robot's model is not known; the oracle measures it by a walk."""
-        return None
 
     def model_file(self) -> Path:
         """The MJCF file simulated."""
@@ -352,8 +353,7 @@ class CrawlerEnv(BucketGrid, gym.Env):
         return self.physics.torso_x_velocity()
 
     def visual_model(self) -> Any:
-        """The MuJoCo model recordings draw, whose qpos is `pose()`: the simulated robot in its scenery (the
-        distance marks are the recording's own lines)."""
+        """The MuJoCo model recordings draw (its qpos is `pose()`): the robot in its scenery, without marks."""
         return self.physics.drawing_model(marks=False)
 
     def set_scales(self, friction_scale: float, mass_scale: float) -> None:

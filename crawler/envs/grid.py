@@ -5,6 +5,7 @@ counts and frame settings every robot takes."""
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -20,7 +21,7 @@ DEFAULT_ARM_BUCKETS, DEFAULT_HAND_BUCKETS = 9, 13
 DEFAULT_ARM_RANGE, DEFAULT_HAND_RANGE = (-30.0, 30.0), (-150.0, 0.0)
 
 
-def check_bucket_count(name: str, count: Any) -> int:
+def check_bucket_count(name: str, count: object) -> int:
     """`count` as an int bucket count in [2, MAX_BUCKETS], or a CrawlerError naming `name`."""
     if not isinstance(count, (int, np.integer)) or isinstance(count, bool) or not 2 <= count <= MAX_BUCKETS:
         raise CrawlerError(f"{name} must be an integer in [2, {MAX_BUCKETS}], got {count!r}")
@@ -34,12 +35,12 @@ def check_positive(name: str, value: object) -> None:
 
 
 def check_angle_range(
-    joint: str, angle_range: Any, joint_range: tuple[float, float], xml_file: object
+    joint: str, angle_range: Iterable[object], joint_range: tuple[float, float], xml_file: object
 ) -> tuple[float, float]:
     """`angle_range` (degrees) as (low, high), or a CrawlerError unless it is two finite numbers, low < high,
     inside the joint's range (radians, from the MJCF `xml_file`)."""
     try:
-        lo, hi = (float(a) for a in angle_range)
+        lo, hi = (float(a) for a in angle_range)  # type: ignore[arg-type]  # a non-number is the TypeError below
     except (TypeError, ValueError):
         raise CrawlerError(f"{joint}_range must be two numbers (degrees), got {angle_range!r}") from None
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
@@ -53,7 +54,7 @@ def check_angle_range(
     return lo, hi
 
 
-def check_frame_settings(render_mode: Any, render_modes: list[str], width: Any, height: Any) -> None:
+def check_frame_settings(render_mode: object, render_modes: list[str], width: object, height: object) -> None:
     """A CrawlerError unless `render_mode` is None or one of `render_modes` and the frame size is sane."""
     if render_mode is not None and render_mode not in render_modes:
         raise CrawlerError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")

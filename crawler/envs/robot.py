@@ -65,7 +65,11 @@ class CrawlerRobot(Protocol):
         ...
 
     # --- what recordings and replays read ---
-    pose_size: int
+    @property
+    def pose_size(self) -> int:
+        """Length of `pose()`."""
+        ...
+
     divergences: int  # decisions whose physics diverged, in this robot's life
     unsettled_decisions: int
     frame_callback: Callable[[Any], None] | None  # called during a step at every frame drawn

@@ -240,8 +240,16 @@ def _differences(given: dict[str, Any], saved: dict[str, Any], prefix: str = "")
 
 
 def _row(values: np.ndarray) -> EvaluationRow:
-    kinds = [f.type for f in dataclasses.fields(EvaluationRow)]
-    return EvaluationRow(*(int(v) if kind == "int" else float(v) for v, kind in zip(values, kinds, strict=True)))
+    decision, greedy_speed, exploration, mean_reward, cumulative_reward, cumulative_regret, divergences = values
+    return EvaluationRow(
+        int(decision),
+        float(greedy_speed),
+        float(exploration),
+        float(mean_reward),
+        float(cumulative_reward),
+        float(cumulative_regret),
+        int(divergences),
+    )
 
 
 # --- the file ---
@@ -250,7 +258,8 @@ def _row(values: np.ndarray) -> EvaluationRow:
 def write_checkpoint(path: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
     """Write `meta` (JSON-able) and `arrays` to `path` atomically: a temporary sibling, then a rename."""
     document = {"meta": np.array(json.dumps({"format": CHECKPOINT_FORMAT, **meta})), **arrays}
-    write_atomically(path, lambda handle: np.savez(handle, **document))
+    # numpy's stub reads savez's keywords as its `allow_pickle` flag; the keywords are the arrays' names
+    write_atomically(path, lambda handle: np.savez(handle, **document))  # type: ignore[arg-type]
 
 
 def read_checkpoint(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

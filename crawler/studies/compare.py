@@ -14,6 +14,7 @@ from crawler.envs import EnvConfig
 from crawler.runs import RunConfig, prepare
 from crawler.studies.cells import SeedResult
 from crawler.studies.stats import median_ci, wilson_interval
+from learners import JSONScalar
 
 SWEPT = "swept"  # Comparison.hyperparameters' value of a hyperparameter a sweep varies
 
@@ -89,7 +90,7 @@ class Comparison:
     env_config: EnvConfig = dataclasses.field(default_factory=EnvConfig)
     # Each agent's hyperparameters as they ran, defaults resolved (for the figure's title and the table's note);
     # SWEPT for one whose values differ per configuration (they are in the labels).
-    hyperparameters: dict[str, dict] = dataclasses.field(default_factory=dict)
+    hyperparameters: dict[str, dict[str, JSONScalar]] = dataclasses.field(default_factory=dict)
 
     @property
     def above_yardstick(self) -> list[SeedResult]:
@@ -102,7 +103,7 @@ class Comparison:
         return sorted({r.yardstick for r in self.results})
 
 
-def effective_hyperparameters(config: RunConfig) -> dict:
+def effective_hyperparameters(config: RunConfig) -> dict[str, JSONScalar]:
     """The hyperparameters `config`'s agent runs with, its defaults resolved (built, not trained)."""
     env, agent = prepare(config)
     env.close()

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 import learners
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError, check_names, did_you_mean
@@ -258,7 +260,7 @@ def _applies(name: str, agent: str) -> bool:
     return (not dot or owner == agent) and parameter in hyperparameter_names(agent)
 
 
-def _shown(value: Any) -> str:
+def _shown(value: object) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
@@ -273,7 +275,8 @@ def check_configurations(found: Sequence[Configuration], spec: SweepSpec) -> Non
         config = configuration.run_config(spec, spec.seeds[0])
         by_robot.setdefault(_robot_key(config.env_config), []).append((configuration, config))
     for members in by_robot.values():
-        env, feature_cache = None, {}
+        env = None
+        feature_cache: dict[str, np.ndarray] = {}
         try:
             for configuration, config in members:
                 try:
