@@ -240,6 +240,7 @@ def _differences(given: dict[str, Any], saved: dict[str, Any], prefix: str = "")
 
 
 def _row(values: np.ndarray) -> EvaluationRow:
+    # METRIC_COLUMNS in order (read_run checked their count); a new column is a new line here and in EvaluationRow
     decision, greedy_speed, exploration, mean_reward, cumulative_reward, cumulative_regret, divergences = values
     return EvaluationRow(
         int(decision),

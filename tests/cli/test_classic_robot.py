@@ -1,6 +1,6 @@
 """The classic robot through the project's tools: the `--robot` flag on every command, the exact oracle,
-recordings and replays, bit-identical resume across history chunks, the lecture's study, and a learning-speed
-regression on the one training loop."""
+recordings and replays, bit-identical resume across history chunks, and the lecture's study (its learning-speed
+regression: tests/regression/test_classic_learning_speed.py)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,6 @@ from crawler.oracle.solvers import max_mean_cycle
 from crawler.runs import RunConfig, RunFolder, resume_session, start_session
 from crawler.runs.checkpoint import read_checkpoint
 from crawler.runs.loop import HISTORY_CHUNK
-from crawler.studies import Backend, ResultsTable, SweepSpec, run_sweep
 from crawler.studies.lecture import LecturePlan, lecture_markdown, lecture_rows, online_curve, run_lecture
 
 CLASSIC = EnvConfig(robot="classic")
@@ -147,24 +146,6 @@ def test_the_lecture_study_runs_and_says_whether_each_claim_holds() -> None:
     assert "Claim 1" in text and "Claim 2" in text and "| rmax | 2,000 |" in text
     with pytest.raises(CrawlerError, match="multiple"):
         LecturePlan({"rmax": 2000}, 300, 1000).check()
-
-
-@pytest.mark.slow
-def test_agents_learn_the_classic_gait_at_their_measured_speed(tmp_path: Path) -> None:
-    # The one training loop on the classic robot, seeds 50-59, evaluations every 100 decisions, 90 % of the
-    # exact optimum (3.466 px), 20,000-decision runs. Measured: rmax stable from 100-300 decisions, median
-    # 200, on 10/10; qlearning (ε = 0.8) from 3,100-9,000, median 4,850, on 10/10 (explore: 0/10, its greedy
-    # gait stays at 50.7 %). Thresholds leave 2x margin; rmax runs 2,000 decisions here, which its measured
-    # worst case fits 6 times over.
-    seeds = list(range(50, 60))
-    summaries = {}
-    for agent, budget in (("rmax", 2_000), ("qlearning", 20_000)):  # as `crawler compare` runs them: a sweep
-        spec = SweepSpec({"agent": [agent]}, seeds, budget, env_config=CLASSIC)
-        table = ResultsTable(tmp_path / agent / "results.csv")
-        (summaries[agent],) = run_sweep(spec, table, Backend("local", 2), lambda _: 3.4659).comparison().summaries
-    rmax, qlearning = summaries["rmax"], summaries["qlearning"]
-    assert rmax.reached == 10 and rmax.stable_median <= 400, rmax
-    assert qlearning.reached == 10 and qlearning.stable_median <= 10_000, qlearning
 
 
 def test_a_failed_history_write_leaves_a_resumable_checkpoint(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
