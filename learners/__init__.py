@@ -4,7 +4,8 @@ Q-learning (``explore``, `Explore`) and an optimistic model-based agent (``rmax`
 the task gives, linear approximate Q-learning (``approx``, `Approx`), least-squares policy iteration (``lspi``,
 `LSPI`) and optimism in feature space (``linucb``, `LinUCB`); hill-climbing policy search over gait cycles in the
 move graph the task predicts (``search``, `Search`). Each agent's hyperparameters are one frozen dataclass,
-its ``settings_class`` (e.g. `RMaxSettings`), with a default, a check and a help string per field.
+its ``settings_class`` (e.g. `RMaxSettings`), with a default, a check, a one-sentence help and why that default
+per field.
 
 Why the defaults are what they are, with the measurements behind them: ``docs/learners.md``.
 
@@ -20,7 +21,7 @@ from numbers import Integral
 import numpy as np
 
 from learners.approx import Approx, ApproxSettings
-from learners.base import Agent, InvalidMaskError, NonFiniteRewardError
+from learners.base import SEED_HELP, SEED_WHY, Agent, InvalidMaskError, NonFiniteRewardError
 from learners.explore import Explore, ExploreSettings
 from learners.feature_agent import FeatureAgent, FeatureSettings
 from learners.features import check_features, onehot_features
@@ -42,9 +43,10 @@ def hyperparameter_names(agent_class: type[Agent]) -> list[str]:
 
 
 def hyperparameter_docs(agent_class: type[Agent], *, full: bool = False) -> dict[str, str]:
-    """``{name: first sentence of its help}`` for each field of ``agent_class``'s settings (``full=True``: the
-    whole help, default and why)."""
-    return agent_class.settings_class.help(full=full)
+    """``{name: its one-sentence help}`` for each of ``hyperparameter_names(agent_class)`` (``full=True``: the help,
+    then the default and why): ``seed`` from ``learners.base.SEED_HELP``, then the fields of its settings."""
+    seed = f"{SEED_HELP} {SEED_WHY}" if full else SEED_HELP
+    return {"seed": seed, **agent_class.settings_class.help(full=full)}
 
 
 def make_agent(

@@ -20,29 +20,29 @@ class ApproxSettings(BonusScale, FeatureSettings):
     alpha: float = setting(
         0.5,
         STEP,
-        "the step, as the fraction of the TD error that Q(s,a) moves by, in (0, 1]. Default 0.5, as for the "
-        "tabular learners: near-deterministic moves learn fast, noisy rewards still average.",
+        "the step, as the fraction of the TD error that Q(s,a) moves by, in (0, 1].",
+        "Default 0.5, as for the tabular learners: near-deterministic moves learn fast, noisy rewards still average.",
     )
     gamma: float = setting(
         0.9,
         DISCOUNT,
-        "discount in [0, 1). Default 0.9, the tabular learners' default, so a comparison isolates what the "
-        "features change.",
+        "discount in [0, 1).",
+        "Default 0.9, the tabular learners' default, so a comparison isolates what the features change.",
     )
     k: float | None = setting(
         None,
         check_bonus_scale,
-        "bonus scale, >= 0; 0 leaves only epsilon to explore. Default None, meaning "
-        "reward_bound / (4 * (1 - gamma)), the scale explore uses. The resolved value is stored.",
+        "bonus scale, >= 0; 0 leaves only epsilon to explore.",
+        "Default None, meaning reward_bound / (4 * (1 - gamma)), the scale explore uses. The resolved value is stored.",
     )
     reward_bound: float = setting(
         1.0,
         SCALE,
-        "an upper bound on |reward| of one step, > 0, used only for the default k. Default 1.0, right for "
-        "0/1-reward tasks; set it from the task.",
+        "an upper bound on |reward| of one step, > 0, used only for the default k.",
+        "Default 1.0, right for 0/1-reward tasks; set it from the task.",
     )
     epsilon: float = setting(
-        0.0, UNIT, "probability of a random legal action, in [0, 1]. Default 0.0: the bonus explores."
+        0.0, UNIT, "probability of a random legal action, in [0, 1].", "Default 0.0: the bonus explores."
     )
 
 

@@ -16,6 +16,11 @@ import numpy as np
 from learners.settings import JSONScalar, LearnerConfigError, Settings, check_int
 from learners.tables import checked_table
 
+# ``seed``, the one hyperparameter every agent takes outside its settings, documented as a `setting` is: its help,
+# then the default and why (``learners.hyperparameter_docs`` lists it with the settings' fields).
+SEED_HELP = "seed of ``self.rng``, the agent's only source of randomness (exploration and tie-breaking)."
+SEED_WHY = "Default None, fresh entropy; pass an int to reproduce a run."
+
 # Values this close to the maximum count as ties; exact ties (e.g. untouched initial values) are the
 # common case, the slack only absorbs rounding noise from planning.
 TIE_RTOL = 1e-12
@@ -41,8 +46,7 @@ class Agent(ABC):
             ``uses_move_model``; others take none.
         settings: the hyperparameters, an instance of the class's ``settings_class`` (a frozen dataclass whose
             fields say each one's default, bounds and why). Default None: built from ``hyperparameters``.
-        seed: seed of ``self.rng``, the agent's only source of randomness (exploration and tie-breaking).
-            Default None, fresh entropy; pass an int to reproduce a run.
+        seed: ``SEED_HELP`` and ``SEED_WHY`` above.
         hyperparameters: the fields of ``settings_class`` by name, instead of ``settings`` (unknown names and
             values out of bounds raise LearnerConfigError).
 

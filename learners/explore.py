@@ -21,16 +21,17 @@ class ExploreSettings(BonusScale, TDSettings):
     k: float | None = setting(
         None,
         check_bonus_scale,
-        "bonus scale, >= 0; 0 turns this into greedy Q-learning. Default None, meaning "
-        "reward_bound / (4 * (1 - gamma)), a quarter of the largest possible Q-value: on the scale of Q-values, "
-        "so the agent leaves the first positive loop it finds, yet small enough to stop exploring once it has a "
-        "good policy. The resolved value is stored.",
+        "bonus scale, >= 0; 0 turns this into greedy Q-learning.",
+        "Default None, meaning reward_bound / (4 * (1 - gamma)), a quarter of the largest possible Q-value: on the "
+        "scale of Q-values, so the agent leaves the first positive loop it finds, yet small enough to stop exploring "
+        "once it has a good policy. The resolved value is stored.",
     )
     reward_bound: float = setting(
         1.0,
         SCALE,
-        "an upper bound on |reward| of one step, > 0 (explore uses it only for the default k). Default 1.0, right "
-        "for 0/1-reward tasks only; set it from the task (e.g. the furthest one bucket move can carry the body).",
+        "an upper bound on |reward| of one step, > 0 (explore uses it only for the default k).",
+        "Default 1.0, right for 0/1-reward tasks only; set it from the task (e.g. the furthest one bucket move can "
+        "carry the body).",
     )
 
 

@@ -23,9 +23,9 @@ class FeatureSettings(Settings):
     feature_set: str = setting(
         "onehot",
         check_label,
-        'the name of the features φ was built from ("onehot", or a task\'s own, such as the crawler\'s "tiles" '
-        'or "kinematic"). Default "onehot", the only set a learner builds itself; any other name needs the '
-        "matrix from the task.",
+        'the name of the features φ was built from ("onehot", or a task\'s own, such as the crawler\'s "tiles" or '
+        '"kinematic").',
+        'Default "onehot", the only set a learner builds itself; any other name needs the matrix from the task.',
     )
 
 

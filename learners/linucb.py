@@ -7,8 +7,9 @@ model for the long run.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from functools import partial
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -28,42 +29,43 @@ class LinUCBSettings(FeatureSettings):
     reward_bound: float = setting(
         1.0,
         SCALE,
-        "R_max, an upper bound on the reward of one step, > 0; it caps every optimistic reward and scales the "
-        "bonus. Default 1.0, right for 0/1 rewards only; set it from the task.",
+        "R_max, an upper bound on the reward of one step, > 0; it caps every optimistic reward and scales the bonus.",
+        "Default 1.0, right for 0/1 rewards only; set it from the task.",
     )
     gamma: float = setting(
         0.99,
         DISCOUNT,
-        "discount in [0, 1) of the plan. Default 0.99: a horizon of 100 decisions, long enough that a gait's "
-        "cycle is not capped by discounting.",
+        "discount in [0, 1) of the plan.",
+        "Default 0.99: a horizon of 100 decisions, long enough that a gait's cycle is not capped by discounting.",
     )
     beta: float = setting(
         0.3,
         BONUS,
-        "width of the confidence bound in units of R_max, >= 0. 0 trusts the ridge prediction outright; large "
-        "values make every untried pair worth R_max (plain R-max). Default 0.3, the best of 0.1-1.0 on the "
-        "crawler's tuning seeds 100-105 at 17 x 25 buckets (docs/learners.md).",
+        "width of the confidence bound in units of R_max, >= 0. 0 trusts the ridge prediction outright; large values "
+        "make every untried pair worth R_max (plain R-max).",
+        "Default 0.3, the best of 0.1-1.0 on the crawler's tuning seeds 100-105 at 17 x 25 buckets (docs/learners.md).",
     )
     ridge: float = setting(
         1.0,
         partial(check_real, low=0.0, high=1e12, low_open=True),
-        "the ridge penalty λ of Λ = λ·I + Σ φφᵀ, > 0. Default 1.0: features of order one, so a single tried pair "
-        "already halves the bound along its own direction.",
+        "the ridge penalty λ of Λ = λ·I + Σ φφᵀ, > 0.",
+        "Default 1.0: features of order one, so a single tried pair already halves the bound along its own direction.",
     )
     prior_noise: float = setting(
         0.1,
         BONUS,
         "spread of the prior weights θ₀ ~ N(0, (prior_noise · R_max)²) the fit shrinks towards, in units of "
-        "R_max, >= 0. Default 0.1. The seed draws θ₀ (a randomised prior, Osband et al. 2018): on a "
-        "deterministic task an agent without one explores the same way whatever its seed, so seeds would "
-        "measure nothing; with it they sample the agent's first beliefs, which the data then overrides.",
+        "R_max, >= 0.",
+        "Default 0.1. The seed draws θ₀ (a randomised prior, Osband et al. 2018): on a deterministic task an agent "
+        "without one explores the same way whatever its seed, so seeds would measure nothing; with it they sample the "
+        "agent's first beliefs, which the data then overrides.",
     )
     replan_every: int = setting(
         10,
         POSITIVE_COUNT,
-        "decisions between re-plans when no pair is tried for the first time, >= 1 (a first try always "
-        "re-plans: the model's shape changed). Default 10: a tried pair's mean moves little per sample, and "
-        "planning is most of the agent's cost.",
+        "decisions between re-plans when no pair is tried for the first time, >= 1 (a first try always re-plans: the "
+        "model's shape changed).",
+        "Default 10: a tried pair's mean moves little per sample, and planning is most of the agent's cost.",
     )
 
 
@@ -135,7 +137,7 @@ class LinUCB(FeatureAgent):
 
     def _after_load(self) -> None:
         super()._after_load()
-        # Derived from the checkpointed state: the features' nonzero entries, every pair's width and the plan.
+        # Derived from the checkpointed state: the features' nonzero entries, every pair's width and the ridge fit.
         flat = self._features.reshape(-1, self._features.shape[2])
         per_pair = int((flat != 0).sum(axis=1).max())
         self._sparse = per_pair * SPARSE_SHARE <= flat.shape[1]
@@ -149,7 +151,15 @@ class LinUCB(FeatureAgent):
         self._weights = self._fit()
         self._q_stale = True
         self._exploit_stale = True
-        self._plan(warm=self.decisions > 0)  # a fresh agent has no plan to start from; a loaded one has its last
+
+    def _start(self) -> None:
+        self._plan(warm=False)  # a fresh agent's first plan: it has none to start from
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """As `FeatureAgent.load_state_dict`, then the plan the agent acts on (its Q is not checkpointed) rebuilt,
+        warm-started from the checkpoint's last plan (its values and policy)."""
+        super().load_state_dict(state)
+        self._plan()
 
     def _fit(self) -> np.ndarray:
         """θ = Λ⁻¹ (Σ φ·mean + ridge · θ₀): the ridge fit of the tried pairs' means, shrunk towards the prior."""

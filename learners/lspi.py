@@ -31,42 +31,46 @@ class LSPISettings(BonusScale, FeatureSettings):
     gamma: float = setting(
         0.95,
         DISCOUNT,
-        "discount in [0, 1). Default 0.95: on the crawler (tiles and kinematic features, seeds 100-101) "
-        "γ = 0.99 did not settle on a gait within 1,000 decisions, while 0.95 was stable at 90 % of the optimum "
-        "after 275-300; its best gait is 95 % of the optimum.",
+        "discount in [0, 1).",
+        "Default 0.95: on the crawler (tiles and kinematic features, seeds 100-101) γ = 0.99 did not settle on a gait "
+        "within 1,000 decisions, while 0.95 was stable at 90 % of the optimum after 275-300; its best gait is 95 % of "
+        "the optimum.",
     )
     ridge: float = setting(
         1e-3,
         partial(check_real, low=0.0, high=1e6, low_open=True),
-        "λ of the ridge term, > 0, in units of one sample. Default 0.001: it only makes the system well posed "
-        "where features have no samples yet.",
+        "λ of the ridge term, > 0, in units of one sample.",
+        "Default 0.001: it only makes the system well posed where features have no samples yet.",
     )
     prior: float = setting(
         0.0,
         partial(check_real, low=0.0, high=1e6),
-        "weight of each never-tried pair's optimistic virtual sample, >= 0 (0 turns it off). Default 0.0: with "
-        "features shared between pairs the virtual samples kept Q high on the pairs already tried, and the "
-        "crawler never moved; with one-hot features 1.0 makes this R-max.",
+        "weight of each never-tried pair's optimistic virtual sample, >= 0 (0 turns it off).",
+        "Default 0.0: with features shared between pairs the virtual samples kept Q high on the pairs already tried, "
+        "and the crawler never moved; with one-hot features 1.0 makes this R-max.",
     )
     reward_bound: float = setting(
-        1.0, SCALE, "R_max, an upper bound on |reward| of one step, > 0. Default 1.0; set it from the task."
+        1.0, SCALE, "R_max, an upper bound on |reward| of one step, > 0.", "Default 1.0; set it from the task."
     )
     k: float | None = setting(
         None,
         check_bonus_scale,
-        "scale of the acting bonus, >= 0. Default None, meaning reward_bound / (12 * (1 - gamma)), a third of "
-        "explore's: on the crawler the full quarter explored on (regret 7.7-8.0 m against 2.8 m after 1,000 "
-        "decisions) and a sixth of it settled on a 49-74 % gait.",
+        "scale of the acting bonus, >= 0.",
+        "Default None, meaning reward_bound / (12 * (1 - gamma)), a third of explore's: on the crawler the full "
+        "quarter explored on (regret 7.7-8.0 m against 2.8 m after 1,000 decisions) and a sixth of it settled on a "
+        "49-74 % gait.",
     )
     refit_every: int = setting(
         10,
         POSITIVE_COUNT,
-        "decisions between solves, >= 1. Default 10, so solving stays a small part of a decision.",
+        "decisions between solves, >= 1.",
+        "Default 10, so solving stays a small part of a decision.",
     )
     policy_rounds: int = setting(
         3,
         POSITIVE_COUNT,
-        "solves per refit at most, >= 1. Default 3: warm-started from the last policy, few are needed.",
+        "solves per refit at most, >= 1.",
+        "Default 3: warm-started from the last policy, few are needed.",
     )
 
 

@@ -24,28 +24,28 @@ class QLearningSettings(TDSettings):
     epsilon: float = setting(
         0.8,
         UNIT,
-        "exploration probability at decision 0, in [0, 1]. Default 0.8, the lecture's value, so runs compare "
-        "with its reference figures.",
+        "exploration probability at decision 0, in [0, 1].",
+        "Default 0.8, the lecture's value, so runs compare with its reference figures.",
     )
     epsilon_schedule: str = setting(
         "constant",
         partial(check_choice, choices=EPSILON_SCHEDULES),
         '"constant" (epsilon forever), "linear" (to epsilon_final at epsilon_decay_decisions, then flat) or '
-        '"exponential" (final + (start - final) * exp(-t / epsilon_decay_decisions)). Default "constant", as '
-        "in the lecture.",
+        '"exponential" (final + (start - final) * exp(-t / epsilon_decay_decisions)).',
+        'Default "constant", as in the lecture.',
     )
     epsilon_final: float = setting(
         0.05,
         UNIT,
-        "the floor the decaying schedules approach, in [0, 1]. Default 0.05: enough random moves to keep "
-        "noticing a changed model, few enough not to spoil the gait.",
+        "the floor the decaying schedules approach, in [0, 1].",
+        "Default 0.05: enough random moves to keep noticing a changed model, few enough not to spoil the gait.",
     )
     epsilon_decay_decisions: float = setting(
         10_000,
         partial(check_real, low=0.0, low_open=True),
-        'decisions (updates) until "linear" reaches the floor, or the time constant of "exponential"; > 0. '
-        "Default 10000, about the decisions epsilon = 0.8 takes to find a stable crawler gait, so exploration "
-        "fades once it usually has one.",
+        'decisions (updates) until "linear" reaches the floor, or the time constant of "exponential"; > 0.',
+        "Default 10000, about the decisions epsilon = 0.8 takes to find a stable crawler gait, so exploration fades "
+        "once it usually has one.",
     )
 
 

@@ -24,33 +24,34 @@ class RMaxSettings(Settings):
     reward_bound: float = setting(
         1.0,
         SCALE,
-        "R_max, an upper bound on the reward of one step, > 0. Default 1.0, right for 0/1-reward tasks only; set "
-        "it from the task, not from the rewards seen so far, which under-estimate it and stop exploration too "
-        "early.",
+        "R_max, an upper bound on the reward of one step, > 0.",
+        "Default 1.0, right for 0/1-reward tasks only; set it from the task, not from the rewards seen so far, which "
+        "under-estimate it and stop exploration too early.",
     )
     gamma: float = setting(
         0.99,
         DISCOUNT,
-        "discount in [0, 1). Default 0.99: a long horizon, so a continuing task's best cycle is not capped by "
-        "discounting; planning, unlike TD learning, does not get slower with it.",
+        "discount in [0, 1).",
+        "Default 0.99: a long horizon, so a continuing task's best cycle is not capped by discounting; planning, "
+        "unlike TD learning, does not get slower with it.",
     )
     known_visits: int = setting(
         1,
         POSITIVE_COUNT,
-        "m, visits after which a pair's estimate is trusted, >= 1. Default 1, right for (near-)deterministic "
-        "moves; raise it for noisy rewards or transitions.",
+        "m, visits after which a pair's estimate is trusted, >= 1.",
+        "Default 1, right for (near-)deterministic moves; raise it for noisy rewards or transitions.",
     )
     bonus_beta: float = setting(
         0.0,
         BONUS,
-        "MBIE-EB bonus beta / sqrt(N) added to known pairs, >= 0. Default 0.0 (plain R-max), since with m = 1 on "
-        "a deterministic task the bonus only delays exploitation.",
+        "MBIE-EB bonus beta / sqrt(N) added to known pairs, >= 0.",
+        "Default 0.0 (plain R-max), since with m = 1 on a deterministic task the bonus only delays exploitation.",
     )
     replan_every: int = setting(
         100,
         POSITIVE_COUNT,
-        "decisions between exact replans when no pair becomes known, >= 1. Default 100: it bounds how stale the "
-        "plan gets under changing estimates at about 1 % of the time budget.",
+        "decisions between exact replans when no pair becomes known, >= 1.",
+        "Default 100: it bounds how stale the plan gets under changing estimates at about 1 % of the time budget.",
     )
 
     def _resolve(self) -> None:

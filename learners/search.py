@@ -41,33 +41,36 @@ class SearchSettings(ApproxSettings):
     learn_decisions: int = setting(
         1000,
         COUNT,
-        "decisions of approximate Q-learning before the search, >= 0. Default 1000: on the crawler approx has a "
-        "forward gait well below the optimum by then, which leaves the search a gap.",
+        "decisions of approximate Q-learning before the search, >= 0.",
+        "Default 1000: on the crawler approx has a forward gait well below the optimum by then, which leaves the "
+        "search a gap.",
     )
     warmup_loops: int = setting(
         1,
         COUNT,
-        "unscored loops of a candidate once reached, >= 0. Default 1: the robot's body settles into a new gait "
-        "within a loop (the oracle's screening warms up one loop too).",
+        "unscored loops of a candidate once reached, >= 0.",
+        "Default 1: the robot's body settles into a new gait within a loop (the oracle's screening warms up one loop "
+        "too).",
     )
     evaluation_decisions: int = setting(
         1,
         POSITIVE_COUNT,
-        "scored decisions per window at least, in whole loops (one at least), >= 1. Default 1: one loop, since a "
-        "crawler gait repeats its loop's reward once settled.",
+        "scored decisions per window at least, in whole loops (one at least), >= 1.",
+        "Default 1: one loop, since a crawler gait repeats its loop's reward once settled.",
     )
     fine_edits: int = setting(
         10,
         COUNT,
         "pair edits (insert or remove a move and its opposite) tried per best cycle, at random after its shape "
-        "changes, >= 0. Default 10, as the crawler oracle's local search.",
+        "changes, >= 0.",
+        "Default 10, as the crawler oracle's local search.",
     )
     kick_edits: int = setting(
         8,
         partial(check_int, low=2),
-        "most random changes made at once by a kick, >= 2. Default 8: on 17 x 25 buckets kicks of 2-3 changes "
-        "left 3 of 5 tuning seeds at 53-54 % of the optimum after 10,000 decisions, where 2-8 changes took them "
-        "to 69-97 %.",
+        "most random changes made at once by a kick, >= 2.",
+        "Default 8: on 17 x 25 buckets kicks of 2-3 changes left 3 of 5 tuning seeds at 53-54 % of the optimum after "
+        "10,000 decisions, where 2-8 changes took them to 69-97 %.",
     )
 
 

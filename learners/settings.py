@@ -1,13 +1,13 @@
 """Hyperparameters as data: each agent declares one frozen dataclass of `Settings`, whose fields carry a default, a
-check (bounds or choices) and a help string. The CLI's flags, the checks, the checkpoint metadata and the tables
-are all read from it; ``learners.hyperparameter_names`` and ``hyperparameter_docs`` list its fields.
+check (bounds or choices), a one-sentence help and why the default is what it is. The CLI's flags, the checks, the
+checkpoint metadata and the tables are all read from it; ``learners.hyperparameter_names`` and
+``hyperparameter_docs`` list its fields.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import re
 from collections.abc import Callable, Mapping
 from functools import partial
 from numbers import Integral, Real
@@ -98,10 +98,10 @@ def check_bonus_scale(name: str, value: object) -> float | None:
 T = TypeVar("T")
 
 
-def setting(default: T, check: Checker, help: str) -> T:
-    """A field of a `Settings` dataclass: its default, its check, and its help (first sentence: the flag's help;
-    the rest: why the default is what it is)."""
-    return dataclasses.field(default=default, metadata={"check": check, "help": help})
+def setting(default: T, check: Checker, help: str, why: str) -> T:
+    """A field of a `Settings` dataclass: its default, its check, its ``help`` (one sentence, a flag's help) and
+    ``why`` (the default and why it is what it is; `Settings.help` with ``full=True`` adds it after the help)."""
+    return dataclasses.field(default=default, metadata={"check": check, "help": help, "why": why})
 
 
 S = TypeVar("S", bound="Settings")
@@ -141,9 +141,12 @@ class Settings:
 
     @classmethod
     def help(cls, *, full: bool = False) -> dict[str, str]:
-        """``{name: first sentence of its help}`` (``full=True``: the whole text, default and why)."""
-        texts = {field.name: str(field.metadata["help"]) for field in dataclasses.fields(cls)}
-        return {name: texts[name] if full else first_sentence(texts[name]) for name in cls.names()}
+        """``{name: its one-sentence help}`` (``full=True``: the help, then the default and why)."""
+        texts = {
+            field.name: f"{field.metadata['help']} {field.metadata['why']}" if full else str(field.metadata["help"])
+            for field in dataclasses.fields(cls)
+        }
+        return {name: texts[name] for name in cls.names()}
 
     @classmethod
     def defaults(cls) -> dict[str, JSONScalar]:
@@ -171,15 +174,6 @@ class Settings:
     def as_dict(self) -> dict[str, JSONScalar]:
         """The resolved values (JSON-able), in the order of `names`: enough to rebuild these settings."""
         return {name: getattr(self, name) for name in self.names()}
-
-
-# A sentence ends at a full stop followed by a capital letter ("e.g. the" does not end one).
-_SENTENCE_END = re.compile(r"(?<=\.)\s+(?=[A-Z])")
-
-
-def first_sentence(text: str) -> str:
-    """The first sentence of ``text``: the help of a flag."""
-    return _SENTENCE_END.split(text, maxsplit=1)[0]
 
 
 def default_bonus_scale(reward_bound: float, gamma: float, fraction: int) -> float:

@@ -50,33 +50,34 @@ class TDSettings(Settings):
     alpha: float = setting(
         0.5,
         STEP,
-        'learning rate of the "constant" schedule, in (0, 1]. Default 0.5: quick on deterministic moves, yet '
-        "averaging noisy rewards over a few visits.",
+        'learning rate of the "constant" schedule, in (0, 1].',
+        "Default 0.5: quick on deterministic moves, yet averaging noisy rewards over a few visits.",
     )
     alpha_schedule: str = setting(
         "constant",
         partial(check_choice, choices=ALPHA_SCHEDULES),
-        '"constant" (alpha), "inverse_count" (1/N(s,a), the sample mean; converges to Q* on deterministic '
-        'tasks) or "polynomial" (1/N(s,a)**omega). Default "constant", the lecture\'s rule, which keeps '
-        "tracking a changing task.",
+        '"constant" (alpha), "inverse_count" (1/N(s,a), the sample mean; converges to Q* on deterministic tasks) or '
+        '"polynomial" (1/N(s,a)**omega).',
+        'Default "constant", the lecture\'s rule, which keeps tracking a changing task.',
     )
     omega: float = setting(
         0.8,
         partial(check_real, low=0.5, high=1.0, low_open=True),
-        'exponent of "polynomial", in (0.5, 1] so the step sizes still satisfy Robbins-Monro. Default 0.8, a '
-        "common choice that forgets early estimates faster than 1/N.",
+        'exponent of "polynomial", in (0.5, 1] so the step sizes still satisfy Robbins-Monro.',
+        "Default 0.8, a common choice that forgets early estimates faster than 1/N.",
     )
     gamma: float = setting(
         0.9,
         DISCOUNT,
-        "discount in [0, 1). Default 0.9: a horizon long enough for a near-optimal crawler gait and short "
-        "enough to learn it quickly.",
+        "discount in [0, 1).",
+        "Default 0.9: a horizon long enough for a near-optimal crawler gait and short enough to learn it quickly.",
     )
     initial_q: float = setting(
         0.0,
         VALUE,
-        "value of every pair before learning. Default 0.0, neutral: the subclasses explore by other means; a "
-        "value above the returns makes the agent optimistic as well.",
+        "value of every pair before learning.",
+        "Default 0.0, neutral: the subclasses explore by other means; a value above the returns makes the agent "
+        "optimistic as well.",
     )
 
 

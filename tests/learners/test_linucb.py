@@ -94,3 +94,30 @@ def test_a_move_that_ends_the_episode_is_worth_its_reward_once() -> None:
     np.testing.assert_allclose(agent.q_values()[0], [1.0, 5.0])
     restored = LinUCB.from_state_dict(agent.state_dict())
     np.testing.assert_array_equal(restored.q_values(), agent.q_values())
+
+
+def test_a_fresh_agent_plans_once_from_nothing_and_a_loaded_one_from_its_last_plan(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    moves, features, rewards = _ring_task()
+    warm_starts: list[bool] = []
+    plan = LinUCB._plan
+
+    def recorded(agent: LinUCB, warm: bool = True) -> None:
+        warm_starts.append(warm)
+        plan(agent, warm)
+
+    monkeypatch.setattr(LinUCB, "_plan", recorded)
+    for decisions in (0, 10):  # a checkpoint of a fresh agent, and one made just after a re-plan
+        agent = LinUCB(24, 3, features, moves, seed=0, feature_set="ring")
+        assert warm_starts == [False]  # _start: the first plan, once
+        _run(agent, moves, rewards, decisions)
+        warm_starts.clear()
+        restored = LinUCB.from_state_dict(agent.state_dict())
+        assert warm_starts == [False, True]  # the agent from_state_dict builds, then the loaded one's rebuild
+        np.testing.assert_array_equal(restored._policy, agent._policy)
+        if decisions == 0:  # re-planned from the fresh agent's own plan: the same plan to the bit
+            np.testing.assert_array_equal(restored.q_values(), agent.q_values())
+        else:  # re-planned from the values of the last plan: the same up to rounding
+            np.testing.assert_allclose(restored.q_values(), agent.q_values(), rtol=1e-14)
+        warm_starts.clear()

@@ -16,7 +16,6 @@ from learners import (
     hyperparameter_docs,
     hyperparameter_names,
 )
-from learners.settings import first_sentence
 
 
 @pytest.mark.parametrize("agent_name", sorted(AGENTS))
@@ -26,13 +25,15 @@ def test_every_hyperparameter_is_documented(agent_name: str) -> None:
     defaults = agent_class.settings_class.defaults()
     assert names == ["seed", *defaults]
     assert set(names) == {"seed", *agent_class(2, 2).hyperparameters()}
-    docs = hyperparameter_docs(agent_class)
-    assert list(docs) == names[1:], f"undocumented: {sorted(set(names[1:]) - set(docs))}"
+    docs, full_docs = hyperparameter_docs(agent_class), hyperparameter_docs(agent_class, full=True)
+    assert list(docs) == names, f"undocumented: {sorted(set(names) - set(docs))}"
+    assert list(full_docs) == names, f"undocumented: {sorted(set(names) - set(full_docs))}"
     for name, text in docs.items():
         assert text.endswith(".") and "Default" not in text, f"{name}: not one sentence: {text!r}"
+        assert full_docs[name].startswith(f"{text} Default"), f"{name}: the full text is not the help, then why"
     # The whole description states the default the settings really have.
-    for name, text in hyperparameter_docs(agent_class, full=True).items():
-        default = defaults[name]
+    for name, text in full_docs.items():
+        default = {"seed": None, **defaults}[name]
         shown = f'"{default}"' if isinstance(default, str) else str(default)
         assert f"Default {shown}" in text, f"{name}: documented default differs from {shown}"
 
@@ -74,4 +75,5 @@ def test_settings_from_a_mapping_check_names_and_values_and_store_what_the_check
 def test_the_help_is_one_sentence_for_a_flag_and_the_whole_text_on_request() -> None:
     short, full = learners.LSPISettings.help()["gamma"], learners.LSPISettings.help(full=True)["gamma"]
     assert short == "discount in [0, 1)." and full.startswith(short) and "Default 0.95" in full
-    assert first_sentence("bonus, e.g. the count. Default 1.") == "bonus, e.g. the count."
+    (gamma,) = [field for field in dataclasses.fields(learners.LSPISettings) if field.name == "gamma"]
+    assert gamma.metadata["help"] == short and full == f"{short} {gamma.metadata['why']}"
