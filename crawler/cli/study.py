@@ -34,7 +34,7 @@ from crawler.studies.reports import (
     summary_table,
     write_above_yardstick,
 )
-from crawler.studies.sweep import check_configurations, configurations, parse_value, run_sweep
+from crawler.studies.sweep import check_configurations, configurations, parse_value, run_sweep, shown_value
 from crawler.studies.sweep_reports import plot_sensitivity, tuning_markdown, varying_axes
 from crawler.studies.table import TABLE_FILE, ResultsTable
 from crawler.studies.tuning import check_equal_budget, tune
@@ -135,7 +135,7 @@ def yardstick_solver(console: Console | None, base: EnvConfig, announce: bool = 
 
     def yardstick_of(env_config: EnvConfig) -> float:
         changed = [
-            f"{f.name}={_shown(getattr(env_config, f.name))}"
+            f"{f.name}={shown_value(getattr(env_config, f.name))}"
             for f in dataclasses.fields(env_config)
             if getattr(env_config, f.name) != getattr(base, f.name)
         ]
@@ -146,10 +146,6 @@ def yardstick_solver(console: Console | None, base: EnvConfig, announce: bool = 
         return speed
 
     return yardstick_of
-
-
-def _shown(value: object) -> str:
-    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 class CellProgress:

@@ -225,7 +225,7 @@ def configurations(spec: SweepSpec) -> list[Configuration]:
                     raise CrawlerError(f"two grid axes set {agent}'s {parameter}: keep one")
                 hyperparameters[parameter] = value
             env_config = dataclasses.replace(spec.env_config, **env_fields)
-            shown = " ".join(f"{n.rpartition('.')[2]}={_shown(v)}" for n, v in settings if len(spec.axes[n]) > 1)
+            shown = " ".join(f"{n.rpartition('.')[2]}={shown_value(v)}" for n, v in settings if len(spec.axes[n]) > 1)
             found.append(Configuration(f"{agent} {shown}".strip(), agent, settings, hyperparameters, env_config))
     _check_distinct(found)
     return found
@@ -260,7 +260,8 @@ def _applies(name: str, agent: str) -> bool:
     return (not dot or owner == agent) and parameter in hyperparameter_names(agent)
 
 
-def _shown(value: object) -> str:
+def shown_value(value: object) -> str:
+    """A setting's value as labels and headers show it: floats in their shortest form (`0.9`, `1e-05`)."""
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
