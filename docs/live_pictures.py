@@ -2,7 +2,7 @@
 and `docs/heatmaps.png`, its tables with their keys at the end, as the browser test watches it (headless
 Chromium, tests/cli/test_browser.py).
 
-    .venv/bin/python docs/live_pictures.py            # trains 30,000 decisions in logs/live-pictures-<time>/
+    .venv/bin/python docs/live_pictures.py            # watches 30,000 decisions of training in logs/live-pictures-<time>/
 
 Needs Debian's chromium (`apt-get install -y chromium`) and the dev extra (playwright).
 """
@@ -20,7 +20,7 @@ from web_viewer import latency_summary, read_png, watch_live_training  # beside 
 ROOT = Path(__file__).resolve().parents[1]
 
 MID_RUN = 20_000  # the decision of the live view's picture (the first the viewer shows from it on): mid-run, caught up
-DECISIONS = 30_000  # long enough for the viewer to start and catch up (docs/watching.md)
+DECISIONS = 30_000  # the decision watched to (training runs on past it, and is then stopped)
 HEATMAP_ROWS = slice(478, 740)  # the tables' row of the page (1280 x 800), with the views' titles
 
 

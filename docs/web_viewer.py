@@ -113,9 +113,9 @@ def viewer_decisions(state: bytes) -> tuple[int | None, int | None]:
 @dataclass
 class LiveWatch:
     """What a browser saw of `crawler train --web`: screenshots at decisions (`shots`, decision -> file), the
-    last one `end` once the viewer showed the last decision, seconds from opening the page to the first decision
-    shown (`start`), and then, once a second, how long ago training logged the decision shown (`latencies`),
-    those while training still ran in `running`."""
+    last one `end` once the viewer showed the decision watched to, seconds from opening the page to the first
+    decision shown (`start`), and then, once a second, how long ago training logged the decision shown
+    (`latencies`), those while training still ran in `running`."""
 
     shots: dict[int, Path]
     end: Path
@@ -124,11 +124,18 @@ class LiveWatch:
     running: list[float]
 
 
+# Training is asked for this many times the decisions watched and stopped once the viewer has shown them, so it
+# still runs however far behind the viewer is: on CI's machine (2026-12-22) 20,000 decisions trained in less
+# time than the viewer took to start (41 s), and a watch to the run's end saw nothing live.
+TRAINING_MARGIN = 10
+
+
 def watch_live_training(folder: Path, decisions: int, shots_at: Sequence[int], extra: Sequence[str] = ()) -> LiveWatch:
-    """Run `crawler train --web` for `decisions` in `folder`/run and watch it in headless Chromium, screenshotting
-    the page when the viewer first shows each of `shots_at` and at the end."""
+    """Run `crawler train --web` in `folder`/run and watch it in headless Chromium until the viewer shows decision
+    `decisions`, screenshotting the page when it first shows each of `shots_at` and then; training, asked for
+    `TRAINING_MARGIN` times as many, is then stopped with Ctrl-C."""
     port = free_port()
-    command = [sys.executable, "-m", "crawler.cli", "train", "--decisions", str(decisions), *extra]
+    command = [sys.executable, "-m", "crawler.cli", "train", "--decisions", str(TRAINING_MARGIN * decisions), *extra]
     process = subprocess.Popen(
         [*command, "--run-dir", str(folder / "run"), "--web", "--port", str(port)],
         stdout=subprocess.PIPE,
@@ -162,7 +169,7 @@ def watch_live_training(folder: Path, decisions: int, shots_at: Sequence[int], e
             first_shown = None
             deadline = opened + 2 * LOAD_SECONDS + 120
             shown = None
-            while time.monotonic() < deadline and (shown or 0) < decisions:
+            while time.monotonic() < deadline and (shown or 0) < decisions and process.poll() is None:
                 time.sleep(1.0)
                 state = page.evaluate(VIEWER_STATE)
                 _, shown = viewer_decisions(bytes(state)) if state else (None, None)
@@ -171,13 +178,14 @@ def watch_live_training(folder: Path, decisions: int, shots_at: Sequence[int], e
                     first_shown = time.monotonic()
                 elif sent is not None:
                     latencies.append(time.monotonic() - sent)
-                    if logged_at(decisions) is None:
+                    if process.poll() is None:
                         running.append(latencies[-1])
                 due = [at for at in shots_at if at not in shots and shown is not None and shown >= at]
                 if due:
                     shots[due[0]] = folder / f"live-{shown}.png"
                     page.screenshot(path=str(shots[due[0]]))
-            assert shown == decisions, f"the viewer reached decision {shown} of {decisions}"
+            assert process.poll() is None, f"training ended before the viewer showed decision {decisions}"
+            assert (shown or 0) >= decisions, f"the viewer reached decision {shown} of {decisions}"
             page.mouse.move(VIEWPORT["width"] - 5, VIEWPORT["height"] - 5)  # no hover labels over the tables
             time.sleep(5)  # the last tables, drawn
             page.screenshot(path=str(folder / "live-end.png"))

@@ -43,8 +43,8 @@ VIEW_REGION = (slice(40, 780), slice(0, 760))
 TORSO_PIXELS = 400  # a torso seen from 0.8 m covers tens of thousands; the sky, floor and UI none
 LIVE_VIEW_REGION = (slice(40, 540), slice(0, 620))  # the training blueprint's 3-D view, top left
 TABLES_REGION = slice(560, 770)  # the rows of the training blueprint's tables
-# Long enough (~45 s of training here, ~55 s under CI's load) for the viewer to start (~20-30 s of software
-# rendering) while training still runs; it crawls ~180 m, past the 50 m the floor's marks once stopped at.
+# The decision the viewer is watched to, while training (asked for 10 times as many, web_viewer.TRAINING_MARGIN)
+# still runs: ~180 m on, past the 50 m the floor's marks once stopped at.
 LIVE_DECISIONS = 20_000
 MID_RUN = (1500, 3500)  # decisions the viewer shows when the live view is screenshotted (the robot metres on)
 # Seconds the viewer may take to show anything. How far behind it then is, is measured and printed, not asserted:
