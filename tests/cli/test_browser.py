@@ -44,8 +44,9 @@ TORSO_PIXELS = 400  # a torso seen from 0.8 m covers tens of thousands; the sky,
 LIVE_VIEW_REGION = (slice(40, 540), slice(0, 620))  # the training blueprint's 3-D view, top left
 TABLES_REGION = slice(560, 770)  # the rows of the training blueprint's tables
 # The decision the viewer is watched to, while training (asked for 10 times as many, web_viewer.TRAINING_MARGIN)
-# still runs: ~180 m on, past the 50 m the floor's marks once stopped at.
-LIVE_DECISIONS = 20_000
+# still runs: ~60 m on, past the 50 m the floor's marks once stopped at. Training runs on beside the viewer, and
+# competes with its software rendering: at 20,000 the test took 275 s on a loaded machine (2026-12-22).
+LIVE_DECISIONS = 8000
 MID_RUN = (1500, 3500)  # decisions the viewer shows when the live view is screenshotted (the robot metres on)
 # Seconds the viewer may take to show anything. How far behind it then is, is measured and printed, not asserted:
 # it is the machine's load, not the project's. Once caught up the lag was 0.5-1.3 s here (2026-12-18,
@@ -154,7 +155,7 @@ def test_the_live_view_keeps_the_robot_in_sight_and_the_tables_carry_their_keys(
     # The robot in the 3-D view mid-run, metres from where it started: the camera followed it.
     for shot in [*watch.shots.values(), watch.end]:
         assert torso_pixels(read_png(shot)[LIVE_VIEW_REGION]) >= TORSO_PIXELS, f"no torso in {shot}"
-    # ~180 m on, the floor is still under the robot: the 3-D view's bottom rows are floor, not sky.
+    # ~60 m on, the floor is still under the robot: the 3-D view's bottom rows are floor, not sky.
     floor_rows = read_png(watch.end)[LIVE_VIEW_REGION][-60:]
     assert near(floor_rows, (170, 196, 228), 20) < 0.05 * floor_rows[..., 0].size
     tables = read_png(watch.end)[TABLES_REGION]
