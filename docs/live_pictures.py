@@ -2,7 +2,7 @@
 and `docs/heatmaps.png`, its tables with their keys at the end, as the browser test watches it (headless
 Chromium, tests/cli/test_browser.py).
 
-    .venv/bin/python docs/live_pictures.py            # watches 30,000 decisions of training in logs/live-pictures-<time>/
+    .venv/bin/python docs/live_pictures.py   # watches 30,000 decisions of training in logs/live-pictures-<time>/
 
 Needs Debian's chromium (`apt-get install -y chromium`) and the dev extra (playwright).
 """
