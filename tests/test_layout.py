@@ -45,6 +45,7 @@ ALLOWED = {
         "crawler.limits",
         "crawler.schema",
         "crawler.reading",
+        "crawler.progress",
     },
     "studies": {
         "crawler.errors",

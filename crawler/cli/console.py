@@ -48,13 +48,67 @@ def rich_console(stderr: bool = False) -> Console:
     return Console(stderr=stderr, width=None if stream.isatty() else 1_000)
 
 
+def clock(seconds: float) -> str:
+    """Seconds as m:ss (h:mm:ss from an hour on)."""
+    minutes, secs = divmod(round(seconds), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"
+
+
+class Countdown:
+    """Time spent and an estimate of the time left over a stage of `total` items, for the lines a command prints
+    as items finish (elapsed over done, times what is left: items of one stage cost alike).
+
+    Args:
+        total: the items the stage runs.
+    """
+
+    def __init__(self, total: int) -> None:
+        self.total = total
+        self.done = 0
+        self.began = time.monotonic()
+
+    def finished(self, items: int = 1) -> str:
+        """Count `items` more done; "m:ss elapsed, about m:ss left" (or "… in all" once all are done)."""
+        self.done += items
+        return self.timing()
+
+    def timing(self) -> str:
+        elapsed = time.monotonic() - self.began
+        if self.done >= self.total:
+            return f"{clock(elapsed)} in all"
+        if not self.done:
+            return f"{clock(elapsed)} elapsed"
+        return f"{clock(elapsed)} elapsed, about {clock(elapsed / self.done * (self.total - self.done))} left"
+
+
+HEARTBEAT_SECONDS = 15.0  # off a terminal, a long phase prints a line at least this often
+
+
 @contextlib.contextmanager
-def phase_progress(description: str) -> Iterator[ProgressCallback | None]:
-    """A rich progress bar on stderr for a long phase, as a callback `(done, total)`, total None for an
-    open-ended stage (a pulsing bar that counts); None when stderr is not a terminal (logs and pipes get the
-    result lines only)."""
+def phase_progress(description: str) -> Iterator[ProgressCallback]:
+    """Progress of a long phase as a callback `(done, total)`, total None for an open-ended stage: a rich bar
+    with the time left on a terminal; elsewhere (logs and pipes) a line on stderr when it starts and then at most
+    every HEARTBEAT_SECONDS, with the count and, once the total is known, the time left."""
     if not sys.stderr.isatty():
-        yield None
+        began, last = time.monotonic(), -math.inf
+
+        def log(done: int, total: int | None) -> None:
+            nonlocal last
+            now = time.monotonic()
+            if now - last < HEARTBEAT_SECONDS:
+                return
+            if last == -math.inf:
+                print(f"{description} …", file=sys.stderr, flush=True)
+            elif total:
+                countdown = Countdown(total)
+                countdown.began, countdown.done = began, done
+                print(f"{description}: {done:,}/{total:,}, {countdown.timing()}", file=sys.stderr, flush=True)
+            else:
+                print(f"{description}: {done:,} so far, {clock(now - began)} elapsed", file=sys.stderr, flush=True)
+            last = now
+
+        yield log
         return
     # Lazy: rich's progress bars load only on a terminal
     from rich.console import Console
@@ -80,8 +134,7 @@ def solve_yardstick(env_config: EnvConfig, description: str) -> tuple[float, flo
         def on_progress(done: int, total: int | None) -> None:
             nonlocal solved
             solved = True
-            if bar is not None:
-                bar(done, total)
+            bar(done, total)
 
         speed = yardstick(env_config, on_progress=on_progress)
     return speed, time.perf_counter() - began if solved else None

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags
-from crawler.cli.console import rich_console, solve_yardstick
+from crawler.cli.console import Countdown, rich_console, solve_yardstick
 from crawler.runs import RunFolder
 from crawler.studies.lecture import (
     PLANS,
@@ -65,16 +65,16 @@ def run(args: argparse.Namespace) -> int:
     console = rich_console(stderr=True)
     unit, scale = env_config.shown_unit
     console.print(f"optimum (best executed gait): {yardstick * scale:.3f} {unit} per decision")
-    total, done = len(plan.budgets) * len(seeds), 0
+    countdown = Countdown(len(plan.budgets) * len(seeds))
+    console.print(f"{countdown.total} runs to go ({', '.join(plan.budgets)} x {len(seeds)} seeds)")
 
     def on_result(result: SeedResult) -> None:
-        nonlocal done
-        done += 1
         online, stable = seed_milestones(result, yardstick, plan.window)
+        timing = countdown.finished()
         console.print(
-            f"[{done}/{total}] {result.agent} seed {result.seed}: online ≥ 50 % from "
+            f"[{countdown.done}/{countdown.total}] {result.agent} seed {result.seed}: online ≥ 50 % from "
             f"{'never' if online is None else online}, greedy stable ≥ 90 % from "
-            f"{'never' if stable is None else stable} ({result.decisions_per_second:,.0f} decisions/s)"
+            f"{'never' if stable is None else stable} ({result.decisions_per_second:,.0f} decisions/s; {timing})"
         )
 
     results = run_lecture(env_config, seeds, plan, yardstick, args.jobs, on_result)

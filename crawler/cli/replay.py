@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 from crawler.cli import flags, viewer
-from crawler.cli.console import installed_command
+from crawler.cli.console import installed_command, phase_progress
 from crawler.cli.gait_search import replay as replay_gait
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 from crawler.limits import check_path
+from crawler.progress import ProgressCallback
 from crawler.runs import RunFolder
 from crawler.studies.gait_search import STATE_FILE
 from crawler.studies.table import TABLE_FILE, study_cell_policy
@@ -49,6 +52,16 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 VARIANT_FIELDS = ("friction_scale", "mass_scale", "control_period", "settle_limit")
 
 
+@contextlib.contextmanager
+def _filming(video: Path | None) -> Iterator[ProgressCallback | None]:
+    """Progress while a video is filmed (every frame is rendered in software: minutes for a long replay)."""
+    if video is None:
+        yield None
+        return
+    with phase_progress(f"filming {video.name}") as on_progress:
+        yield on_progress
+
+
 def study_cell_given(args: argparse.Namespace) -> bool:
     """Whether RUN_DIR names a cell of a study (a folder with results.csv and no run of its own), or --agent and
     --seed were given; a study folder without both is one line saying which cells it holds."""
@@ -67,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     """Replay a run's learned greedy gait, or a study cell's final one (--agent, --seed), and record it at
     physics rate for the rerun viewer."""
     # Lazy: crawler.runs.replay loads rerun (0.4 s), which no other command needs
-    from crawler.runs.replay import replay
+    from crawler.runs.replay import VIDEO_FPS, replay
 
     check_path(Path(args.run_dir), "run folder")  # before any look inside: a name too long is one line
 
@@ -90,18 +103,23 @@ def run(args: argparse.Namespace) -> int:
         policy, env_config, name = study_cell_policy(Path(args.run_dir), args.agent, args.seed)
         output = output or Path(args.run_dir) / f"replay-{name}.rrd"
         recording_id = f"replay-{name}"
-        result = replay_policy(policy, env_config, recording_id, output, args.decisions, video, robot_changes=changes)
+        with _filming(video) as on_progress:
+            result = replay_policy(
+                policy, env_config, recording_id, output, args.decisions, video, robot_changes=changes,
+                on_progress=on_progress,
+            )  # fmt: skip
     else:
         folder = RunFolder.open(Path(args.run_dir), write=False)
-        result = replay(folder, args.decisions, output, video, robot_changes=changes)
+        with _filming(video) as on_progress:
+            result = replay(folder, args.decisions, output, video, robot_changes=changes, on_progress=on_progress)
     unit, scale = result.env_config.shown_unit
     speed = f"{result.speed * scale:+.2f} {unit} per decision"
     if result.env_config.robot == "physics":  # the classic robot has no time
         speed += f", {result.speed_per_second * scale:+.2f} mm/s"
-    print(f"replayed {result.decisions} greedy decisions ({result.frames} frames): {speed}")
+    print(f"replayed {result.decisions} greedy decisions ({result.frames} steps recorded): {speed}")
     print(f"  recording: {result.recording}")
     if result.video:
-        print(f"  video: {result.video}")
+        print(f"  video: {result.video} ({result.video_frames} frames at {VIDEO_FPS} fps)")
     if live is not None:
         return viewer.serve_files(live, [result.recording])
     rerun = installed_command("rerun")

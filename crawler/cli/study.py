@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags
-from crawler.cli.console import rich_console, solve_yardstick
+from crawler.cli.console import Countdown, rich_console, solve_yardstick
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
 from crawler.limits import check_path
@@ -179,6 +179,7 @@ class CellProgress:
         self.name = "cells"
         self.task: TaskID | None = None
         self.done = self.total = 0
+        self.countdown = Countdown(0)
 
     def stage(self, name: str) -> None:
         self.name = name
@@ -189,6 +190,8 @@ class CellProgress:
             self.progress.console.print(f"{self.name}: {in_table} of {cells + in_table} cells are in the table already")
         self.task = self.progress.add_task(self.name, total=cells)
         self.done, self.total = 0, cells
+        self.countdown = Countdown(cells)
+        self.progress.console.print(f"{self.name}: {cells} cells to run")
 
     def on_cell(self, result: SeedResult) -> None:
         self.done += 1
@@ -198,7 +201,7 @@ class CellProgress:
         stable = result.decisions_to_stable if result.decisions_to_stable is not None else "never"
         self.progress.console.print(  # percent: a slightly negative speed is "0 %", not "-0%"
             f"[{self.done}/{self.total}] {result.label} seed {result.seed}: stable at {self.threshold:.0%} "
-            f"from {stable}, final {percent(result.final_fraction)} of optimal"
+            f"from {stable}, final {percent(result.final_fraction)} of optimal ({self.countdown.finished()})"
         )
 
     def on_retry(self, cells: int) -> None:

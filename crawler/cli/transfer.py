@@ -18,7 +18,7 @@ import numpy as np
 
 from crawler.atomic import write_text_atomically
 from crawler.cli import flags, study
-from crawler.cli.console import rich_console
+from crawler.cli.console import Countdown, rich_console
 from crawler.envs import EnvConfig
 from crawler.envs.gaits import Gait
 from crawler.errors import CrawlerError
@@ -106,6 +106,8 @@ def run(args: argparse.Namespace) -> int:
     RunFolder.create(output, hint="pick another --output-dir")
 
     yardstick_of = study.yardstick_solver(None, EnvConfig(), announce=False)
+    countdown = Countdown(sum(len(group.walkers) for group in groups) * len(args.friction) * len(args.mass))
+    print(f"{countdown.total} gaits x variants to run (each variant's optimum solved once)", file=sys.stderr)
     tables, shown = [], []  # every run's (or seed's) table; what the reports show (a study's medians)
     for group in groups:
         mine = [
@@ -117,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
                 args.mass,
                 description=walker.description,
                 yardstick_of=yardstick_of,
-                on_cell=partial(_print_cell, walker),
+                on_cell=partial(_print_cell, walker, countdown),
             )
             for walker in group.walkers
         ]
@@ -157,11 +159,11 @@ class GaitGroup:
     walkers: list[LearnedGait]
 
 
-def _print_cell(walker: LearnedGait, cell: TransferCell, done: int, total: int) -> None:
+def _print_cell(walker: LearnedGait, countdown: Countdown, cell: TransferCell, done: int, total: int) -> None:
     unit, scale = walker.env_config.shown_unit
     print(
         f"{walker.label} [{done}/{total}] friction × {cell.friction_scale:g}, mass × {cell.mass_scale:g}: "
-        f"{percent_text(cell)} of {scale * cell.yardstick:.2f} {unit} per decision",
+        f"{percent_text(cell)} of {scale * cell.yardstick:.2f} {unit} per decision ({countdown.finished()})",
         file=sys.stderr,
         flush=True,
     )

@@ -18,6 +18,7 @@ from crawler.envs.actions import N_ACTIONS
 from crawler.envs.gaits import measure_gait, whole_cycle_window
 from crawler.errors import CrawlerError, first_line
 from crawler.limits import check_allocation
+from crawler.progress import ProgressCallback
 from crawler.record import Recording, replay_blueprint
 from crawler.runs.folder import RunFolder
 
@@ -36,12 +37,13 @@ class ReplayResult:
     the warm-up, the files written."""
 
     decisions: int  # recorded: the warm-up from the middle state onto the loop, then whole loops
-    frames: int
+    frames: int  # physics steps recorded
     speed: float  # metres (classic: pixels) per decision, over the whole loops
     speed_per_second: float  # metres per second (classic: pixels per tick, the same as per decision)
     recording: Path
     video: Path | None
     env_config: EnvConfig  # the robot replayed (its units: metres and seconds, or pixels and ticks)
+    video_frames: int = 0  # frames filmed into `video`, VIDEO_FPS per simulated second
 
 
 def replay(
@@ -52,6 +54,7 @@ def replay(
     width: int = 480,
     height: int = 360,
     robot_changes: dict[str, Any] | None = None,
+    on_progress: ProgressCallback | None = None,
 ) -> ReplayResult:
     """Replay the checkpoint's greedy policy (`replay_policy`) into `output` (default RUN_DIR/replay.rrd)."""
     output = output or folder.path / "replay.rrd"
@@ -61,7 +64,9 @@ def replay(
     run.close()
     recording_id = f"replay-{folder.path.name}"
     changes = robot_changes
-    return replay_policy(policy, run.config.env_config, recording_id, output, decisions, video, width, height, changes)
+    return replay_policy(
+        policy, run.config.env_config, recording_id, output, decisions, video, width, height, changes, on_progress
+    )
 
 
 def replay_policy(
@@ -74,6 +79,7 @@ def replay_policy(
     width: int = 480,
     height: int = 360,
     robot_changes: dict[str, Any] | None = None,
+    on_progress: ProgressCallback | None = None,
 ) -> ReplayResult:
     """Run a greedy `policy` (an action per state) of `env_config`'s robot from the settled middle state onto its
     loop, then for whole loops covering at least `decisions` decisions, and record it; `robot_changes` (EnvConfig
@@ -81,6 +87,7 @@ def replay_policy(
 
     A replay keeps every physics step in memory until it writes them (about `REPLAY_BYTES_PER_DECISION`), so
     its length is bounded by the memory budget; the output folder is checked before any simulating.
+    `on_progress` gets (video frames filmed, about how many there will be) while a video is filmed.
     """
     _check_replay(decisions, output, video)
     changed = dataclasses.replace(env_config, **(robot_changes or {}))
@@ -95,7 +102,10 @@ def replay_policy(
         check_allocation(
             f"a replay of {warmup + measured:,} decisions", (warmup + measured) * REPLAY_BYTES_PER_DECISION
         )
-        return _replay(env, policy, decisions, output, video, recording_id, env_config.unit)
+        # A decision lasts at least the control period (longer while the robot settles): a lower bound.
+        expected = round((warmup + measured) * changed.control_period * VIDEO_FPS)
+        progress = None if on_progress is None else _VideoProgress(on_progress, expected)
+        return _replay(env, policy, decisions, output, video, recording_id, env_config.unit, progress)
     finally:
         env.close()
 
@@ -115,9 +125,10 @@ def _replay(
     video: Path | None,
     recording_id: str,
     unit: str,
+    progress: _VideoProgress | None = None,
 ) -> ReplayResult:
     """Run the gait with every physics frame logged (and filmed into `video`), then write the recording."""
-    frames = _FrameLog(env, _video_writer(video, VIDEO_FPS) if video else None)
+    frames = _FrameLog(env, _video_writer(video, VIDEO_FPS) if video else None, progress)
     try:
         measured = measure_gait(env, policy, decisions, on_reset=frames.begin)
     except (OSError, RuntimeError) as exc:  # the video encoder died: a full disk, a closed pipe
@@ -133,15 +144,24 @@ def _replay(
     distance = float(np.sum(measured.rewards))
     per_second = distance / measured.seconds if measured.seconds > 0 else measured.speed
     decisions_run = len(measured.states)
-    return ReplayResult(decisions_run, len(frames.times), measured.speed, per_second, output, video, EnvConfig.of(env))
+    return ReplayResult(
+        decisions_run,
+        len(frames.times),
+        measured.speed,
+        per_second,
+        output,
+        video,
+        EnvConfig.of(env),
+        frames.video_frames,
+    )
 
 
 class _FrameLog:
     """Every physics frame of a replay from the settled start (`begin`): its time, pose, torso x and x velocity;
     and a video frame to `writer` every 1 / `VIDEO_FPS` simulated seconds."""
 
-    def __init__(self, env: CrawlerRobot, writer: Format.Writer | None) -> None:
-        self.env, self.writer = env, writer
+    def __init__(self, env: CrawlerRobot, writer: Format.Writer | None, progress: _VideoProgress | None) -> None:
+        self.env, self.writer, self.progress = env, writer, progress
         self.times: list[float] = []
         self.poses: list[np.ndarray] = []
         self.torso_x: list[float] = []
@@ -170,6 +190,19 @@ class _FrameLog:
             self.writer.append_data(frame)
             self.video_frames += 1
             self.next_frame_time += 1.0 / VIDEO_FPS
+            if self.progress is not None:
+                self.progress(self.video_frames)
+
+
+class _VideoProgress:
+    """Video frames filmed against an estimate of their number, which a settling robot can outgrow: the total
+    reported then grows with the count, so a bar never runs past its end."""
+
+    def __init__(self, report: ProgressCallback, expected: int) -> None:
+        self.report, self.expected = report, max(expected, 1)
+
+    def __call__(self, filmed: int) -> None:
+        self.report(filmed, max(self.expected, filmed + 1))
 
 
 def _write_recording(env: CrawlerRobot, frames: _FrameLog, output: Path, recording_id: str, unit: str) -> None:

@@ -116,13 +116,16 @@ def test_replay_writes_a_recording_of_the_asked_length(tmp_path: Path, capsys: p
     # Few decisions: the video renders every physics step in software (10 decisions took 66 s on a loaded machine).
     assert main(["replay", str(tmp_path / "run"), "--decisions", "3", "--video", str(tmp_path / "gait.mp4")]) == 0
     out = capsys.readouterr().out
-    frames = int(out.split("(")[1].split(" frames")[0])
+    frames = int(out.split("(")[1].split(" steps recorded")[0])
+    video_frames = int(out.split("gait.mp4 (")[1].split(" frames")[0])
     rows = rows_by_entity(tmp_path / "run" / "replay.rrd")
     assert rows["/replay/mean_speed"] == frames
     assert rows["/bodies/torso"] >= frames
     # Every physics step is a frame: at least the control period (0.3 s = 75 steps of 4 ms) per decision.
     assert frames >= 3 * 75
     assert (tmp_path / "gait.mp4").stat().st_size > 1000
+    # The video's own count, 50 frames per simulated second: one in 5 of the 4 ms physics steps.
+    assert abs(video_frames - frames / 5) <= 2, (video_frames, frames)
     timelines = {
         name for chunk in RrdReader(str(tmp_path / "run" / "replay.rrd")).stream() for name in chunk.timeline_names
     }

@@ -35,7 +35,7 @@ def test_a_study_cell_replays_its_final_gait_at_the_speed_the_table_measured(
     assert cell.final_policy.shape == (35,)
     assert main(["replay", str(study), "--agent", "rmax", "--seed", str(cell.seed)]) == 0
     out = capsys.readouterr().out
-    speed = re.search(r"\(\d+ frames\): ([+-][\d.]+) px per decision", out)
+    speed = re.search(r"\(\d+ steps recorded\): ([+-][\d.]+) px per decision", out)
     assert speed is not None, out
     # The classic robot is deterministic: the replay's whole loops run the gait the table's steady window ran.
     assert float(speed.group(1)) == pytest.approx(cell.final_gait_speed, abs=0.006)
