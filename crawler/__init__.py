@@ -1,7 +1,7 @@
 """crawler: a physics-based (MuJoCo) crawler-robot learning testbed.
 
-Importing the package registers the Gymnasium environments `Crawler-v0`, `CrawlerClassic-v0` and
-`CrawlerContinuous-v0`. Layers, each a sub-package:
+Importing the package registers the Gymnasium environments `crawler/Crawler-v0`, `crawler/CrawlerClassic-v0` and
+`crawler/CrawlerContinuous-v0`. Layers, each a sub-package:
 `envs` (robots), `oracle` (the optimal gait), `runs` (the training loop, run folders), `studies` (many runs),
 `cli` (the `crawler` command); `record` is the one package that talks to rerun, `learners` (beside this
 package) the agents. The names below are the Python API; the training ones load on first use.
@@ -42,11 +42,21 @@ __all__ = ["CrawlerError", *_LAZY]
 __getattr__ = lazy_face(__name__, _LAZY)
 
 
-if "Crawler-v0" not in registry:
-    register(id="Crawler-v0", entry_point="crawler.envs.crawler_env:CrawlerEnv", max_episode_steps=1000)
-if "CrawlerClassic-v0" not in registry:
-    register(id="CrawlerClassic-v0", entry_point="crawler.envs.classic:ClassicCrawlerEnv", max_episode_steps=1000)
-if "CrawlerContinuous-v0" not in registry:
-    register(
-        id="CrawlerContinuous-v0", entry_point="crawler.envs.continuous:CrawlerContinuousEnv", max_episode_steps=1000
-    )
+NAMESPACE = "crawler"  # gym.make("crawler/Crawler-v0"): the registry lists the three under the project's name
+# Each environment's defaults that shape the task (grid, ranges, timing), in its spec as Gymnasium's own envs put
+# theirs (`gym.spec(id).kwargs`). tests/envs check them against the constructors' defaults.
+_GRID: dict[str, object] = {
+    "arm_buckets": 9,
+    "hand_buckets": 13,
+    "arm_range": (-30.0, 30.0),
+    "hand_range": (-150.0, 0.0),
+}
+ENVIRONMENTS: dict[str, tuple[str, dict[str, object]]] = {
+    "Crawler-v0": ("crawler.envs.crawler_env:CrawlerEnv", {**_GRID, "control_period": 0.3}),
+    "CrawlerClassic-v0": ("crawler.envs.classic:ClassicCrawlerEnv", _GRID),
+    "CrawlerContinuous-v0": ("crawler.envs.continuous:CrawlerContinuousEnv", {"control_period": 0.06}),
+}
+
+for _name, (_entry_point, _kwargs) in ENVIRONMENTS.items():
+    if f"{NAMESPACE}/{_name}" not in registry:
+        register(id=f"{NAMESPACE}/{_name}", entry_point=_entry_point, max_episode_steps=1000, kwargs=dict(_kwargs))

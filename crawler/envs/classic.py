@@ -1,6 +1,6 @@
 """`ClassicCrawlerEnv`: the Berkeley CS188 kinematic crawler, pure geometry in pixels, beside the physics one.
 
-Registered as `CrawlerClassic-v0`. The bucket grid, actions, masks and reset options are the physics
+Registered as `crawler/CrawlerClassic-v0`. The bucket grid, actions, masks and reset options are the physics
 robot's (`crawler.envs.grid`); only the reward differs: a closed-form displacement instead of MuJoCo.
 Re-implemented from the geometry of CS188's public `crawler.py` (`CrawlingRobot`), not from its code.
 """
@@ -78,14 +78,14 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
 
     ## Action Space
 
-    `Discrete(4)`, as `Crawler-v0`: 0 arm up, 1 arm down, 2 hand up, 3 hand down, one bucket each; an
+    `Discrete(4)`, as `crawler/Crawler-v0`: 0 arm up, 1 arm down, 2 hand up, 3 hand down, one bucket each; an
     action that would leave the range is illegal (`info["action_mask"]`) and, taken anyway, a no-op with
     reward 0.
 
     ## Observation Space
 
     `Discrete(arm_buckets * hand_buckets)`, index `arm_bucket * hand_buckets + hand_bucket`, as
-    `Crawler-v0`. The arm angle is from the horizontal, raised positive; the hand angle is absolute (from
+    `crawler/Crawler-v0`. The arm angle is from the horizontal, raised positive; the hand angle is absolute (from
     the horizontal too, not relative to the arm), folded down negative.
 
     ## Rewards
@@ -100,7 +100,7 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
 
     ## Episode End
 
-    Never terminates (continuing). `CrawlerClassic-v0` is registered with `max_episode_steps=1000`.
+    Never terminates (continuing). `crawler/CrawlerClassic-v0` is registered with `max_episode_steps=1000`.
 
     ## Info
 
@@ -120,7 +120,7 @@ class ClassicCrawlerEnv(BucketGrid, gym.Env):
 
     ```python
     import gymnasium, crawler
-    env = gymnasium.make("CrawlerClassic-v0", arm_buckets=17, hand_buckets=25)
+    env = gymnasium.make("crawler/CrawlerClassic-v0", arm_buckets=17, hand_buckets=25)
     ```
 
     | Parameter         | Type           | Default     | Description                                           |

@@ -1,7 +1,8 @@
 """`CrawlerContinuousEnv`: the crawler's native controls, after Gymnasium's MuJoCo conventions: the two joint
 targets as a `Box`, a fixed control period, and the torso's forward displacement as reward.
 
-Registered as `CrawlerContinuous-v0`; the same MJCF robot and simulator (`crawler.envs.physics`) as `Crawler-v0`.
+Registered as `crawler/CrawlerContinuous-v0`; the same MJCF robot and simulator (`crawler.envs.physics`) as
+`crawler/Crawler-v0`.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ N_OBSERVATIONS = 7
 class CrawlerContinuousEnv(gym.Env):
     r"""## Description
 
-    The crawler of `Crawler-v0` (the same MJCF model and simulator) on its native controls: instead of moving
+    The crawler of `crawler/Crawler-v0` (the same MJCF model and simulator) on its native controls: instead of moving
     one joint one bucket and waiting for rest, each step sets both joint targets anywhere in the joints'
     ranges and advances the physics for a fixed `control_period`. The robot never has to stop, so a gait can
     be a continuous rhythm; this is the robot the gait search (`crawler gait-search`) measures the physical
@@ -77,7 +78,7 @@ class CrawlerContinuousEnv(gym.Env):
 
     ## Episode End
 
-    Never terminates (a continuing task). `CrawlerContinuous-v0` is registered with `max_episode_steps=1000`.
+    Never terminates (a continuing task). `crawler/CrawlerContinuous-v0` is registered with `max_episode_steps=1000`.
 
     ## Info
 
@@ -89,12 +90,12 @@ class CrawlerContinuousEnv(gym.Env):
 
     ```python
     import gymnasium, crawler
-    env = gymnasium.make("CrawlerContinuous-v0", control_period=0.1)
+    env = gymnasium.make("crawler/CrawlerContinuous-v0", control_period=0.1)
     ```
 
     | Parameter        | Type         | Default        | Description                                             |
     |------------------|--------------|----------------|---------------------------------------------------------|
-    | `xml_file`       | str or Path  | packaged model | MJCF model (as `Crawler-v0`'s)                          |
+    | `xml_file`       | str or Path  | packaged model | MJCF model (as `crawler/Crawler-v0`'s)                  |
     | `control_period` | float        | 0.06           | simulated seconds per step (whole 4 ms physics steps) |
     | `arm_range`      | (float, float) or None | the joint's | arm targets allowed, degrees, inside the joint's range |
     | `hand_range`     | (float, float) or None | the joint's | hand targets allowed, degrees (the grid's: −150, 0) |

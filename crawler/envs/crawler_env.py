@@ -1,6 +1,6 @@
 """`CrawlerEnv`: the discretised crawler MDP (buckets, four actions, forward-displacement reward) on MuJoCo.
 
-Registered as `Crawler-v0` when `crawler` is imported; `crawler.envs.physics` is the simulator underneath.
+Registered as `crawler/Crawler-v0` when `crawler` is imported; `crawler.envs.physics` is the simulator underneath.
 Over 350 lines because the class docstring is the environment's manual (Gymnasium's sections, ~130 lines).
 """
 
@@ -114,7 +114,7 @@ class CrawlerEnv(BucketGrid, gym.Env):
     Never: the crawler is a continuing task.
 
     ### Truncation
-    `Crawler-v0` is registered with `max_episode_steps=1000` so tools that expect episodes work. The
+    `crawler/Crawler-v0` is registered with `max_episode_steps=1000` so tools that expect episodes work. The
     project's training loop uses `CrawlerEnv` directly and treats the task as continuing (no truncation,
     bootstrapping always).
 
@@ -139,7 +139,7 @@ class CrawlerEnv(BucketGrid, gym.Env):
 
     ```python
     import gymnasium, crawler
-    env = gymnasium.make("Crawler-v0", arm_buckets=5, hand_buckets=7, friction_scale=0.8)
+    env = gymnasium.make("crawler/Crawler-v0", arm_buckets=5, hand_buckets=7, friction_scale=0.8)
     ```
 
     | Parameter        | Type            | Default        | Description                                         |

@@ -1,4 +1,4 @@
-"""The CS188 kinematic crawler (`CrawlerClassic-v0`) against the facts measured on CS188's own model
+"""The CS188 kinematic crawler (`crawler/CrawlerClassic-v0`) against the facts measured on CS188's own model
 (../shared/guide/facts.md): its grid, its exact optimum and the gait each discount caps it at; the
 Gymnasium contract; exact state round trips; and how fast rmax learns its gait."""
 
@@ -69,8 +69,8 @@ def test_discount_caps_the_gait_as_measured_on_cs188(
 
 
 def test_gymnasium_contract() -> None:
-    check_env(gym.make("CrawlerClassic-v0").unwrapped, skip_render_check=False)
-    frames = gym.make("CrawlerClassic-v0", render_mode="rgb_array")
+    check_env(gym.make("crawler/CrawlerClassic-v0").unwrapped, skip_render_check=False)
+    frames = gym.make("crawler/CrawlerClassic-v0", render_mode="rgb_array")
     frames.reset(seed=0)
     first = frames.render()
     frames.step(3)

@@ -26,7 +26,7 @@ def env() -> CrawlerEnv:
 
 
 def test_check_env_passes_without_warnings() -> None:
-    environment = gym.make("Crawler-v0")
+    environment = gym.make("crawler/Crawler-v0")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(environment.unwrapped, skip_render_check=True)
@@ -34,7 +34,7 @@ def test_check_env_passes_without_warnings() -> None:
 
 
 def test_registered_spaces_and_defaults() -> None:
-    environment = gym.make("Crawler-v0")
+    environment = gym.make("crawler/Crawler-v0")
     assert environment.spec is not None and environment.spec.max_episode_steps == 1000
     assert environment.observation_space == gym.spaces.Discrete(9 * 13)
     assert environment.action_space == gym.spaces.Discrete(4)
@@ -295,8 +295,22 @@ def test_installed_package_finds_its_model(tmp_path: Path) -> None:
         "import crawler, gymnasium as gym\n"
         "from crawler.envs import default_xml_file\n"
         "path = default_xml_file(); assert path.is_file(), path\n"
-        "env = gym.make('Crawler-v0'); env.reset(); env.step(0); print(path)\n"
+        "env = gym.make('crawler/Crawler-v0'); env.reset(); env.step(0); print(path)\n"
     )
     result = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert Path(result.stdout.strip()).name == "crawler.xml"
+
+
+def test_every_environment_is_registered_in_the_namespace_with_its_constructor_defaults() -> None:
+    import inspect
+
+    import crawler
+
+    for name, (entry_point, kwargs) in crawler.ENVIRONMENTS.items():
+        spec = gym.spec(f"{crawler.NAMESPACE}/{name}")
+        assert spec.namespace == "crawler" and spec.entry_point == entry_point
+        module, _, cls = entry_point.partition(":")
+        defaults = inspect.signature(getattr(__import__(module, fromlist=[cls]), cls)).parameters
+        assert kwargs and all(defaults[key].default == value for key, value in kwargs.items()), name
+    assert "Crawler-v0" not in gym.registry  # one id per environment

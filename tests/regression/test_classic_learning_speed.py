@@ -1,4 +1,4 @@
-"""Learning-speed regression on the classic CS188 robot (`CrawlerClassic-v0`), through the one training loop as
+"""Learning-speed regression on the classic CS188 robot (`crawler/CrawlerClassic-v0`), through the one training loop as
 `crawler compare` runs it: a sweep of seeds 50-59 against the exact optimum."""
 
 from __future__ import annotations
