@@ -6,7 +6,7 @@ Seeds as `crawler compare` takes them (first-seed, first-seed + 1, ...): each se
 environment's reset. Every `--eval-every` simulated seconds a learner's greedy (deterministic) policy is run
 on a fresh robot: the peers' for a 2 s warm-up and a 4 s window (their speed: distance over the window's
 seconds), the tabular agents' greedy gait through the one gait measurement, `measure_gait` (distance over its
-decisions' simulated seconds). Needs the `peers` extra (pip install '.[peers]', which pins torch 2.13.0).
+decisions' simulated seconds). Needs the `sb3` extra (pip install '.[sb3]', which pins torch 2.13.0).
 
     .venv/bin/python docs/peers.py --gait-search logs/gait-search-seed0-...
     .venv/bin/python docs/peers.py --gait-search DIR --replot logs/peers-.../curves.json   # draw again only

@@ -182,7 +182,7 @@ def test_bad_input_is_one_line_and_exit_2(
 @pytest.mark.slow
 def test_the_peers_script_trains_and_evaluates_a_peer() -> None:
     pytest.importorskip(
-        "stable_baselines3", reason="the peers extra is not installed (pip install '.[peers]'): docs/peers.py untested"
+        "stable_baselines3", reason="the sb3 extra is not installed (pip install '.[sb3]'): docs/peers.py untested"
     )
     import importlib.util
     import sys
