@@ -22,8 +22,9 @@ def crawler_process(*args: str, cwd: Path) -> subprocess.Popen:
 
 
 def rows_by_entity(path: Path) -> dict[str, int]:
-    """Rows per entity path in the recording at `path`."""
+    """Rows per entity path in the recording at `path`; a series' static row (its line's name) is not counted."""
     rows: dict[str, int] = {}
     for chunk in RrdReader(str(path)).stream():
-        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+        if chunk.timeline_names or not str(chunk.entity_path).startswith("/metrics/"):
+            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
     return rows

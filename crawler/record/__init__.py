@@ -25,6 +25,7 @@ _FACE = {
     "VISITS_TITLE": "layout",
     "replay_blueprint": "layout",
     "training_blueprint": "layout",
+    "training_series": "layout",
     "ACTION_ARROWS": "tables",
     "ACTION_CLASSES": "tables",
     "MIN_SHOWN_Q": "tables",
@@ -38,12 +39,12 @@ _FACE = {
     "LIVE_SERIES_PERIOD": "recording",
     "PATH_POINTS": "recording",
     "PATH_ROWS_PER_SECOND": "recording",
-    "POSES_IN_FULL": "recording",
-    "POSE_PERIOD": "recording",
-    "POSE_WINDOW": "recording",
+    "POSES_IN_FULL": "thinning",
+    "POSE_PERIOD": "thinning",
+    "POSE_WINDOW": "thinning",
     "Recording": "recording",
-    "recorded_poses": "recording",
-    "thinned": "recording",
+    "recorded_poses": "thinning",
+    "thinned": "thinning",
 }
 
 __all__ = sorted(_FACE)
@@ -56,6 +57,7 @@ if TYPE_CHECKING:  # the names above as mypy reads them; at run time each loads 
     from crawler.record.layout import VISITS_TITLE as VISITS_TITLE
     from crawler.record.layout import replay_blueprint as replay_blueprint
     from crawler.record.layout import training_blueprint as training_blueprint
+    from crawler.record.layout import training_series as training_series
     from crawler.record.live import LiveView as LiveView
     from crawler.record.live import free_port as free_port
     from crawler.record.recording import APPLICATION_ID as APPLICATION_ID
@@ -65,15 +67,15 @@ if TYPE_CHECKING:  # the names above as mypy reads them; at run time each loads 
     from crawler.record.recording import LIVE_SERIES_PERIOD as LIVE_SERIES_PERIOD
     from crawler.record.recording import PATH_POINTS as PATH_POINTS
     from crawler.record.recording import PATH_ROWS_PER_SECOND as PATH_ROWS_PER_SECOND
-    from crawler.record.recording import POSE_PERIOD as POSE_PERIOD
-    from crawler.record.recording import POSE_WINDOW as POSE_WINDOW
-    from crawler.record.recording import POSES_IN_FULL as POSES_IN_FULL
     from crawler.record.recording import Recording as Recording
-    from crawler.record.recording import recorded_poses as recorded_poses
-    from crawler.record.recording import thinned as thinned
     from crawler.record.tables import ACTION_ARROWS as ACTION_ARROWS
     from crawler.record.tables import ACTION_CLASSES as ACTION_CLASSES
     from crawler.record.tables import MIN_SHOWN_Q as MIN_SHOWN_Q
     from crawler.record.tables import TableGrids as TableGrids
     from crawler.record.tables import grid_image as grid_image
     from crawler.record.tables import table_grids as table_grids
+    from crawler.record.thinning import POSE_PERIOD as POSE_PERIOD
+    from crawler.record.thinning import POSE_WINDOW as POSE_WINDOW
+    from crawler.record.thinning import POSES_IN_FULL as POSES_IN_FULL
+    from crawler.record.thinning import recorded_poses as recorded_poses
+    from crawler.record.thinning import thinned as thinned

@@ -56,6 +56,17 @@ def _curve(name: str, origin: str, top: float | None = None) -> rrb.TimeSeriesVi
     return rrb.TimeSeriesView(name=name, origin=origin, axis_x=rrb.TimeAxis(view_range=WHOLE_TIMELINE), axis_y=axis)
 
 
+def training_series(unit: str = "m", shown_unit: str = "mm") -> dict[str, str]:
+    """A training recording's series, entity -> title: a panel's title, and the name its line carries."""
+    return {
+        "/metrics/reward": f"reward ({shown_unit} per decision)",
+        "/metrics/greedy_speed": f"greedy speed ({shown_unit} per decision)",
+        "/metrics/cumulative_reward": f"distance travelled ({shown_unit})",
+        "/metrics/cumulative_regret": f"cumulative regret ({unit})",
+        "/metrics/exploration": "exploration (fraction of non-greedy moves)",
+    }
+
+
 def training_blueprint(
     focus: Sequence[float],
     feature_weights: bool = False,
@@ -80,11 +91,10 @@ def training_blueprint(
             rrb.Horizontal(
                 _robot_view(focus, tracked),
                 rrb.Vertical(
-                    _curve(f"reward ({shown_unit} per decision)", "/metrics/reward"),
-                    _curve(f"greedy speed ({shown_unit} per decision)", "/metrics/greedy_speed"),
-                    _curve(f"distance travelled ({shown_unit})", "/metrics/cumulative_reward"),
-                    _curve(f"cumulative regret ({unit})", "/metrics/cumulative_regret", regret_top),
-                    _curve("exploration (fraction of non-greedy moves)", "/metrics/exploration"),
+                    *(
+                        _curve(title, entity, regret_top if entity.endswith("regret") else None)
+                        for entity, title in training_series(unit, shown_unit).items()
+                    )
                 ),
             ),
             rrb.Horizontal(*tables),

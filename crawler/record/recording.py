@@ -1,8 +1,6 @@
 """A rerun recording of a crawler model, written to a .rrd file (and streamed to a live view): training runs
-and gait replays.
-
-Geometry comes from the MJCF once (static, via rerun-loader-mjcf); body poses, scalar series and tables are
-sent in batches with `send_columns`, never one `log` call per decision.
+and gait replays. Geometry comes from the MJCF once (static, via rerun-loader-mjcf); body poses, scalar series
+and tables are sent in batches with `send_columns`, never one `log` call per decision.
 """
 
 from __future__ import annotations
@@ -23,40 +21,22 @@ from crawler.record.layout import BlueprintMaker, nice_ceiling
 from crawler.record.live import LiveView
 from crawler.record.sinks import FLUSH_SECONDS, ends_with_footer, live_sinks
 from crawler.record.tables import TableGrids, log_tables, table_grids
+from crawler.record.thinning import recorded_poses, thinned
 
 APPLICATION_ID = "crawler"
-# A training recording holds the pose of every decision of the first POSES_IN_FULL, then of the last
-# POSE_WINDOW of every POSE_PERIOD decisions (the gait as it was then): a long run's file grows by 10 %
-# of the poses, and rewards are kept for every decision.
-POSES_IN_FULL, POSE_PERIOD, POSE_WINDOW = 10_000, 10_000, 1_000
-
-
-def recorded_poses(decisions: np.ndarray) -> np.ndarray:
-    """Which of the (1-based) `decisions` a training recording keeps the pose of."""
-    return (decisions <= POSES_IN_FULL) | ((decisions - 1) % POSE_PERIOD >= POSE_PERIOD - POSE_WINDOW)
-
-
 DISTANCE_SERIES = ("greedy_speed", "cumulative_reward")  # the regret stays in the robot's unit (m or px)
 PATH_POINTS = 400  # most points of a torso path row: its rows grow with the run, so they are thinned
 PATH_ROWS_PER_SECOND = 25  # a replay's torso path gets a row per 1/25 s, not per physics step
 # The hand tip counts as touching the floor within 3 mm of it (the tip's capsule end resting on the plane).
 CONTACT_MARGIN = 0.003
 # A live viewer gets the latest pose this often (s), and the series since their last update every
-# LIVE_SERIES_PERIOD, one batch per entity: the web viewer takes data in between its frames, which software
-# rendering makes slow, and every pose and evaluation as a batch of its own kept it a minute behind. The file
-# keeps everything.
+# LIVE_SERIES_PERIOD, one batch per entity: the web viewer takes data in between its frames (slow in software
+# rendering); a batch per pose and evaluation kept it a minute behind. The file keeps everything.
 LIVE_PERIOD, LIVE_SERIES_PERIOD = 0.5, 2.0
 # Floor marks go in as spans of this many metres, the next one once the torso is within MARKS_AHEAD of the end.
 MARK_SPAN, MARKS_AHEAD = 20, 10.0
 FloorMarks = Callable[..., np.ndarray]  # (first_metre, last_metre) -> strokes (n, 2, 3); no arguments: a first span
 PoseRows = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # times, bodies, quats, tips, path
-
-
-def thinned(count: int, most: int) -> np.ndarray:
-    """Indices of at most `most` of `count` items, evenly spread, the last always kept."""
-    if count <= most:
-        return np.arange(count)
-    return np.unique(np.linspace(0, count - 1, most).round().astype(np.int64))
 
 
 class Recording:
@@ -78,6 +58,8 @@ class Recording:
         floor_marks: strokes drawn on the floor (n, 2, 3: their ends), the distance marks and their numbers; or
             a function of a span of metres giving them (`FloorMarks`), called for more as the torso advances.
         distance_unit: the recorded distances' unit ("mm" or "px"), for the tables' colour key.
+        name: what the viewer lists the recording as (default `recording_id`), e.g. "train rmax seed 0".
+        series_names: entity -> the name its series' line carries (`layout.training_series`), else its path's end.
     """
 
     def __init__(
@@ -91,6 +73,8 @@ class Recording:
         live: LiveView | None = None,
         floor_marks: np.ndarray | FloorMarks | None = None,
         distance_unit: str = "mm",
+        name: str | None = None,
+        series_names: dict[str, str] | None = None,
     ) -> None:
         self.path = path
         self.stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
@@ -125,13 +109,7 @@ class Recording:
         self._tables: list[tuple[int, TableGrids, np.ndarray | None]] = []
         self._path: list[np.ndarray] = []  # the torso's recorded positions, for its growing path
         self._scratch = mujoco.MjData(model)
-        for stream in self.streams:
-            stream.set_log_time_enabled(False)  # our own timelines say when; wall-clock time is noise here
-            if timeline == "decision":
-                stream.set_time("decision", sequence=0)
-            else:
-                stream.set_time("time", duration=0.0)
-            self._mjcf.log_model(recording=stream)  # each file opens on its own, so each has the geometry
+        self._start_streams(name or recording_id, series_names or {})
         self._more_marks = floor_marks if callable(floor_marks) else None
         self._marks_to = -np.inf  # the metre the logged marks reach
         self._log_marks(floor_marks() if callable(floor_marks) else floor_marks)
@@ -140,6 +118,19 @@ class Recording:
         self._focus = data.xpos[self._torso].copy()
         for stream in self.streams:
             stream.send_blueprint(self._blueprint(self._focus))
+
+    def _start_streams(self, name: str, series_names: dict[str, str]) -> None:
+        """Each stream's name, its series' names, its clock at 0 and the geometry (each file opens on its own)."""
+        for stream in self.streams:
+            stream.send_recording_name(name)  # else the viewer lists it as "unknown"
+            for entity, title in series_names.items():
+                rr.log(entity, rr.SeriesLines(names=title), static=True, recording=stream)
+            stream.set_log_time_enabled(False)  # our own timelines say when; wall-clock time is noise here
+            if self._timeline == "decision":
+                stream.set_time("decision", sequence=0)
+            else:
+                stream.set_time("time", duration=0.0)
+            self._mjcf.log_model(recording=stream)
 
     def _torso_geometry(self) -> str:
         """The entity of the torso's first geom, which the 3-D view tracks (the viewer follows an entity's own

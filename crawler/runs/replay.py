@@ -220,6 +220,7 @@ def _write_recording(env: CrawlerRobot, frames: _FrameLog, output: Path, recordi
         timeline="time",
         distance_scale=EnvConfig.of(env).shown_unit[1],
         floor_marks=scene.floor_marks(),
+        name=recording_id.replace("-", " ", 1),  # "replay <run folder>"
     )
     recording.log_replay(t, np.asarray(frames.poses), np.asarray(frames.x_velocity), mean_speed)
     recording.close()

@@ -25,7 +25,7 @@ from crawler import stopping
 from crawler.atomic import append_text, write_text_atomically
 from crawler.envs import scene
 from crawler.errors import CrawlerError
-from crawler.record import LiveView, Recording, training_blueprint
+from crawler.record import LiveView, Recording, training_blueprint, training_series
 from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL, RunConfig
 from crawler.runs.folder import MODEL_DIGEST, RunFolder
 from crawler.runs.history import EvaluationRow
@@ -84,6 +84,8 @@ class RecordingObserver(RunObserver):
             live=live,
             floor_marks=scene.floor_marks,
             distance_unit=shown_unit,
+            name=f"train {folder.path.name}: {run.config.agent} seed {run.config.seed}",
+            series_names=training_series(run.config.env_config.unit, shown_unit),
         )
         return cls(recording, run)
 

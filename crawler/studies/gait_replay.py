@@ -83,6 +83,7 @@ def replay_best_gait(folder: Path, windows: int = 5, output: Path | None = None)
         timeline="time",
         distance_scale=1000.0,
         floor_marks=scene.floor_marks(),
+        name=f"gait-search replay {folder.name}",
     )
     recording.log_replay(t, np.asarray(poses), np.asarray(x_velocity), mean_speed)
     recording.close()

@@ -279,3 +279,20 @@ def test_train_web_serves_the_viewer_live_and_the_file_gets_the_same_data(tmp_pa
     assert live.returncode == 0, err
     assert "still serving the web viewer" in out
     assert rows_by_entity(tmp_path / "live" / "recording.rrd") == rows_by_entity(saved / "recording.rrd")
+
+
+def test_a_recording_is_named_and_its_lines_carry_their_panels_titles(tmp_path: Path) -> None:
+    from rerun.chunk import RrdReader
+
+    from crawler.record import training_series
+
+    start_session(RunConfig(agent="rmax", decisions=50, eval_interval=25), tmp_path / "run")
+    names, series = [], {}
+    for chunk in RrdReader(str(tmp_path / "run" / "recording.rrd")).stream():
+        batch = chunk.to_record_batch()
+        if "RecordingInfo:name" in batch.schema.names:
+            names += batch.column("RecordingInfo:name").to_pylist()
+        if "SeriesLines:names" in batch.schema.names:
+            series[str(chunk.entity_path)] = batch.column("SeriesLines:names").to_pylist()[0][0]
+    assert names == [["train run: rmax seed 0"]]  # the viewer's recordings list, not "unknown"
+    assert series == training_series("m", "mm")  # the distance panel's line is "distance travelled (mm)"
