@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import stat
 from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
@@ -20,6 +21,7 @@ def write_atomically(path: Path, write: Callable[[BinaryIO], object]) -> None:
     If anything fails on the way, `path` keeps its previous content and the temporary file is removed; an
     OSError (a full disk, a read-only folder) becomes a `CrawlerError` that says so.
     """
+    _check_target(path)
     temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         temporary.unlink(missing_ok=True)  # left by a dead writer whose pid was ours, or planted
@@ -46,6 +48,7 @@ def append_text(path: Path, text: str) -> None:
     appends must be able to rewrite the file whole from elsewhere (metrics.csv: from the checkpoint)."""
     if not text:
         return
+    _check_target(path)
     try:
         with os.fdopen(os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW, 0o644), "ab") as handle:
             handle.write(text.encode())
@@ -59,6 +62,7 @@ def fresh_file(path: Path) -> None:
     """Make `path` a new, empty regular file of ours, for a writer that opens it by name (rerun's file sink, a
     video encoder): whatever is there (a previous output, a planted symlink or hard link) is unlinked, never
     written through; a folder there is refused."""
+    _check_target(path)
     try:
         if path.is_dir() and not path.is_symlink():
             raise IsADirectoryError(21, "it is a folder")
@@ -66,6 +70,17 @@ def fresh_file(path: Path) -> None:
         os.close(_create_new(path))
     except OSError as exc:
         raise CrawlerError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def _check_target(path: Path) -> None:
+    """A `CrawlerError` if `path` is a device, FIFO or socket: a rename or an unlink would replace it (as root,
+    /dev/full itself), and a write to it never lands in a file, so the output is refused before any work."""
+    try:
+        mode = os.lstat(path).st_mode
+    except OSError:  # nothing there yet, or a folder we cannot look into: the write says so itself
+        return
+    if not (stat.S_ISREG(mode) or stat.S_ISLNK(mode) or stat.S_ISDIR(mode)):
+        raise CrawlerError(f"cannot write {path}: it is a device, FIFO or socket, not a file; name a file")
 
 
 def _create_new(path: Path) -> int:

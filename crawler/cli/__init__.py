@@ -5,6 +5,9 @@ error becomes one line on stderr and exit code 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -17,6 +20,8 @@ from crawler.envs.physics import mujoco_warnings
 from crawler.errors import CrawlerError
 from learners import LearnerConfigError
 
+# A write that did not land for want of space: a full disk or device, a file-size limit, a quota.
+FULL_DEVICE = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
 COMMANDS = (train, replay, optimal, compare, sweep, lecture, demo, bench, transfer, gait_search)
 
 
@@ -45,7 +50,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _run(handler: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
     try:
         with stopping.stops_raise():
-            return handler(args)
+            code = handler(args)
+            sys.stdout.flush()  # a full stdout (`> /dev/full`) fails here, not silently at exit
+            return code
     except stopping.Stopped as stop:  # outside a training loop (which saves and exits by itself): nothing to keep
         sys.stderr.write(stopping.stop_line(args.command, stop.signal))
         return stop.exit_code
@@ -55,9 +62,23 @@ def _run(handler: Callable[[argparse.Namespace], int], args: argparse.Namespace)
     except BrokenPipeError:  # output piped into `head` and the like: not an error of ours
         sys.stderr.close()
         return 0
+    except OSError as exc:
+        if exc.errno not in FULL_DEVICE:
+            raise
+        _drop_stdout()
+        sys.stderr.write(f"crawler {args.command}: error: cannot write the output: {exc.strerror}\n")
+        return EXIT_USAGE
     except KeyboardInterrupt:  # outside a training loop (which saves and exits by itself): nothing to keep
         sys.stderr.write(f"crawler {args.command}: interrupted\n")
         return EXIT_SIGINT
+
+
+def _drop_stdout() -> None:
+    """Point stdout at /dev/null, so the interpreter's flush at exit does not fail on what is still buffered."""
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
 
 
 def _summarise_mujoco_warnings(command: str, before: int) -> None:

@@ -11,7 +11,7 @@ import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import pytest
@@ -39,13 +39,15 @@ def start(
     cwd: Path,
     env_extra: dict[str, str] | None = None,
     preexec_fn: Callable[[], None] | None = None,
+    stdout: IO[str] | int = subprocess.PIPE,
 ) -> subprocess.Popen:
-    """The command, in a process group of its own (so a hang can be ended with all its workers)."""
+    """The command, in a process group of its own (so a hang can be ended with all its workers); `stdout` another
+    file than a pipe (a full device)."""
     return subprocess.Popen(
         [sys.executable, "-m", "crawler.cli", *(str(a) for a in args)],
         cwd=cwd,
         env=_env(env_extra),
-        stdout=subprocess.PIPE,
+        stdout=stdout,
         stderr=subprocess.PIPE,
         text=True,
         encoding="utf-8",
@@ -80,9 +82,10 @@ def crawler(
     timeout: float = TIMEOUT,
     env_extra: dict[str, str] | None = None,
     preexec_fn: Callable[[], None] | None = None,
+    stdout: IO[str] | int = subprocess.PIPE,
 ) -> subprocess.CompletedProcess:
     """Run `crawler ARGS` as a user would (a subprocess) and wait for it, at most `timeout` seconds."""
-    process = start(*args, cwd=cwd, env_extra=env_extra, preexec_fn=preexec_fn)
+    process = start(*args, cwd=cwd, env_extra=env_extra, preexec_fn=preexec_fn, stdout=stdout)
     return finish(process, timeout, f"crawler {' '.join(str(a) for a in args)}")
 
 

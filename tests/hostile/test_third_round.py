@@ -1,0 +1,37 @@
+"""The third adversarial round's breaks (issue 34), one case or more each, by class: writers whose bytes do not
+land, real-number bounds, stored figures that contradict what they imply, and flags with no effect."""
+
+from __future__ import annotations
+
+import stat
+from pathlib import Path
+
+import pytest
+
+from hostile.commands import QUICK, assert_one_line_error, crawler, why
+
+FULL = Path("/dev/full")  # every write fails with ENOSPC: a full device
+
+
+def _assert_full_is_a_device() -> None:
+    """As root, a writer that unlinks its target before writing replaced /dev/full with a regular file."""
+    assert stat.S_ISCHR(FULL.lstat().st_mode), "/dev/full is no longer a device"
+
+
+# --- writers: a full device is one line and exit 2, and the device stays a device ---
+
+
+@pytest.mark.skipif(not FULL.exists(), reason="needs /dev/full")
+@pytest.mark.parametrize("flag", ["--output", "--video"])
+def test_a_replay_to_a_full_device_is_one_line(flag: str, run_copy: Path, tmp_path: Path) -> None:
+    result = crawler("replay", run_copy, "--decisions", "5", flag, FULL, cwd=tmp_path, timeout=QUICK)
+    assert "/dev/full" in assert_one_line_error(result), why(result)
+    _assert_full_is_a_device()
+
+
+@pytest.mark.skipif(not FULL.exists(), reason="needs /dev/full")
+@pytest.mark.parametrize("json", [False, True], ids=["report", "json"])
+def test_a_report_printed_to_a_full_device_is_one_line(json: bool, tmp_path: Path) -> None:
+    with FULL.open("w") as stdout:
+        result = crawler("optimal", "--robot", "classic", *(["--json"] if json else []), cwd=tmp_path, stdout=stdout)
+    assert "No space left" in assert_one_line_error(result), why(result)
