@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from functools import partial
 from typing import Any, ClassVar
 
 import numpy as np
 
 from learners.feature_agent import FeatureAgent, FeatureSettings, check_move_model
 from learners.planning import policy_iteration
-from learners.settings import BONUS, DISCOUNT, POSITIVE_COUNT, SCALE, check_real, setting
+from learners.settings import BONUS, DISCOUNT, POSITIVE_COUNT, SCALE, positive, setting
 
 # Features count as sparse, and products go through their nonzero entries, when no pair has more than a
 # 1 / SPARSE_SHARE of them nonzero (the default set has at most 10 of 232).
@@ -47,7 +46,7 @@ class LinUCBSettings(FeatureSettings):
     )
     ridge: float = setting(
         1.0,
-        partial(check_real, low=0.0, high=1e12, low_open=True),
+        positive(1e12),
         "the ridge penalty λ of Λ = λ·I + Σ φφᵀ, > 0.",
         "Default 1.0: features of order one, so a single tried pair already halves the bound along its own direction.",
     )

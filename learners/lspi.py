@@ -13,7 +13,16 @@ from typing import Any, ClassVar
 import numpy as np
 
 from learners.feature_agent import FeatureAgent, FeatureSettings
-from learners.settings import DISCOUNT, POSITIVE_COUNT, SCALE, BonusScale, check_bonus_scale, check_real, setting
+from learners.settings import (
+    DISCOUNT,
+    POSITIVE_COUNT,
+    SCALE,
+    BonusScale,
+    check_bonus_scale,
+    check_real,
+    positive,
+    setting,
+)
 from learners.transitions import TRANSITION_ARRAYS, SparseTransitions
 
 # Sums of outer products of sparse feature rows are scattered in chunks of about this many (row, column) terms
@@ -38,7 +47,7 @@ class LSPISettings(BonusScale, FeatureSettings):
     )
     ridge: float = setting(
         1e-3,
-        partial(check_real, low=0.0, high=1e6, low_open=True),
+        positive(1e6),
         "λ of the ridge term, > 0, in units of one sample.",
         "Default 0.001: it only makes the system well posed where features have no samples yet.",
     )

@@ -11,7 +11,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from learners.settings import UNIT, check_choice, check_real, setting
+from learners.settings import UNIT, check_choice, positive, setting
 from learners.td import TDAgent, TDSettings
 
 EPSILON_SCHEDULES = ("constant", "linear", "exponential")
@@ -42,7 +42,7 @@ class QLearningSettings(TDSettings):
     )
     epsilon_decay_decisions: float = setting(
         10_000,
-        partial(check_real, low=0.0, low_open=True),
+        positive(),
         'decisions (updates) until "linear" reaches the floor, or the time constant of "exponential"; > 0.',
         "Default 10000, about the decisions epsilon = 0.8 takes to find a stable crawler gait, so exploration fades "
         "once it usually has one.",

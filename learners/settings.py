@@ -80,12 +80,22 @@ Checker = Callable[[str, object], JSONScalar]
 # values, and since 1 / (1 - gamma) <= 1e16 for a float gamma < 1, their products stay below 1e28, nowhere
 # near float overflow, so no table can ever hold inf.
 VALUE_LIMIT = 1e12
+# The smallest a positive real hyperparameter (a bound, a ridge, a rate) may be: its reciprocal (1e12) times any
+# value within ±VALUE_LIMIT stays below 1e24, so the arithmetic stays finite (a subnormal ridge made 1/λ inf).
+SMALLEST_POSITIVE = 1e-12
+
+
+def positive(high: float | None = None) -> Checker:
+    """The check of a positive real hyperparameter: in [SMALLEST_POSITIVE, ``high``]."""
+    return partial(check_real, low=SMALLEST_POSITIVE, high=high)
+
+
 DISCOUNT: Checker = partial(check_real, low=0.0, high=1.0, high_open=True)
-SCALE: Checker = partial(check_real, low=0.0, high=VALUE_LIMIT, low_open=True)
+SCALE: Checker = positive(VALUE_LIMIT)
 BONUS: Checker = partial(check_real, low=0.0, high=VALUE_LIMIT)
 VALUE: Checker = partial(check_real, low=-VALUE_LIMIT, high=VALUE_LIMIT)
 UNIT: Checker = partial(check_real, low=0.0, high=1.0)
-STEP: Checker = partial(check_real, low=0.0, high=1.0, low_open=True)
+STEP: Checker = positive(1.0)
 POSITIVE_COUNT: Checker = partial(check_int, low=1)
 COUNT: Checker = partial(check_int, low=0)
 

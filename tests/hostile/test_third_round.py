@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from hostile.commands import QUICK, assert_one_line_error, crawler, why
+from hostile.commands import QUICK, TRAIN_QUIET, assert_one_line_error, crawler, why
 
 FULL = Path("/dev/full")  # every write fails with ENOSPC: a full device
 
@@ -35,3 +35,22 @@ def test_a_report_printed_to_a_full_device_is_one_line(json: bool, tmp_path: Pat
     with FULL.open("w") as stdout:
         result = crawler("optimal", "--robot", "classic", *(["--json"] if json else []), cwd=tmp_path, stdout=stdout)
     assert "No space left" in assert_one_line_error(result), why(result)
+
+
+# --- real-number bounds: a positive hyperparameter too small for finite arithmetic is refused up front ---
+
+
+@pytest.mark.parametrize(
+    ("agent", "flag", "value"),
+    [
+        ("linucb", "--ridge", "1e-320"),  # was a `ValueError: high <= 0` traceback in learners/base.py `_argmax`
+        ("lspi", "--ridge", "5e-324"),
+        ("rmax", "--reward-bound", "1e-300"),
+        ("approx", "--alpha", "1e-320"),
+        ("qlearning", "--epsilon-decay-decisions", "1e-320"),
+    ],
+)
+def test_a_subnormal_positive_hyperparameter_is_one_line(agent: str, flag: str, value: str, tmp_path: Path) -> None:
+    args = ["train", "--agent", agent, flag, value, *TRAIN_QUIET, "--decisions", "100", "--run-dir", tmp_path / "r"]
+    line = assert_one_line_error(crawler(*args, cwd=tmp_path, timeout=QUICK))
+    assert f"{flag[2:].replace('-', '_')} must be in [1e-12" in line, line
