@@ -14,7 +14,7 @@ import numpy as np
 
 from learners.feature_agent import FeatureAgent, FeatureSettings, check_move_model
 from learners.planning import policy_iteration
-from learners.settings import BONUS, DISCOUNT, POSITIVE_COUNT, SCALE, positive, setting
+from learners.settings import BONUS, DISCOUNT, POSITIVE_COUNT, SCALE, LearnerConfigError, positive, setting
 
 # Features count as sparse, and products go through their nonzero entries, when no pair has more than a
 # 1 / SPARSE_SHARE of them nonzero (the default set has at most 10 of 232).
@@ -156,7 +156,11 @@ class LinUCB(FeatureAgent):
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """As `FeatureAgent.load_state_dict`, then the plan the agent acts on (its Q is not checkpointed) rebuilt,
-        warm-started from the checkpoint's last plan (its values and policy)."""
+        warm-started from the checkpoint's last plan (its values and policy). Its Λ⁻¹ must be symmetric positive
+        definite, as every ridge-regularised inverse Gram matrix is: otherwise a width is NaN or a bound negative."""
+        arrays = state.get("arrays") if isinstance(state, Mapping) else None
+        if isinstance(arrays, dict) and "inverse_gram" in arrays:
+            check_inverse_gram(arrays["inverse_gram"])
         super().load_state_dict(state)
         self._plan()
 
@@ -272,3 +276,19 @@ class LinUCB(FeatureAgent):
         """Fraction of legal pairs never tried (states never seen count with all actions)."""
         legal = self._legal_masks != 0
         return float((legal & ~self._tried()).sum() / legal.sum())
+
+
+def check_inverse_gram(matrix: object) -> None:
+    """A LearnerConfigError unless `matrix` is a finite, symmetric, positive definite square matrix (a Cholesky
+    factorisation succeeds); a matrix of another shape is left to the shape check."""
+    inverse = np.asarray(matrix)
+    if inverse.ndim != 2 or inverse.shape[0] != inverse.shape[1] or inverse.dtype.kind != "f":
+        return
+    if not np.isfinite(inverse).all() or not np.allclose(
+        inverse, inverse.T, rtol=0.0, atol=1e-9 * np.abs(inverse).max()
+    ):
+        raise LearnerConfigError("checkpoint inverse_gram is not a finite symmetric matrix")
+    try:
+        np.linalg.cholesky(inverse)
+    except np.linalg.LinAlgError:
+        raise LearnerConfigError("checkpoint inverse_gram is not positive definite") from None

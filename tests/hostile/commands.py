@@ -138,3 +138,18 @@ def temporary_files(run: Path) -> list[str]:
 def stop(process: subprocess.Popen, signum: int, within: float, what: str) -> subprocess.CompletedProcess:
     process.send_signal(signum)
     return finish(process, within, f"{what} after {signal.Signals(signum).name}")
+
+
+def rewrite_checkpoint(path: Path, change: Callable[[dict[str, np.ndarray], dict[str, Any]], Any]) -> None:
+    """np.load the checkpoint, let `change` edit arrays and meta (or return the meta text), np.savez it back."""
+    arrays, meta = load_checkpoint(path)
+    text = change(arrays, meta)
+    arrays["meta"] = np.array(text if isinstance(text, str) else json.dumps(meta))
+    np.savez(path, **arrays)
+
+
+# The two commands that read a run folder's checkpoint, each given the folder.
+RUN_COMMANDS: dict[str, Callable[[Path], list[object]]] = {
+    "train-resume": lambda run: ["train", "--resume", run, "--decisions", "400", "--quiet"],
+    "replay": lambda run: ["replay", run, "--decisions", "5"],
+}

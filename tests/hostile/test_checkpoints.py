@@ -16,11 +16,12 @@ import pytest
 from crawler.envs import default_xml_file
 from hostile.commands import (
     BASE_DECISIONS,
+    RUN_COMMANDS,
     TRAIN_QUIET,
     assert_one_line_error,
     checkpoint_file,
     crawler,
-    load_checkpoint,
+    rewrite_checkpoint,
     why,
 )
 
@@ -45,14 +46,6 @@ def _replace_zip_member(path: Path, name: str, content: bytes) -> None:
     with zipfile.ZipFile(path, "w") as archive:
         for member, data in members.items():
             archive.writestr(member, data)
-
-
-def _rewrite_checkpoint(path: Path, change: Callable[[dict[str, np.ndarray], dict[str, Any]], Any]) -> None:
-    """np.load the checkpoint, let `change` edit arrays and meta (or return the meta text), np.savez it back."""
-    arrays, meta = load_checkpoint(path)
-    text = change(arrays, meta)
-    arrays["meta"] = np.array(text if isinstance(text, str) else json.dumps(meta))
-    np.savez(path, **arrays)
 
 
 def _set_meta(**values: Any) -> Callable[[dict[str, np.ndarray], dict[str, Any]], None]:
@@ -102,42 +95,37 @@ def _huge_rng_state(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None
 
 
 CHECKPOINT_DAMAGE: dict[str, Callable[[Path], None]] = {
-    "meta=format-only": lambda p: _rewrite_checkpoint(p, _only_format),
-    "meta-without-agent": lambda p: _rewrite_checkpoint(p, _delete_meta("agent")),
-    "decision=abc": lambda p: _rewrite_checkpoint(p, _set_meta(decision="abc")),
-    "decision=null": lambda p: _rewrite_checkpoint(p, _set_meta(decision=None)),
-    "decision=-5": lambda p: _rewrite_checkpoint(p, _set_meta(decision=-5)),
-    "decision=1e12": lambda p: _rewrite_checkpoint(p, _set_meta(decision=10**12)),
-    "evaluations-3-columns-of-7": lambda p: _rewrite_checkpoint(p, _three_evaluation_columns),
-    "optimal_speed=fast": lambda p: _rewrite_checkpoint(p, _set_meta(optimal_speed="fast")),
-    "meta-not-json": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: "{not json"),
-    "meta-json-list": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: json.dumps([1, 2, 3])),
-    "agent.q-complex128": lambda p: _rewrite_checkpoint(p, _complex_q),
+    "meta=format-only": lambda p: rewrite_checkpoint(p, _only_format),
+    "meta-without-agent": lambda p: rewrite_checkpoint(p, _delete_meta("agent")),
+    "decision=abc": lambda p: rewrite_checkpoint(p, _set_meta(decision="abc")),
+    "decision=null": lambda p: rewrite_checkpoint(p, _set_meta(decision=None)),
+    "decision=-5": lambda p: rewrite_checkpoint(p, _set_meta(decision=-5)),
+    "decision=1e12": lambda p: rewrite_checkpoint(p, _set_meta(decision=10**12)),
+    "evaluations-3-columns-of-7": lambda p: rewrite_checkpoint(p, _three_evaluation_columns),
+    "optimal_speed=fast": lambda p: rewrite_checkpoint(p, _set_meta(optimal_speed="fast")),
+    "meta-not-json": lambda p: rewrite_checkpoint(p, lambda arrays, meta: "{not json"),
+    "meta-json-list": lambda p: rewrite_checkpoint(p, lambda arrays, meta: json.dumps([1, 2, 3])),
+    "agent.q-complex128": lambda p: rewrite_checkpoint(p, _complex_q),
     "npy-header-shape=1e11x5": lambda p: _replace_zip_member(p, "history.rewards.npy", _lying_npy_header()),
     # Values that pass the schema and used to fail later, inside training (found by review).
-    "evaluations-decision=nan": lambda p: _rewrite_checkpoint(p, _set_array("history.evaluations", np.nan, row=0)),
-    "agent.q=1e308": lambda p: _rewrite_checkpoint(p, _set_array("agent.q", 1e308)),
-    "agent.counts=-1": lambda p: _rewrite_checkpoint(p, _set_array("agent.counts", -1)),
-    "agent.counts=int64-max": lambda p: _rewrite_checkpoint(p, _set_array("agent.counts", np.iinfo(np.int64).max)),
-    "agent.legal_masks=0": lambda p: _rewrite_checkpoint(p, _set_array("agent.legal_masks", 0)),
-    "rng-state=1e100": lambda p: _rewrite_checkpoint(p, _huge_rng_state),
-    "meta-nested-100k-deep": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: "[" * 100_000 + "]" * 100_000),
-    "stray-array": lambda p: _rewrite_checkpoint(p, lambda arrays, meta: arrays.update(junk=np.zeros(3))),
+    "evaluations-decision=nan": lambda p: rewrite_checkpoint(p, _set_array("history.evaluations", np.nan, row=0)),
+    "agent.q=1e308": lambda p: rewrite_checkpoint(p, _set_array("agent.q", 1e308)),
+    "agent.counts=-1": lambda p: rewrite_checkpoint(p, _set_array("agent.counts", -1)),
+    "agent.counts=int64-max": lambda p: rewrite_checkpoint(p, _set_array("agent.counts", np.iinfo(np.int64).max)),
+    "agent.legal_masks=0": lambda p: rewrite_checkpoint(p, _set_array("agent.legal_masks", 0)),
+    "rng-state=1e100": lambda p: rewrite_checkpoint(p, _huge_rng_state),
+    "meta-nested-100k-deep": lambda p: rewrite_checkpoint(p, lambda arrays, meta: "[" * 100_000 + "]" * 100_000),
+    "stray-array": lambda p: rewrite_checkpoint(p, lambda arrays, meta: arrays.update(junk=np.zeros(3))),
     # The chunked history: the current chunk must start on a chunk boundary and hold what the decision says.
-    "history_start=7": lambda p: _rewrite_checkpoint(p, _set_meta(history_start=7)),
-    "history_start=-10000": lambda p: _rewrite_checkpoint(p, _set_meta(history_start=-10_000)),
-    "earlier_reward=nan": lambda p: _rewrite_checkpoint(p, _set_meta(earlier_reward=float("nan"))),
+    "history_start=7": lambda p: rewrite_checkpoint(p, _set_meta(history_start=7)),
+    "history_start=-10000": lambda p: rewrite_checkpoint(p, _set_meta(history_start=-10_000)),
+    "earlier_reward=nan": lambda p: rewrite_checkpoint(p, _set_meta(earlier_reward=float("nan"))),
     # Issue 24: metadata checked against what it implies.
-    "earlier_reward=1e308-at-history_start-0": lambda p: _rewrite_checkpoint(p, _set_meta(earlier_reward=1e308)),
-    "earlier_reward=1e-3-at-history_start-0": lambda p: _rewrite_checkpoint(p, _set_meta(earlier_reward=1e-3)),
-    "env.counters=-1": lambda p: _rewrite_checkpoint(p, _set_array("env.counters", -1)),
-    "no-evaluations-at-decision-200": lambda p: _rewrite_checkpoint(p, _evaluations(lambda rows: rows[:0])),
-    "evaluations-at-wrong-decisions": lambda p: _rewrite_checkpoint(p, _evaluations(lambda rows: rows[::-1])),
-}
-
-RUN_COMMANDS: dict[str, Callable[[Path], list[object]]] = {
-    "train-resume": lambda run: ["train", "--resume", run, "--decisions", "400", "--quiet"],
-    "replay": lambda run: ["replay", run, "--decisions", "5"],
+    "earlier_reward=1e308-at-history_start-0": lambda p: rewrite_checkpoint(p, _set_meta(earlier_reward=1e308)),
+    "earlier_reward=1e-3-at-history_start-0": lambda p: rewrite_checkpoint(p, _set_meta(earlier_reward=1e-3)),
+    "env.counters=-1": lambda p: rewrite_checkpoint(p, _set_array("env.counters", -1)),
+    "no-evaluations-at-decision-200": lambda p: rewrite_checkpoint(p, _evaluations(lambda rows: rows[:0])),
+    "evaluations-at-wrong-decisions": lambda p: rewrite_checkpoint(p, _evaluations(lambda rows: rows[::-1])),
 }
 
 
@@ -178,7 +166,7 @@ def test_a_feature_matrix_that_is_not_its_feature_set_is_refused(
 ) -> None:
     run = tmp_path / "run"
     shutil.copytree(feature_run, run)
-    _rewrite_checkpoint(checkpoint_file(run), _features_of_another_set)
+    rewrite_checkpoint(checkpoint_file(run), _features_of_another_set)
     before = checkpoint_file(run).read_bytes()
     line = assert_one_line_error(crawler(*RUN_COMMANDS[command](run), cwd=tmp_path), 2)
     assert "feature" in line, line
@@ -187,7 +175,7 @@ def test_a_feature_matrix_that_is_not_its_feature_set_is_refused(
 
 def test_a_missing_last_evaluation_is_run_on_resume_exit0(run_copy: Path, tmp_path: Path) -> None:
     """A stop (or an error) inside the evaluation due at the checkpoint's decision: resume runs it first."""
-    _rewrite_checkpoint(checkpoint_file(run_copy), _evaluations(lambda rows: rows[:-1]))
+    rewrite_checkpoint(checkpoint_file(run_copy), _evaluations(lambda rows: rows[:-1]))
     result = crawler("train", "--resume", run_copy, "--decisions", "300", "--quiet", "--no-record", cwd=tmp_path)
     assert result.returncode == 0, why(result)
     rows = (run_copy / "metrics.csv").read_text().splitlines()[1:]
