@@ -29,6 +29,8 @@ STEADY_DECISIONS, STEADY_CYCLES = 300, 10
 # Speeds (m/decision) closer than this are one speed: one cycle run from two of its states differs by
 # rounding only (5e-17 m seen), and a gait "faster" than the yardstick by that is the yardstick's own.
 SPEED_RESOLUTION = 1e-9
+# A yardstick beyond these is damage, not speed: metres (physics) or pixels (classic) per decision.
+MAX_YARDSTICK = {"physics": 1.0, "classic": 1000.0}
 
 
 def beats_yardstick(speed: float, yardstick: float) -> bool:

@@ -20,7 +20,7 @@ import mujoco
 from crawler import schema
 from crawler.atomic import write_text_atomically
 from crawler.envs import EnvConfig
-from crawler.envs.gaits import Gait
+from crawler.envs.gaits import MAX_YARDSTICK, Gait
 from crawler.envs.model_files import model_file_digest
 from crawler.errors import CrawlerError
 
@@ -28,8 +28,8 @@ from crawler.errors import CrawlerError
 ORACLE_VERSION = 5
 DEFAULT_GAMMAS = (0.8, 0.9, 0.95, 0.99)
 MAX_CACHE_BYTES = 10 << 20  # a result is a few tens of kilobytes
-# A cached yardstick beyond these is damage, not speed: metres (physics) or pixels (classic) per decision.
-MAX_YARDSTICK = {"physics": 1.0, "classic": 1000.0}
+# How far a cached yardstick may sit from what its certificate implies (rounding only; JSON keeps 17 digits).
+YARDSTICK_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -148,6 +148,24 @@ class OracleResult:
         markov_keys = ("legal_pairs",) if self.env_config.get("robot") == "classic" else MARKOV_KEYS
         _numbers(self.markov, markov_keys, f"{where}: its Markov check")
         _numbers(self.search, SEARCH_KEYS, f"{where}: its search cost")
+        self._check_yardstick(where)
+
+    def _check_yardstick(self, where: str) -> None:
+        """The yardstick is what its certificate implies: the fastest steady speed measured (at least every
+        method's, fed gait's and discount's), and each discount's executed speed over its fraction of it."""
+        measured = [row.get("best_steady_speed") for row in self.methods.values()]
+        measured += [row["steady_speed"] for row in self.fed]
+        measured += [row["executed_speed"] for row in self.discounted.values()]
+        fastest = max((speed for speed in measured if isinstance(speed, (int, float))), default=None)
+        if fastest is not None and self.yardstick < fastest - YARDSTICK_TOLERANCE * abs(fastest):
+            raise CrawlerError(f"{where}: its yardstick {self.yardstick:g} is below a gait it measured ({fastest:g})")
+        for gamma, row in self.discounted.items():
+            fraction = row["fraction_of_yardstick"]
+            implied = row["executed_speed"] / fraction if fraction else self.yardstick
+            if abs(implied - self.yardstick) > YARDSTICK_TOLERANCE * abs(implied):
+                raise CrawlerError(
+                    f"{where}: its yardstick {self.yardstick:g} is not what γ = {gamma}'s row implies ({implied:g})"
+                )
 
 
 # What `crawler optimal` and the studies read from a result's certificate, checked on every cache read.
@@ -214,15 +232,18 @@ def cache_file(key: str, cache_dir: Path | None = None) -> Path:
     return (cache_dir if cache_dir is not None else default_cache_dir()) / f"oracle-{key[:32]}.json"
 
 
-def read_cache(path: Path, key: str) -> OracleResult | None:
-    """The cached result at `path` if it is intact and has `key`, else None (solve again)."""
+def read_cache(path: Path, key: str, warn: bool = True) -> OracleResult | None:
+    """The cached result at `path` if it is intact and has `key`, else None (solve again); a damaged entry is one
+    warning line naming the file (unless `warn` is False: a second read of the same file)."""
     try:
         if not path.is_file() or path.stat().st_size > MAX_CACHE_BYTES:
             return None
         result = OracleResult.from_json(json.loads(path.read_text()), str(path))
         result.check_certificate(str(path))
     except CrawlerError as damage:  # readable, but a part is missing or wrong: say so, and solve again
-        sys.stderr.write(f"crawler: warning: the cached yardstick {path} is damaged ({damage}); solving it again\n")
+        if warn:
+            what = str(damage).removeprefix(f"{path}: ")
+            sys.stderr.write(f"crawler: warning: the cached yardstick {path} is damaged ({what}); solving it again\n")
         return None
     except (OSError, ValueError, RecursionError, MemoryError):  # missing or unreadable: solve again
         return None

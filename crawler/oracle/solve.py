@@ -86,7 +86,7 @@ def solve_oracle(
 
     # One solve per key across processes: whoever waited for the lock reads what the holder wrote.
     with cache_lock(path) if use_cache else contextlib.nullcontext():
-        result = read_cache(path, key) if use_cache else None
+        result = read_cache(path, key, warn=False) if use_cache else None  # the first read said what is wrong
         if result is not None and not fed_gaits:
             return result
         started = time.perf_counter()

@@ -22,6 +22,7 @@ import learners
 from crawler import schema
 from crawler.atomic import write_atomically
 from crawler.envs import CrawlerRobot
+from crawler.envs.gaits import MAX_YARDSTICK
 from crawler.errors import CrawlerError
 from crawler.limits import check_decisions, memory_budget
 from crawler.runs.config import RunConfig, check_count
@@ -115,6 +116,13 @@ def load(path: Path, config: RunConfig | None = None) -> LoadedCheckpoint:
     schema.finite(meta.earlier_reward, where, "earlier_reward")
     if meta.optimal_speed is not None:
         schema.finite(meta.optimal_speed, where, "optimal_speed")
+        bound = MAX_YARDSTICK[saved.env_config.robot]
+        if not 0.0 <= meta.optimal_speed <= bound:  # the best gait's speed: regret against it would be nonsense
+            unit = saved.env_config.unit
+            raise CrawlerError(
+                f"{where}: optimal_speed {meta.optimal_speed:g} is no yardstick "
+                f"(one in [0, {bound:g}] {unit} per decision)"
+            )
     if config is None:
         config = saved
     elif config.identity() != saved.identity():

@@ -3,6 +3,7 @@ land, real-number bounds, stored figures that contradict what they imply, and fl
 
 from __future__ import annotations
 
+import json
 import shutil
 import stat
 from collections.abc import Callable
@@ -114,3 +115,37 @@ def test_a_linucb_inverse_gram_that_is_not_positive_definite_is_refused(
     line = assert_one_line_error(crawler(*RUN_COMMANDS[command](run), cwd=tmp_path, timeout=QUICK))
     assert "inverse_gram" in line, line
     assert checkpoint_file(run).read_bytes() == before
+
+
+# --- a stored figure checked against what it implies: the cache's yardstick against its own certificate ---
+
+
+@pytest.mark.parametrize("factor", [10.0, -1.0], ids=["times-10", "negative"])
+def test_a_cached_yardstick_that_its_certificate_contradicts_is_solved_again(factor: float, tmp_path: Path) -> None:
+    """`crawler optimal` on the classic robot (solved exactly in a second) with its cache entry's yardstick lying:
+    one warning naming the file, then the true 3.466 px; before, it printed -3.47 px (or 34.66) per decision."""
+    cache = tmp_path / "cache"
+    env = {"CRAWLER_CACHE_DIR": str(cache)}
+    assert crawler("optimal", "--robot", "classic", cwd=tmp_path, env_extra=env).returncode == 0
+    (entry,) = cache.glob("oracle-*.json")
+    document = json.loads(entry.read_text())
+    document["yardstick"] *= factor
+    entry.write_text(json.dumps(document))
+    result = crawler("optimal", "--robot", "classic", cwd=tmp_path, env_extra=env)
+    assert result.returncode == 0, why(result)
+    warnings = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(warnings) == 1 and str(entry) in warnings[0] and "solving it again" in warnings[0], result.stderr
+    assert "3.466 px per decision" in result.stdout, result.stdout
+    assert json.loads(entry.read_text())["yardstick"] == pytest.approx(3.4659, abs=1e-4)
+
+
+@pytest.mark.parametrize("command", list(RUN_COMMANDS))
+@pytest.mark.parametrize("speed", [-0.00705, 50.0], ids=["negative", "50-m-per-decision"])
+def test_a_checkpoint_optimal_speed_that_is_no_yardstick_is_refused(
+    speed: float, command: str, run_copy: Path, tmp_path: Path
+) -> None:
+    rewrite_checkpoint(checkpoint_file(run_copy), lambda arrays, meta: meta.update(optimal_speed=speed))
+    before = checkpoint_file(run_copy).read_bytes()
+    line = assert_one_line_error(crawler(*RUN_COMMANDS[command](run_copy), cwd=tmp_path, timeout=QUICK))
+    assert "optimal_speed" in line and "no yardstick" in line, line
+    assert checkpoint_file(run_copy).read_bytes() == before

@@ -265,7 +265,12 @@ def test_a_fed_gait_that_beats_the_yardstick_replaces_it(tmp_path: Path) -> None
     slow_speed = steady_speed(env, slow)
     env.close()
     assert slow_speed < solved.yardstick and slow != solved.best_gait
-    missed = dataclasses.replace(solved, yardstick=slow_speed, gait=slow.to_json(), found_by="model cycle")
+    # A consistent certificate of the slow gait (a lying one is solved again): it measured nothing faster.
+    row = {"candidates": 1, "best_screen_speed": slow_speed, "best_steady_speed": slow_speed}
+    missed = dataclasses.replace(
+        solved, yardstick=slow_speed, gait=slow.to_json(), found_by="model cycle", methods={"model cycle": row},
+        discounted={},
+    )  # fmt: skip
     write_cache(cache_file(solved.cache_key, tmp_path), missed)
     assert solve_oracle(SMALL, weak, cache_dir=tmp_path).yardstick == slow_speed
     fed = solve_oracle(SMALL, weak, fed_gaits=[("a learned gait", solved.best_gait)], cache_dir=tmp_path)
