@@ -23,11 +23,11 @@ from crawler.envs.periodic_gait import PeriodicGait, measure_periodic_gait
 from crawler.errors import CrawlerError
 from crawler.progress import ProgressCallback
 from crawler.reading import read_document
+from crawler.studies.gait_state import CERTIFICATE_WINDOWS, SearchShape, check_state
 
 STATE_FILE = "gait_search.json"
 STATE_FORMAT = "crawler gait-search 1"
 MAX_STATE_BYTES = 10 << 20
-CERTIFICATE_WINDOWS = 5
 # A gait is scored over this many consecutive windows: by their mean speed, cut by 10 % for every 1 % that
 # their spread exceeds `STEADY_SPREAD / 2`. The fastest gaits of this robot are chaotic (their contacts never
 # settle into a repeating cycle, their speed swings 5-10 % between windows); the score prefers steady ones.
@@ -166,12 +166,20 @@ def search_gaits(
         for restart_row in _advance(env, state, settings, fresh=loaded is None, on_progress=on_progress):
             # The one writer of the state file, after every change: a stopped search loses only the restart
             # under way.
-            write_text_atomically(path, json.dumps(state, indent=1) + "\n")
+            write_text_atomically(path, _state_text(state))
             if restart_row is not None and on_restart is not None:
                 on_restart(restart_row)
         return state
     finally:
         env.close()
+
+
+def _state_text(state: dict[str, Any]) -> str:
+    """The state file's text: JSON, never NaN or inf literals (which are no JSON), else a `CrawlerError`."""
+    try:
+        return json.dumps(state, indent=1, allow_nan=False) + "\n"
+    except ValueError:
+        raise CrawlerError("the gait search reached a non-finite number; its state is not written") from None
 
 
 def _new_state(settings: GaitSearchSettings) -> dict[str, Any]:
@@ -309,21 +317,19 @@ def load_state(folder: Path) -> dict[str, Any]:
     if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
         raise CrawlerError(f"{path} is not a gait search's state (its format is not {STATE_FORMAT!r})")
     try:
+        if not isinstance(state.get("settings"), dict):
+            raise CrawlerError("its settings are not a JSON object")
         settings = GaitSearchSettings(**state["settings"]).check()
-        rows = state["restarts"]
-        if not isinstance(rows, list) or len(rows) > settings.restarts:
-            raise ValueError("restarts")
-        for index, row in enumerate(rows):
-            if row["restart"] != index or type(row["evaluations"]) is not int:
-                raise ValueError(f"restart {index}")
-            for name in ("best_score", "simulated_seconds"):
-                if type(row[name]) is not float or not math.isfinite(row[name]):
-                    raise ValueError(f"restart {index} {name}")
-            PeriodicGait.from_json(row["gait"], f"{path} restart {index}")
-        if "result" in state:
-            PeriodicGait.from_json(state["result"]["gait"], f"{path} result")
-            if len(rows) != settings.restarts or not math.isfinite(state["result"]["speed"]):
-                raise ValueError("result")
-    except (KeyError, TypeError, ValueError) as error:
-        raise CrawlerError(f"{path} is damaged ({error}); start a new search") from None
+        env = settings.make_env()
+        try:
+            coding = GaitCoding(env, settings.harmonics)
+        finally:
+            env.close()
+        # One CMA-ES generation (popsize 4 + 3 ln n) is always run, even where it exceeds the budget.
+        generation = 4 + math.ceil(3 * math.log(coding.size))
+        shape = SearchShape(settings.restarts, max(settings.evaluations, generation), coding.size, coding.gait)
+        check_state(state, str(path), shape)
+    except (TypeError, CrawlerError) as error:
+        what = str(error).removeprefix(f"{path}: ")
+        raise CrawlerError(f"{path} is damaged ({what}); start a new search") from None
     return state

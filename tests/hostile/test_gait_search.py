@@ -4,9 +4,13 @@ search stopped by a signal keeps every finished restart and resumes."""
 from __future__ import annotations
 
 import json
+import math
+import shutil
 import signal
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -66,3 +70,83 @@ def test_a_bad_angle_range_leaves_no_folder_behind(tmp_path: Path) -> None:
     result = crawler("gait-search", "--arm-range=40,-40", "--output", folder, cwd=tmp_path, timeout=QUICK)
     assert_one_line_error(result)
     assert not folder.exists() and not (tmp_path / "logs").exists()
+
+
+# --- issue 34: every field of the state range-checked, on resume and on replay ---
+
+
+@pytest.fixture(scope="module")
+def finished_search(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished small search (2 restarts of 9 gaits, 1 harmonic, 0.3 s windows: about 7 s), never changed."""
+    root = tmp_path_factory.mktemp("search")
+    args = ["gait-search", "--restarts", "2", "--evaluations", "9", "--harmonics", "1", *SHORT_WINDOWS]
+    result = crawler(*args, "--output", root / "search", cwd=root)
+    assert result.returncode == 0, why(result)
+    return root / "search"
+
+
+def _set(path: str, value: object) -> Callable[[dict[str, Any]], None]:
+    """A damage that sets the field at the dotted `path` ("restarts.0.evaluations") to `value`."""
+
+    def damage(state: dict[str, Any]) -> None:
+        *parents, last = path.split(".")
+        target: Any = state
+        for key in parents:
+            target = target[int(key)] if isinstance(target, list) else target[key]
+        target[int(last) if isinstance(target, list) else last] = value
+
+    return damage
+
+
+def _without_result_restarts(state: dict[str, Any]) -> None:
+    del state["result"]["restarts"]  # was a KeyError traceback in report_lines
+
+
+def _short_best_x(state: dict[str, Any]) -> None:
+    state["restarts"][0]["best_x"] = state["restarts"][0]["best_x"][:-1]
+
+
+STATE_DAMAGE: dict[str, Callable[[dict[str, Any]], None]] = {
+    "negative-evaluations": _set("restarts.0.evaluations", -5),
+    "evaluations-over-the-budget": _set("restarts.0.evaluations", 10**9),
+    "nan-best-x": _set("restarts.0.best_x.0", math.nan),
+    "short-best-x": _short_best_x,
+    "huge-offset": _set("restarts.0.gait.offsets.0", 1e300),
+    "negative-huge-best-x": _set("restarts.1.best_x.6", -1e300),
+    "window-speeds-abc": _set("result.window_speeds", "abc"),
+    "best-restart-99": _set("result.best_restart", 99),
+    "result-without-restarts": _without_result_restarts,
+    "result-evaluations-not-the-sum": _set("result.evaluations", 1),
+    "result-speed-not-its-restarts": _set("result.speed", 1.0),
+    "negative-simulated-seconds": _set("restarts.1.simulated_seconds", -1.0),
+}
+
+
+QUICK_DAMAGE = {"nan-best-x", "result-without-restarts"}  # the rest: the thorough tier (about 3 s each)
+
+
+@pytest.mark.parametrize("flag", ["--resume", "--replay"])
+@pytest.mark.parametrize(
+    "damage", [pytest.param(d, marks=[] if d in QUICK_DAMAGE else [pytest.mark.slow]) for d in STATE_DAMAGE]
+)
+def test_a_state_field_out_of_range_is_refused_in_one_line(
+    damage: str, flag: str, finished_search: Path, tmp_path: Path
+) -> None:
+    folder = tmp_path / "search"
+    folder.mkdir()
+    state = json.loads((finished_search / "gait_search.json").read_text())
+    STATE_DAMAGE[damage](state)
+    content = json.dumps(state)  # NaN as a NaN literal, as a careless writer would put it
+    (folder / "gait_search.json").write_text(content)
+    result = crawler("gait-search", flag, folder, cwd=tmp_path, timeout=QUICK)
+    assert "is damaged" in assert_one_line_error(result), why(result)
+    assert (folder / "gait_search.json").read_text() == content
+    assert sorted(p.name for p in folder.iterdir()) == ["gait_search.json"]
+
+
+def test_an_intact_finished_state_resumes_and_replays(finished_search: Path, tmp_path: Path) -> None:
+    folder = tmp_path / "search"
+    shutil.copytree(finished_search, folder)
+    for flag in ("--resume", "--replay"):
+        result = crawler("gait-search", flag, folder, cwd=tmp_path)
+        assert result.returncode == 0, why(result)
