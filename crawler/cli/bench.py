@@ -87,7 +87,7 @@ def _add_instead_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--variants",
         type=flags.text,
-        default="all",
+        default=None,
         help="with --yardstick: variant ids, comma-separated (default all)",
     )
     parser.add_argument(
@@ -113,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     flags.check_jobs(args.jobs)
+    _check_one_mode(args)
     if args.yardstick:
         return yardstick_table(args)
     if args.long is not None:
@@ -229,12 +230,23 @@ def long_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_one_mode(args: argparse.Namespace) -> None:
+    """At most one of the measurements that replace the step rate, and --variants only with --yardstick: a flag
+    the command would not read is refused, never ignored."""
+    modes = [flag for flag, value in (("--long", args.long), ("--sweep", args.sweep)) if value is not None]
+    modes = (["--yardstick"] if args.yardstick else []) + modes
+    if len(modes) > 1:
+        raise CrawlerError(f"{' and '.join(modes)} are measurements of their own: give one of them")
+    if args.variants is not None and not args.yardstick:
+        raise CrawlerError("--variants chooses the robots of --yardstick: add --yardstick, or drop --variants")
+
+
 def yardstick_table(args: argparse.Namespace) -> int:
     """The yardstick against the best final greedy gaits of each agent, on every grid and robot variant."""
     given = [flags.flag_name(name) for name in flags.given_env_fields(args)]
     if given:  # each variant is a robot of its own: a flag would silently not apply
         raise CrawlerError(f"--yardstick runs its own grids and robots (--variants): drop {', '.join(given)}")
-    chosen = list(VARIANTS) if args.variants == "all" else [v.strip() for v in args.variants.split(",")]
+    chosen = list(VARIANTS) if args.variants in (None, "all") else [v.strip() for v in args.variants.split(",")]
     unknown = [v for v in chosen if v not in VARIANTS]
     if unknown:
         raise CrawlerError(f"unknown variant(s) {', '.join(unknown)}; choose from {', '.join(VARIANTS)}")
