@@ -43,10 +43,8 @@ __getattr__ = lazy_face(__name__, _LAZY)
 
 
 if "Crawler-v0" not in registry:
-    register(id="Crawler-v0", entry_point="crawler.envs.crawler_env:CrawlerEnv", max_episode_steps=1000)
+    register(id="Crawler-v0", entry_point="crawler.envs.registration:crawler_env", max_episode_steps=1000)
 if "CrawlerClassic-v0" not in registry:
-    register(id="CrawlerClassic-v0", entry_point="crawler.envs.classic:ClassicCrawlerEnv", max_episode_steps=1000)
+    register(id="CrawlerClassic-v0", entry_point="crawler.envs.registration:classic_env", max_episode_steps=1000)
 if "CrawlerContinuous-v0" not in registry:
-    register(
-        id="CrawlerContinuous-v0", entry_point="crawler.envs.continuous:CrawlerContinuousEnv", max_episode_steps=1000
-    )
+    register(id="CrawlerContinuous-v0", entry_point="crawler.envs.registration:continuous_env", max_episode_steps=1000)

@@ -1,0 +1,24 @@
+"""Gymnasium's entry points for the crawler envs: each makes its env from the keyword arguments exactly as given.
+With a class as entry point, `gym.make(..., render_mode="human")` would swap in "rgb_array" under a HumanRendering
+wrapper (these envs have no human view); a function has no `metadata`, so the env refuses a mode it lacks."""
+
+from __future__ import annotations
+
+from crawler.envs.classic import ClassicCrawlerEnv
+from crawler.envs.continuous import CrawlerContinuousEnv
+from crawler.envs.crawler_env import CrawlerEnv
+
+
+def crawler_env(**arguments: object) -> CrawlerEnv:
+    """`Crawler-v0`."""
+    return CrawlerEnv(**arguments)  # type: ignore[arg-type]  # the env checks each argument itself
+
+
+def classic_env(**arguments: object) -> ClassicCrawlerEnv:
+    """`CrawlerClassic-v0`."""
+    return ClassicCrawlerEnv(**arguments)  # type: ignore[arg-type]
+
+
+def continuous_env(**arguments: object) -> CrawlerContinuousEnv:
+    """`CrawlerContinuous-v0`."""
+    return CrawlerContinuousEnv(**arguments)  # type: ignore[arg-type]
