@@ -226,15 +226,21 @@ class ResultsTable:
             )
         self.columns = rows[0]
         results: dict[str, SeedResult] = {}
-        for number, row in enumerate(rows[1:], start=2):
+        lines: dict[str, int] = {}
+        complete = rows[1:] + (last if last and len(last[0]) >= len(self.columns) else [])
+        for number, row in enumerate(complete, start=2):  # a complete last row must hold up like any other
             key, result = _result_of(row, f"{self.path}, line {number}", self.columns)
-            results.setdefault(key, result)  # a cell counts once, whatever the file holds
+            if key in results and _outcome(results[key]) != _outcome(result):  # a cell counts once: which one?
+                raise CrawlerError(
+                    f"{self.path}: lines {lines[key]} and {number} are two different results of the cell "
+                    f"{result.label!r} seed {result.seed}; delete one of them"
+                )
+            results.setdefault(key, result)
+            lines.setdefault(key, number)
         if not last:
             return results, False
         if len(last[0]) < len(self.columns):  # an append cut short (the tail holds no newline: one record)
             return results, True
-        key, result = _result_of(last[0], f"{self.path}, line {len(rows) + 1}", self.columns)  # it must hold up
-        results.setdefault(key, result)
         self._newline_owed = True
         return results, False
 
@@ -339,6 +345,14 @@ def study_cell_policy(folder: Path, label: str, seed: int) -> tuple[np.ndarray, 
         )
     assert cell.config is not None  # every table row carries its configuration
     return cell.final_policy, cell.config.env_config, f"{label}-seed{seed}"
+
+
+def _outcome(result: SeedResult) -> tuple[object, ...]:
+    """What a cell learned (its final gait and policy, its curve and regret), without its wall-clock rate: two
+    rows of one cell that differ here contradict each other."""
+    numbers = (result.final_speed, result.cumulative_regret)  # as bytes, so that NaN equals NaN
+    arrays = (np.array(numbers), result.final_policy, result.curve_decisions, result.curve_speeds, result.curve_regret)
+    return (result.decisions_to_stable, *(a.tobytes() for a in arrays))
 
 
 def _ranges(numbers: list[int]) -> str:
