@@ -19,6 +19,7 @@ from types import FrameType
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _requested: list[int] = []  # the first signal received while deferred
+_raised: list[int] = []  # the signal a command is stopping for: a second one is the same stop, said once
 
 
 class Stopped(BaseException):
@@ -69,6 +70,8 @@ def _command_named() -> str | None:
 def _exit_at_once(signum: int, frame: FrameType | None) -> None:
     # Still importing (or past the command's end): nothing to save, and an exception raised inside an import or
     # a finaliser could be swallowed or print a traceback. Whatever the command printed is flushed first.
+    if _raised:  # a second Ctrl-C after the command stopped: it is ending already, and has said so
+        return
     for stream in (sys.stdout, sys.stderr):
         with suppress(Exception):  # a stream closed or mid-write: exiting is what matters
             stream.flush()
@@ -85,6 +88,9 @@ def arm_for_the_command() -> None:
 
 
 def _raise(signum: int, frame: FrameType | None) -> None:
+    if _raised:  # a second Ctrl-C while the first is handled (workers ending, files closing): the same stop
+        return
+    _raised.append(signum)
     raise Stopped(signum)
 
 
@@ -109,9 +115,17 @@ def _handlers(handler: Callable[[int, FrameType | None], None]) -> Iterator[None
 
 @contextmanager
 def stops_raise() -> Iterator[None]:
-    """SIGINT and SIGTERM raise `Stopped` where the program is."""
-    with _handlers(_raise):
-        yield
+    """SIGINT and SIGTERM raise `Stopped` where the program is, once: a repeat, until the command ends, is
+    ignored (it would print a second stop line, or cut the cleanup of the first)."""
+    _raised.clear()
+    try:
+        with _handlers(_raise):
+            yield
+    finally:
+        if _raised:  # the command is ending for a stop: a repeat, even in the interpreter's exit, is ignored
+            with suppress(ValueError):  # not the main thread
+                for stop_signal in STOP_SIGNALS:
+                    signal.signal(stop_signal, signal.SIG_IGN)
 
 
 @contextmanager

@@ -3,9 +3,15 @@ land, real-number bounds, stored figures that contradict what they imply, and fl
 
 from __future__ import annotations
 
+import contextlib
+import csv
 import json
 import shutil
+import signal
 import stat
+import subprocess
+import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -16,11 +22,15 @@ import pytest
 from hostile.commands import (
     QUICK,
     RUN_COMMANDS,
+    SMALL,
     TRAIN_QUIET,
     assert_one_line_error,
     checkpoint_file,
     crawler,
+    finish,
+    kill_group,
     rewrite_checkpoint,
+    start,
     why,
 )
 
@@ -149,3 +159,105 @@ def test_a_checkpoint_optimal_speed_that_is_no_yardstick_is_refused(
     line = assert_one_line_error(crawler(*RUN_COMMANDS[command](run_copy), cwd=tmp_path, timeout=QUICK))
     assert "optimal_speed" in line and "no yardstick" in line, line
     assert checkpoint_file(run_copy).read_bytes() == before
+
+
+# --- no silent flags, and no silent choices ---
+
+
+@pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        (["--variants", "default"], "--variants chooses the robots of --yardstick"),
+        (["--long", "20000", "--yardstick"], "give one of them"),
+        (["--sweep", "4", "--long", "20000"], "give one of them"),
+    ],
+)
+def test_a_bench_flag_with_no_effect_is_one_line(args: list[str], said: str, tmp_path: Path) -> None:
+    assert said in assert_one_line_error(crawler("bench", *args, cwd=tmp_path, timeout=QUICK))
+
+
+@pytest.mark.parametrize("env_id", ["Crawler-v0", "CrawlerClassic-v0", "CrawlerContinuous-v0"])
+@pytest.mark.parametrize("mode", ["human", "rgb_array_list", "ansi"])
+def test_a_render_mode_the_env_does_not_offer_is_refused_at_make(env_id: str, mode: str) -> None:
+    """Gymnasium would wrap "human" as HumanRendering over rgb_array frames: a window these envs do not have."""
+    import gymnasium as gym
+
+    import crawler  # noqa: F401  (registers the envs)
+    from crawler.errors import CrawlerError
+
+    with pytest.raises(CrawlerError, match="render_mode must be None or 'rgb_array'"):
+        gym.make(env_id, render_mode=mode)
+
+
+@pytest.fixture(scope="module")
+def classic_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A one-cell compare on the classic robot (its yardstick solved exactly in a second), never changed."""
+    root = tmp_path_factory.mktemp("study")
+    args = ["compare", "--robot", "classic", *SMALL, "--agents", "rmax", "--seeds", "1", "--decisions", "200"]
+    result = crawler(*args, "--jobs", "1", "--output-dir", root / "study", cwd=root)
+    assert result.returncode == 0, why(result)
+    return root / "study"
+
+
+@pytest.mark.parametrize("conflicting", [True, False], ids=["conflicting-exit2", "identical-exit0"])
+def test_two_rows_of_one_study_cell_are_refused_if_they_differ(
+    conflicting: bool, classic_study: Path, tmp_path: Path
+) -> None:
+    study = tmp_path / "study"
+    shutil.copytree(classic_study, study)
+    with open(study / "results.csv", newline="") as handle:
+        header, row = list(csv.reader(handle))
+    twin = list(row)
+    if conflicting:
+        twin[header.index("final_speed_m_per_decision")] = "0.5"
+    with open(study / "results.csv", "a", newline="") as handle:
+        csv.writer(handle, lineterminator="\n").writerow(twin)
+    seed = row[header.index("seed")]
+    result = crawler("replay", study, "--agent", "rmax", "--seed", seed, "--decisions", "5", cwd=tmp_path)
+    if conflicting:
+        line = assert_one_line_error(result)
+        assert f"'rmax' seed {seed}" in line and "lines 2 and 3" in line, line
+    else:
+        assert result.returncode == 0, why(result)
+
+
+SECOND_STOP = """
+import os, signal, sys
+from crawler import stopping
+try:
+    with stopping.stops_raise():
+        os.kill(os.getpid(), signal.SIGINT)
+except stopping.Stopped:
+    sys.stderr.write("crawler compare: stopped by SIGINT\\n")
+os.kill(os.getpid(), signal.SIGINT)  # a second Ctrl-C while the command ends (its reports, the exit)
+sys.exit(130)
+"""
+
+
+def test_a_second_stop_while_the_first_is_handled_is_the_same_stop() -> None:
+    """Before, the second Ctrl-C hit the handler restored after the first: a second stop line, or a
+    KeyboardInterrupt traceback, or death by SIGINT in the interpreter's exit."""
+    result = subprocess.run([sys.executable, "-c", SECOND_STOP], capture_output=True, text=True, timeout=QUICK)
+    assert assert_one_line_error(result, 130) == "crawler compare: stopped by SIGINT", why(result)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("gap", [0.0, 0.1, 0.3, 1.0])
+def test_two_sigints_to_compare_print_one_line_exit130(gap: float, tmp_path: Path) -> None:
+    """About 8 s each: the classic robot's yardstick, then Ctrl-C twice, `gap` seconds apart."""
+    output = tmp_path / "cmp"
+    args = ["compare", "--agents", "qlearning", "--seeds", "2", "--decisions", "100000", "--jobs", "1", *SMALL]
+    process = start(*args, "--robot", "classic", "--output-dir", output, cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + QUICK
+        while not (output / "results.csv").is_file() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(1.0)  # training its first cell
+        process.send_signal(signal.SIGINT)
+        time.sleep(gap)
+        with contextlib.suppress(ProcessLookupError):
+            process.send_signal(signal.SIGINT)
+        result = finish(process, QUICK, "compare after two SIGINTs")
+    finally:
+        kill_group(process)
+    assert assert_one_line_error(result, 130) == "crawler compare: stopped by SIGINT", why(result)
