@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from polling import cpu_seconds, descendants, wait_for
 
-from crawler.studies.backends import ADDRESS_TIMEOUT
+from crawler.studies.ray_address import ADDRESS_TIMEOUT
 from hostile.commands import QUICK, TIMEOUT, assert_one_line_error, crawler, kill_group, start
 
 ANSWER_SECONDS = 5  # an address that is not Ray's is refused within this, start-up included
@@ -187,6 +187,44 @@ def test_j_ray_address_from_the_environment_is_checked_too_exit2(tmp_path: Path,
     with _server() as address:
         line = _ray_sweep_refusing("auto", tmp_path, start_up_seconds, env_extra={"RAY_ADDRESS": address})
     assert f"{address} (from RAY_ADDRESS) is not a Ray cluster" in line, line
+
+
+@contextlib.contextmanager
+def _swallowing_server() -> Iterator[str]:
+    """HOST:PORT of a server that answers gRPC's hello (an HTTP/2 SETTINGS frame) and then swallows every byte:
+    packets that vanish past the handshake. `ray.init` waited on it for minutes."""
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen()
+
+    def swallow(connection: socket.socket) -> None:
+        with contextlib.suppress(OSError), connection:
+            connection.recv(64)
+            connection.sendall(bytes([0, 0, 0, 4, 0, 0, 0, 0, 0]))
+            while connection.recv(65536):
+                pass
+
+    def serve() -> None:
+        with contextlib.suppress(OSError):  # the listener closed: the case is over
+            while True:
+                threading.Thread(target=swallow, args=(listener.accept()[0],), daemon=True).start()
+
+    threading.Thread(target=serve, daemon=True).start()
+    try:
+        yield f"127.0.0.1:{listener.getsockname()[1]}"
+    finally:
+        listener.close()
+
+
+SWALLOWED_SECONDS = 10  # the handshake check (2 s), Ray's import and a GCS request's deadline (3 s), start-up
+
+
+@pytest.mark.needs("ray")
+def test_j_ray_address_that_swallows_requests_is_refused_within_10_s(tmp_path: Path) -> None:
+    with _swallowing_server() as address:
+        line, seconds = _timed_refusal(address, tmp_path)
+    assert f"{address} is not a Ray cluster" in line and "answers no GCS request" in line, line
+    assert seconds <= SWALLOWED_SECONDS, f"refused after {seconds:.1f} s: {line}"
 
 
 @pytest.mark.slow  # a local Ray takes about 5 s to start, and its workers as long again
