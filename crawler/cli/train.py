@@ -14,6 +14,8 @@ from crawler.cli import flags, viewer
 from crawler.cli.console import EXIT_SIGINT, EXIT_SIGTERM, TrainingProgress, installed_command, solve_yardstick
 from crawler.envs.gaits import beats_yardstick
 from crawler.errors import CrawlerError
+from crawler.oracle.result import YARDSTICK_TOLERANCE, cached_yardstick
+from crawler.runs import checkpoint
 from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL, RunConfig, load_run_config
 from crawler.runs.curves import decisions_to_forward
 from crawler.runs.folder import RunFolder
@@ -94,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
             ]
             if given:
                 raise CrawlerError(f"{', '.join(given)} cannot change a run being resumed (only --decisions can)")
+            check_resumed_yardstick(Path(args.resume))
             result = resume_session(Path(args.resume), decisions=args.decisions, force=args.force, **options)
         else:
             if args.force:
@@ -114,6 +117,22 @@ def run(args: argparse.Namespace) -> int:
     if result.stop_signal == signal.SIGTERM:
         return EXIT_SIGTERM
     return 0
+
+
+def check_resumed_yardstick(run_dir: Path) -> None:
+    """A `CrawlerError` if the checkpoint's yardstick is above the one the oracle cached for its robot: a cached
+    yardstick only rises (a fed gait), so a checkpoint's cannot be faster than it; regret would be measured
+    against a speed no gait has."""
+    saved = checkpoint.load(RunFolder.open(run_dir, write=False).checkpoint_file)
+    speed = saved.meta.optimal_speed
+    cached = None if speed is None else cached_yardstick(saved.config.env_config)
+    if speed is not None and cached is not None and speed > cached[0] * (1 + YARDSTICK_TOLERANCE) + 1e-12:
+        unit, scale = saved.config.env_config.shown_unit
+        raise CrawlerError(
+            f"{saved.where}: its optimal_speed {speed * scale:.3f} {unit} is above the yardstick "
+            f"{cached[0] * scale:.3f} {unit} the oracle found ({cached[1]}); if a learned gait had raised it, feed "
+            "that gait again with crawler optimal --candidate RUN_DIR"
+        )
 
 
 def _yardstick(config: RunConfig) -> float:

@@ -256,6 +256,15 @@ def read_cache(path: Path, key: str, warn: bool = True) -> OracleResult | None:
     return result
 
 
+def cached_yardstick(env_config: EnvConfig) -> tuple[float, Path] | None:
+    """The yardstick the cache holds for `env_config` (the default method) and its file, never solving; None
+    where there is no intact entry."""
+    key = oracle_cache_key(env_config)
+    path = cache_file(key)
+    result = read_cache(path, key, warn=False)
+    return None if result is None else (result.yardstick, path)
+
+
 def write_cache(path: Path, result: OracleResult) -> None:
     """Write atomically; a cache we cannot write is skipped, never fatal."""
     with contextlib.suppress(OSError, CrawlerError):

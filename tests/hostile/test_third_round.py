@@ -261,3 +261,25 @@ def test_two_sigints_to_compare_print_one_line_exit130(gap: float, tmp_path: Pat
     finally:
         kill_group(process)
     assert assert_one_line_error(result, 130) == "crawler compare: stopped by SIGINT", why(result)
+
+
+@pytest.mark.parametrize(("factor", "code"), [(1.5, 2), (0.5, 0)], ids=["above-the-cache-exit2", "below-exit0"])
+def test_a_checkpoint_optimal_speed_above_the_cached_yardstick_is_refused_on_resume(
+    factor: float, code: int, tmp_path: Path
+) -> None:
+    """The cache's yardstick only rises (a fed gait raises it), so a checkpoint's may be below it, never above."""
+    run = tmp_path / "run"
+    args = ["--robot", "classic", *SMALL, "--no-record", "--quiet"]
+    trained = crawler("train", "--agent", "qlearning", "--decisions", "200", *args, "--run-dir", run, cwd=tmp_path)
+    assert trained.returncode == 0, why(trained)
+    rewrite_checkpoint(
+        checkpoint_file(run), lambda arrays, meta: meta.update(optimal_speed=meta["optimal_speed"] * factor)
+    )
+    before = checkpoint_file(run).read_bytes()
+    result = crawler("train", "--resume", run, "--decisions", "300", "--quiet", cwd=tmp_path, timeout=QUICK)
+    if code:
+        line = assert_one_line_error(result)
+        assert "is above the yardstick" in line and "oracle-" in line, line
+        assert checkpoint_file(run).read_bytes() == before
+    else:
+        assert result.returncode == 0, why(result)
