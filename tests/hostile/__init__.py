@@ -6,7 +6,7 @@ most 3 non-empty lines on stderr, never a "Traceback", and a run folder's previo
 One small base run is trained per worker (conftest.py); a case that changes a run folder works on a copy of it.
 The cases live in one file per section, so pytest-xdist's workers share them; `commands.py` runs the command.
 
-The 279 cases, by section (what is hostile) and file:
+The cases, by section (what is hostile) and file:
 
 - A (61) `test_checkpoints.py` checkpoint metadata and arrays that lie: 28 rewritten checkpoints ×
   (`train --resume`, `replay`), 7 of them values that pass the schema (NaN counters, 1e308 values, negative or
@@ -50,7 +50,22 @@ The 279 cases, by section (what is hostile) and file:
   naming the file).
 - review (5) `test_review.py` found by a reviewer: a planted `.lock` symlink, replay bounds and output folder,
   `--jobs 100000`, a config that disagrees with its checkpoint, SIGTERM to a serial compare.
-- gait search (7) `test_gait_search.py` a damaged or foreign `gait_search.json` under `--resume` and `--replay`
+- gait search (33) `test_gait_search.py` a damaged or foreign `gait_search.json` under `--resume` and `--replay`
   (refused, the file kept), SIGINT during a search (exit 130, finished restarts kept, `--resume` finishes it),
-  folder names over 255 bytes (× `--output`, `--resume`, `--replay`), a bad angle range (no folder left behind).
+  folder names over 255 bytes (× `--output`, `--resume`, `--replay`), a bad angle range (no folder left behind);
+  12 fields out of range (a negative or over-budget evaluation count, a NaN, short or ±1e300 point, a ±1e300
+  offset, `window_speeds = "abc"`, `best_restart = 99`, a result without its restarts, or whose evaluations or
+  speed are not its restarts', negative seconds) × (`--resume`, `--replay`), 4 of them in the quick tier; an
+  intact finished state resumes and replays.
+- third round (56) `test_third_round.py` (issue 34), by class: writers (`replay --output` / `--video` to
+  /dev/full, a report printed to a full stdout, each of `crawler.atomic`'s writers given a device or a FIFO:
+  refused, the device left a device); real-number bounds (5 subnormal positive hyperparameters); stored figures
+  against what they imply (a cached yardstick ×10 or negative: solved again, one warning; a checkpoint's
+  optimal_speed negative or 50 m, or above the cached yardstick; a linucb `inverse_gram` negated, lopsided or
+  indefinite); silent flags (bench's `--variants` alone, two measurements at once; 9 render modes × envs at
+  `gym.make`; two different rows of one study cell, and two identical ones); two SIGINTs to compare (one line,
+  exit 130; 4 gaps, slow).
+- J (+1) `test_processes.py` a Ray address that answers gRPC's hello and swallows every request: refused within
+  10 s. `test_ray_cluster.py` (1, slow, ~50 s): a head and a worker node started here lose the worker's raylet
+  mid-sweep; every cell once, a local run's numbers.
 """

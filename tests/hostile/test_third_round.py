@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
+import os
 import shutil
 import signal
 import stat
@@ -19,6 +20,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from crawler.atomic import append_text, fresh_file, write_text_atomically
+from crawler.errors import CrawlerError
 from hostile.commands import (
     QUICK,
     RUN_COMMANDS,
@@ -59,6 +62,29 @@ def test_a_report_printed_to_a_full_device_is_one_line(json: bool, tmp_path: Pat
     with FULL.open("w") as stdout:
         result = crawler("optimal", "--robot", "classic", *(["--json"] if json else []), cwd=tmp_path, stdout=stdout)
     assert "No space left" in assert_one_line_error(result), why(result)
+
+
+WRITERS: dict[str, Callable[[Path], object]] = {  # every way the project writes a file, from crawler.atomic
+    "write_atomically": lambda path: write_text_atomically(path, "report\n"),
+    "append_text": lambda path: append_text(path, "row\n"),
+    "fresh_file": fresh_file,  # the recordings' and videos' (rerun and ffmpeg open the path themselves)
+}
+
+
+@pytest.mark.parametrize("writer", list(WRITERS))
+@pytest.mark.parametrize("target", ["full-device", "fifo"])
+def test_a_writer_refuses_a_device_or_fifo_and_leaves_it_be(writer: str, target: str, tmp_path: Path) -> None:
+    """Before, a rename or an unlink replaced the target: as root, /dev/full became a regular file."""
+    if target == "fifo":
+        path = tmp_path / "pipe"
+        os.mkfifo(path)
+    elif FULL.exists():
+        path = FULL
+    else:
+        pytest.skip("needs /dev/full")
+    with pytest.raises(CrawlerError, match="it is a device, FIFO or socket"):
+        WRITERS[writer](path)
+    assert stat.S_ISCHR(path.lstat().st_mode) if target == "full-device" else stat.S_ISFIFO(path.lstat().st_mode)
 
 
 # --- real-number bounds: a positive hyperparameter too small for finite arithmetic is refused up front ---
@@ -183,7 +209,6 @@ def test_a_render_mode_the_env_does_not_offer_is_refused_at_make(env_id: str, mo
     import gymnasium as gym
 
     import crawler  # noqa: F401  (registers the envs)
-    from crawler.errors import CrawlerError
 
     with pytest.raises(CrawlerError, match="render_mode must be None or 'rgb_array'"):
         gym.make(env_id, render_mode=mode)
