@@ -89,6 +89,15 @@ def crawler(
     return finish(process, timeout, f"crawler {' '.join(str(a) for a in args)}")
 
 
+def made_once(factory: pytest.TempPathFactory, name: str, *args: object, into: str) -> Path:
+    """The folder `crawler ARGS INTO FOLDER` writes, in a fresh temporary root (a module fixture's run, search or
+    study, never changed); the command must succeed."""
+    root = factory.mktemp(name)
+    result = crawler(*args, into, root / name, cwd=root, timeout=3 * TIMEOUT)
+    assert result.returncode == 0, why(result)
+    return root / name
+
+
 def _lines(text: str) -> list[str]:
     return [line for line in text.splitlines() if line.strip()]
 

@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from hostile.commands import QUICK, assert_one_line_error, crawler, start, stop, why
+from hostile.commands import QUICK, assert_one_line_error, crawler, made_once, start, stop, why
 
 SMALL_SEARCH = ["--restarts", "3", "--evaluations", "9", "--harmonics", "1"]
 SHORT_WINDOWS = ["--warmup-seconds", "0.3", "--window-seconds", "0.3"]
@@ -78,11 +78,8 @@ def test_a_bad_angle_range_leaves_no_folder_behind(tmp_path: Path) -> None:
 @pytest.fixture(scope="module")
 def finished_search(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A finished small search (2 restarts of 9 gaits, 1 harmonic, 0.3 s windows: about 7 s), never changed."""
-    root = tmp_path_factory.mktemp("search")
     args = ["gait-search", "--restarts", "2", "--evaluations", "9", "--harmonics", "1", *SHORT_WINDOWS]
-    result = crawler(*args, "--output", root / "search", cwd=root)
-    assert result.returncode == 0, why(result)
-    return root / "search"
+    return made_once(tmp_path_factory, "search", *args, into="--output")
 
 
 def _set(path: str, value: object) -> Callable[[dict[str, Any]], None]:

@@ -32,6 +32,7 @@ from hostile.commands import (
     crawler,
     finish,
     kill_group,
+    made_once,
     rewrite_checkpoint,
     start,
     why,
@@ -112,11 +113,8 @@ def test_a_subnormal_positive_hyperparameter_is_one_line(agent: str, flag: str, 
 @pytest.fixture(scope="module")
 def linucb_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A small finished linucb run, never changed."""
-    root = tmp_path_factory.mktemp("linucb")
     args = ["train", "--agent", "linucb", "--decisions", "200", "--eval-interval", "100", *TRAIN_QUIET]
-    result = crawler(*args, "--run-dir", root / "run", cwd=root)
-    assert result.returncode == 0, why(result)
-    return root / "run"
+    return made_once(tmp_path_factory, "run", *args, into="--run-dir")
 
 
 def _negated(inverse: np.ndarray) -> np.ndarray:
@@ -217,11 +215,8 @@ def test_a_render_mode_the_env_does_not_offer_is_refused_at_make(env_id: str, mo
 @pytest.fixture(scope="module")
 def classic_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A one-cell compare on the classic robot (its yardstick solved exactly in a second), never changed."""
-    root = tmp_path_factory.mktemp("study")
     args = ["compare", "--robot", "classic", *SMALL, "--agents", "rmax", "--seeds", "1", "--decisions", "200"]
-    result = crawler(*args, "--jobs", "1", "--output-dir", root / "study", cwd=root)
-    assert result.returncode == 0, why(result)
-    return root / "study"
+    return made_once(tmp_path_factory, "study", *args, "--jobs", "1", into="--output-dir")
 
 
 @pytest.mark.parametrize("conflicting", [True, False], ids=["conflicting-exit2", "identical-exit0"])
