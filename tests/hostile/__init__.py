@@ -64,7 +64,7 @@ The cases, by section (what is hostile) and file:
   optimal_speed negative or 50 m, or above the cached yardstick; a linucb `inverse_gram` negated, lopsided or
   indefinite); silent flags (bench's `--variants` alone, two measurements at once; 9 render modes × envs at
   `gym.make`; two different rows of one study cell, and two identical ones); two SIGINTs to compare (one line,
-  exit 130; 4 gaps, slow).
+  exit 130; 4 gaps). 33 in the quick tier, the rest (the same classes again, and the SIGINT gaps) slow.
 - J (+1) `test_processes.py` a Ray address that answers gRPC's hello and swallows every request: refused within
   10 s. `test_ray_cluster.py` (1, slow, ~50 s): a head and a worker node started here lose the worker's raylet
   mid-sweep; every cell once, a local run's numbers.

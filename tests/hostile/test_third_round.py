@@ -38,6 +38,8 @@ from hostile.commands import (
     why,
 )
 
+# The thorough tier: cases beyond the one per class the quick tier keeps (each a subprocess of 2-3 s).
+SLOW = pytest.mark.slow
 FULL = Path("/dev/full")  # every write fails with ENOSPC: a full device
 
 
@@ -95,10 +97,10 @@ def test_a_writer_refuses_a_device_or_fifo_and_leaves_it_be(writer: str, target:
     ("agent", "flag", "value"),
     [
         ("linucb", "--ridge", "1e-320"),  # was a `ValueError: high <= 0` traceback in learners/base.py `_argmax`
-        ("lspi", "--ridge", "5e-324"),
-        ("rmax", "--reward-bound", "1e-300"),
-        ("approx", "--alpha", "1e-320"),
-        ("qlearning", "--epsilon-decay-decisions", "1e-320"),
+        pytest.param("lspi", "--ridge", "5e-324", marks=SLOW),
+        pytest.param("rmax", "--reward-bound", "1e-300", marks=SLOW),
+        pytest.param("approx", "--alpha", "1e-320", marks=SLOW),
+        pytest.param("qlearning", "--epsilon-decay-decisions", "1e-320", marks=SLOW),
     ],
 )
 def test_a_subnormal_positive_hyperparameter_is_one_line(agent: str, flag: str, value: str, tmp_path: Path) -> None:
@@ -134,7 +136,14 @@ def _indefinite(inverse: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("command", list(RUN_COMMANDS))
-@pytest.mark.parametrize("damage", [_negated, _lopsided, _indefinite], ids=["negated", "lopsided", "indefinite"])
+@pytest.mark.parametrize(
+    "damage",
+    [
+        pytest.param(_negated, id="negated"),
+        pytest.param(_lopsided, id="lopsided", marks=SLOW),
+        pytest.param(_indefinite, id="indefinite", marks=SLOW),
+    ],
+)
 def test_a_linucb_inverse_gram_that_is_not_positive_definite_is_refused(
     linucb_run: Path, tmp_path: Path, damage: Callable[[np.ndarray], np.ndarray], command: str
 ) -> None:
@@ -174,7 +183,9 @@ def test_a_cached_yardstick_that_its_certificate_contradicts_is_solved_again(fac
 
 
 @pytest.mark.parametrize("command", list(RUN_COMMANDS))
-@pytest.mark.parametrize("speed", [-0.00705, 50.0], ids=["negative", "50-m-per-decision"])
+@pytest.mark.parametrize(
+    "speed", [pytest.param(-0.00705, id="negative"), pytest.param(50.0, id="50-m-per-decision", marks=SLOW)]
+)
 def test_a_checkpoint_optimal_speed_that_is_no_yardstick_is_refused(
     speed: float, command: str, run_copy: Path, tmp_path: Path
 ) -> None:
@@ -193,7 +204,7 @@ def test_a_checkpoint_optimal_speed_that_is_no_yardstick_is_refused(
     [
         (["--variants", "default"], "--variants chooses the robots of --yardstick"),
         (["--long", "20000", "--yardstick"], "give one of them"),
-        (["--sweep", "4", "--long", "20000"], "give one of them"),
+        pytest.param(["--sweep", "4", "--long", "20000"], "give one of them", marks=SLOW),
     ],
 )
 def test_a_bench_flag_with_no_effect_is_one_line(args: list[str], said: str, tmp_path: Path) -> None:
