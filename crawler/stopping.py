@@ -115,14 +115,16 @@ def _handlers(handler: Callable[[int, FrameType | None], None]) -> Iterator[None
 
 @contextmanager
 def stops_raise() -> Iterator[None]:
-    """SIGINT and SIGTERM raise `Stopped` where the program is, once: a repeat, until the command ends, is
-    ignored (it would print a second stop line, or cut the cleanup of the first)."""
+    """SIGINT and SIGTERM raise `Stopped` where the program is, once: in the `crawler` command a repeat, until
+    it ends, is ignored (it printed a second stop line, or cut the cleanup of the first)."""
     _raised.clear()
     try:
         with _handlers(_raise):
             yield
     finally:
-        if _raised:  # the command is ending for a stop: a repeat, even in the interpreter's exit, is ignored
+        # The command is ending for a stop: a repeat, even in the interpreter's exit, is ignored. A program that
+        # calls the CLI in-process gets its own handling back, as it was.
+        if _raised and is_the_command():
             with suppress(ValueError):  # not the main thread
                 for stop_signal in STOP_SIGNALS:
                     signal.signal(stop_signal, signal.SIG_IGN)

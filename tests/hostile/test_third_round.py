@@ -255,6 +255,7 @@ def test_two_rows_of_one_study_cell_are_refused_if_they_differ(
 SECOND_STOP = """
 import os, signal, sys
 from crawler import stopping
+stopping.is_the_command = lambda argv=None: True  # as in the `crawler` command, which this stands for
 try:
     with stopping.stops_raise():
         os.kill(os.getpid(), signal.SIGINT)
