@@ -52,9 +52,9 @@ _GRID: dict[str, object] = {
     "hand_range": (-150.0, 0.0),
 }
 ENVIRONMENTS: dict[str, tuple[str, dict[str, object]]] = {
-    "Crawler-v0": ("crawler.envs.crawler_env:CrawlerEnv", {**_GRID, "control_period": 0.3}),
-    "CrawlerClassic-v0": ("crawler.envs.classic:ClassicCrawlerEnv", _GRID),
-    "CrawlerContinuous-v0": ("crawler.envs.continuous:CrawlerContinuousEnv", {"control_period": 0.06}),
+    "Crawler-v0": ("crawler.envs.registration:crawler_env", {**_GRID, "control_period": 0.3}),
+    "CrawlerClassic-v0": ("crawler.envs.registration:classic_env", _GRID),
+    "CrawlerContinuous-v0": ("crawler.envs.registration:continuous_env", {"control_period": 0.06}),
 }
 
 for _name, (_entry_point, _kwargs) in ENVIRONMENTS.items():

@@ -306,11 +306,18 @@ def test_every_environment_is_registered_in_the_namespace_with_its_constructor_d
     import inspect
 
     import crawler
+    from crawler.envs.classic import ClassicCrawlerEnv
+    from crawler.envs.continuous import CrawlerContinuousEnv
 
-    for name, (entry_point, kwargs) in crawler.ENVIRONMENTS.items():
+    classes = {
+        "Crawler-v0": CrawlerEnv,
+        "CrawlerClassic-v0": ClassicCrawlerEnv,
+        "CrawlerContinuous-v0": CrawlerContinuousEnv,
+    }
+    for name, (_, kwargs) in crawler.ENVIRONMENTS.items():
         spec = gym.spec(f"{crawler.NAMESPACE}/{name}")
-        assert spec.namespace == "crawler" and spec.entry_point == entry_point
-        module, _, cls = entry_point.partition(":")
-        defaults = inspect.signature(getattr(__import__(module, fromlist=[cls]), cls)).parameters
+        assert spec.namespace == "crawler" and spec.kwargs == kwargs
+        defaults = inspect.signature(classes[name]).parameters
         assert kwargs and all(defaults[key].default == value for key, value in kwargs.items()), name
+        assert isinstance(gym.make(spec.id).unwrapped, classes[name])
     assert "Crawler-v0" not in gym.registry  # one id per environment

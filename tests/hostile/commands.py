@@ -11,7 +11,7 @@ import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import pytest
@@ -39,13 +39,15 @@ def start(
     cwd: Path,
     env_extra: dict[str, str] | None = None,
     preexec_fn: Callable[[], None] | None = None,
+    stdout: IO[str] | int = subprocess.PIPE,
 ) -> subprocess.Popen:
-    """The command, in a process group of its own (so a hang can be ended with all its workers)."""
+    """The command, in a process group of its own (so a hang can be ended with all its workers); `stdout` another
+    file than a pipe (a full device)."""
     return subprocess.Popen(
         [sys.executable, "-m", "crawler.cli", *(str(a) for a in args)],
         cwd=cwd,
         env=_env(env_extra),
-        stdout=subprocess.PIPE,
+        stdout=stdout,
         stderr=subprocess.PIPE,
         text=True,
         encoding="utf-8",
@@ -80,10 +82,20 @@ def crawler(
     timeout: float = TIMEOUT,
     env_extra: dict[str, str] | None = None,
     preexec_fn: Callable[[], None] | None = None,
+    stdout: IO[str] | int = subprocess.PIPE,
 ) -> subprocess.CompletedProcess:
     """Run `crawler ARGS` as a user would (a subprocess) and wait for it, at most `timeout` seconds."""
-    process = start(*args, cwd=cwd, env_extra=env_extra, preexec_fn=preexec_fn)
+    process = start(*args, cwd=cwd, env_extra=env_extra, preexec_fn=preexec_fn, stdout=stdout)
     return finish(process, timeout, f"crawler {' '.join(str(a) for a in args)}")
+
+
+def made_once(factory: pytest.TempPathFactory, name: str, *args: object, into: str) -> Path:
+    """The folder `crawler ARGS INTO FOLDER` writes, in a fresh temporary root (a module fixture's run, search or
+    study, never changed); the command must succeed."""
+    root = factory.mktemp(name)
+    result = crawler(*args, into, root / name, cwd=root, timeout=3 * TIMEOUT)
+    assert result.returncode == 0, why(result)
+    return root / name
 
 
 def _lines(text: str) -> list[str]:
@@ -135,3 +147,18 @@ def temporary_files(run: Path) -> list[str]:
 def stop(process: subprocess.Popen, signum: int, within: float, what: str) -> subprocess.CompletedProcess:
     process.send_signal(signum)
     return finish(process, within, f"{what} after {signal.Signals(signum).name}")
+
+
+def rewrite_checkpoint(path: Path, change: Callable[[dict[str, np.ndarray], dict[str, Any]], Any]) -> None:
+    """np.load the checkpoint, let `change` edit arrays and meta (or return the meta text), np.savez it back."""
+    arrays, meta = load_checkpoint(path)
+    text = change(arrays, meta)
+    arrays["meta"] = np.array(text if isinstance(text, str) else json.dumps(meta))
+    np.savez(path, **arrays)
+
+
+# The two commands that read a run folder's checkpoint, each given the folder.
+RUN_COMMANDS: dict[str, Callable[[Path], list[object]]] = {
+    "train-resume": lambda run: ["train", "--resume", run, "--decisions", "400", "--quiet"],
+    "replay": lambda run: ["replay", run, "--decisions", "5"],
+}
