@@ -176,7 +176,8 @@ def test_a_cached_yardstick_that_its_certificate_contradicts_is_solved_again(fac
     entry.write_text(json.dumps(document))
     result = crawler("optimal", "--robot", "classic", cwd=tmp_path, env_extra=env)
     assert result.returncode == 0, why(result)
-    warnings = [line for line in result.stderr.splitlines() if line.strip()]
+    # Off a terminal the solve's progress prints its own line on stderr too ("solving the best gait …").
+    warnings = [line for line in result.stderr.splitlines() if "warning" in line]
     assert len(warnings) == 1 and str(entry) in warnings[0] and "solving it again" in warnings[0], result.stderr
     assert "3.466 px per decision" in result.stdout, result.stdout
     assert json.loads(entry.read_text())["yardstick"] == pytest.approx(3.4659, abs=1e-4)
