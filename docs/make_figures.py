@@ -99,7 +99,7 @@ FIGURES = (
         "peers",
         ("peers.png",),
         (
-            "crawler gait-search --seed 1 --output {scratch}/gait-search",
+            "crawler gait-search --seed 1 --output-dir {scratch}/gait-search",
             "python docs/peers.py --gait-search {scratch}/gait-search --output-dir {scratch}/peers"
             " --figure {scratch}/peers/peers.png",
         ),

@@ -74,7 +74,15 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--warmup-seconds", type=_number, default=None, help="unmeasured seconds before the windows (default 2)"
     )
     parser.add_argument("--window-seconds", type=_number, default=None, help="one measured window (default 2)")
-    flags.add_text_option(parser, "--output", "the search's folder (default logs/gait-search-seedN-TIME)", "DIR")
+    parser.add_argument(
+        "--output-dir",
+        "--output",  # its name before 2026-12-22
+        dest="output",
+        type=flags.text,
+        default=None,
+        metavar="DIR",
+        help="the search's folder (default logs/gait-search-seedN-TIME)",
+    )
     flags.add_text_option(parser, "--resume", "continue the stopped search in DIR, with its settings", "DIR")
     flags.add_text_option(parser, "--replay", "record the best gait of the search in DIR to DIR/replay.rrd", "DIR")
     parser.add_argument("--json", action="store_true", help="print the search's final state as JSON")
@@ -91,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         return replay(check_path(Path(args.replay), "gait search folder"))
     if args.resume:
         if given or args.output:
-            flags_given = ", ".join(flags.flag_name(name) for name in given) or "--output"
+            flags_given = ", ".join(flags.flag_name(name) for name in given) or "--output-dir"
             raise CrawlerError(f"--resume takes the settings of its search; drop {flags_given}")
         folder, settings = check_path(Path(args.resume), "gait search folder"), None
         load_state(folder)  # a damaged state is refused before the folder gets a lock file

@@ -32,6 +32,8 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     files = parser.add_argument_group("files")
     files.add_argument(
         "--run-dir",
+        "--output-dir",  # every command's name for the folder it writes
+        dest="run_dir",
         type=flags.text,
         default=None,
         help="run folder (default logs/<agent>-seed<seed>-<time>/); must not exist or be empty",

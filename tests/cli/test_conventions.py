@@ -96,3 +96,16 @@ def test_the_oracle_search_shows_life_after_its_last_counted_stage() -> None:
     open_ended = [done for done, total in calls if total is None]
     assert len(open_ended) > 5 and open_ended == sorted(open_ended), calls  # a beat per gait run, counting up
     assert calls.index((open_ended[0], None)) > 0  # after the counted stages
+
+
+def test_every_command_that_writes_a_folder_takes_output_dir() -> None:
+    import argparse
+
+    from crawler.cli import build_parser
+
+    commands = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices
+    for name in ("train", "compare", "sweep", "lecture", "transfer", "gait-search"):
+        flags = {flag for action in commands[name]._actions for flag in action.option_strings}
+        assert "--output-dir" in flags, name
+    # A file, not a folder: replay writes one recording.
+    assert "--output-dir" not in {f for a in commands["replay"]._actions for f in a.option_strings}
