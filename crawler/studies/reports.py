@@ -4,6 +4,7 @@ two-panel learning-curve figure (PNG). The per-cell rows are the study's table (
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import textwrap
@@ -14,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from rich.table import Table
 
+import learners
 from crawler.atomic import write_atomically, write_text_atomically
 from crawler.studies.compare import SWEPT, Comparison
 
@@ -138,22 +140,35 @@ def few_seeds_warning(comparison: Comparison) -> str | None:
     return f"fewer than {FEW_SEEDS} seeds for {', '.join(few)}: the intervals and bands mean little"
 
 
-def settings_text(comparison: Comparison, width: int = 150) -> str:
-    """Each agent's hyperparameters as run, one agent per line (wrapped to `width`)."""
+def settings_text(comparison: Comparison, width: int = 150, changed_only: bool = False) -> str:
+    """Each agent's hyperparameters as run, one agent per line (wrapped to `width`); `changed_only`: only those
+    that differ from the agent's declared defaults (a figure's header; summary.md lists them all)."""
     lines = []
     for agent, settings in comparison.hyperparameters.items():
-        fixed = {k: v for k, v in settings.items() if v != SWEPT}
+        defaults = _declared_defaults(agent) if changed_only else {}
+        fixed = {k: v for k, v in settings.items() if v != SWEPT and (k not in defaults or defaults[k] != v)}
         shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in fixed.items())
         swept = [k for k, v in settings.items() if v == SWEPT]
         if swept:
             rest = f"; {shown}" if shown else "; the rest at defaults"
             shown = f"{', '.join(swept)} swept (values in the legend){rest}"
+        elif changed_only and shown:
+            shown += "; the rest at defaults"
         lines.extend(textwrap.wrap(f"{agent}: {shown or 'defaults'}", width))
     return "\n".join(lines)
 
 
+def _declared_defaults(agent: str) -> dict[str, object]:
+    """The defaults `agent`'s settings declare, by name; none for a name that is no agent."""
+    agent_class = learners.AGENTS.get(agent)
+    if agent_class is None:
+        return {}
+    return {f.name: f.default for f in dataclasses.fields(agent_class.settings_class)}
+
+
 def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -> None:
-    """PNG: fraction of optimal speed (left) and cumulative regret (right) vs decisions: every seed as a thin
+    """PNG: fraction of optimal speed (left), online speed (middle) and cumulative regret (right) vs decisions:
+    every seed as a thin
     line, the median over seeds, and the band between the 25th and 75th percentiles (linearly interpolated
     between seeds, so it keeps its width where the seeds split). `log_x` puts decisions on a log axis. One legend
     for both panels, beside them; a qualitative palette, with line styles past its colours."""
@@ -161,10 +176,12 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
     from matplotlib.figure import Figure
 
     # A bare Figure renders with Agg and leaves pyplot's global state (and the user's backend) alone.
-    figure = Figure(figsize=(14, 6.5), layout="constrained")
-    speed_axis, regret_axis = figure.subplots(1, 2)
+    figure = Figure(figsize=(18, 6.5), layout="constrained")
+    speed_axis, online_axis, regret_axis = figure.subplots(1, 3)
+    medians: list[tuple[str, np.ndarray]] = []
     for index, summary in enumerate(comparison.summaries):
-        _plot_seed_curves(speed_axis, regret_axis, comparison, summary.label, series_style(index))
+        axes = (speed_axis, online_axis, regret_axis)
+        _plot_seed_curves(axes, comparison, summary.label, series_style(index), medians)
     speed_axis.axhline(
         comparison.threshold,
         color="grey",
@@ -173,10 +190,15 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
         label=f"{100 * comparison.threshold:.0f} % threshold",
     )
     speed_axis.set(xlabel="decisions", ylabel="greedy speed / optimal", title="Fraction of optimal speed")
+    online_axis.set(
+        xlabel="decisions",
+        ylabel="distance per decision / optimal",
+        title="Online speed: what learning earned (between evaluations)",
+    )
     regret_axis.set(
         xlabel="decisions", ylabel=f"cumulative regret ({comparison.env_config.unit})", title="Cumulative regret"
     )
-    for axis in (speed_axis, regret_axis):
+    for axis in (speed_axis, online_axis, regret_axis):
         if log_x:
             log_decision_axis(axis)
         axis.grid(alpha=0.3, which="both" if log_x else "major")
@@ -192,9 +214,17 @@ def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -
 
 
 def _plot_seed_curves(
-    speed_axis: Axes, regret_axis: Axes, comparison: Comparison, label: str, style: tuple[str, str]
+    axes: tuple[Axes, Axes, Axes],
+    comparison: Comparison,
+    label: str,
+    style: tuple[str, str],
+    medians: list[tuple[str, np.ndarray]],
 ) -> None:
-    """One configuration's curves on both panels: each seed thin, the median thick, the quartiles a band."""
+    """One configuration's curves on the three panels (greedy speed, online speed, regret): each seed thin, the
+    median thick, the quartiles a band. The online speed is the distance travelled per decision between two
+    evaluations, from the regret (regret = decisions · yardstick − distance): while an agent explores it stays
+    low however good its greedy gait, which is why regret can grow under a greedy curve at 100 %. A median
+    equal to an earlier configuration's says so in the legend, since it hides under it."""
     colour, line_style = style
     results = [r for r in comparison.results if r.label == label and len(r.curve_decisions)]
     if not results:
@@ -204,13 +234,27 @@ def _plot_seed_curves(
     x = results[0].curve_decisions[:length]
     fractions = np.array([r.curve_speeds[:length] / r.yardstick for r in results])
     regrets = np.array([r.curve_regret[:length] for r in results])
-    for axis, data in ((speed_axis, fractions), (regret_axis, regrets)):
+    online = online_fractions(x, regrets, np.array([r.yardstick for r in results]))
+    speed_axis = axes[0]
+    for axis, data in zip(axes, (fractions, online, regrets), strict=True):
         for seed_curve in data:
             axis.plot(x, seed_curve, color=colour, alpha=0.25, linewidth=0.6, linestyle=line_style)
         low, median, high = np.percentile(data, [25, 50, 75], axis=0)
-        legend = f"{label} median (n={len(results)})" if axis is speed_axis else None
+        legend = None
+        if axis is speed_axis:
+            same = next((other for other, curve in medians if np.array_equal(curve, median)), None)
+            legend = f"{label} median (n={len(results)})" + (f", the same curve as {same}" if same else "")
+            medians.append((label, median))
         axis.plot(x, median, color=colour, linewidth=2, linestyle=line_style, label=legend)
         axis.fill_between(x, low, high, color=colour, alpha=0.18, linewidth=0)
+
+
+def online_fractions(decisions: np.ndarray, regrets: np.ndarray, yardsticks: np.ndarray) -> np.ndarray:
+    """(seeds, evaluations) distance travelled per decision between evaluations, over the yardstick, from the
+    cumulative regrets (seeds, evaluations) at `decisions`: regret = decisions · yardstick − distance."""
+    steps = np.diff(np.asarray(decisions, dtype=float), prepend=0.0)
+    gained = np.diff(regrets, axis=1, prepend=0.0)
+    return 1.0 - gained / (np.where(steps > 0, steps, 1.0) * yardsticks[:, None])
 
 
 def _curves_header(comparison: Comparison) -> list[str]:
@@ -230,7 +274,7 @@ def _curves_header(comparison: Comparison) -> list[str]:
         f"{robot_text}{seed_text}; yardstick {yardstick_text(comparison, 2)}",
         f"budget (decisions): {budgets}",
         "thin lines: seeds; thick: median; band: 25th-75th percentile over seeds",
-        settings_text(comparison, TITLE_CHARACTERS),
+        settings_text(comparison, TITLE_CHARACTERS, changed_only=True),
     ]
 
 

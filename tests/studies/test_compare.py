@@ -32,6 +32,7 @@ from crawler.studies import (
 from crawler.studies.reports import (
     few_seeds_warning,
     log_decision_axis,
+    online_fractions,
     plot_curves,
     settings_text,
     summary_markdown,
@@ -120,6 +121,13 @@ def test_curve_bands_handle_constant_columns_quietly() -> None:
     np.testing.assert_allclose(median, [0.0, 0.2, 0.6])
     assert low[0] == high[0] == 0.0
     assert np.all(low <= median) and np.all(median <= high)
+
+
+def test_online_speed_is_what_the_regret_did_not_lose_between_evaluations() -> None:
+    # Yardstick 2 per decision; 100 decisions at no distance (regret +200), then 100 at the optimum (+0), then
+    # 100 at half of it (+100): online fractions 0, 1, 1/2.
+    online = online_fractions(np.array([100, 200, 300]), np.array([[200.0, 200.0, 300.0]]), np.array([2.0]))
+    np.testing.assert_allclose(online, [[0.0, 1.0, 0.5]])
 
 
 def _result(seed: int, stable: int | None, forward: int | None = 100, regret: float = 1.0) -> SeedResult:
@@ -252,6 +260,8 @@ def test_serial_comparison(serial: tuple[Comparison, list[SeedResult], Path], tm
     assert comparison.hyperparameters["qlearning"]["epsilon"] == 0.8  # resolved defaults, named in the title
     assert "reward_bound" in comparison.hyperparameters["rmax"]
     assert "qlearning: " in settings_text(comparison) and "epsilon=0.8" in settings_text(comparison)
+    # The figure's header names only what differs from the declared defaults (summary.md has them all).
+    assert "qlearning: defaults" in settings_text(comparison, changed_only=True)
 
     console = Console(record=True, width=200, file=io.StringIO())
     console.print(summary_table(comparison))
