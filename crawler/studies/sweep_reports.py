@@ -1,17 +1,22 @@
 """A sweep's own reports, beside the per-configuration summary it shares with `compare` (`reports`): the
-sensitivity figure (median decisions to a stable gait over two axes, one panel per agent) and the tuning
-protocol's Markdown (every configuration on the tuning seeds, the choice, and the budget).
+sensitivity figure (median decisions to a stable gait over one axis as bars or two as a heatmap, a panel per
+agent) and the tuning protocol's Markdown (every configuration on the tuning seeds, the choice, and the budget).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from crawler.studies.reports import save_figure, summary_markdown
 from crawler.studies.sweep import Configuration, SweepResult
 from crawler.studies.tuning import TuneResult
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.image import AxesImage
 
 
 def varying_axes(result: SweepResult, agent: str) -> list[str]:
@@ -22,8 +27,9 @@ def varying_axes(result: SweepResult, agent: str) -> list[str]:
 
 
 def plot_sensitivity(result: SweepResult, path: Path | str, axes: tuple[str, ...] | None = None) -> None:
-    """PNG: per agent, a heatmap of the median decisions to a stable gait over two axes (`axes`, default its
-    first two varying ones); other varying axes are reduced to their best value, as the panel says."""
+    """PNG: per agent, the median decisions to a stable gait over two axes (`axes`, default its first two varying
+    ones) as a heatmap, or over one as bars; other varying axes are reduced to their best value, as the panel
+    says."""
     # Lazy: matplotlib (0.3 s) loads only when a figure is drawn
     from matplotlib.figure import Figure
 
@@ -48,25 +54,55 @@ def plot_sensitivity(result: SweepResult, path: Path | str, axes: tuple[str, ...
             row = y_values.index(settings[y_name]) if y_name else 0
             stable = summaries[configuration.label].stable_median
             grid[row, column] = np.nanmin([grid[row, column], stable])  # best over the axes not shown
-        image = panel.imshow(grid, origin="lower", cmap="viridis_r", vmin=0, vmax=budget, aspect="auto")
-        for (row, column), value in np.ndenumerate(grid):
-            text = "–" if np.isnan(value) else f"{'≥' if value >= budget else ''}{value:,.0f}"
-            colour = "white" if not np.isnan(value) and value > 0.6 * budget else "black"
-            panel.text(column, row, text, ha="center", va="center", fontsize="small", color=colour)
-        panel.set_xticks(range(len(x_values)), [_text(v) for v in x_values])
-        panel.set_yticks(range(len(y_values)), [_text(v) for v in y_values])
-        panel.set(xlabel=x_name or "", ylabel=y_name or "")
+        if y_name is None:
+            _bars(panel, grid[0], x_values, budget)
+        else:
+            image = _heatmap(panel, grid, x_values, y_values, budget)
+            figure.colorbar(image, ax=panel, label="median decisions to stable")
+        panel.set(xlabel=x_name or "", ylabel=y_name or "median decisions to stable")
         hidden = [a for a in varying if a not in (x_name, y_name)]
         title = agent + (f"\n(best over {', '.join(hidden)})" if hidden else "")
         panel.set_title(title, fontsize="medium")
-        figure.colorbar(image, ax=panel, label="median decisions to stable")
     seeds = result.spec.seeds
     figure.suptitle(
-        f"Median decisions until the greedy gait stays ≥ {result.spec.threshold:.0%} of optimal "
-        f"({len(seeds)} seeds, budget {budget:,}; ≥ marks a median capped at the budget)",
+        f"Median decisions until the greedy gait stays ≥ {result.spec.threshold:.0%} of optimal\n"
+        f"({len(seeds)} seeds, budget {budget:,}; ≥: capped at the budget)",
         fontsize="small",
     )
     save_figure(figure, Path(path))
+
+
+def _stable_text(value: float, budget: int) -> str:
+    return "–" if np.isnan(value) else f"{'≥' if value >= budget else ''}{value:,.0f}"
+
+
+def _heatmap(panel: Axes, grid: np.ndarray, x_values: list[object], y_values: list[object], budget: int) -> AxesImage:
+    """Two axes: a cell per pair of values, coloured and labelled by its median."""
+    image = panel.imshow(grid, origin="lower", cmap="viridis_r", vmin=0, vmax=budget, aspect="auto")
+    for (row, column), value in np.ndenumerate(grid):
+        colour = "white" if not np.isnan(value) and value > 0.6 * budget else "black"
+        panel.text(column, row, _stable_text(value, budget), ha="center", va="center", fontsize="small", color=colour)
+    panel.set_xticks(range(len(x_values)), [_text(v) for v in x_values])
+    panel.set_yticks(range(len(y_values)), [_text(v) for v in y_values])
+    return image
+
+
+def _bars(panel: Axes, medians: np.ndarray, x_values: list[object], budget: int) -> None:
+    """One axis: a bar per value, its median on top, on a scale up to the budget (a 2-D map of one row would
+    leave its y-axis empty)."""
+    positions = np.arange(len(x_values))
+    panel.bar(positions, np.nan_to_num(medians, nan=0.0), color="#56B4E9")
+    for position, value in zip(positions, medians, strict=True):
+        panel.text(
+            float(position),
+            min(float(np.nan_to_num(value)), budget),
+            _stable_text(value, budget),
+            ha="center",
+            va="bottom",
+        )
+    panel.set_xticks(positions, [_text(v) for v in x_values])
+    panel.set_ylim(0, budget * 1.1)
+    panel.axhline(budget, color="grey", linestyle="--", linewidth=1)
 
 
 def _values(configurations: list[Configuration], name: str | None) -> list[object]:
