@@ -250,6 +250,13 @@ class Agent(ABC):
         view.flags.writeable = False
         return view
 
+    # ----- warm starts -------------------------------------------------------------------------
+    def warm_start(self, source: Agent) -> None:
+        """Start from what ``source``, an agent of the same kind trained on another grid of the same task, learnt:
+        called on a fresh agent before it trains. An agent that cannot carry its knowledge across grids keeps this
+        default, which raises LearnerConfigError."""
+        raise LearnerConfigError(f"agent {self.name!r} cannot start warm")
+
     # ----- checkpoints ------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to resume bit-identically.

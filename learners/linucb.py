@@ -13,9 +13,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from learners.base import Agent
 from learners.feature_agent import FeatureAgent, FeatureSettings, check_move_model
 from learners.planning import policy_iteration
-from learners.settings import BONUS, DISCOUNT, POSITIVE_COUNT, SCALE, check_real, setting
+from learners.settings import BONUS, DISCOUNT, POSITIVE_COUNT, SCALE, LearnerConfigError, check_real, setting
 
 # Features count as sparse, and products go through their nonzero entries, when no pair has more than a
 # 1 / SPARSE_SHARE of them nonzero (the default set has at most 10 of 232).
@@ -160,6 +161,26 @@ class LinUCB(FeatureAgent):
         warm-started from the checkpoint's last plan (its values and policy)."""
         super().load_state_dict(state)
         self._plan()
+
+    def warm_start(self, source: Agent) -> None:
+        """Start from ``source``'s posterior, a LinUCB on another grid of the same task with the same feature set:
+        its Λ⁻¹, its prior and its fit's targets become this agent's, the rewards rescaled by the ratio of the
+        two reward bounds (a bucket move on a finer grid carries the body less far). Its tried pairs are not
+        carried (they are the other grid's), so every pair here starts untried, at its narrowed bound."""
+        if not isinstance(source, LinUCB):
+            raise LearnerConfigError(f"agent {self.name!r} starts warm only from a {self.name!r}, not {source.name!r}")
+        if source.settings.feature_set != self.settings.feature_set or source._features.shape[2] != len(self._weights):
+            raise LearnerConfigError(
+                f"agent {self.name!r} starts warm only from the same features: the source has "
+                f"{source.settings.feature_set!r} ({source._features.shape[2]}), this agent "
+                f"{self.settings.feature_set!r} ({len(self._weights)})"
+            )
+        scale = self.settings.reward_bound / source.settings.reward_bound
+        self._inverse_gram = source._inverse_gram.copy()
+        self._target_sums = source._target_sums * scale
+        self._prior_weights = source._prior_weights * scale
+        self._after_load()
+        self._plan(warm=False)
 
     def _fit(self) -> np.ndarray:
         """θ = Λ⁻¹ (Σ φ·mean + ridge · θ₀): the ridge fit of the tried pairs' means, shrunk towards the prior."""

@@ -43,5 +43,6 @@ def run(args: argparse.Namespace) -> int:
         hyperparameters=study.agent_settings(args.set or [], agents),
         env_config=flags.env_config(args),
         training=study.training_settings(args),
+        warm_start=args.warm_start,
     )
     return study.run_study(args, spec, "compare")

@@ -81,6 +81,13 @@ def add_cell_flags(parser: argparse.ArgumentParser, what: str, outputs: str) -> 
         "with --backend ray: join this Ray cluster (auto, or ray://HOST:10001); default: start a local Ray",
     )
     parser.add_argument("--log-x", action="store_true", help="decisions on a log axis in curves.png")
+    flags.add_text_option(
+        parser,
+        "--warm-start",
+        "start every cell from a run folder's agent, or each from the same agent and seed's run in a compare "
+        "folder (any grid of the same robot); decisions reported count the source's too",
+        "DIR",
+    )
     flags.add_env_flags(parser)
     training = parser.add_argument_group("domain randomisation of every cell's training (as crawler train)")
     flags.add_dataclass_flags(training, RunConfig, list(TRAINING_FIELDS))

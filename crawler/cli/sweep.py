@@ -86,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
         hyperparameters=study.agent_settings(args.set or [], agents),
         env_config=flags.env_config(args),
         training=study.training_settings(args),
+        warm_start=args.warm_start,
     )
     if args.sensitivity is not None:
         args.sensitivity = tuple(a.strip() for a in args.sensitivity.split(",") if a.strip())

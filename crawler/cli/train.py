@@ -17,6 +17,7 @@ from crawler.errors import CrawlerError
 from crawler.runs.config import DEFAULT_CHECKPOINT_INTERVAL, RunConfig, load_run_config
 from crawler.runs.curves import decisions_to_forward
 from crawler.runs.folder import RunFolder
+from crawler.runs.warm_start import warm_config
 
 if TYPE_CHECKING:
     from crawler.runs.session import SessionOptions, SessionResult
@@ -45,6 +46,14 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--force",
         action="store_true",
         help="with --resume: continue even if the model file changed since the run began (a warning line)",
+    )
+    files.add_argument(
+        "--warm-start",
+        metavar="RUN_DIR",
+        type=flags.text,
+        default=None,
+        help="start the agent from what the run in RUN_DIR (finished or stopped) learnt, on any grid of the same "
+        "robot; studies count its decisions too",
     )
     files.add_argument("--no-record", action="store_true", help="do not write a rerun recording")
     files.add_argument(
@@ -90,7 +99,13 @@ def run(args: argparse.Namespace) -> int:
         options["observers"] = [progress]
         if args.resume is not None:
             given = flags.given_run_flags(args) + [
-                name for name, value in (("--run-dir", args.run_dir), ("--config", args.config)) if value is not None
+                name
+                for name, value in (
+                    ("--run-dir", args.run_dir),
+                    ("--config", args.config),
+                    ("--warm-start", args.warm_start),
+                )
+                if value is not None
             ]
             if given:
                 raise CrawlerError(f"{', '.join(given)} cannot change a run being resumed (only --decisions can)")
@@ -99,6 +114,8 @@ def run(args: argparse.Namespace) -> int:
             if args.force:
                 raise CrawlerError("--force goes with --resume: it resumes a run whose model file changed")
             config = flags.run_config(args, base=load_run_config(Path(args.config)) if args.config else None)
+            if args.warm_start is not None:
+                config = warm_config(config, Path(args.warm_start))
             folder = (
                 Path(args.run_dir) if args.run_dir else RunFolder.default_path(Path("logs"), config.agent, config.seed)
             )
@@ -148,6 +165,10 @@ def summary_lines(result: SessionResult) -> list[str]:
         np.array([row.decision for row in run.evaluations]), np.array([row.greedy_speed for row in run.evaluations])
     )
     lines.append(f"  first forward gait at decision {first}" if first else "  no forward gait yet")
+    if run.config.warm_start is not None:
+        lines.append(
+            f"  started warm from {run.config.warm_start} ({run.config.decisions_before:,} decisions before this run)"
+        )
     if last is not None and np.isfinite(last.cumulative_regret):
         lines.append(f"  cumulative regret: {last.cumulative_regret:.3f} {run.config.env_config.unit}")
     if run.env.divergences:

@@ -9,9 +9,11 @@ every array against the run (shapes, counts, the history chunk) before it touche
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import zipfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -152,14 +154,8 @@ def restore(run: CheckpointedRun, checkpoint: LoadedCheckpoint) -> None:
     if not (np.isfinite(counters).all() and (counters >= 0).all() and (counters == np.round(counters)).all()):
         raise CrawlerError(f"{where}: history.evaluations holds decisions or divergences that are not counts")
     _check_implied(run, checkpoint)
-    agent_state = dict(meta.agent)
-    agent_state["arrays"] = {k[6:]: v for k, v in arrays.items() if k.startswith("agent.")}
-    try:
-        run.agent.load_state_dict(agent_state)
-    except (learners.LearnerConfigError, TypeError, ValueError, KeyError, OverflowError, ArithmeticError) as exc:
-        raise CrawlerError(f"{where} does not fit this agent: {exc}") from None
-    except np.linalg.LinAlgError as exc:  # a model whose counts do not add up cannot be planned on
-        raise CrawlerError(f"{where} holds an inconsistent model: {exc}") from None
+    with _agent_errors(where, "does not fit this agent"):
+        run.agent.load_state_dict(agent_state(checkpoint))
     run.env.set_state({k[4:]: v for k, v in arrays.items() if k.startswith("env.")})
     run.decision = decision
     run.pending_evaluation = pending
@@ -169,6 +165,30 @@ def restore(run: CheckpointedRun, checkpoint: LoadedCheckpoint) -> None:
     run.evaluations = [_row(values) for values in evaluations]
     run.state = run.env.state_index(run.env.arm_bucket, run.env.hand_bucket)
     run.mask = run.env.action_mask()
+
+
+def agent_state(checkpoint: LoadedCheckpoint) -> dict[str, Any]:
+    """The agent's `state_dict` as the checkpoint holds it (its metadata and its `agent.` arrays)."""
+    state = dict(checkpoint.meta.agent)
+    state["arrays"] = {k[6:]: v for k, v in checkpoint.arrays.items() if k.startswith("agent.")}
+    return state
+
+
+def load_agent(checkpoint: LoadedCheckpoint) -> learners.Agent:
+    """The agent the checkpoint holds, built on its own (`learners.Agent.from_state_dict`), without its run."""
+    with _agent_errors(checkpoint.where, "holds no agent this crawler can load"):
+        return learners.Agent.from_state_dict(agent_state(checkpoint))
+
+
+@contextlib.contextmanager
+def _agent_errors(where: str, what: str) -> Iterator[None]:
+    """A checkpoint's agent that does not load as one `CrawlerError`: `where` `what`: why."""
+    try:
+        yield
+    except (learners.LearnerConfigError, TypeError, ValueError, KeyError, OverflowError, ArithmeticError) as exc:
+        raise CrawlerError(f"{where} {what}: {exc}") from None
+    except np.linalg.LinAlgError as exc:  # a model whose counts do not add up cannot be planned on
+        raise CrawlerError(f"{where} holds an inconsistent model: {exc}") from None
 
 
 # |earlier_reward| may be at most this many times history_start × the robot's bound on one decision's reward: the

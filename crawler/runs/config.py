@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 import learners
 from crawler import schema
 from crawler.envs import N_ACTIONS, CrawlerRobot, EnvConfig
+from crawler.envs.model_files import model_file_digest
 from crawler.errors import CrawlerError, check_names, did_you_mean
 from crawler.limits import check_decisions
 from crawler.reading import read_document
@@ -86,6 +87,21 @@ class RunConfig:
         default=500,
         metadata={"help": "decisions per block of randomised friction and mass", "min": 1, "decisions": True},
     )
+    warm_start: str | None = field(
+        default=None,
+        metadata={
+            "help": "the checkpoint (of a run folder or a study's cell) whose agent the new agent starts from "
+            "(`crawler.runs.warm_start`); None starts cold"
+        },
+    )
+    decisions_before: int = field(
+        default=0,
+        metadata={
+            "help": "decisions the warm start's source took, its own warm start's included (read from the source)",
+            "min": 0,
+            "decisions": True,
+        },
+    )
     hyperparameters: dict[str, Any] = field(default_factory=dict, metadata={"help": "agent hyperparameters"})
     # A configuration of the robot (`env` is a live one); in files it is the `env` table, as before.
     env_config: EnvConfig = field(default_factory=EnvConfig, metadata={"key": "env"})
@@ -119,6 +135,10 @@ class RunConfig:
         if not isinstance(self.env_config, EnvConfig):
             raise CrawlerError(f"env must be an EnvConfig, got {type(self.env_config).__name__}")
         self._check_randomisation()
+        if self.warm_start is not None and (not isinstance(self.warm_start, str) or not self.warm_start.strip()):
+            raise CrawlerError(f"warm_start must be the path of a run folder or checkpoint, got {self.warm_start!r}")
+        if self.warm_start is None and self.decisions_before:
+            raise CrawlerError("decisions_before counts a warm start's decisions: it needs warm_start")
         # The seed is the run's own field, not a hyperparameter.
         accepted = [name for name in learners.hyperparameter_names(learners.AGENTS[self.agent]) if name != "seed"]
         foreign = sorted(set(self.hyperparameters) - set(accepted))
@@ -183,6 +203,16 @@ def load_run_config(path: Path) -> RunConfig:
             )
         return config
     return RunConfig.from_json(data, str(path))
+
+
+def model_digest(config: RunConfig) -> str | None:
+    """SHA-256 of the MJCF model `config` simulates (and of its includes); None for the classic robot, or when the
+    file cannot be read (building the robot then says why)."""
+    model = config.env_config.model_file()
+    try:
+        return None if model is None else model_file_digest(model)
+    except OSError:
+        return None
 
 
 def check_count(name: str, value: object, low: int) -> int:

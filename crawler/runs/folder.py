@@ -22,10 +22,9 @@ import numpy as np
 
 import crawler
 from crawler.atomic import write_atomically, write_text_atomically
-from crawler.envs.model_files import model_file_digest
 from crawler.errors import CrawlerError
 from crawler.limits import check_path
-from crawler.runs.config import MAX_CONFIG_BYTES, RunConfig
+from crawler.runs.config import MAX_CONFIG_BYTES, RunConfig, model_digest
 from crawler.runs.loop import TrainingRun
 
 LOCK_NAME = ".lock"
@@ -235,16 +234,6 @@ class RunFolder:
 def load_run(path: str | Path) -> TrainingRun:
     """The finished (or stopped) run in the run folder `path`, e.g. `load_run(p).greedy_policy()`."""
     return RunFolder.open(Path(path), write=False).load_run()
-
-
-def model_digest(config: RunConfig) -> str | None:
-    """SHA-256 of the MJCF model `config` simulates (and of its includes); None for the classic robot, or when the
-    file cannot be read (building the robot then says why)."""
-    model = config.env_config.model_file()
-    try:
-        return None if model is None else model_file_digest(model)
-    except OSError:
-        return None
 
 
 def software_versions() -> dict[str, str]:

@@ -32,6 +32,7 @@ from crawler.runs import checkpoint
 from crawler.runs.config import RunConfig, prepare
 from crawler.runs.history import HISTORY_CHUNK, EvaluationRow, metrics_header
 from crawler.runs.randomise import block_scales
+from crawler.runs.warm_start import warm_start_agent
 from crawler.stopping import Stopped
 
 
@@ -120,9 +121,16 @@ class TrainingRun:
         self._last_rollout: tuple[np.ndarray, np.ndarray, float] | None = None
 
     @classmethod
-    def from_config(cls, config: RunConfig, optimal_speed: float | None = None) -> TrainingRun:
-        """A new run of `config`, checked in full first (`prepare`)."""
+    def from_config(cls, config: RunConfig, optimal_speed: float | None = None, warm: bool = True) -> TrainingRun:
+        """A new run of `config`, checked in full first (`prepare`); its agent starts warm from `config.warm_start`
+        when it names a source (`crawler.runs.warm_start`), unless `warm` is False (a checkpoint replaces it)."""
         env, agent = prepare(config)
+        try:
+            if warm and config.warm_start is not None:
+                warm_start_agent(config, agent)
+        except BaseException:
+            env.close()
+            raise
         return cls(config, env, agent, optimal_speed)
 
     @classmethod
@@ -300,7 +308,8 @@ class TrainingRun:
     def from_checkpoint(cls, path: Path, config: RunConfig | None = None) -> TrainingRun:
         """Rebuild a run from `save_checkpoint`'s file; `config` may raise the decision total."""
         saved = checkpoint.load(path, config)
-        run = cls.from_config(saved.config, optimal_speed=saved.meta.optimal_speed)  # checks the config in full
+        # Checks the config in full; the agent's state, a warm start's included, comes from the checkpoint.
+        run = cls.from_config(saved.config, optimal_speed=saved.meta.optimal_speed, warm=False)
         try:
             checkpoint.restore(run, saved)
         except BaseException:

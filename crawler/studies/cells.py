@@ -8,6 +8,7 @@ import signal
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -51,6 +52,17 @@ class SeedResult:
     def __post_init__(self) -> None:
         self.label = self.label or self.agent
 
+    @property
+    def decisions_before(self) -> int:
+        """Decisions a warm start's source took (0 for a cold start): `decisions_to_stable`, `decisions_to_forward`
+        and `curve_decisions` count them too."""
+        return self.config.decisions_before if self.config is not None else 0
+
+    @property
+    def total_decisions(self) -> int:
+        """The budget with the warm start's decisions: what a seed that never got there counts as."""
+        return self.decisions + self.decisions_before
+
     def run_config(self) -> RunConfig:
         """The configuration the cell ran (every row a table reads back carries it), else a `CrawlerError`."""
         if self.config is None:
@@ -64,8 +76,11 @@ class SeedResult:
         return beats_yardstick(self.final_gait_speed, self.yardstick)
 
 
-def run_cell(config: RunConfig, yardstick: float, threshold: float = 0.9) -> SeedResult:
-    """Train `config` through the one loop and measure it against `yardstick` (top level, so it pickles)."""
+def run_cell(
+    config: RunConfig, yardstick: float, threshold: float = 0.9, checkpoint_file: str | None = None
+) -> SeedResult:
+    """Train `config` through the one loop and measure it against `yardstick` (top level, so it pickles); the
+    finished run's checkpoint goes to `checkpoint_file` when given (a later study can start warm from it)."""
     run = TrainingRun.from_config(config, optimal_speed=yardstick)
     try:
         start = time.perf_counter()
@@ -73,6 +88,8 @@ def run_cell(config: RunConfig, yardstick: float, threshold: float = 0.9) -> See
         seconds = time.perf_counter() - start
         if not completed:  # a stop signal cut an evaluation short: the cell has no result, and the study stops
             raise Stopped(run.stop_signal or signal.SIGINT)
+        if checkpoint_file is not None:
+            run.save_checkpoint(Path(checkpoint_file))
         return _seed_result(run, config, yardstick, threshold, seconds)
     finally:
         run.close()
@@ -83,7 +100,9 @@ def _seed_result(run: TrainingRun, config: RunConfig, yardstick: float, threshol
     final_gait = policy_gait(run.eval_env, final_policy)
     final_gait_speed = steady_speed(run.eval_env, final_gait)
     rows = run.evaluations
-    curve_decisions = np.array([row.decision for row in rows], dtype=int)
+    # A warm start's source counts: the curve and the decisions to a gait run on from the decisions it took.
+    before = config.decisions_before
+    curve_decisions = np.array([row.decision + before for row in rows], dtype=int)
     curve_speeds = np.array([row.greedy_speed for row in rows], dtype=float)
     curve_regret = np.array([row.cumulative_regret for row in rows], dtype=float)
     stable = decisions_to_stable(curve_decisions, curve_speeds, threshold * yardstick)

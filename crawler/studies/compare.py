@@ -51,9 +51,9 @@ class AgentSummary:
     @classmethod
     def of(cls, label: str, results: list[SeedResult], threshold: float) -> AgentSummary:
         """The summary of `results`, all seeds of one configuration, called `label`."""
-        budget = max(r.decisions for r in results)
-        stable = [r.decisions_to_stable if r.decisions_to_stable is not None else r.decisions for r in results]
-        forward = [r.decisions_to_forward if r.decisions_to_forward is not None else r.decisions for r in results]
+        budget = max(r.total_decisions for r in results)
+        stable = [r.decisions_to_stable if r.decisions_to_stable is not None else r.total_decisions for r in results]
+        forward = [r.decisions_to_forward if r.decisions_to_forward is not None else r.total_decisions for r in results]
         reached = sum(r.reached for r in results)
         stable_median, stable_low, stable_high = median_ci(stable)
         regret_median, regret_low, regret_high = median_ci([r.cumulative_regret for r in results])

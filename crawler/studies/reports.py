@@ -80,6 +80,9 @@ def summary_markdown(comparison: Comparison) -> str:
         "conservative (≥ marks a capped median). Intervals: percentile bootstrap of the median, Wilson for "
         "the fraction reached. Regret = decisions · yardstick − distance travelled.",
     ]
+    warm = warm_start_text(comparison)
+    if warm:
+        lines += ["", f"**{warm}.**"]
     lines += ["", f"Hyperparameters as run: {settings_text(comparison, 10_000).replace(chr(10), '; ')}."]
     warning = few_seeds_warning(comparison)
     if warning:
@@ -226,12 +229,25 @@ def _curves_header(comparison: Comparison) -> list[str]:
     robot_text = (
         f"{env_config.robot} robot, {env_config.arm_buckets} × {env_config.hand_buckets} buckets; " if one_robot else ""
     )
+    warm = warm_start_text(comparison)
     return [
         f"{robot_text}{seed_text}; yardstick {yardstick_text(comparison, 2)}",
-        f"budget (decisions): {budgets}",
+        f"budget (decisions): {budgets}" + (f"; {warm}" if warm else ""),
         "thin lines: seeds; thick: median; band: 25th-75th percentile over seeds",
         settings_text(comparison, TITLE_CHARACTERS),
     ]
+
+
+def warm_start_text(comparison: Comparison) -> str | None:
+    """What a study of warm-started runs counts, or None when every run started cold."""
+    before = sorted({r.decisions_before for r in comparison.results})
+    if not before or before[-1] == 0:
+        return None
+    shown = f"{before[0]:,}" if len(before) == 1 else f"{before[0]:,}–{before[-1]:,}"
+    return (
+        f"Warm starts: decisions (to stable, the budgets, the curves' x-axis) count the source runs' too, "
+        f"{shown} before each run"
+    )
 
 
 def save_figure(figure: Figure, path: Path) -> None:

@@ -27,6 +27,7 @@ from crawler.studies.backends import Backend, TaskTimes, run_tasks
 from crawler.studies.cells import SeedResult, run_cell
 from crawler.studies.compare import SWEPT, AgentSummary, Comparison, effective_hyperparameters
 from crawler.studies.table import ResultsTable, cell_id
+from crawler.studies.warm_starts import kept_checkpoints, warm_started
 
 AGENT_AXIS = "agent"
 # Environment fields a grid may vary: numbers, one value per cell (the ranges and the model file stay fixed).
@@ -68,6 +69,8 @@ class SweepSpec:
         hyperparameters: fixed settings per agent, beneath the grid's values.
         env_config: the robot the axes change.
         training: other `RunConfig` fields every cell takes (domain randomisation: randomise_friction, …).
+        warm_start: a run folder every cell starts warm from, or a study folder whose cell of the same agent and
+            seed each cell starts from (`warm_starts`); None starts every cell cold.
     """
 
     axes: dict[str, list[Any]]
@@ -78,6 +81,7 @@ class SweepSpec:
     hyperparameters: dict[str, dict[str, Any]] = field(default_factory=dict)
     env_config: EnvConfig = field(default_factory=EnvConfig)
     training: dict[str, Any] = field(default_factory=dict)
+    warm_start: str | None = None
 
     @property
     def agents(self) -> list[str]:
@@ -356,6 +360,9 @@ def run_sweep(
         check_configurations(found, spec)
     found = list(found)
     cells = [(c, c.run_config(spec, seed)) for c in found for seed in spec.seeds]
+    if spec.warm_start is not None:
+        started = warm_started([config for _, config in cells], Path(spec.warm_start))
+        cells = [(c, config) for (c, _), config in zip(cells, started, strict=True)]
     yardsticks: dict[str, float] = {}
     for _, config in cells:
         if _robot_key(config.env_config) not in yardsticks:
@@ -375,7 +382,8 @@ def run_sweep(
         if on_result is not None:
             on_result(result)
 
-    arguments = [(cells[i][1], cell_yardsticks[i], spec.threshold) for i in waiting]
+    kept = kept_checkpoints(table, [ids[i] for i in waiting])
+    arguments = [(cells[i][1], cell_yardsticks[i], spec.threshold, path) for i, path in zip(waiting, kept, strict=True)]
     run_tasks(run_cell, arguments, backend, keep, on_retry, on_times)
     results = [table.results[key] for key in ids]
     for (configuration, _), result in zip(cells, results, strict=True):

@@ -282,3 +282,9 @@ def test_non_finite_reward_rejected_without_side_effects(agent_name: str, reward
     for key, array in before["arrays"].items():
         np.testing.assert_array_equal(after["arrays"][key], array, err_msg=key)
     assert np.isfinite(agent.q_values()).all()
+
+
+def test_an_agent_without_a_warm_start_refuses_one() -> None:
+    agent = make_agent("qlearning", 4, 2)
+    with pytest.raises(LearnerConfigError, match="agent 'qlearning' cannot start warm"):
+        agent.warm_start(make_agent("qlearning", 9, 2))

@@ -121,3 +121,22 @@ def test_a_fresh_agent_plans_once_from_nothing_and_a_loaded_one_from_its_last_pl
         else:  # re-planned from the values of the last plan: the same up to rounding
             np.testing.assert_allclose(restored.q_values(), agent.q_values(), rtol=1e-14)
         warm_starts.clear()
+
+
+def test_a_warm_start_carries_the_posterior_rescaled_and_refuses_other_features() -> None:
+    moves, features, rewards = _ring_task()
+    source = LinUCB(24, 3, features, moves, seed=0, feature_set="ring", reward_bound=1.0)
+    _run(source, moves, rewards, 60)
+    # A finer ring of the same task: twice the states, half the reward per move, the same features.
+    fine_moves, fine_features, fine_rewards = _ring_task(48)
+    warm = LinUCB(48, 3, fine_features, fine_moves, seed=1, feature_set="ring", reward_bound=0.5)
+    warm.warm_start(source)
+    np.testing.assert_allclose(warm.weights(), source.weights() * 0.5)
+    assert (warm.visit_counts() == 0).all()  # the source's tried pairs were another grid's
+    assert (warm.greedy_policy(np.ones((48, 3), dtype=np.int8)) >= 0).all()
+    _run(warm, fine_moves, fine_rewards * 0.5, 50)
+    assert warm.visit_counts()[:, 1:].sum() == 0  # it knows the way already: forward from the first move on
+    with pytest.raises(LearnerConfigError, match="starts warm only from the same features"):
+        LinUCB(48, 3, None, fine_moves, seed=1, reward_bound=0.5).warm_start(source)
+    with pytest.raises(LearnerConfigError, match="starts warm only from a 'linucb', not 'rmax'"):
+        warm.warm_start(make_agent("rmax", 24, 3))
