@@ -38,6 +38,7 @@ from crawler.studies.sweep import check_configurations, configurations, parse_va
 from crawler.studies.sweep_reports import plot_sensitivity, tuning_markdown, varying_axes
 from crawler.studies.table import TABLE_FILE, ResultsTable
 from crawler.studies.tuning import check_equal_budget, tune
+from crawler.studies.warm_starts import warm_started
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -253,6 +254,9 @@ def run_study(args: argparse.Namespace, spec: SweepSpec, what: str, tuning_seeds
     if tuning_seeds is not None:
         check_equal_budget(found, spec)
     check_configurations(found, spec)  # before the folder or the oracle: bad input costs nothing
+    if spec.warm_start is not None:  # every cell's source too
+        seeds = [*(tuning_seeds or []), *spec.seeds]
+        warm_started([c.run_config(spec, seed) for c in found for seed in seeds], Path(spec.warm_start))
     output, table, _lock = open_folder(args.output_dir, what)
     yardstick_of = yardstick_solver(console, spec.env_config)
     try:

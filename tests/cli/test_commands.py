@@ -139,3 +139,15 @@ def test_a_bad_candidate_file_is_one_line(
     gaits.write_text(content)
     line = usage_error(["optimal", *SMALL, "--candidate", str(gaits)], capsys)
     assert expected in line, line
+
+
+@pytest.mark.parametrize("command", ["compare", "sweep"])
+def test_a_study_refuses_a_missing_warm_start_before_it_solves_anything(
+    tmp_path: Path, capsys: pytest.CaptureFixture, command: str
+) -> None:
+    agents = ["--agents", "linucb"] if command == "compare" else ["--grid", "agent=linucb"]
+    args = [command, *agents, "--seeds", "1", "--decisions", "100", "--jobs", "1", *SMALL]
+    code = main([*args, "--output-dir", str(tmp_path / "out"), "--warm-start", str(tmp_path / "nowhere")])
+    err = capsys.readouterr().err
+    assert code == 2 and "cannot start warm from" in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "out").exists()  # refused before the folder was made, or the yardstick solved

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ import pytest
 from crawler.cli import main
 from crawler.envs import EnvConfig
 from crawler.errors import CrawlerError
-from crawler.runs import RunConfig, resume_session, start_session
+from crawler.runs import RunConfig, load_run, resume_session, start_session
 from crawler.runs.checkpoint import read_checkpoint
 from crawler.runs.warm_start import warm_config
 
@@ -122,3 +123,14 @@ def test_linucb_refuses_other_features(source: Path, tmp_path: Path) -> None:
     config = warm_config(dataclasses.replace(_config(25), hyperparameters={"feature_set": "tiles"}), source)
     with pytest.raises(CrawlerError, match="starts warm only from the same features"):
         start_session(config, tmp_path / "tiles", record=False)
+
+
+def test_resume_and_replay_need_the_source_no_more(source: Path, tmp_path: Path) -> None:
+    copy = tmp_path / "copy"
+    shutil.copytree(source, copy)
+    start_session(warm_config(_config(30), copy), tmp_path / "warm", record=False)
+    shutil.rmtree(copy)
+    assert resume_session(tmp_path / "warm", decisions=55, record=False).completed
+    run = load_run(tmp_path / "warm")
+    assert run.greedy_policy().shape == (45,) and run.config.decisions_before == 100
+    run.close()
