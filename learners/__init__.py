@@ -3,7 +3,8 @@ its CLI name and class: tabular epsilon-greedy Q-learning (``qlearning``, `QLear
 Q-learning (``explore``, `Explore`) and an optimistic model-based agent (``rmax``, `RMax`); over a feature matrix
 the task gives, linear approximate Q-learning (``approx``, `Approx`), least-squares policy iteration (``lspi``,
 `LSPI`) and optimism in feature space (``linucb``, `LinUCB`); hill-climbing policy search over gait cycles in the
-move graph the task predicts (``search``, `Search`). Each agent's hyperparameters are one frozen dataclass,
+move graph the task predicts (``search``, `Search`); and the protocol's floor, an agent the task tells every
+pair's mean reward (``informed``, `Informed`). Each agent's hyperparameters are one frozen dataclass,
 its ``settings_class`` (e.g. `RMaxSettings`), with a default, a check, a one-sentence help and why that default
 per field.
 
@@ -25,6 +26,7 @@ from learners.base import SEED_HELP, SEED_WHY, Agent, InvalidMaskError, NonFinit
 from learners.explore import Explore, ExploreSettings
 from learners.feature_agent import FeatureAgent, FeatureSettings
 from learners.features import check_features, onehot_features
+from learners.informed import Informed, InformedSettings
 from learners.linucb import LinUCB, LinUCBSettings
 from learners.lspi import LSPI, LSPISettings
 from learners.qlearning import QLearning, QLearningSettings
@@ -34,7 +36,9 @@ from learners.settings import JSONScalar, LearnerConfigError, Settings
 from learners.td import TDAgent, TDSettings
 
 # The CLI names, which command lines, config files, tables and checkpoints use; each is its module's name.
-AGENTS: dict[str, type[Agent]] = {cls.name: cls for cls in (QLearning, Explore, RMax, Approx, LSPI, Search, LinUCB)}
+AGENTS: dict[str, type[Agent]] = {
+    cls.name: cls for cls in (QLearning, Explore, RMax, Approx, LSPI, Search, LinUCB, Informed)
+}
 
 
 def hyperparameter_names(agent_class: type[Agent]) -> list[str]:
@@ -98,6 +102,8 @@ __all__ = [
     "ExploreSettings",
     "FeatureAgent",
     "FeatureSettings",
+    "Informed",
+    "InformedSettings",
     "InvalidMaskError",
     "JSONScalar",
     "LSPISettings",

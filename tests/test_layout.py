@@ -39,6 +39,7 @@ ALLOWED = {
         "crawler.lazy",
         "crawler.atomic",
         "crawler.envs",
+        "crawler.oracle",  # the oracle's measured means: the features of the floor's agent, `informed`
         "crawler.record",
         "learners",
         "crawler.stopping",

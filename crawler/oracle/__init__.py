@@ -4,6 +4,7 @@ from continuous motion (`model`), solved exactly (`solvers`), its candidate gait
 `yardstick` (the speed) and `solve_oracle` (the speed with its certificate) are its face.
 """
 
+from crawler.oracle.means import pair_means
 from crawler.oracle.model import DeterministicModel, WalkModel, walk_model
 from crawler.oracle.result import (
     DEFAULT_GAMMAS,
@@ -42,6 +43,7 @@ __all__ = [
     "max_mean_cycle",
     "neighbours",
     "oracle_cache_key",
+    "pair_means",
     "relative_value_iteration",
     "solve_oracle",
     "walk_model",

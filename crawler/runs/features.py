@@ -1,5 +1,6 @@
 """Feature matrices φ(s, a) that a crawler robot gives the linear learners: one-hot, tile coding over the
-(arm angle, hand angle) plane (coarse and fine), and kinematic features from the MJCF's forward kinematics.
+(arm angle, hand angle) plane (coarse and fine), kinematic features from the MJCF's forward kinematics, and
+"true_reward", each pair's mean reward as the oracle measures it (what the `informed` agent is told).
 `feature_matrix` builds a named set; "tiles+kinematic" concatenates sets.
 """
 
@@ -8,8 +9,9 @@ from __future__ import annotations
 import numpy as np
 
 import learners
-from crawler.envs import N_ACTIONS, CrawlerRobot
+from crawler.envs import N_ACTIONS, CrawlerRobot, EnvConfig
 from crawler.errors import CrawlerError, did_you_mean
+from crawler.oracle import pair_means
 
 # Tile coding: TILINGS offset grids of TILES x TILES over the arm x hand angle ranges, one set per action;
 # "fine_tiles" has FINE_TILES x FINE_TILES.
@@ -88,6 +90,14 @@ def action_kinematic_features(env: CrawlerRobot) -> np.ndarray:
     return features
 
 
+def true_reward_features(env: CrawlerRobot) -> np.ndarray:
+    """(n_states, 4, 2) each pair's mean reward as the oracle measures it (`crawler.oracle.pair_means`), then a
+    constant 1: what the `informed` agent is told (its first feature); the constant keeps an illegal pair's
+    features nonzero, as every feature matrix must."""
+    means = pair_means(EnvConfig.of(env))
+    return np.stack([means, np.ones_like(means)], axis=2)
+
+
 def move_model(env: CrawlerRobot) -> np.ndarray:
     """(n_states, 4) next state of every move, predicted from the bucket grid (an illegal move stays put).
 
@@ -110,6 +120,7 @@ FEATURE_SETS = {
     "coarse_tiles": lambda env: tile_features(env, tilings=COARSE_TILINGS),
     "kinematic": kinematic_features,
     "action_kinematic": action_kinematic_features,
+    "true_reward": true_reward_features,
 }
 
 
@@ -123,7 +134,7 @@ def feature_count(env: CrawlerRobot, name: str) -> int:
     if name in per_tiling:
         tilings, tiles = per_tiling[name]
         return N_ACTIONS * tilings * (tiles + 1) ** 2
-    return {"onehot": env.n_states * N_ACTIONS, "kinematic": KINEMATIC_FEATURES}.get(
+    return {"onehot": env.n_states * N_ACTIONS, "kinematic": KINEMATIC_FEATURES, "true_reward": 2}.get(
         name, N_ACTIONS * KINEMATIC_FEATURES
     )
 
