@@ -36,6 +36,7 @@ from crawler.oracle import (
     relative_value_iteration,
     solve_oracle,
 )
+from crawler.oracle.means import means_file, pair_means
 from crawler.oracle.result import cache_file, cache_lock, write_cache
 
 SMALL = EnvConfig(arm_buckets=5, hand_buckets=7)
@@ -362,3 +363,16 @@ def test_cache_dir_comes_from_the_environment(monkeypatch: pytest.MonkeyPatch, t
     assert default_cache_dir() == tmp_path
     monkeypatch.delenv("CRAWLER_CACHE_DIR")
     assert default_cache_dir() == Path.home() / ".cache" / "crawler"
+
+
+def test_pair_means_are_the_robots_model_and_are_cached(tmp_path: Path) -> None:
+    config = EnvConfig(robot="classic")
+    env = config.make()
+    _, rewards = env.known_model()
+    legal = env.action_masks == 1
+    env.close()
+    means = pair_means(config, cache_dir=tmp_path)
+    np.testing.assert_array_equal(means[legal], rewards[legal])
+    assert (means[~legal] == 0).all() and means_file(config, tmp_path).is_file()
+    means_file(config, tmp_path).write_bytes(b"damaged")  # a damaged cache is measured again, not trusted
+    np.testing.assert_array_equal(pair_means(config, cache_dir=tmp_path), means)
