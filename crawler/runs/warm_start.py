@@ -71,6 +71,8 @@ def warm_start_agent(config: RunConfig, agent: learners.Agent) -> None:
 
 
 def _check_source(config: RunConfig, saved: RunConfig, path: Path) -> None:
+    if learners.AGENTS[config.agent].warm_start is learners.Agent.warm_start:  # the hook's default refuses
+        raise CrawlerError(f"cannot start warm from {path}: agent {config.agent!r} cannot start warm")
     if saved.agent != config.agent:
         raise CrawlerError(f"cannot start warm from {path}: it trained agent {saved.agent!r}, not {config.agent!r}")
     robot, saved_robot = config.env_config.robot, saved.env_config.robot

@@ -92,7 +92,8 @@ def test_train_starts_warm_and_refuses_bad_sources_in_one_line(
     (corrupt / "config.json").write_text((source / "config.json").read_text())
     (corrupt / "checkpoint.npz").write_bytes(b"not a checkpoint")
     cases = [
-        (["--agent", "rmax", *fine], source, "it trained agent 'linucb', not 'rmax'"),
+        (["--agent", "rmax", *fine], source, "agent 'rmax' cannot start warm"),
+        (["--agent", "informed", *fine], source, "it trained agent 'linucb', not 'informed'"),
         (["--agent", "linucb", "--robot", "classic"], source, "it ran the physics robot, not the classic one"),
         (["--agent", "linucb", *fine], tmp_path / "nowhere", "there is no run folder or checkpoint there"),
         (["--agent", "linucb", *fine], tmp_path, "it is not a run folder"),
@@ -108,9 +109,8 @@ def test_train_starts_warm_and_refuses_bad_sources_in_one_line(
 
 def test_an_agent_that_cannot_start_warm_is_refused(tmp_path: Path) -> None:
     start_session(_config(25, COARSE, agent="rmax"), tmp_path / "rmax", record=False)
-    config = warm_config(_config(25, agent="rmax"), tmp_path / "rmax")
-    with pytest.raises(CrawlerError, match="agent 'rmax' cannot start warm"):
-        start_session(config, tmp_path / "warm", record=False)
+    with pytest.raises(CrawlerError, match="agent 'rmax' cannot start warm"):  # before any run is built
+        warm_config(_config(25, agent="rmax"), tmp_path / "rmax")
 
 
 def test_a_source_trained_on_since_is_refused(source: Path, tmp_path: Path) -> None:
