@@ -38,6 +38,7 @@ from crawler.studies.sweep import check_configurations, configurations, parse_va
 from crawler.studies.sweep_reports import plot_sensitivity, tuning_markdown, varying_axes
 from crawler.studies.table import TABLE_FILE, ResultsTable
 from crawler.studies.tuning import check_equal_budget, tune
+from crawler.studies.warm_starts import warm_started
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -81,6 +82,13 @@ def add_cell_flags(parser: argparse.ArgumentParser, what: str, outputs: str) -> 
         "with --backend ray: join this Ray cluster (auto, or ray://HOST:10001); default: start a local Ray",
     )
     parser.add_argument("--log-x", action="store_true", help="decisions on a log axis in curves.png")
+    flags.add_text_option(
+        parser,
+        "--warm-start",
+        "start every cell from a run folder's agent, or each from the same agent and seed's run in a compare "
+        "folder (any grid of the same robot); decisions reported count the source's too",
+        "DIR",
+    )
     flags.add_env_flags(parser)
     training = parser.add_argument_group("domain randomisation of every cell's training (as crawler train)")
     flags.add_dataclass_flags(training, RunConfig, list(TRAINING_FIELDS))
@@ -249,6 +257,9 @@ def run_study(args: argparse.Namespace, spec: SweepSpec, what: str, tuning_seeds
     if tuning_seeds is not None:
         check_equal_budget(found, spec)
     check_configurations(found, spec)  # before the folder or the oracle: bad input costs nothing
+    if spec.warm_start is not None:  # every cell's source too
+        seeds = [*(tuning_seeds or []), *spec.seeds]
+        warm_started([c.run_config(spec, seed) for c in found for seed in seeds], Path(spec.warm_start))
     output, table, _lock = open_folder(args.output_dir, what)
     yardstick_of = yardstick_solver(console, spec.env_config)
     try:
