@@ -2,7 +2,8 @@
 its CLI name and class: tabular epsilon-greedy Q-learning (``qlearning``, `QLearning`), exploration-function
 Q-learning (``explore``, `Explore`) and an optimistic model-based agent (``rmax``, `RMax`); over a feature matrix
 the task gives, linear approximate Q-learning (``approx``, `Approx`), least-squares policy iteration (``lspi``,
-`LSPI`) and optimism in feature space (``linucb``, `LinUCB`); hill-climbing policy search over gait cycles in the
+`LSPI`) optimism in feature space (``linucb``, `LinUCB`) and optimism through a Gaussian process over the physical
+moves (``gp``, `GP`); hill-climbing policy search over gait cycles in the
 move graph the task predicts (``search``, `Search`). Each agent's hyperparameters are one frozen dataclass,
 its ``settings_class`` (e.g. `RMaxSettings`), with a default, a check, a one-sentence help and why that default
 per field.
@@ -25,6 +26,7 @@ from learners.base import SEED_HELP, SEED_WHY, Agent, InvalidMaskError, NonFinit
 from learners.explore import Explore, ExploreSettings
 from learners.feature_agent import FeatureAgent, FeatureSettings
 from learners.features import check_features, onehot_features
+from learners.gp import GP, GPSettings
 from learners.linucb import LinUCB, LinUCBSettings
 from learners.lspi import LSPI, LSPISettings
 from learners.qlearning import QLearning, QLearningSettings
@@ -34,7 +36,7 @@ from learners.settings import JSONScalar, LearnerConfigError, Settings
 from learners.td import TDAgent, TDSettings
 
 # The CLI names, which command lines, config files, tables and checkpoints use; each is its module's name.
-AGENTS: dict[str, type[Agent]] = {cls.name: cls for cls in (QLearning, Explore, RMax, Approx, LSPI, Search, LinUCB)}
+AGENTS: dict[str, type[Agent]] = {cls.name: cls for cls in (QLearning, Explore, RMax, Approx, LSPI, Search, LinUCB, GP)}
 
 
 def hyperparameter_names(agent_class: type[Agent]) -> list[str]:
@@ -90,6 +92,7 @@ def make_agent(
 
 __all__ = [
     "AGENTS",
+    "GP",
     "LSPI",
     "Agent",
     "Approx",
@@ -98,6 +101,7 @@ __all__ = [
     "ExploreSettings",
     "FeatureAgent",
     "FeatureSettings",
+    "GPSettings",
     "InvalidMaskError",
     "JSONScalar",
     "LSPISettings",

@@ -7,15 +7,13 @@ model for the long run.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
 from functools import partial
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
-from learners.feature_agent import FeatureAgent, FeatureSettings, check_move_model
-from learners.planning import policy_iteration
-from learners.settings import BONUS, DISCOUNT, POSITIVE_COUNT, SCALE, check_real, setting
+from learners.model_planner import ModelPlanner, ModelPlannerSettings
+from learners.settings import BONUS, POSITIVE_COUNT, check_real, setting
 
 # Features count as sparse, and products go through their nonzero entries, when no pair has more than a
 # 1 / SPARSE_SHARE of them nonzero (the default set has at most 10 of 232).
@@ -23,21 +21,9 @@ SPARSE_SHARE = 4
 
 
 @dataclasses.dataclass(frozen=True)
-class LinUCBSettings(FeatureSettings):
+class LinUCBSettings(ModelPlannerSettings):
     """The hyperparameters of `LinUCB`."""
 
-    reward_bound: float = setting(
-        1.0,
-        SCALE,
-        "R_max, an upper bound on the reward of one step, > 0; it caps every optimistic reward and scales the bonus.",
-        "Default 1.0, right for 0/1 rewards only; set it from the task.",
-    )
-    gamma: float = setting(
-        0.99,
-        DISCOUNT,
-        "discount in [0, 1) of the plan.",
-        "Default 0.99: a horizon of 100 decisions, long enough that a gait's cycle is not capped by discounting.",
-    )
     beta: float = setting(
         0.3,
         BONUS,
@@ -69,7 +55,7 @@ class LinUCBSettings(FeatureSettings):
     )
 
 
-class LinUCB(FeatureAgent):
+class LinUCB(ModelPlanner):
     """R-max whose optimism is bounded by what the features already tell: LinUCB rewards, planned ahead.
 
     The model the agent plans on, per legal pair (s, a):
@@ -99,34 +85,17 @@ class LinUCB(FeatureAgent):
     """
 
     name: ClassVar[str] = "linucb"
-    uses_move_model: ClassVar[bool] = True
     _array_names: ClassVar[tuple[str, ...]] = (
-        *FeatureAgent._array_names,
-        "reward_sums",
-        "next_states",
-        "terminal_moves",
-        "predicted_next_states",
+        *ModelPlanner._array_names,
         "inverse_gram",
         "target_sums",
         "prior_weights",
-        "policy",
-        "plan_values",
-        "exploit_policy",
+        *ModelPlanner._plan_array_names,
     )
-    _scalar_names: ClassVar[tuple[str, ...]] = (*FeatureAgent._scalar_names, "move_surprises")
     settings_class: ClassVar[type[LinUCBSettings]] = LinUCBSettings
     settings: LinUCBSettings
 
     def _build(self, features: np.ndarray | None, move_model: np.ndarray | None) -> None:
-        self._predicted_next_states = check_move_model(move_model, self.n_states, self.n_actions)
-        shape = (self.n_states, self.n_actions)
-        self._reward_sums = np.zeros(shape, dtype=np.float64)
-        self._next_states = np.full(shape, -1, dtype=np.int64)
-        self._terminal_moves = np.zeros(shape, dtype=np.int64)  # 1 where the pair's last move ended the episode
-        self._policy = np.zeros(self.n_states, dtype=np.int64)
-        self._plan_values = np.zeros(self.n_states, dtype=np.float64)  # the last plan's V: the next one's start
-        self._exploit_policy = np.zeros(self.n_states, dtype=np.int64)
-        self.move_surprises = 0
         super()._build(features, move_model)
         n_features = self._features.shape[2]
         self._inverse_gram = np.eye(n_features) / self.settings.ridge
@@ -147,19 +116,8 @@ class LinUCB(FeatureAgent):
             self._nonzero_value = np.take_along_axis(flat, order, axis=1)
         variances = ((flat @ self._inverse_gram) * flat).sum(axis=1)
         self._widths = np.sqrt(np.maximum(variances, 0.0)).reshape(self.n_states, self.n_actions)
-        self._self_loops = np.broadcast_to(np.arange(self.n_states)[:, None], (self.n_states, self.n_actions))
         self._weights = self._fit()
         self._q_stale = True
-        self._exploit_stale = True
-
-    def _start(self) -> None:
-        self._plan(warm=False)  # a fresh agent's first plan: it has none to start from
-
-    def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """As `FeatureAgent.load_state_dict`, then the plan the agent acts on (its Q is not checkpointed) rebuilt,
-        warm-started from the checkpoint's last plan (its values and policy)."""
-        super().load_state_dict(state)
-        self._plan()
 
     def _fit(self) -> np.ndarray:
         """θ = Λ⁻¹ (Σ φ·mean + ridge · θ₀): the ridge fit of the tried pairs' means, shrunk towards the prior."""
@@ -179,81 +137,17 @@ class LinUCB(FeatureAgent):
             self._q_stale = False
 
     # ----- the model ---------------------------------------------------------------------------
-    def _tried(self) -> np.ndarray:
-        return self._counts > 0
-
-    def optimistic_rewards(self) -> np.ndarray:
-        """(n_states, n_actions) rewards the agent plans on: sample means where tried, else the upper bound."""
+    def _untried_rewards(self) -> np.ndarray:
+        """The ridge prediction plus its confidence bound, capped at R_max."""
         self._refresh()
-        bound = np.minimum(
-            self._q + self.settings.beta * self.settings.reward_bound * self._widths, self.settings.reward_bound
-        )
-        tried = self._tried()
-        return np.where(tried, self._reward_sums / np.maximum(self._counts, 1), bound)
+        bound = self.settings.reward_bound
+        return np.minimum(self._q + self.settings.beta * bound * self._widths, bound)
 
-    def _model_next_states(self, untried_next: np.ndarray) -> np.ndarray:
-        """Next states to plan on; a move that ended the episode leads to the virtual state n_states, worth 0."""
-        seen = np.where(self._terminal_moves != 0, self.n_states, self._next_states)
-        return np.where(self._tried(), seen, untried_next)
+    def _replans(self, first: bool) -> bool:
+        return first or (self.decisions + 1) % self.settings.replan_every == 0
 
-    def _solve(
-        self, rewards: np.ndarray, next_states: np.ndarray, policy: np.ndarray, values: np.ndarray | None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """`policy_iteration` on the model plus the virtual terminal state (reward 0 forever), which is dropped
-        from what it returns."""
-        if self._terminal_moves.any():
-            rewards = np.vstack([rewards, np.zeros(self.n_actions)])
-            next_states = np.vstack([next_states, np.full(self.n_actions, self.n_states)])
-            legal = np.vstack([self._legal_masks != 0, np.ones(self.n_actions, dtype=bool)])
-            policy = np.append(policy, 0)
-            values = None if values is None else np.append(values, 0.0)
-            q, best, policy = policy_iteration(rewards, next_states, legal, self.settings.gamma, policy, values)
-            return q[:-1], best[:-1], policy[:-1]
-        return policy_iteration(rewards, next_states, self._legal_masks != 0, self.settings.gamma, policy, values)
-
-    def _plan(self, warm: bool = True) -> None:
-        predicted = self._predicted_next_states
-        untried_next = np.where(predicted >= 0, predicted, self._self_loops)
-        rewards, next_states = self.optimistic_rewards(), self._model_next_states(untried_next)
-        q, values, self._policy = self._solve(rewards, next_states, self._policy, self._plan_values if warm else None)
-        self._plan_q, self._plan_values = q, values
-
-    def _exploit_table(self) -> np.ndarray:
-        if self._exploit_stale:
-            tried = self._tried()
-            rewards = np.where(tried, self._reward_sums / np.maximum(self._counts, 1), -self.settings.reward_bound)
-            next_states = self._model_next_states(self._self_loops)
-            q, _, self._exploit_policy = self._solve(rewards, next_states, self._exploit_policy, None)
-            self._exploit_q = q
-            self._exploit_stale = False
-        return self._exploit_q
-
-    # ----- Agent hooks --------------------------------------------------------------------------
-    def _choose(self, state: int, legal: np.ndarray) -> int:
-        return self._argmax(self._plan_q[state], legal)
-
-    def _greedy_table(self) -> np.ndarray:
-        return self._exploit_table()
-
-    def q_values(self) -> np.ndarray:
-        """(n_states, n_actions) read-only view of the optimistic plan's Q (what the agent acts on)."""
-        view = self._plan_q.view()
-        view.flags.writeable = False
-        return view
-
-    def _learn(
-        self, state: int, action: int, reward: float, next_state: int, next_legal: np.ndarray | None, terminated: bool
-    ) -> None:
+    def _learn_model(self, state: int, action: int, first: bool, old_mean: float, new_mean: float) -> None:
         phi = self._features[state, action]
-        first = self._counts[state, action] == 0
-        old_mean = 0.0 if first else self._reward_sums[state, action] / self._counts[state, action]
-        if not first and self._next_states[state, action] != next_state:
-            self.move_surprises += 1
-        self._next_states[state, action] = next_state
-        self._terminal_moves[state, action] = int(terminated)
-        self._counts[state, action] += 1
-        self._reward_sums[state, action] += reward
-        new_mean = self._reward_sums[state, action] / self._counts[state, action]
         if first:
             self._feature_counts[self._active[state, action]] += 1
             # Sherman-Morrison: Λ⁻¹ and every pair's width after adding φφᵀ, without refactorising.
@@ -265,11 +159,3 @@ class LinUCB(FeatureAgent):
         self._target_sums += (new_mean - old_mean) * phi
         self._weights = self._fit()
         self._q_stale = True
-        self._exploit_stale = True
-        if first or (self.decisions + 1) % self.settings.replan_every == 0:
-            self._plan()
-
-    def exploration_level(self) -> float:
-        """Fraction of legal pairs never tried (states never seen count with all actions)."""
-        legal = self._legal_masks != 0
-        return float((legal & ~self._tried()).sum() / legal.sum())

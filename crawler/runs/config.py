@@ -28,6 +28,7 @@ DEFAULT_FEATURE_SETS = {
     "lspi": "fine_tiles+kinematic",
     "search": "tiles+kinematic",
     "linucb": "action_kinematic+coarse_tiles",
+    "gp": "joint_moves",
 }
 DEFAULT_CHECKPOINT_INTERVAL = 1000  # decisions between a session's checkpoints (and one at the end)
 RANDOMISED = ("randomise_friction", "randomise_mass")  # ranges of factors of the robot's scales

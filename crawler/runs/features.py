@@ -1,5 +1,6 @@
 """Feature matrices φ(s, a) that a crawler robot gives the linear learners: one-hot, tile coding over the
-(arm angle, hand angle) plane (coarse and fine), and kinematic features from the MJCF's forward kinematics.
+(arm angle, hand angle) plane (coarse and fine), and kinematic features from the MJCF's forward kinematics,
+and each pair's physical move in degrees ("joint_moves").
 `feature_matrix` builds a named set; "tiles+kinematic" concatenates sets.
 """
 
@@ -88,6 +89,20 @@ def action_kinematic_features(env: CrawlerRobot) -> np.ndarray:
     return features
 
 
+def joint_moves(env: CrawlerRobot) -> np.ndarray:
+    """(n_states, 4, 5) the physical move of each pair: (arm°, hand°, Δarm°, Δhand°, 1), the joint angles of the
+    state in degrees, their change by the move (0 for an illegal one), and a constant (no pair's row is all zero).
+
+    Degrees mean the same on every grid and on every robot, so a model of rewards over them carries across grids."""
+    arm_buckets, hand_buckets = np.divmod(np.arange(env.n_states), env.hand_buckets)
+    arm, hand = np.degrees(env.arm_angles)[arm_buckets], np.degrees(env.hand_angles)[hand_buckets]
+    next_arm, next_hand = np.divmod(move_model(env), env.hand_buckets)
+    arm_after, hand_after = np.degrees(env.arm_angles)[next_arm], np.degrees(env.hand_angles)[next_hand]
+    inputs = [arm[:, None], hand[:, None], arm_after - arm[:, None], hand_after - hand[:, None]]
+    columns = [np.broadcast_to(column, (env.n_states, N_ACTIONS)) for column in inputs]
+    return np.stack([*columns, np.ones((env.n_states, N_ACTIONS))], axis=2)
+
+
 def move_model(env: CrawlerRobot) -> np.ndarray:
     """(n_states, 4) next state of every move, predicted from the bucket grid (an illegal move stays put).
 
@@ -110,6 +125,7 @@ FEATURE_SETS = {
     "coarse_tiles": lambda env: tile_features(env, tilings=COARSE_TILINGS),
     "kinematic": kinematic_features,
     "action_kinematic": action_kinematic_features,
+    "joint_moves": joint_moves,
 }
 
 
@@ -123,7 +139,7 @@ def feature_count(env: CrawlerRobot, name: str) -> int:
     if name in per_tiling:
         tilings, tiles = per_tiling[name]
         return N_ACTIONS * tilings * (tiles + 1) ** 2
-    return {"onehot": env.n_states * N_ACTIONS, "kinematic": KINEMATIC_FEATURES}.get(
+    return {"onehot": env.n_states * N_ACTIONS, "kinematic": KINEMATIC_FEATURES, "joint_moves": 5}.get(
         name, N_ACTIONS * KINEMATIC_FEATURES
     )
 

@@ -262,7 +262,7 @@ def test_error_messages_say_what_to_change() -> None:
         QLearning(4, 2, epsilon=1.5)
     with pytest.raises(LearnerConfigError, match=r"valid: .*epsilon"):
         make_agent("qlearning", 4, 2, epsilonn=0.5)
-    with pytest.raises(LearnerConfigError, match="approx, explore, linucb, lspi, qlearning, rmax, search"):
+    with pytest.raises(LearnerConfigError, match="approx, explore, gp, linucb, lspi, qlearning, rmax, search"):
         make_agent("dqn", 4, 2)
     with pytest.raises(LearnerConfigError, match="n_states"):
         QLearning(0, 2)

@@ -15,6 +15,7 @@ from crawler.runs.features import (
     TILINGS,
     feature_count,
     feature_matrix,
+    joint_moves,
     kinematic_features,
     tile_features,
 )
@@ -88,3 +89,21 @@ def test_agent_for_builds_the_features_and_a_checkpoint_restores_them(default_en
 def test_every_feature_count_is_known_before_building(default_env) -> None:
     for name in FEATURE_SETS:
         assert feature_count(default_env, name) == feature_matrix(default_env, name).shape[2], name
+
+
+@pytest.mark.parametrize("robot", ["physics", "classic"])
+def test_joint_moves_are_degrees_that_mean_the_same_on_every_grid(robot: str) -> None:
+    envs = [EnvConfig(robot=robot, arm_buckets=a, hand_buckets=h).make() for a, h in ((9, 13), (17, 25))]
+    try:
+        coarse, fine = (joint_moves(env) for env in envs)
+        assert coarse.shape == (117, 4, 5) and fine.shape == (425, 4, 5)
+        np.testing.assert_array_equal(coarse[:, :, 4], 1.0)
+        # The state (arm 1, hand 2) of 9 x 13 is (arm 2, hand 4) of 17 x 25: the same angles, half the steps.
+        np.testing.assert_allclose(fine[2 * 25 + 4, :, :2], coarse[1 * 13 + 2, :, :2])
+        np.testing.assert_allclose(fine[2 * 25 + 4, :, 2:4], coarse[1 * 13 + 2, :, 2:4] / 2)
+        legal = envs[0].action_masks != 0
+        moved = np.abs(coarse[:, :, 2:4]).sum(axis=2) > 0
+        np.testing.assert_array_equal(moved, legal)  # an illegal move changes nothing
+    finally:
+        for env in envs:
+            env.close()

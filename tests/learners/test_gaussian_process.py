@@ -1,0 +1,113 @@
+"""The Gaussian process over moves (`learners/gaussian_process.py`): the kernel's structure, the posterior and the
+grown factor against direct O(n³) computations, the marginal likelihood's choice, and the factor's checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from learners import LearnerConfigError
+from learners.gaussian_process import (
+    MoveGP,
+    fit_hyperparameters,
+    independent_moves,
+    log_marginal_likelihood,
+    move_kernel,
+    pack_lower,
+    unpack_lower,
+)
+
+HYPERPARAMETERS = np.array([15.0, 25.0, 0.04, 1e-3, -0.5])
+
+
+def grid_moves(arms: int = 5, hands: int = 7) -> np.ndarray:
+    """(arms · hands · 4, 5) the moves of a bucket grid over arm -30..30° and hand -150..0°, illegal ones 0."""
+    arm, hand = np.meshgrid(np.linspace(-30, 30, arms), np.linspace(-150, 0, hands), indexing="ij")
+    arm_step, hand_step = 60 / (arms - 1), 150 / (hands - 1)
+    rows = []
+    for a, h in zip(arm.ravel(), hand.ravel(), strict=True):
+        for d_arm, d_hand in ((arm_step, 0), (-arm_step, 0), (0, hand_step), (0, -hand_step)):
+            legal = -30 <= a + d_arm <= 30 and -150 <= h + d_hand <= 0
+            rows.append([a, h, d_arm if legal else 0.0, d_hand if legal else 0.0, 1.0])
+    return np.array(rows)
+
+
+def direct_posterior(observed: np.ndarray, targets: np.ndarray, candidates: np.ndarray, hyper: np.ndarray):
+    covariance = move_kernel(observed, observed, hyper) + hyper[3] * np.eye(len(targets))
+    cross = move_kernel(observed, candidates, hyper)
+    means = cross.T @ np.linalg.solve(covariance, targets)
+    prior = np.diag(move_kernel(candidates, candidates, hyper))
+    variances = prior - np.einsum("ij,ij->j", cross, np.linalg.solve(covariance, cross))
+    return means, variances
+
+
+def test_the_kernel_scales_with_the_move_and_couples_reverse_moves() -> None:
+    moves = grid_moves()
+    kernel = move_kernel(moves, moves, HYPERPARAMETERS)
+    assert np.allclose(kernel, kernel.T) and np.linalg.eigvalsh(kernel).min() > -1e-10
+    illegal = (moves[:, 2] == 0) & (moves[:, 3] == 0)
+    assert not kernel[illegal].any()
+    # Arm up from bucket 0 and arm down from bucket 1 cover the same stretch: reverse correlation, same variance.
+    up, down = 0 * 4 + 0, 7 * 4 + 1  # states (0, 0) and (1, 0) of the 5 x 7 grid
+    assert kernel[up, down] == pytest.approx(-0.5 * kernel[up, up])
+    assert kernel[up, 2] == 0.0  # an arm move and a hand move are independent
+    # A move half as large (a grid twice as fine) has half the standard deviation.
+    fine = grid_moves(9, 13)
+    assert move_kernel(fine[:1], fine[:1], HYPERPARAMETERS)[0, 0] == pytest.approx(kernel[0, 0] / 4)
+
+
+def test_independent_moves_make_a_diagonal_kernel() -> None:
+    inputs = independent_moves(3, 2).reshape(-1, 5)
+    kernel = move_kernel(inputs, inputs, HYPERPARAMETERS)
+    np.testing.assert_allclose(kernel, HYPERPARAMETERS[2] * np.eye(6))
+
+
+def test_posterior_and_grown_factor_match_a_direct_computation() -> None:
+    moves = grid_moves()
+    rng = np.random.default_rng(0)
+    tried = rng.choice(np.flatnonzero(moves[:, 2:4].any(axis=1)), 30, replace=False)
+    targets = rng.normal(0, 0.3, tried.size)
+    gp = MoveGP(moves, HYPERPARAMETERS)
+    for pair, target in zip(tried, targets, strict=True):
+        gp.add(moves[pair], float(target))
+    means, deviations = gp.posterior()
+    expected_means, expected_variances = direct_posterior(moves[tried], targets, moves, HYPERPARAMETERS)
+    np.testing.assert_allclose(means, expected_means, atol=1e-8)
+    np.testing.assert_allclose(deviations**2, np.maximum(expected_variances, 0), atol=1e-8)
+    # The factor grown a row at a time is the inverse of the Cholesky factor of K + σ²I, as a refactorisation.
+    covariance = move_kernel(moves[tried], moves[tried], HYPERPARAMETERS) + HYPERPARAMETERS[3] * np.eye(30)
+    np.testing.assert_allclose(gp.inverse_factor, np.linalg.inv(np.linalg.cholesky(covariance)), atol=1e-8)
+    grown_cross, grown_variances = gp.cross.copy(), gp.variances.copy()
+    gp.refactor(HYPERPARAMETERS)
+    np.testing.assert_allclose(gp.cross, grown_cross, atol=1e-8)
+    np.testing.assert_allclose(gp.variances, grown_variances, atol=1e-10)
+    gp.targets[3] += 1.0  # a changed mean moves the posterior at the next read, no refactorisation needed
+    changed = targets.copy()
+    changed[3] += 1.0
+    np.testing.assert_allclose(gp.posterior()[0], direct_posterior(moves[tried], changed, moves, HYPERPARAMETERS)[0])
+
+
+def test_marginal_likelihood_picks_the_length_scale_that_drew_the_data() -> None:
+    moves = grid_moves(9, 13)
+    moves = moves[moves[:, 2:4].any(axis=1)]
+    truth = np.array([20.0, 40.0, 0.01, 1e-6, 0.0])
+    covariance = move_kernel(moves, moves, truth) + truth[3] * np.eye(len(moves))
+    sample = np.linalg.cholesky(covariance) @ np.random.default_rng(1).standard_normal(len(moves))
+    subset = np.random.default_rng(2).choice(len(moves), 200, replace=False)
+    start = np.array([80.0, 10.0, 0.1, 1e-3, 0.0])
+    fitted = fit_hyperparameters(moves[subset], sample[subset], start, (1e-6, 1.0))
+    assert 10.0 <= fitted[0] <= 40.0 and 20.0 <= fitted[1] <= 80.0
+    assert fitted[4] == 0.0
+    assert log_marginal_likelihood(moves[subset], sample[subset], fitted) > log_marginal_likelihood(
+        moves[subset], sample[subset], start
+    )
+
+
+def test_a_packed_factor_is_checked_on_unpacking() -> None:
+    factor = np.linalg.cholesky(np.array([[2.0, 0.5], [0.5, 1.0]]))
+    np.testing.assert_array_equal(unpack_lower(pack_lower(factor), 2, "f"), factor)
+    with pytest.raises(LearnerConfigError, match="entries"):
+        unpack_lower(pack_lower(factor), 3, "f")
+    for bad in (np.array([1.0, 0.2, -1.0]), np.array([1.0, np.nan, 1.0]), np.array([0.0, 0.2, 1.0])):
+        with pytest.raises(LearnerConfigError, match="no Cholesky factor"):
+            unpack_lower(bad, 2, "f")
