@@ -1,6 +1,7 @@
-"""Cycles of moves on a known move graph, for policy search over gaits: walking a cycle, its canonical rotation
-and key, the loops a policy settles into, the policy that reaches a cycle and runs it, and the edits a hill climb
-perturbs it by (shift it, lengthen or shorten a stroke, swap two moves, insert or remove a pair of opposite moves).
+"""Cycles of moves on a known move graph, for policy search over gaits and for keeping the gait an agent ran:
+walking a cycle, its canonical rotation and key, the loops a policy settles into, the policy that reaches a cycle
+and runs it, the edits a hill climb perturbs it by (shift it, lengthen or shorten a stroke, swap two moves, insert
+or remove a pair of opposite moves), and the laps a trail of moves closes with the fastest one kept.
 
 The graph is ``moves[s, a]``: the state action ``a`` leads to from ``s``, -1 where that is unknown or illegal.
 Nothing here knows a grid: an "opposite" move is the one that undoes it in the graph, and every edit is checked
@@ -236,3 +237,56 @@ def _runs(actions: tuple[int, ...]) -> list[tuple[int, int, int]]:
         else:
             runs.append((index, 1, action))
     return runs
+
+
+def step_trail(
+    states: np.ndarray, actions: np.ndarray, rewards: np.ndarray, step: tuple[int, int, float, int]
+) -> tuple[list[int], tuple[int, ...], float] | None:
+    """Extend the trail of moves just run by ``step`` = (state, action, reward, next state), in place, and return
+    the lap it closes: (its canonical states, actions, mean reward), or None.
+
+    The trail is the path since the last lap, no state twice: ``states`` (capacity + 1,) its states then the
+    state it ends in, -1 after; ``actions`` and ``rewards`` (capacity,) its moves. A step that returns to a state
+    on the trail closes the cycle from there, run as a whole just now; the trail then keeps the part after that
+    state's first move. A step from another state than the trail's end (a reset) starts a new trail."""
+    state, action, reward, following = step
+    length = int(np.count_nonzero(states >= 0)) - 1
+    if length < 0 or states[length] != state:
+        states[:] = -1
+        states[0], length = state, 0
+    actions[length], rewards[length], states[length + 1] = action, reward, following
+    length += 1
+    found = np.flatnonzero(states[:length] == following)
+    if found.size == 0:
+        return None
+    first = int(found[0])
+    lap_states, lap_actions = canonical(states[first:length].tolist(), tuple(actions[first:length].tolist()))
+    speed = float(rewards[first:length].mean())
+    kept = length - first - 1  # the moves after the lap's first one stay on the trail
+    states[: kept + 1] = states[first + 1 : length + 1].copy()
+    states[kept + 1 :] = -1
+    actions[:kept], rewards[:kept] = actions[first + 1 : length].copy(), rewards[first + 1 : length].copy()
+    actions[kept:], rewards[kept:] = 0, 0.0
+    return lap_states, lap_actions, speed
+
+
+def keep_faster(
+    gait_states: np.ndarray,
+    gait_actions: np.ndarray,
+    gait_speed: np.ndarray,
+    lap: tuple[list[int], tuple[int, ...], float],
+) -> bool:
+    """Keep ``lap`` as the gait (in place: ``gait_states`` -1 padded, ``gait_actions`` 0 padded, ``gait_speed``
+    (1,)) if it runs faster than the gait's last measured lap, or re-measure the gait if it is the gait; True if
+    the gait changed. A lap of the kept gait sets its speed to the latest lap's, so a gait that slowed can lose."""
+    states, actions, speed = lap
+    length = int(np.count_nonzero(gait_states >= 0))
+    same = length == len(states) and gait_states[:length].tolist() == states and tuple(gait_actions[:length]) == actions
+    if same:
+        gait_speed[0] = speed
+        return False
+    if length and speed <= gait_speed[0]:
+        return False
+    gait_states[:], gait_actions[:] = -1, 0
+    gait_states[: len(states)], gait_actions[: len(states)], gait_speed[0] = states, actions, speed
+    return True

@@ -28,6 +28,7 @@ from learners.model_planner import ModelPlanner, ModelPlannerSettings
 from learners.settings import POSITIVE_COUNT, LearnerConfigError, check_choice, check_int, check_real, setting
 
 OPTIMISM = ("ucb", "thompson")
+GREEDY_GAITS = ("plan", "kept")
 # The fitted signal variance stays within these factors of the prior's, so one odd fit cannot silence the model.
 SIGNAL_RANGE = (1e-4, 1e2)
 FIRST_REFIT = 8  # tried moves at the first marginal-likelihood fit; then at every doubling
@@ -56,10 +57,19 @@ class GPSettings(ModelPlannerSettings):
         "Default 0.5: with beta 2 an untried move starts at R_max, as in R-max, until the model learns otherwise.",
     )
     length_scale: float = setting(
-        20.0,
+        40.0,
         partial(check_real, low=0.5, high=1000.0),
         "the kernel's length scale in degrees (arm and hand) before the first fit, in [0.5, 1000].",
-        "Default 20: a few 9 x 13 buckets; the marginal likelihood refits it from the 8th tried move on.",
+        "Default 40, the best of 10, 20, 40 and 80 on tuning seeds 100-109 at 9 x 13 (docs/learners.md); the "
+        "marginal likelihood refits it from the 8th tried move on.",
+    )
+    greedy_gait: str = setting(
+        "plan",
+        partial(check_choice, choices=GREEDY_GAITS),
+        'what greedy actions run: "plan", the plan over the tried pairs\' means, or "kept", the fastest cycle run '
+        "as a whole (the behaviour then runs a promising plan's cycle for a lap to measure it).",
+        'Default "plan": "kept" took the 9 x 13 median from 150 to 275 decisions on tuning seeds 100-109 '
+        "(docs/learners.md).",
     )
     replan_every: int = setting(
         10,
@@ -106,7 +116,6 @@ class GP(ModelPlanner):
         "gp_variances",
         "gp_hyperparameters",
         "thompson_draws",
-        *ModelPlanner._plan_array_names,
     )
     _variable_length_arrays: ClassVar[frozenset[str]] = frozenset(
         ("gp_inputs", "gp_targets", "gp_pairs", "gp_inverse_factor", "gp_cross")
@@ -198,6 +207,9 @@ class GP(ModelPlanner):
             optimistic = means + self.settings.beta * deviations
         bound = self.settings.reward_bound
         return np.clip(optimistic, -bound, bound).reshape(self.n_states, self.n_actions)
+
+    def _keeps_gait(self) -> bool:
+        return self.settings.greedy_gait == "kept"
 
     def _replans(self, first: bool) -> bool:
         replans = first or (self.decisions + 1) % self.settings.replan_every == 0

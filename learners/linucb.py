@@ -90,7 +90,6 @@ class LinUCB(ModelPlanner):
         "inverse_gram",
         "target_sums",
         "prior_weights",
-        *ModelPlanner._plan_array_names,
     )
     settings_class: ClassVar[type[LinUCBSettings]] = LinUCBSettings
     settings: LinUCBSettings

@@ -12,9 +12,25 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from learners.cycles import cycle_key, keep_faster, policy_loops, reach_policy, step_trail, walk
 from learners.feature_agent import FeatureAgent, FeatureSettings, check_move_model
 from learners.planning import policy_iteration
-from learners.settings import DISCOUNT, SCALE, setting
+from learners.settings import DISCOUNT, SCALE, LearnerConfigError, setting
+
+# A loop is run as a trial only if its pairs' means say it is this much (relative) faster than the kept gait: a lap
+# costs decisions that exploration could use, and a gait within 10 % of another is as good for a 90 % target.
+TRIAL_GAIN = 0.1
+# The arrays of the trail of moves run and of the gait kept, which checkpoints before issue 32 lack.
+GAIT_ARRAYS = (
+    "trail_states",
+    "trail_actions",
+    "trail_rewards",
+    "gait_states",
+    "gait_actions",
+    "gait_speed",
+    "trial_states",
+    "trial_actions",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,8 +60,10 @@ class ModelPlanner(FeatureAgent):
       so an unpredictable untried pair is worth its reward forever as in R-max.
 
     ``act`` is the argmax of the plan's Q (ties at random), re-planned when ``_replans`` says so by policy
-    iteration warm-started from the last plan. Greedy actions plan on the tried pairs alone, untried ones valued
-    at ``-R_max`` forever, so the exploited gait is one the agent has run, not one it imagines.
+    iteration warm-started from the last plan. Greedy actions run the kept gait (`kept_gait`): the fastest cycle
+    the agent has run as a whole, at the speed of its latest lap, reached by tried moves; a cycle replaces it
+    only by running a lap faster. Before the first lap, and where the gait cannot be reached, they plan on the
+    tried pairs alone, untried ones valued at ``-R_max`` forever.
     """
 
     uses_move_model: ClassVar[bool] = True
@@ -55,10 +73,12 @@ class ModelPlanner(FeatureAgent):
         "next_states",
         "terminal_moves",
         "predicted_next_states",
+        "policy",
+        "plan_values",
+        "exploit_policy",
+        *GAIT_ARRAYS,
     )
-    # Appended after the subclass's own arrays, so that linucb's checkpoints keep their order.
-    _plan_array_names: ClassVar[tuple[str, ...]] = ("policy", "plan_values", "exploit_policy")
-    _scalar_names: ClassVar[tuple[str, ...]] = (*FeatureAgent._scalar_names, "move_surprises")
+    _scalar_names: ClassVar[tuple[str, ...]] = (*FeatureAgent._scalar_names, "move_surprises", "last_trial")
     settings: ModelPlannerSettings
 
     def _build(self, features: np.ndarray | None, move_model: np.ndarray | None) -> None:
@@ -71,19 +91,41 @@ class ModelPlanner(FeatureAgent):
         self._plan_values = np.zeros(self.n_states, dtype=np.float64)  # the last plan's V: the next one's start
         self._exploit_policy = np.zeros(self.n_states, dtype=np.int64)
         self.move_surprises = 0
+        self.last_trial = 0  # the `cycle_key` of the last trial, 0 before any
+        self._clear_gait()
         super()._build(features, move_model)
+
+    def _clear_gait(self) -> None:
+        """No trail and no gait kept (see `learners.cycles.step_trail` and `keep_faster`)."""
+        self._trail_states = np.full(self.n_states + 1, -1, dtype=np.int64)
+        self._trail_actions = np.zeros(self.n_states, dtype=np.int64)
+        self._trail_rewards = np.zeros(self.n_states, dtype=np.float64)
+        self._gait_states = np.full(self.n_states, -1, dtype=np.int64)
+        self._gait_actions = np.zeros(self.n_states, dtype=np.int64)
+        self._gait_speed = np.zeros(1, dtype=np.float64)
+        self._trial_states = np.full(self.n_states, -1, dtype=np.int64)  # a cycle to run for one lap, -1 padded
+        self._trial_actions = np.zeros(self.n_states, dtype=np.int64)
 
     def _after_load(self) -> None:
         super()._after_load()
         self._self_loops = np.broadcast_to(np.arange(self.n_states)[:, None], (self.n_states, self.n_actions))
         self._exploit_stale = True
+        self._trial_reach: np.ndarray | None = None  # the trial's reach policy, made when first needed
 
     def _start(self) -> None:
         self._plan(warm=False)  # a fresh agent's first plan: it has none to start from
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """As `FeatureAgent.load_state_dict`, then the plan the agent acts on (its Q is not checkpointed) rebuilt,
-        warm-started from the checkpoint's last plan (its values and policy)."""
+        warm-started from the checkpoint's last plan (its values and policy). A checkpoint from before the gait was
+        kept (none of `GAIT_ARRAYS`) loads with no trail, no gait and no trial."""
+        arrays = state.get("arrays") if isinstance(state, Mapping) else None
+        if isinstance(arrays, dict) and not any(name in arrays for name in GAIT_ARRAYS):
+            self._clear_gait()
+            gait = {name: getattr(self, "_" + name) for name in GAIT_ARRAYS}
+            state = {"last_trial": 0, **state, "arrays": {**arrays, **gait}}
+        elif isinstance(arrays, dict) and np.max(arrays.get("trail_actions", 0), initial=0) >= self.n_actions:
+            raise LearnerConfigError(f"checkpoint array 'trail_actions' holds actions outside [0, {self.n_actions})")
         super().load_state_dict(state)
         self._plan()
 
@@ -147,12 +189,86 @@ class ModelPlanner(FeatureAgent):
             self._exploit_stale = False
         return self._exploit_q
 
+    def _propose_trial(self, state: int) -> None:
+        """Set the loop the exploit plan settles into from ``state`` as the trial, to run for one lap, when the tried
+        pairs' means say it is faster than the kept gait: a lap measures it as a whole, and only then can it
+        replace the gait."""
+        self._exploit_table()
+        moves = self._known_moves()
+        seen = {state}
+        while True:  # follow the exploit plan until it repeats a state or leaves the tried moves
+            state = int(moves[state, self._exploit_policy[state]])
+            if state < 0 or state in seen:
+                break
+            seen.add(state)
+        loop = next((found for found in policy_loops(moves, self._exploit_policy) if state in found[0]), None)
+        if loop is None:
+            return
+        states, actions = loop
+        speed = float(self.sample_means()[states, actions].mean())
+        gait = self.kept_gait()
+        if gait is not None and (
+            (gait[0], gait[1]) == (states, actions) or speed <= gait[2] + TRIAL_GAIN * abs(gait[2])
+        ):
+            return
+        if cycle_key(states, actions) == self.last_trial:
+            return  # its lap has run since its pairs were last this promising: it runs slower than modelled
+        self.last_trial = cycle_key(states, actions)
+        self._trial_states[: len(states)], self._trial_actions[: len(states)] = states, actions
+        self._trial_reach = None
+
+    def _end_trial(self) -> None:
+        self._trial_states[:], self._trial_actions[:] = -1, 0
+        self._trial_reach = None
+
     # ----- Agent hooks --------------------------------------------------------------------------
     def _choose(self, state: int, legal: np.ndarray) -> int:
+        """The trial's move where it has one (a tried path to it, then its lap), else the optimistic plan's."""
+        if self._trial_states[0] >= 0:
+            if self._trial_reach is None:
+                length = int(np.count_nonzero(self._trial_states >= 0))
+                trial = (self._trial_states[:length].tolist(), tuple(self._trial_actions[:length].tolist()))
+                self._trial_reach = reach_policy(self._known_moves(), *trial)
+            action = int(self._trial_reach[state])
+            if action >= 0 and legal[action]:
+                return action
+            self._end_trial()  # no tried path to it from here: back to exploring
         return self._argmax(self._plan_q[state], legal)
 
+    def _known_moves(self) -> np.ndarray:
+        """(n_states, n_actions) the next state of each tried move that did not end the episode, else -1."""
+        return np.where(self._tried() & (self._terminal_moves == 0), self._next_states, -1)
+
+    def _keeps_gait(self) -> bool:
+        """Whether greedy actions run the kept gait and the behaviour runs trial laps (else they plan on the tried
+        pairs' means alone); a subclass may make it a setting."""
+        return True
+
+    def kept_gait(self) -> tuple[list[int], tuple[int, ...], float] | None:
+        """The gait greedy actions run: the fastest lap the agent has run as a whole (its states, actions and the
+        mean reward of its latest lap), or None before the first lap."""
+        length = int(np.count_nonzero(self._gait_states >= 0))
+        if length == 0:
+            return None
+        states = self._gait_states[:length].tolist()
+        return states, tuple(self._gait_actions[:length].tolist()), float(self._gait_speed[0])
+
     def _greedy_table(self) -> np.ndarray:
-        return self._exploit_table()
+        """The exploit plan's Q, where the kept gait overrides it: on the gait and on the tried paths to it, the
+        gait's move is best. A plan over the tried pairs' means may join moves that never ran together; the gait
+        did run, at its measured speed, and a new plan replaces it only by running a lap faster."""
+        table = self._exploit_table()
+        gait = self.kept_gait()
+        if gait is None or not self._keeps_gait():
+            return table
+        moves = self._known_moves()
+        if walk(moves, gait[0][0], gait[1]) is None:  # a move of it went elsewhere since: no gait to run
+            return table
+        reach = reach_policy(moves, gait[0], gait[1])
+        rows = np.flatnonzero(reach >= 0)
+        table = table.copy()
+        table[rows, reach[rows]] = np.abs(table).max() + 1.0
+        return table
 
     def q_values(self) -> np.ndarray:
         """(n_states, n_actions) read-only view of the optimistic plan's Q (what the agent acts on)."""
@@ -172,10 +288,23 @@ class ModelPlanner(FeatureAgent):
         self._counts[state, action] += 1
         self._reward_sums[state, action] += reward
         new_mean = self._reward_sums[state, action] / self._counts[state, action]
+        if terminated or not self._keeps_gait():
+            self._trail_states[:] = -1
+        else:
+            lap = step_trail(
+                self._trail_states, self._trail_actions, self._trail_rewards, (state, action, reward, next_state)
+            )
+            if lap is not None:
+                keep_faster(self._gait_states, self._gait_actions, self._gait_speed, lap)
+                length = len(lap[0])
+                if self._trial_states[:length].tolist() == lap[0] and self._trial_states[length:].max(initial=-1) < 0:
+                    self._end_trial()  # measured: the trial's lap has run
         self._learn_model(state, action, first, old_mean, new_mean)
         self._exploit_stale = True
         if self._replans(first):
             self._plan()
+            if self._trial_states[0] < 0 and not terminated and self._keeps_gait():
+                self._propose_trial(next_state)
 
     def exploration_level(self) -> float:
         """Fraction of legal pairs never tried (states never seen count with all actions)."""

@@ -18,10 +18,12 @@ from learners.cycles import (
     fine_edits,
     follow,
     inverse_actions,
+    keep_faster,
     longest_line,
     policy_loops,
     random_fine_edit,
     reach_policy,
+    step_trail,
     walk,
 )
 
@@ -110,3 +112,22 @@ def test_an_edit_that_makes_a_cycle_is_applied_and_one_that_does_not_is_none() -
     assert apply_edit(GRID, 0, ((RIGHT,), SQUARE)) == ([1, 2, 5, 4], SQUARE)
     # Shifted twice it leaves the grid.
     assert apply_edit(GRID, 0, ((RIGHT, RIGHT), SQUARE)) is None
+
+
+def test_a_trail_closes_laps_and_the_fastest_lap_is_kept() -> None:
+    states, actions, rewards = np.full(5, -1), np.zeros(4, dtype=np.int64), np.zeros(4)
+    assert step_trail(states, actions, rewards, (0, 1, 0.0, 1)) is None
+    assert step_trail(states, actions, rewards, (1, 2, 1.0, 2)) is None
+    lap = step_trail(states, actions, rewards, (2, 3, 2.0, 1))  # back to 1: the lap 1 -> 2 -> 1
+    assert lap == ([1, 2], (2, 3), 1.5)
+    assert states.tolist() == [2, 1, -1, -1, -1] and actions[0] == 3  # the trail after the lap's first move
+    assert step_trail(states, actions, rewards, (1, 2, 1.0, 2)) == ([1, 2], (2, 3), 1.5)  # the next lap
+    assert step_trail(states, actions, rewards, (3, 0, 0.0, 0)) is None  # a jump: a new trail from 3
+    assert states.tolist() == [3, 0, -1, -1, -1]
+    gait_states, gait_actions, gait_speed = np.full(4, -1), np.zeros(4, dtype=np.int64), np.zeros(1)
+    assert keep_faster(gait_states, gait_actions, gait_speed, ([1, 2], (2, 3), 1.5))
+    assert not keep_faster(gait_states, gait_actions, gait_speed, ([0, 3], (1, 1), 1.5))  # not faster
+    assert not keep_faster(gait_states, gait_actions, gait_speed, ([1, 2], (2, 3), 0.5))  # re-measured
+    assert gait_speed[0] == 0.5
+    assert keep_faster(gait_states, gait_actions, gait_speed, ([0, 3], (1, 1), 1.0))
+    assert gait_states.tolist() == [0, 3, -1, -1] and gait_speed[0] == 1.0

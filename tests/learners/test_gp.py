@@ -81,9 +81,9 @@ def test_it_learns_the_gait_without_trying_every_pair() -> None:
     assert agent.gp_hyperparameters()["signal_variance"] > 0
 
 
-@pytest.mark.parametrize("optimism", ["ucb", "thompson"])
-def test_a_checkpoint_resumes_bit_identically(optimism: str) -> None:
-    agent, moves, rewards = make_gp(optimism=optimism)
+@pytest.mark.parametrize("settings", [{}, {"optimism": "thompson"}, {"greedy_gait": "kept"}])
+def test_a_checkpoint_resumes_bit_identically(settings: dict) -> None:
+    agent, moves, rewards = make_gp(**settings)
     run(agent, moves, rewards, 60)
     saved = agent.state_dict()
     rebuilt = Agent.from_state_dict(saved)
