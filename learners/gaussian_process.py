@@ -28,6 +28,7 @@ REVERSE_CORRELATIONS = (-0.9, -0.5, 0.0)
 LENGTH_RANGE = (0.5, 1000.0)  # degrees: the length scales stay within this
 FIT_ROUNDS = 2  # sweeps of the one-at-a-time search
 FIT_POINTS = 256  # the marginal likelihood reads at most this many tried moves (every k-th), O(FIT_POINTS³) per try
+RFF_FEATURES = 256  # random Fourier features of a prior draw (a Thompson sample): its kernel is exact to ~1/16
 JITTER = 1e-12  # added to a new pivot's square, relative to the signal variance, so that it stays positive
 
 
@@ -40,14 +41,18 @@ def independent_moves(n_states: int, n_actions: int) -> np.ndarray:
     return inputs.reshape(n_states, n_actions, INPUT_COLUMNS)
 
 
-def move_parts(inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+# A move's (sizes, midpoints, directions), as `move_parts` gives them.
+Parts = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def move_parts(inputs: np.ndarray) -> Parts:
     """(sizes (n,) in degrees, midpoints (n, 2), directions (n,)) of (n, 5) move inputs. A direction is 0..3 (arm
     up, down, hand up, down) plus 5 times the label, or -1 for no move."""
-    arm, hand, arm_change, hand_change = (inputs[:, column] for column in range(4))
+    arm_change, hand_change = inputs[:, 2], inputs[:, 3]
     sizes = np.abs(arm_change) + np.abs(hand_change)
-    directions = np.select([arm_change > 0, arm_change < 0, hand_change > 0, hand_change < 0], [0, 1, 2, 3], default=-1)
+    directions = np.where(arm_change != 0, (arm_change < 0) * 1, np.where(hand_change != 0, 2 + (hand_change < 0), -1))
     directions = np.where(directions >= 0, directions + DIRECTIONS * np.rint(inputs[:, 4]).astype(np.int64), -1)
-    midpoints = np.stack([arm + arm_change / 2, hand + hand_change / 2], axis=1)
+    midpoints = inputs[:, :2] + inputs[:, 2:4] / 2
     return sizes, midpoints, directions
 
 
@@ -56,9 +61,14 @@ def move_kernel(first: np.ndarray, second: np.ndarray, hyperparameters: np.ndarr
     ``signal_variance · |d||d'| · exp(-|mid - mid'|² / 2ℓ²) · B[dir, dir']``, B = 1 for the same direction, the
     reverse correlation for the other direction of the same joint, else 0. Reward per degree is a smooth function of
     where the move happens; a move of twice the degrees earns twice, so what is learnt carries between grids."""
+    return parts_kernel(move_parts(first), move_parts(second), hyperparameters)
+
+
+def parts_kernel(first: Parts, second: Parts, hyperparameters: np.ndarray) -> np.ndarray:
+    """`move_kernel` of moves given by their `move_parts` (a GP keeps its candidates' parts)."""
     arm_scale, hand_scale, signal, _, reverse = hyperparameters
-    sizes_a, mids_a, dirs_a = move_parts(first)
-    sizes_b, mids_b, dirs_b = move_parts(second)
+    sizes_a, mids_a, dirs_a = first
+    sizes_b, mids_b, dirs_b = second
     squared = ((mids_a[:, None, 0] - mids_b[None, :, 0]) / arm_scale) ** 2
     squared += ((mids_a[:, None, 1] - mids_b[None, :, 1]) / hand_scale) ** 2
     same = (dirs_a[:, None] == dirs_b[None, :]) & (dirs_a[:, None] >= 0)
@@ -167,11 +177,13 @@ class MoveGP:
 
     def __init__(self, candidates: np.ndarray, hyperparameters: np.ndarray) -> None:
         self.candidates = candidates
+        self._candidate_parts = move_parts(candidates)  # computed once: every new move needs its kernel row
         self.hyperparameters = hyperparameters.astype(np.float64, copy=True)
         self.inputs = np.zeros((0, INPUT_COLUMNS))
         self.targets = np.zeros(0)
         self.inverse_factor = np.zeros((0, 0))
         self.cross = np.zeros((0, len(candidates)))
+        self._cross_rows = self.cross  # the buffer ``cross`` is the first rows of, with room for more
         self.variances = prior_variances(candidates, self.hyperparameters)
 
     def add(self, move: np.ndarray, target: float) -> None:
@@ -187,9 +199,15 @@ class MoveGP:
         inverse[:n, :n] = self.inverse_factor
         inverse[n, :n] = -(row @ self.inverse_factor) / pivot
         inverse[n, n] = 1.0 / pivot
-        cross_row = (move_kernel(point, self.candidates, self.hyperparameters)[0] - row @ self.cross) / pivot
+        point_kernel = parts_kernel(move_parts(point), self._candidate_parts, self.hyperparameters)[0]
+        cross_row = (point_kernel - row @ self.cross) / pivot
         self.inverse_factor = inverse
-        self.cross = np.vstack([self.cross, cross_row])
+        if self.cross.base is not self._cross_rows or self._cross_rows.shape[0] <= n:
+            grown = np.empty((max(16, 2 * (n + 1)), len(self.candidates)))  # rows doubled: O(M) per move amortised
+            grown[:n] = self.cross
+            self._cross_rows = grown
+        self._cross_rows[n] = cross_row
+        self.cross = self._cross_rows[: n + 1]
         self.variances = np.maximum(self.variances - cross_row**2, 0.0)
         self.inputs = np.vstack([self.inputs, point])
         self.targets = np.append(self.targets, target)
@@ -199,6 +217,15 @@ class MoveGP:
         weights = self.inverse_factor @ self.targets
         return self.cross.T @ weights, np.sqrt(self.variances)
 
+    def sample(self, rng: np.random.Generator) -> np.ndarray:
+        """(M,) one joint draw of the posterior at the candidates, by pathwise conditioning (Wilson et al. 2020): a
+        prior draw f at candidates and observed moves, moved by K(·, X)(K + σ²I)⁻¹ (y − f(X) − ε), ε ~ N(0, σ²)."""
+        n = len(self.targets)
+        draw = prior_sample(np.vstack([self.candidates, self.inputs]), self.hyperparameters, rng)
+        noise = rng.standard_normal(n) * math.sqrt(self.hyperparameters[3])
+        residuals = self.targets - draw[len(self.candidates) :] - noise
+        return draw[: len(self.candidates)] + self.cross.T @ (self.inverse_factor @ residuals)
+
     def refactor(self, hyperparameters: np.ndarray) -> None:
         """Adopt ``hyperparameters`` and rebuild L⁻¹, ``cross`` and the variances from the observations, O(n³ + n²M)."""
         self.hyperparameters = hyperparameters.astype(np.float64, copy=True)
@@ -206,8 +233,27 @@ class MoveGP:
         covariance = move_kernel(self.inputs, self.inputs, self.hyperparameters) + self.hyperparameters[3] * np.eye(n)
         factor = np.linalg.cholesky(covariance)
         self.inverse_factor = np.tril(np.linalg.solve(factor, np.eye(n)))
-        self.cross = self.inverse_factor @ move_kernel(self.inputs, self.candidates, self.hyperparameters)
+        self.cross = self.inverse_factor @ parts_kernel(
+            move_parts(self.inputs), self._candidate_parts, self.hyperparameters
+        )
         self.variances = np.maximum(prior_variances(self.candidates, self.hyperparameters) - (self.cross**2).sum(0), 0)
+
+
+def prior_sample(inputs: np.ndarray, hyperparameters: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(n,) one joint draw of the prior at moves ``inputs`` (n, 5), by random Fourier features (Rahimi and Recht
+    2007): each joint's reward per degree is RFF_FEATURES cosines of the midpoint, with independent weights per
+    label, the reverse direction's weights correlated by the reverse correlation; times the move's size."""
+    arm_scale, hand_scale, signal, _, reverse = hyperparameters
+    sizes, midpoints, directions = move_parts(inputs)
+    frequencies = rng.standard_normal((2, RFF_FEATURES)) / np.array([[arm_scale], [hand_scale]])
+    phases = rng.uniform(0.0, 2 * math.pi, RFF_FEATURES)
+    groups, group_of = np.unique(np.where(directions >= 0, directions // 2, -1), return_inverse=True)
+    first, second = rng.standard_normal((2, groups.size, RFF_FEATURES))
+    # Direction d of a joint: even d (up) takes the first weights, odd d (down) ρ·first + sqrt(1 - ρ²)·second.
+    down = (directions % 2 == 1)[:, None]
+    weights = np.where(down, reverse * first[group_of] + math.sqrt(1 - reverse**2) * second[group_of], first[group_of])
+    cosines = np.cos(midpoints @ frequencies + phases) * math.sqrt(2.0 / RFF_FEATURES)
+    return np.where(directions >= 0, math.sqrt(signal) * sizes * (cosines * weights).sum(axis=1), 0.0)
 
 
 def pack_lower(matrix: np.ndarray) -> np.ndarray:

@@ -115,7 +115,7 @@ class GP(ModelPlanner):
         "gp_cross",
         "gp_variances",
         "gp_hyperparameters",
-        "thompson_draws",
+        "thompson_sample",
     )
     _variable_length_arrays: ClassVar[frozenset[str]] = frozenset(
         ("gp_inputs", "gp_targets", "gp_pairs", "gp_inverse_factor", "gp_cross")
@@ -136,15 +136,15 @@ class GP(ModelPlanner):
         self._gp_pairs = np.zeros(0, dtype=np.int64)  # the flat pair of each tried move, in the order tried
         self.prior_moves = 0  # moves taken from a warm start, before the tried ones
         self.next_refit = FIRST_REFIT
-        # The standard normal draws of the last Thompson sample (zeros for ucb), kept so that a resumed agent's
-        # first plan is the one it was acting on.
-        self._thompson_draws = np.zeros(self.n_states * self.n_actions)
+        # The last Thompson sample of every pair's reward (zeros for ucb), kept so that a resumed agent's first plan
+        # is the one it was acting on.
+        self._thompson_sample = np.zeros(self.n_states * self.n_actions)
         self._draw()
         self._sync_arrays()
 
     def _draw(self) -> None:
         if self.settings.optimism == "thompson":
-            self._thompson_draws = self.rng.standard_normal(self.n_states * self.n_actions)
+            self._thompson_sample = self._gp.sample(self.rng)
 
     def _prior_hyperparameters(self) -> np.ndarray:
         sizes, _, _ = move_parts(self._features.reshape(-1, INPUT_COLUMNS))
@@ -200,10 +200,10 @@ class GP(ModelPlanner):
 
     # ----- the model ---------------------------------------------------------------------------
     def _untried_rewards(self) -> np.ndarray:
-        means, deviations = self._gp.posterior()
         if self.settings.optimism == "thompson":
-            optimistic = means + deviations * self._thompson_draws
+            optimistic = self._thompson_sample
         else:
+            means, deviations = self._gp.posterior()
             optimistic = means + self.settings.beta * deviations
         bound = self.settings.reward_bound
         return np.clip(optimistic, -bound, bound).reshape(self.n_states, self.n_actions)

@@ -14,6 +14,7 @@ from learners.gaussian_process import (
     log_marginal_likelihood,
     move_kernel,
     pack_lower,
+    prior_sample,
     unpack_lower,
 )
 
@@ -111,3 +112,18 @@ def test_a_packed_factor_is_checked_on_unpacking() -> None:
     for bad in (np.array([1.0, 0.2, -1.0]), np.array([1.0, np.nan, 1.0]), np.array([0.0, 0.2, 1.0])):
         with pytest.raises(LearnerConfigError, match="no Cholesky factor"):
             unpack_lower(bad, 2, "f")
+
+
+def test_a_prior_draw_has_the_kernel_as_its_covariance_and_a_posterior_draw_fits_the_data() -> None:
+    moves = grid_moves()[[4 * 8, 4 * 8 + 1, 4 * 15 + 1, 4 * 8 + 3, 4 * 9 + 3]]  # arm up/down over a stretch, hand
+    rng = np.random.default_rng(3)
+    draws = np.array([prior_sample(moves, HYPERPARAMETERS, rng) for _ in range(1000)])
+    kernel = move_kernel(moves, moves, HYPERPARAMETERS)
+    np.testing.assert_allclose(np.cov(draws.T), kernel, atol=0.15 * kernel.max())
+    gp = MoveGP(grid_moves(), HYPERPARAMETERS)
+    for pair, target in ((32, 1.0), (33, -0.5), (35, 0.2)):
+        gp.add(grid_moves()[pair], target)
+    samples = np.array([gp.sample(rng) for _ in range(200)])
+    means, deviations = gp.posterior()
+    np.testing.assert_allclose(samples.mean(axis=0), means, atol=0.3 * deviations.max() + 1e-9)
+    np.testing.assert_allclose(samples[:, 32], 1.0, atol=5 * np.sqrt(HYPERPARAMETERS[3]))

@@ -33,8 +33,12 @@ SEEDS = list(range(10))
 #   33.0-34.9 m (seeds 0-3: 33.30 33.01 34.42 33.23).
 MODEL_FREE_SEEDS = list(range(4))
 EXPLORE_DECISIONS, QLEARNING_DECISIONS = 5000, 10000
-LINUCB_SEEDS = list(range(6))
+LINUCB_SEEDS = list(range(4))
 LINUCB_FINE_DECISIONS = 2500
+# gp on 4 seeds at 9 x 13 (500 decisions) and 3 at 17 x 25 (2,000), paid for by linucb's 6 seeds cut to 4: 10,000
+# decisions fewer there, 8,000 more here.
+GP_SEEDS, GP_DECISIONS = list(range(4)), 500
+GP_FINE_SEEDS, GP_FINE_DECISIONS = list(range(3)), 2000
 
 
 @pytest.fixture(scope="module")
@@ -91,6 +95,17 @@ def linucb(yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Compar
 def linucb_fine(fine_yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparison:
     folder = tmp_path_factory.mktemp("linucb_fine")
     return _compare(folder, ["linucb"], LINUCB_SEEDS, LINUCB_FINE_DECISIONS, fine_yardstick, 50, FINE)
+
+
+@pytest.fixture(scope="module")
+def gp(yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparison:
+    return _compare(tmp_path_factory.mktemp("gp"), ["gp"], GP_SEEDS, GP_DECISIONS, yardstick, eval_interval=25)
+
+
+@pytest.fixture(scope="module")
+def gp_fine(fine_yardstick: float, tmp_path_factory: pytest.TempPathFactory) -> Comparison:
+    folder = tmp_path_factory.mktemp("gp_fine")
+    return _compare(folder, ["gp"], GP_FINE_SEEDS, GP_FINE_DECISIONS, fine_yardstick, 50, FINE)
 
 
 def _per_seed(comparison: Comparison, agent: str, field: str) -> np.ndarray:
@@ -159,11 +174,13 @@ def test_exploration_pays_off(rmax: Comparison, explore: Comparison, qlearning: 
 
 
 def test_linucb_is_stable_at_90_percent_within_a_few_hundred_decisions(linucb: Comparison) -> None:
-    # Measured (seeds 0-5, 800 decisions, evaluated every 25): stable at 90 % from 175-300, median 275, 6 of 6;
-    # final 100 % on every seed. Held out (seeds 200-219, 2,000 decisions): median 250, 20/20. Limit: 2x the median.
+    # Measured 2026-12-22 with the gait kept (greedy actions run the fastest lap run; seeds 0-3, 800 decisions,
+    # evaluated every 25): stable at 90 % from 450 475 300 375, median 412, 4 of 4; final 100 % on every seed
+    # (before the gait was kept, seeds 0-5: median 275). Held out (seeds 200-219, 2,000 decisions): median 388,
+    # 20/20 (250 before). Limit: 2x the median.
     stable = _per_seed(linucb, "linucb", "decisions_to_stable")
-    assert np.isfinite(stable).sum() >= 5
-    assert np.nanmedian(stable) <= 550
+    assert np.isfinite(stable).sum() >= 3
+    assert np.nanmedian(stable) <= 825
     assert np.median(_per_seed(linucb, "linucb", "final_fraction")) >= 0.9
 
 
@@ -172,7 +189,7 @@ def test_linucb_learns_the_fine_grid(linucb_fine: Comparison) -> None:
     # 1,125, 6 of 6; final 93-100 %. Held out (seeds 200-219, 4,000 decisions): median 1,150, 18/20.
     # Limit: 2x the median.
     stable = np.nan_to_num(_per_seed(linucb_fine, "linucb", "decisions_to_stable"), nan=LINUCB_FINE_DECISIONS)
-    assert (stable < LINUCB_FINE_DECISIONS).sum() >= 5
+    assert (stable < LINUCB_FINE_DECISIONS).sum() >= 3
     assert np.median(stable) <= 2250
 
 
@@ -183,3 +200,21 @@ def test_no_fine_grid_run_ends_above_the_yardstick(linucb_fine: Comparison, fine
     speeds = _per_seed(linucb_fine, "linucb", "final_gait_speed")
     assert speeds.max() <= fine_yardstick + SPEED_RESOLUTION, f"a learned gait beat the yardstick: {speeds}"
     assert np.median(speeds) >= 0.85 * fine_yardstick, speeds
+
+
+def test_gp_is_stable_at_90_percent_within_a_couple_of_hundred_decisions(gp: Comparison) -> None:
+    # Measured 2026-12-22 (seeds 0-3, 500 decisions, evaluated every 25): stable at 90 % from 125 175 125 125,
+    # median 125, 4 of 4; final 100 % on every seed. Held out (seeds 200-219 and 300-319, 2,000 decisions): median
+    # 175, 20/20 each. Limit: 2x the median.
+    stable = _per_seed(gp, "gp", "decisions_to_stable")
+    assert np.isfinite(stable).all()
+    assert np.median(stable) <= 250
+    assert np.median(_per_seed(gp, "gp", "final_fraction")) >= 0.95
+
+
+def test_gp_learns_the_fine_grid(gp_fine: Comparison) -> None:
+    # Measured 2026-12-22 at 17 x 25 (seeds 0-2, 2,000 decisions, evaluated every 50): stable at 90 % from 700,
+    # never (seed 1 ends on an 86 % gait) and 300, median 700; final 97 %, 86 %, 97 %. Limit: 2x the median.
+    stable = np.nan_to_num(_per_seed(gp_fine, "gp", "decisions_to_stable"), nan=GP_FINE_DECISIONS)
+    assert (stable < GP_FINE_DECISIONS).sum() >= 2
+    assert np.median(stable) <= 1400
