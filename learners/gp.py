@@ -211,6 +211,9 @@ class GP(ModelPlanner):
     def _keeps_gait(self) -> bool:
         return self.settings.greedy_gait == "kept"
 
+    def _runs_trials(self) -> bool:
+        return self.settings.greedy_gait == "kept"
+
     def _replans(self, first: bool) -> bool:
         replans = first or (self.decisions + 1) % self.settings.replan_every == 0
         if replans:

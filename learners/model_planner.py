@@ -62,8 +62,9 @@ class ModelPlanner(FeatureAgent):
     ``act`` is the argmax of the plan's Q (ties at random), re-planned when ``_replans`` says so by policy
     iteration warm-started from the last plan. Greedy actions run the kept gait (`kept_gait`): the fastest cycle
     the agent has run as a whole, at the speed of its latest lap, reached by tried moves; a cycle replaces it
-    only by running a lap faster. Before the first lap, and where the gait cannot be reached, they plan on the
-    tried pairs alone, untried ones valued at ``-R_max`` forever.
+    only by running a lap faster (with ``_runs_trials``, the behaviour runs a promising plan's cycle for a lap to
+    measure it). Before the first lap, and where the gait cannot be reached, they plan on the tried pairs alone,
+    untried ones valued at ``-R_max`` forever.
     """
 
     uses_move_model: ClassVar[bool] = True
@@ -240,9 +241,14 @@ class ModelPlanner(FeatureAgent):
         return np.where(self._tried() & (self._terminal_moves == 0), self._next_states, -1)
 
     def _keeps_gait(self) -> bool:
-        """Whether greedy actions run the kept gait and the behaviour runs trial laps (else they plan on the tried
-        pairs' means alone); a subclass may make it a setting."""
+        """Whether greedy actions run the kept gait (else they plan on the tried pairs' means alone); a subclass may
+        make it a setting."""
         return True
+
+    def _runs_trials(self) -> bool:
+        """Whether the behaviour runs a promising plan's cycle for a trial lap (`_propose_trial`), so that it is
+        measured sooner; it changes what the agent does, not only what it exploits."""
+        return False
 
     def kept_gait(self) -> tuple[list[int], tuple[int, ...], float] | None:
         """The gait greedy actions run: the fastest lap the agent has run as a whole (its states, actions and the
@@ -303,7 +309,7 @@ class ModelPlanner(FeatureAgent):
         self._exploit_stale = True
         if self._replans(first):
             self._plan()
-            if self._trial_states[0] < 0 and not terminated and self._keeps_gait():
+            if self._trial_states[0] < 0 and not terminated and self._runs_trials():
                 self._propose_trial(next_state)
 
     def exploration_level(self) -> float:

@@ -185,9 +185,9 @@ def test_linucb_is_stable_at_90_percent_within_a_few_hundred_decisions(linucb: C
 
 
 def test_linucb_learns_the_fine_grid(linucb_fine: Comparison) -> None:
-    # Measured at 17 x 25 (seeds 0-5, 2,500 decisions, evaluated every 50): stable at 90 % from 900-1,500, median
-    # 1,125, 6 of 6; final 93-100 %. Held out (seeds 200-219, 4,000 decisions): median 1,150, 18/20.
-    # Limit: 2x the median.
+    # Measured 2026-12-22 with the gait kept, at 17 x 25 (seeds 0-3, 2,500 decisions, evaluated every 50): stable at
+    # 90 % from 1,100 1,550 1,600 1,850, median 1,575, 4 of 4; final 92-100 % (before the gait was kept, seeds 0-5:
+    # median 1,125, 6 of 6). Limit: 2,250, as before (2x the median would exceed the budget).
     stable = np.nan_to_num(_per_seed(linucb_fine, "linucb", "decisions_to_stable"), nan=LINUCB_FINE_DECISIONS)
     assert (stable < LINUCB_FINE_DECISIONS).sum() >= 3
     assert np.median(stable) <= 2250
@@ -195,7 +195,7 @@ def test_linucb_learns_the_fine_grid(linucb_fine: Comparison) -> None:
 
 def test_no_fine_grid_run_ends_above_the_yardstick(linucb_fine: Comparison, fine_yardstick: float) -> None:
     # 17 x 25 is where earlier oracles were beaten (by 10-24 %): no final greedy gait, run over the yardstick's
-    # steady window, may be faster than it. Not vacuous: linucb ends at 93-100 % (seeds 0-5), so a yardstick
+    # steady window, may be faster than it. Not vacuous: linucb ends at 92-100 % (seeds 0-3), so a yardstick
     # that missed a faster gait would show. (test_yardstick.py holds mass x 2 the same way, with rmax.)
     speeds = _per_seed(linucb_fine, "linucb", "final_gait_speed")
     assert speeds.max() <= fine_yardstick + SPEED_RESOLUTION, f"a learned gait beat the yardstick: {speeds}"
