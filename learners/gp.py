@@ -60,7 +60,7 @@ class GPSettings(ModelPlannerSettings):
         40.0,
         partial(check_real, low=0.5, high=1000.0),
         "the kernel's length scale in degrees (arm and hand) before the first fit, in [0.5, 1000].",
-        "Default 40, the best of 10, 20, 40 and 80 on tuning seeds 100-109 at 9 x 13 (docs/learners.md); the "
+        "Default 40.0, the best of 10, 20, 40 and 80 on tuning seeds 100-109 at 9 x 13 (docs/learners.md); the "
         "marginal likelihood refits it from the 8th tried move on.",
     )
     greedy_gait: str = setting(

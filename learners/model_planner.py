@@ -79,7 +79,13 @@ class ModelPlanner(FeatureAgent):
         "exploit_policy",
         *GAIT_ARRAYS,
     )
-    _scalar_names: ClassVar[tuple[str, ...]] = (*FeatureAgent._scalar_names, "move_surprises", "last_trial")
+    _scalar_names: ClassVar[tuple[str, ...]] = (
+        *FeatureAgent._scalar_names,
+        "move_surprises",
+        "last_trial",
+        "last_lap",
+        "lap_streak",
+    )
     settings: ModelPlannerSettings
 
     def _build(self, features: np.ndarray | None, move_model: np.ndarray | None) -> None:
@@ -93,6 +99,7 @@ class ModelPlanner(FeatureAgent):
         self._exploit_policy = np.zeros(self.n_states, dtype=np.int64)
         self.move_surprises = 0
         self.last_trial = 0  # the `cycle_key` of the last trial, 0 before any
+        self.last_lap, self.lap_streak = 0, 0  # the `cycle_key` of the last lap closed, and laps of it in a row
         self._clear_gait()
         super()._build(features, move_model)
 
@@ -124,7 +131,7 @@ class ModelPlanner(FeatureAgent):
         if isinstance(arrays, dict) and not any(name in arrays for name in GAIT_ARRAYS):
             self._clear_gait()
             gait = {name: getattr(self, "_" + name) for name in GAIT_ARRAYS}
-            state = {"last_trial": 0, **state, "arrays": {**arrays, **gait}}
+            state = {"last_trial": 0, "last_lap": 0, "lap_streak": 0, **state, "arrays": {**arrays, **gait}}
         elif isinstance(arrays, dict) and np.max(arrays.get("trail_actions", 0), initial=0) >= self.n_actions:
             raise LearnerConfigError(f"checkpoint array 'trail_actions' holds actions outside [0, {self.n_actions})")
         super().load_state_dict(state)
@@ -218,6 +225,20 @@ class ModelPlanner(FeatureAgent):
         self._trial_states[: len(states)], self._trial_actions[: len(states)] = states, actions
         self._trial_reach = None
 
+    def _count_lap(self, lap: tuple[list[int], tuple[int, ...], float]) -> None:
+        """A lap counts once its cycle has run twice in a row (each step of the second lap closes a rotation of
+        it): the first lap of a loop starts from whatever came before, and a short loop's first lap can earn what
+        the loop does not (a 2-move loop measured 4.8 mm once at 17 x 25 and runs at -0.15 mm)."""
+        key = cycle_key(lap[0], lap[1])
+        self.lap_streak = self.lap_streak + 1 if key == self.last_lap else 1
+        self.last_lap = key
+        if self.lap_streak <= len(lap[0]):
+            return
+        keep_faster(self._gait_states, self._gait_actions, self._gait_speed, lap)
+        length = len(lap[0])
+        if self._trial_states[:length].tolist() == lap[0] and self._trial_states[length:].max(initial=-1) < 0:
+            self._end_trial()  # measured: the trial's lap has run
+
     def _end_trial(self) -> None:
         self._trial_states[:], self._trial_actions[:] = -1, 0
         self._trial_reach = None
@@ -301,10 +322,7 @@ class ModelPlanner(FeatureAgent):
                 self._trail_states, self._trail_actions, self._trail_rewards, (state, action, reward, next_state)
             )
             if lap is not None:
-                keep_faster(self._gait_states, self._gait_actions, self._gait_speed, lap)
-                length = len(lap[0])
-                if self._trial_states[:length].tolist() == lap[0] and self._trial_states[length:].max(initial=-1) < 0:
-                    self._end_trial()  # measured: the trial's lap has run
+                self._count_lap(lap)
         self._learn_model(state, action, first, old_mean, new_mean)
         self._exploit_stale = True
         if self._replans(first):

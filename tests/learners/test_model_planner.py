@@ -48,21 +48,28 @@ def test_greedy_actions_keep_the_gait_run_until_a_lap_runs_faster() -> None:
     moves = np.array([[1, 2], [0, 1], [2, 0]])
     agent = ConstantOptimism(3, 2, None, moves, seed=0, reward_bound=1.0)
     mask = np.ones(2, dtype=np.int8)
-    agent.update(0, 0, 0.5, 1, mask)
-    agent.update(1, 0, 0.5, 0, mask)  # a lap of A at 0.5
+    masks = np.ones((3, 2), dtype=np.int8)
+
+    def laps(steps: list[tuple[int, int, float, int]], times: int) -> None:
+        for _ in range(times):
+            for state, action, reward, following in steps:
+                agent.update(state, action, reward, following, mask)
+
+    laps([(0, 0, 0.9, 1), (1, 0, 0.9, 0)], 1)  # one lap of A at 0.9: its first lap, which does not count yet
+    assert agent.kept_gait() is None
+    laps([(0, 0, 0.5, 1), (1, 0, 0.5, 0)], 1)  # the second lap in a row: A is kept at its latest lap's 0.5
     assert agent.kept_gait() == ([0, 1], (0, 0), 0.5)
     agent.update(0, 1, 0.9, 2, mask)
     agent.update(1, 0, 0.5, 0, mask)  # not from state 2, where the trail ended: a reset, no lap
-    agent.update(2, 1, 0.3, 0, mask)
-    # B's pairs average 0.6, more than A's 0.5, but B never ran as a whole: greedy actions stay on A.
-    assert agent.greedy_policy(np.ones((3, 2), dtype=np.int8))[[0, 1]].tolist() == [0, 0]
-    agent.update(0, 1, 0.2, 2, mask)
-    agent.update(2, 1, 0.3, 0, mask)  # a lap of B at 0.25: slower, A stays
+    agent.update(2, 1, 0.9, 0, mask)
+    # B's pairs average 0.9, more than A's (0.7 and 0.63), but B never ran as a whole: greedy actions stay on A.
+    assert agent.greedy_policy(masks)[[0, 1]].tolist() == [0, 0]
+    laps([(0, 1, 0.2, 2), (2, 1, 0.2, 0)], 2)  # two laps of B at 0.2: slower, A stays
     assert agent.kept_gait() == ([0, 1], (0, 0), 0.5)
-    agent.update(0, 1, 1.0, 2, mask)
-    agent.update(2, 1, 1.0, 0, mask)  # a lap of B at 1.0: B replaces A
+    laps([(0, 1, 1.0, 2), (2, 1, 1.0, 0)], 2)  # two laps of B at 1.0: B replaces A
     assert agent.kept_gait() == ([0, 2], (1, 1), 1.0)
-    assert agent.greedy_policy(np.ones((3, 2), dtype=np.int8))[[0, 2]].tolist() == [1, 1]
+    assert agent.greedy_policy(masks)[[0, 2]].tolist() == [1, 1]
     restored = ConstantOptimism(3, 2, None, moves, seed=1, reward_bound=1.0)
     restored.load_state_dict(agent.state_dict())
     assert restored.kept_gait() == agent.kept_gait()
+    assert (restored.last_lap, restored.lap_streak) == (agent.last_lap, agent.lap_streak)

@@ -175,18 +175,18 @@ def test_exploration_pays_off(rmax: Comparison, explore: Comparison, qlearning: 
 
 def test_linucb_is_stable_at_90_percent_within_a_few_hundred_decisions(linucb: Comparison) -> None:
     # Measured 2026-12-22 with the gait kept (greedy actions run the fastest lap run; seeds 0-3, 800 decisions,
-    # evaluated every 25): stable at 90 % from 450 475 300 375, median 412, 4 of 4; final 100 % on every seed
-    # (before the gait was kept, seeds 0-5: median 275). Held out (seeds 200-219, 2,000 decisions): median 388,
-    # 20/20 (250 before). Limit: 2x the median.
+    # evaluated every 25): stable at 90 % from 525 500 500 500, median 500, 4 of 4; final 100 % on every seed
+    # (before the gait was kept, seeds 0-5: median 275). Held out: docs/results.md. Limit: 650 (2x the median
+    # would exceed the 800-decision budget).
     stable = _per_seed(linucb, "linucb", "decisions_to_stable")
     assert np.isfinite(stable).sum() >= 3
-    assert np.nanmedian(stable) <= 825
+    assert np.nanmedian(stable) <= 650
     assert np.median(_per_seed(linucb, "linucb", "final_fraction")) >= 0.9
 
 
 def test_linucb_learns_the_fine_grid(linucb_fine: Comparison) -> None:
     # Measured 2026-12-22 with the gait kept, at 17 x 25 (seeds 0-3, 2,500 decisions, evaluated every 50): stable at
-    # 90 % from 1,100 1,550 1,600 1,850, median 1,575, 4 of 4; final 92-100 % (before the gait was kept, seeds 0-5:
+    # 90 % from 1,400 1,350 1,400 1,350, median 1,375, 4 of 4; final 93-100 % (before the gait was kept, seeds 0-5:
     # median 1,125, 6 of 6). Limit: 2,250, as before (2x the median would exceed the budget).
     stable = np.nan_to_num(_per_seed(linucb_fine, "linucb", "decisions_to_stable"), nan=LINUCB_FINE_DECISIONS)
     assert (stable < LINUCB_FINE_DECISIONS).sum() >= 3
@@ -195,7 +195,7 @@ def test_linucb_learns_the_fine_grid(linucb_fine: Comparison) -> None:
 
 def test_no_fine_grid_run_ends_above_the_yardstick(linucb_fine: Comparison, fine_yardstick: float) -> None:
     # 17 x 25 is where earlier oracles were beaten (by 10-24 %): no final greedy gait, run over the yardstick's
-    # steady window, may be faster than it. Not vacuous: linucb ends at 92-100 % (seeds 0-3), so a yardstick
+    # steady window, may be faster than it. Not vacuous: linucb ends at 93-100 % (seeds 0-3), so a yardstick
     # that missed a faster gait would show. (test_yardstick.py holds mass x 2 the same way, with rmax.)
     speeds = _per_seed(linucb_fine, "linucb", "final_gait_speed")
     assert speeds.max() <= fine_yardstick + SPEED_RESOLUTION, f"a learned gait beat the yardstick: {speeds}"
