@@ -174,20 +174,21 @@ def test_exploration_pays_off(rmax: Comparison, explore: Comparison, qlearning: 
 
 
 def test_linucb_is_stable_at_90_percent_within_a_few_hundred_decisions(linucb: Comparison) -> None:
-    # Measured 2026-12-22 with the gait kept (greedy actions run the fastest lap run; seeds 0-3, 800 decisions,
-    # evaluated every 25): stable at 90 % from 525 500 500 500, median 500, 4 of 4; final 100 % on every seed
-    # (before the gait was kept, seeds 0-5: median 275). Held out: docs/results.md. Limit: 650 (2x the median
-    # would exceed the 800-decision budget).
+    # Measured 2026-12-22 with the gait kept (greedy actions run the fastest cycle run twice in a row; seeds 0-3, 800
+    # decisions, evaluated every 25): stable at 90 % from 275 175 300 275, median 275, 4 of 4; final 100 % on every
+    # seed (before the gait was kept, seeds 0-5: median 275). Held out (seeds 200-219, 2,000 decisions): median 250,
+    # 20/20. Limit: 2x the median.
     stable = _per_seed(linucb, "linucb", "decisions_to_stable")
     assert np.isfinite(stable).sum() >= 3
-    assert np.nanmedian(stable) <= 650
+    assert np.nanmedian(stable) <= 550
     assert np.median(_per_seed(linucb, "linucb", "final_fraction")) >= 0.9
 
 
 def test_linucb_learns_the_fine_grid(linucb_fine: Comparison) -> None:
     # Measured 2026-12-22 with the gait kept, at 17 x 25 (seeds 0-3, 2,500 decisions, evaluated every 50): stable at
-    # 90 % from 1,400 1,350 1,400 1,350, median 1,375, 4 of 4; final 93-100 % (before the gait was kept, seeds 0-5:
-    # median 1,125, 6 of 6). Limit: 2,250, as before (2x the median would exceed the budget).
+    # 90 % from 1,600 1,500 1,500 1,650, median 1,550, 4 of 4; final 93-100 % (before the gait was kept, seeds 0-5:
+    # median 1,125, 6 of 6). Held out (seeds 200-219, 4,000 decisions): median 1,450, 19/20. Limit: 2,250, as
+    # before (2x the median would exceed the budget).
     stable = np.nan_to_num(_per_seed(linucb_fine, "linucb", "decisions_to_stable"), nan=LINUCB_FINE_DECISIONS)
     assert (stable < LINUCB_FINE_DECISIONS).sum() >= 3
     assert np.median(stable) <= 2250
