@@ -88,19 +88,17 @@ HEARTBEAT_SECONDS = 15.0  # off a terminal, a long phase prints a line at least 
 @contextlib.contextmanager
 def phase_progress(description: str) -> Iterator[ProgressCallback]:
     """Progress of a long phase as a callback `(done, total)`, total None for an open-ended stage: a rich bar
-    with the time left on a terminal; elsewhere (logs and pipes) a line on stderr when it starts and then at most
-    every HEARTBEAT_SECONDS, with the count and, once the total is known, the time left."""
+    with the time left on a terminal; elsewhere (logs and pipes) a line on stderr every HEARTBEAT_SECONDS, with
+    the count and, once the total is known, the time left."""
     if not sys.stderr.isatty():
-        began, last = time.monotonic(), -math.inf
+        began = last = time.monotonic()  # a phase shorter than a heartbeat prints nothing
 
         def log(done: int, total: int | None) -> None:
             nonlocal last
             now = time.monotonic()
             if now - last < HEARTBEAT_SECONDS:
                 return
-            if last == -math.inf:
-                print(f"{description} …", file=sys.stderr, flush=True)
-            elif total:
+            if total:
                 countdown = Countdown(total)
                 countdown.began, countdown.done = began, done
                 print(f"{description}: {done:,}/{total:,}, {countdown.timing()}", file=sys.stderr, flush=True)

@@ -199,7 +199,6 @@ class CellProgress:
         self.task = self.progress.add_task(self.name, total=cells)
         self.done, self.total = 0, cells
         self.countdown = Countdown(cells)
-        self.progress.console.print(f"{self.name}: {cells} cells to run")
 
     def on_cell(self, result: SeedResult) -> None:
         self.done += 1

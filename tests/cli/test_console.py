@@ -1,5 +1,5 @@
 """What a long command shows while it runs: the time left over a stage's items, and, off a terminal, a line
-when a long phase starts and then at most every HEARTBEAT_SECONDS."""
+every HEARTBEAT_SECONDS of a long phase."""
 
 from __future__ import annotations
 
@@ -24,21 +24,21 @@ def test_countdown_estimates_what_is_left_from_the_pace_so_far(monkeypatch: pyte
     assert countdown.finished(3) == "2:00 in all"
 
 
-def test_a_phase_off_a_terminal_prints_a_start_and_then_a_heartbeat(
+def test_a_phase_off_a_terminal_prints_a_heartbeat(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     now = [0.0]
     monkeypatch.setattr(console.time, "monotonic", lambda: now[0])
     with phase_progress("solving the optimal gait") as on_progress:
         on_progress(0, None)
-        on_progress(5, None)  # within the heartbeat: nothing
+        on_progress(5, None)  # within the first heartbeat: a short phase prints nothing
         now[0] += console.HEARTBEAT_SECONDS
         on_progress(40, None)
+        on_progress(41, None)
         now[0] += console.HEARTBEAT_SECONDS
         on_progress(50, 200)
     lines = capsys.readouterr().err.splitlines()
     assert lines == [
-        "solving the optimal gait …",
         "solving the optimal gait: 40 so far, 0:15 elapsed",
         "solving the optimal gait: 50/200, 0:30 elapsed, about 1:30 left",
     ]
