@@ -372,6 +372,7 @@ def test_the_readme_python_example_runs_as_written() -> None:
             shutil.rmtree(namespace["folder"], ignore_errors=True)
 
 
+@pytest.mark.slow  # 14.5 s: a whole study, run as the docs print it (2026-12-22)
 def test_the_study_example_runs_as_written(tmp_path: Path) -> None:
     code = _python_block(ROOT / "docs" / "studies.md", "## Studies from Python")
     small = "seeds=list(range(5)), decisions=5000"

@@ -14,6 +14,7 @@ from crawler.cli import main
 SMALL = ["--arm-buckets", "5", "--hand-buckets", "7"]
 
 
+@pytest.mark.slow  # 14 s: the oracle solved in a subprocess (2026-12-22)
 def test_optimal_prints_the_yardstick_certificate_gamma_table_and_markov_figures(
     capsys: pytest.CaptureFixture,
 ) -> None:

@@ -86,6 +86,7 @@ def test_agent_for_builds_the_features_and_a_checkpoint_restores_them(default_en
     np.testing.assert_array_equal(rebuilt._features, kinematic_features(default_env))
 
 
+@pytest.mark.slow  # 5 s: every feature set built at two grids (2026-12-22)
 def test_every_feature_count_is_known_before_building(default_env) -> None:
     for name in FEATURE_SETS:
         assert feature_count(default_env, name) == feature_matrix(default_env, name).shape[2], name

@@ -78,6 +78,7 @@ def _rows(path: Path) -> int:
     return path.read_text().count("\n")
 
 
+@pytest.mark.slow  # 11 s: a study resumed and a cell replayed (2026-12-22)
 def test_a_compare_table_resumes_with_nothing_left_to_run_and_replays_a_cell(tmp_path: Path) -> None:
     study = _copy("compare", tmp_path)
     rows = _rows(study / "results.csv")
