@@ -74,12 +74,16 @@ class Countdown:
         return self.timing()
 
     def timing(self) -> str:
-        elapsed = time.monotonic() - self.began
-        if self.done >= self.total:
-            return f"{clock(elapsed)} in all"
-        if not self.done:
-            return f"{clock(elapsed)} elapsed"
-        return f"{clock(elapsed)} elapsed, about {clock(elapsed / self.done * (self.total - self.done))} left"
+        return timing(time.monotonic() - self.began, self.done, self.total)
+
+
+def timing(elapsed: float, done: int, total: int) -> str:
+    """`elapsed` seconds for `done` of `total` items: "m:ss elapsed, about m:ss left" (or "… in all")."""
+    if done >= total:
+        return f"{clock(elapsed)} in all"
+    if not done:
+        return f"{clock(elapsed)} elapsed"
+    return f"{clock(elapsed)} elapsed, about {clock(elapsed / done * (total - done))} left"
 
 
 HEARTBEAT_SECONDS = 15.0  # off a terminal, a long phase prints a line at least this often
@@ -99,11 +103,10 @@ def phase_progress(description: str) -> Iterator[ProgressCallback]:
             if now - last < HEARTBEAT_SECONDS:
                 return
             if total:
-                countdown = Countdown(total)
-                countdown.began, countdown.done = began, done
-                print(f"{description}: {done:,}/{total:,}, {countdown.timing()}", file=sys.stderr, flush=True)
+                count = f"{done:,}/{total:,}, {timing(now - began, done, total)}"
             else:
-                print(f"{description}: {done:,} so far, {clock(now - began)} elapsed", file=sys.stderr, flush=True)
+                count = f"{done:,} so far, {clock(now - began)} elapsed"
+            print(f"{description}: {count}", file=sys.stderr, flush=True)
             last = now
 
         yield log
