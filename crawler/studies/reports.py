@@ -4,7 +4,6 @@ two-panel learning-curve figure (PNG). The per-cell rows are the study's table (
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import textwrap
@@ -164,9 +163,7 @@ def settings_text(comparison: Comparison, width: int = 150, changed_only: bool =
 def _declared_defaults(agent: str) -> dict[str, object]:
     """The defaults `agent`'s settings declare, by name; none for a name that is no agent."""
     agent_class = learners.AGENTS.get(agent)
-    if agent_class is None:
-        return {}
-    return {f.name: f.default for f in dataclasses.fields(agent_class.settings_class)}
+    return {} if agent_class is None else dict(agent_class.settings_class.defaults())
 
 
 def plot_curves(comparison: Comparison, path: Path | str, log_x: bool = False) -> None:
